@@ -87,6 +87,48 @@ def cycles_still(scene, size: int, samples: int, bounces: int = 16) -> None:
     scene.view_settings.view_transform = "Standard"
 
 
+STUDIO_LENS_MM = 85.0
+
+
+def studio_rig(scene, prefix: str, centre, radius: float, direction, lights, energy: float,
+               light_size: float, light_distance: float, lens: float = STUDIO_LENS_MM,
+               sensor: float | None = None, fill: float = 1 / 1.05) -> list:
+    """An 85 mm camera looking at ``centre`` along ``-direction``, framing a sphere of ``radius``
+    (m) to ``fill`` of the half field of view, and area lights ``((offset, weight), ...)`` at
+    ``centre + offset * radius * light_distance`` aimed at ``centre``, of power
+    ``weight * energy * (radius / 1 cm)^2`` W and size ``light_size * radius``; linked to
+    ``scene``, the camera made active. Returns the (collection, datablock) pairs it made,
+    objects before their data (remove them in that order)."""
+    from mathutils import Vector
+
+    made = []
+    centre, direction = Vector(centre), Vector(direction).normalized()
+    cam_data = bpy.data.cameras.new(f"{prefix} Camera")
+    cam_data.lens = lens
+    if sensor is not None:
+        cam_data.sensor_width, cam_data.sensor_fit = sensor, "HORIZONTAL"
+    fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
+    distance = radius / math.sin(fov / 2) / fill if sensor is None else radius / math.tan(fov / 2) / fill
+    cam_data.clip_start = distance * 0.01
+    cam_data.clip_end = distance * 10
+    cam = bpy.data.objects.new(f"{prefix} Camera", cam_data)
+    made += [(bpy.data.objects, cam), (bpy.data.cameras, cam_data)]
+    scene.collection.objects.link(cam)
+    cam.location = centre + direction * distance
+    cam.rotation_euler = (-direction).to_track_quat("-Z", "Y").to_euler()
+    scene.camera = cam
+    for i, (offset, weight) in enumerate(lights):
+        light_data = bpy.data.lights.new(f"{prefix} Light {i}", "AREA")
+        light_data.energy = weight * energy * (radius / 0.01) ** 2
+        light_data.size = radius * light_size
+        light = bpy.data.objects.new(f"{prefix} Light {i}", light_data)
+        made += [(bpy.data.objects, light), (bpy.data.lights, light_data)]
+        scene.collection.objects.link(light)
+        light.location = centre + Vector(offset) * radius * light_distance
+        light.rotation_euler = (centre - light.location).to_track_quat("-Z", "Y").to_euler()
+    return made
+
+
 def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
     """A PNG of the jewel rendered with Cycles (CPU) in a temporary studio scene."""
     from mathutils import Vector
@@ -105,28 +147,10 @@ def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
         world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.8, 0.8, 0.82, 1.0)
         world.node_tree.nodes["Background"].inputs["Strength"].default_value = 1.0
         studio.world = world
-        cam_data = bpy.data.cameras.new("JM Report Camera")
-        cam_data.lens = 85
-        cam_data.clip_start = radius * 0.01
-        cam_data.clip_end = radius * 100
-        cam = bpy.data.objects.new("JM Report Camera", cam_data)
-        made += [(bpy.data.objects, cam), (bpy.data.cameras, cam_data)]
-        studio.collection.objects.link(cam)
         direction = Vector((0.35, -1.0, 0.75)).normalized()
-        fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
-        cam.location = centre + direction * (radius / math.sin(fov / 2) * 1.05)
-        cam.rotation_euler = (-direction).to_track_quat("-Z", "Y").to_euler()
-        studio.camera = cam
-        for i, (offset, energy) in enumerate((((1.0, -1.0, 1.5), 1.0), ((-1.5, -0.5, 1.0), 0.5),
-                                              ((0.0, 1.5, 2.0), 0.7))):
-            light_data = bpy.data.lights.new(f"JM Report Light {i}", "AREA")
-            light_data.energy = energy * 60.0 * (radius / 0.01) ** 2
-            light_data.size = radius * 2
-            light = bpy.data.objects.new(f"JM Report Light {i}", light_data)
-            made += [(bpy.data.objects, light), (bpy.data.lights, light_data)]
-            studio.collection.objects.link(light)
-            light.location = centre + Vector(offset) * radius * 3
-            light.rotation_euler = (centre - light.location).to_track_quat("-Z", "Y").to_euler()
+        made += studio_rig(studio, "JM Report", centre, radius, direction,
+                           (((1.0, -1.0, 1.5), 1.0), ((-1.5, -0.5, 1.0), 0.5), ((0.0, 1.5, 2.0), 0.7)),
+                           energy=60.0, light_size=2.0, light_distance=3.0)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "picture.png"
             studio.render.filepath = str(path)

@@ -47,9 +47,14 @@ from .errors import JewelError
 FORMAT = "jewel_mirror.passgraph"
 VERSION = "1.0.0"
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "passgraph.schema.json"
-PASS_KINDS = ("environment_cubemap", "colour", "mask", "blur", "shadow", "composite")
+PASS_KINDS = ("environment_cubemap", "colour", "mask", "blur", "shadow", "composite", "image_based")
 """``shadow`` is reserved (a separate shadow-accumulation pass); 1.0.0 never writes one: as in
 the paper's step 8, shadows are layers of the composition (blurred masks, scaled and offset)."""
+IMAGE_BASED_BLENDS = ("nearest", "linear", "bezier")
+"""``image_based`` passes: a jewel rendered from turntable captures (paper, section 2), its hull
+drawn with the two captures nearest the view angle blended; params ``capture_angles`` (deg,
+strictly increasing), ``blend`` (one of these), ``steepness``, ``axis``, ``layout`` (built by
+:func:`jewel_mirror.turntable.export.passgraph_of`)."""
 RESOURCE_KINDS = ("video", "texture", "cubemap", "target", "cubemap_target")
 RENDERED = ("target", "cubemap_target")
 SHARED = "shared"
@@ -422,6 +427,15 @@ def validate(graph: PassGraph) -> None:
         for j, node in enumerate(p.draws):
             if node not in nodes:
                 raise JewelError(f"{where}.draws[{j}]", node, "the id of a listed glTF node")
+        if p.kind == "image_based":
+            angles = p.params.get("capture_angles")
+            if not isinstance(angles, list) or not angles or any(
+                    b <= a for a, b in zip(angles, angles[1:])):
+                raise JewelError(f"{where}.params.capture_angles", angles,
+                                 "a non-empty list of strictly increasing angles (degrees)")
+            if p.params.get("blend") not in IMAGE_BASED_BLENDS:
+                raise JewelError(f"{where}.params.blend", p.params.get("blend"),
+                                 f"one of {IMAGE_BASED_BLENDS}")
     if graph.passes and screens != [len(graph.passes) - 1]:
         raise JewelError("passes", [graph.passes[i].id for i in screens],
                          "exactly one pass drawing to the screen, the last one")

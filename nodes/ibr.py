@@ -22,6 +22,12 @@ nearest, 1 linear, 2 Bezier; ``Steepness``: ``s = clamp(Steepness * |g_f - g_c|)
 levels (Rec. 709 weights, on the linear colours Blender samples), weight
 ``w = 3k t(1-t)^2 + 3(1-k) t^2(1-t) + t^3``, ``k = (1 - s) / 3`` - the same formula as
 :func:`jewel_mirror.turntable.blending.bezier_weight`. Outputs: ``Color``, ``Weight``, ``Angle``.
+
+The per-view texture coordinates are the hull warp of
+:func:`jewel_mirror.turntable.blending.warped_pair` (each tile is its capture projected onto
+the hull); the residual optical-flow alignment and the per-pixel choice among hypotheses of
+:func:`jewel_mirror.turntable.blending.render_view` are not in this real-time group (the
+offline renderer and the benchmark use them).
 """
 
 from __future__ import annotations

@@ -16,16 +16,17 @@ from jewel_mirror.turntable import blending, calibration, capture, hull, pipelin
 
 @pytest.fixture(scope="module")
 def gem_capture(tmp_path_factory):
+    """23 views at 8 degrees over +-88, 128 px, camera raised 20 degrees; 4 held-out views."""
     d = tmp_path_factory.mktemp("gem")
     v, f = synthetic.gem_mesh()
-    synthetic.write_capture(d, v, f, np.arange(-88, 89, 8.0), 96, heldout=[-43.0, 3.0, 37.0])
+    synthetic.write_capture(d, v, f, np.arange(-88, 89, 8.0), 128, heldout=[-43.0, 3.0, 37.0, 62.0])
     return d
 
 
 @pytest.fixture(scope="module")
 def gem_model(gem_capture):
-    return pipeline.reconstruct(gem_capture, pipeline.Options(refine=False, resolution=40, triangles=2000,
-                                                              atlas_size=128))
+    """The default resolution and carving (the rig as given: refinement has its own test)."""
+    return pipeline.reconstruct(gem_capture, pipeline.Options(refine=False, atlas_size=128))
 
 
 def test_bracket_and_blends():
@@ -64,16 +65,67 @@ def test_reconstruction_covers_and_beats_naive(gem_capture, gem_model):
     assert m.coverage.min() >= 0.98
     assert m.strip.image.shape[0] == m.strip.rows * 128
     cap = capture.load(gem_capture)
-    # at a capture angle the renderer gives that view (inside the hull) exactly
-    out = blending.render_view(m, cap.angles[5], "bezier")
-    sil = m.silhouettes[5]
-    assert np.abs(out[sil].astype(int) - cap.images[5][sil]).max() <= 2
-    gain = []
+    # at a capture angle the renderer gives that view exactly
+    for k in (0, 5, len(cap.angles) - 1):
+        assert np.array_equal(blending.render_view(m, cap.angles[k], "bezier"), cap.images[k])
+    # the disparity-compensated interpolation against the naive peer, same views (measured:
+    # +2.5 .. +4.4 dB per view at 8 degrees spacing)
     for a, img, _ in cap.heldout:
         naive = np.mean((blending.naive_view(cap.images, cap.angles, a).astype(float) - img) ** 2)
-        ours = np.mean((blending.render_view(m, a, "linear").astype(float) - img) ** 2)
-        gain.append(10 * np.log10(naive / ours))
-    assert np.mean(gain) > 0
+        ours = blending.render_view(m, a, "linear")
+        assert ours.dtype == np.uint8 and ours.shape == img.shape
+        assert 10 * np.log10(naive / np.mean((ours.astype(float) - img) ** 2)) > 1.5, a
+
+
+def test_beyond_the_range_clamps_to_the_end_view(gem_model):
+    m = gem_model
+    for a, k in ((m.angles[0] - 20.0, 0), (m.angles[-1] + 20.0, len(m.angles) - 1)):
+        out = blending.render_view(m, a, "bezier")
+        W, _, mask = blending.warped_pair(m, a, k, k)   # the end capture, turned with the hull
+        assert mask.any() and np.abs(out[mask].astype(float) - W[mask]).max() <= 1.0
+        assert np.array_equal(out[~mask], m.background[~mask])
+    with pytest.raises(JewelError):
+        blending.render_view(m, 3.0, "linear", method="magic")
+
+
+def test_hull_iou_at_default_resolution(gem_capture, gem_model):
+    """IoU with the exact visual hull of the true mesh from the same views (what carving,
+    segmentation and meshing lose) and with the true mesh (bounded by that hull: a ring of
+    views over +-88 degrees cannot carve the gem's concave seams)."""
+    from jewel_mirror.turntable import evaluate
+
+    cap = capture.load(gem_capture)
+    t = np.load(gem_capture / "truth.npz")
+    exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, t["vertices"], t["faces"],
+                                       scale=2, resolution=96)
+    assert gem_model.options.resolution == 64 and gem_model.options.carving == "subpixel"
+    assert evaluate.iou(gem_model.vertices, gem_model.faces, *exact) >= 0.9        # measured 0.95
+    assert evaluate.iou(gem_model.vertices, gem_model.faces, t["vertices"], t["faces"]) >= 0.8  # 0.85
+    # the footprint carving (bounding sphere of a voxel) is far looser at the same resolution
+    sils = [s for s in gem_model.silhouettes]
+    loose = hull.reconstruct(sils, gem_model.Ps, gem_model.volume, 64, carving="footprint")
+    assert evaluate.iou(loose.vertices, loose.faces, *exact) < evaluate.iou(gem_model.vertices, gem_model.faces, *exact)
+
+
+def test_image_based_pass_graph(gem_model):
+    from jewel_mirror.domain import passgraph as pg
+    from jewel_mirror.turntable.export import passgraph_of
+
+    g = passgraph_of(gem_model.pass_node(), "jewel")
+    data = pg.to_dict(g)
+    pg.check_schema(data)
+    p = next(p for p in data["passes"] if p["kind"] == "image_based")
+    assert p["draws"] == ["jewel"] and p["params"]["blend"] == "bezier"
+    assert p["params"]["capture_angles"] == [float(a) for a in gem_model.angles]
+    assert data["passes"][-1]["kind"] == "composite" and data["nodes"][0]["shading"] == "image_based"
+    assert pg.to_json(pg.from_json(pg.to_json(g))) == pg.to_json(g)
+    bad = dict(data, passes=[dict(p, params=dict(p["params"], blend="cubic"))] + data["passes"][1:])
+    with pytest.raises(JewelError):
+        pg.check_schema(bad)
+    p2 = g.passes[0]
+    p2.params = dict(p2.params, capture_angles=[0.0, 10.0, 5.0])
+    with pytest.raises(JewelError, match="capture_angles"):
+        pg.validate(g)
 
 
 def test_thin_wire_is_not_lost(tmp_path):
@@ -83,6 +135,12 @@ def test_thin_wire_is_not_lost(tmp_path):
     assert m.grid.h > 0.3 if hasattr(m, "grid") else True
     assert m.coverage.min() >= 0.98 and not any(n.startswith("warning") for n in m.notes)
     assert m.vertices[:, 2].max() > 4.5  # the wire still reaches z = 5 mm
+    # 0.12 mm, a quarter voxel: the field at its guard level alone loses coverage (measured);
+    # the footprint rule for thin parts and the coverage check keep it
+    v, f = synthetic.wire_mesh(0.12)
+    synthetic.write_capture(tmp_path / "fine", v, f, np.arange(-80, 81, 20.0), 96)
+    m = pipeline.reconstruct(tmp_path / "fine", pipeline.Options(refine=False, resolution=24, textures=False))
+    assert m.options.carving == "subpixel" and m.coverage.min() >= 0.98 and m.vertices[:, 2].max() > 4.5
     # and where a hull does lose coverage it says so (here: one view blind to the wire)
 
 
@@ -91,9 +149,24 @@ def test_two_views_and_uneven_steps(tmp_path):
     synthetic.write_capture(tmp_path / "two", v, f, [-30.0, 40.0], 64)
     m = pipeline.reconstruct(tmp_path / "two", pipeline.Options(refine=False, resolution=24, textures=False))
     assert len(m.faces) and np.isfinite(m.vertices).all()
+    out = blending.render_view(m, 5.0, "bezier")  # half way between the only two views
+    assert out.shape == m.background.shape and (np.abs(out.astype(int) - m.background).max(2) > 20).any()
     synthetic.write_capture(tmp_path / "uneven", v, f, [-60.0, -50.0, -20.0, 0.0, 3.0, 45.0], 64)
     m = pipeline.reconstruct(tmp_path / "uneven", pipeline.Options(refine=False, resolution=24, textures=False))
     assert m.coverage.min() >= 0.98
+
+
+def test_missing_view_is_a_gap(tmp_path):
+    """A view missing from the sequence (-40 .. 40 every 10 without 10): the neighbours 0 and
+    20 bracket it, the hull still covers every silhouette."""
+    v, f = synthetic.gem_mesh()
+    angles = [a for a in np.arange(-40.0, 41.0, 10.0) if a != 10.0]
+    synthetic.write_capture(tmp_path, v, f, angles, 64)
+    m = pipeline.reconstruct(tmp_path, pipeline.Options(refine=False, resolution=32, textures=False))
+    assert m.coverage.min() >= 0.98
+    i, j, t = blending.bracket(m.angles, 10.0)
+    assert (m.angles[i], m.angles[j], t) == (0.0, 20.0, 0.5)
+    assert blending.render_view(m, 10.0).shape == m.background.shape
 
 
 def test_border_touching_silhouette(tmp_path):
@@ -117,8 +190,12 @@ def test_specular_frame_left_out(tmp_path):
     assert m.coverage.min() >= 0.98
 
 
-def test_refinement_recovers_the_rig(gem_capture):
-    cap = capture.load(gem_capture)
+def test_refinement_recovers_the_rig(tmp_path):
+    """At 10 degrees of elevation the silhouettes see the elevation and the axis offset."""
+    v, f = synthetic.gem_mesh()
+    K, cam = synthetic.default_camera(float(np.linalg.norm(v, axis=1).max()), 96)
+    synthetic.write_capture(tmp_path, v, f, np.arange(-88, 89, 8.0), 96, camera=dict(cam, elevation=10.0), K=K)
+    cap = capture.load(tmp_path)
     sils = silhouettes.segment_all(cap.images, cap.background)
     vol = hull.auto_volume(sils, cap.K, cap.camera, cap.angles)
     wrong = dict(cap.camera, elevation=cap.camera["elevation"] + 3.0, offset=[0.5, 0.0])
@@ -195,7 +272,14 @@ def test_cli_writes_outputs(gem_capture, tmp_path, capsys):
     assert rc == 0 and "hull:" in err and "textures:" in err
     m = json.loads((tmp_path / "o" / "model.json").read_text())
     assert m["pass_node"]["kind"] == "image_based" and len(m["pass_node"]["capture_angles"]) == 23
-    assert {p.name for p in (tmp_path / "o").iterdir()} >= {"hull.obj", "strip.png", "model.json"}
+    assert {p.name for p in (tmp_path / "o").iterdir()} >= {"hull.obj", "strip.png", "model.json",
+                                                            "jewel.passgraph.json"}
+    from jewel_mirror.domain.passgraph import from_json
+
+    g = from_json((tmp_path / "o" / "jewel.passgraph.json").read_text())  # schema + validation
+    p = g.pass_by_id("image_based:jewel")
+    assert p.params["capture_angles"] == m["angles"] and p.params["blend"] == "bezier"
+    assert g.resource_by_id("tex.strip:jewel").uri == "strip.png"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".o.")]
 
 
@@ -204,7 +288,7 @@ def test_intrinsics_from_the_manifest_board(broken):
 
     m = _manifest(broken)
     K = capture.parse_intrinsics(m.pop("intrinsics"), "intrinsics", "m")
-    m["calibration"] = board_images(K, 96, broken)
+    m["calibration"] = board_images(K, 128, broken)
     (broken / "manifest.json").write_text(json.dumps(m))
     K2, how = calibration.intrinsics(capture.load(broken))
     assert "chessboard" in how and abs(K2[0, 0] - K[0, 0]) / K[0, 0] < 0.03

@@ -118,6 +118,20 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path):
                         str(out), "--resolution", "32", "--atlas", "64"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "jewel.glb").stat().st_size > 0 and (out / "jewel.blend").is_file()
+    # the glTF node carries the image-based pass node and names its pass in jewel.passgraph.json
+    import json
+    import struct
+
+    from jewel_mirror.domain.passgraph import from_json
+
+    glb = (out / "jewel.glb").read_bytes()
+    (n,) = struct.unpack("<I", glb[12:16])
+    gltf = json.loads(glb[20:20 + n])
+    extras = next(nd["extras"] for nd in gltf["nodes"] if nd.get("name") == "jewel")
+    node = json.loads(extras["jm_image_based"])
+    graph = from_json((out / node["passgraph"]).read_text())
+    p = graph.pass_by_id(node["pass_id"])
+    assert p.kind == "image_based" and p.draws == ("jewel",) and p.params["capture_angles"] == node["capture_angles"]
     from jewel_mirror.operators import turntable as ops
 
     bpy.ops.wm.read_factory_settings(use_empty=True)

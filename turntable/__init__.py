@@ -6,12 +6,15 @@ pymeshlab, xatlas).
 * :mod:`.calibration` - intrinsics (chessboard / ChArUco or given), turntable extrinsics from the
   angles, refinement by silhouette mismatch.
 * :mod:`.silhouettes` - segmentation against the known background (shadow/highlight aware).
-* :mod:`.hull` - conservative voxel carving, marching cubes, pymeshlab cleanup, xatlas atlas.
+* :mod:`.hull` - sub-pixel conservative carving (a signed-distance field), marching cubes,
+  pymeshlab cleanup, xatlas atlas.
 * :mod:`.textures` - every view projected into the atlas (a strip of per-view atlas tiles).
 * :mod:`.blending` - the two nearest capture angles, nearest / linear / Bezier blends, the
-  no-geometry peer, a numpy novel-view renderer.
+  no-geometry peer, a numpy novel-view renderer (hull warp + residual DIS optical flow).
+* :mod:`.evaluate` - PSNR/SSIM, IoU, Chamfer, the exact visual hull of a true mesh.
 * :mod:`.pipeline` - the stages with a progress callback. :mod:`.cli` - ``python -m jewel_mirror
-  turntable``. :mod:`.export` - glTF + the image-based pass node (bpy).
+  turntable``. :mod:`.export` - the image-based pass node, its pass graph
+  (``image_based`` pass, :mod:`jewel_mirror.domain.passgraph`), glTF (bpy).
 * :mod:`.synthetic` - Blender-free synthetic captures for fast tests.
 * :mod:`.render_capture` - Cycles ground-truth captures of the project's parametric jewels (bpy).
 """

@@ -74,6 +74,13 @@ def write_preview(folder, glb_path, blend_path):
     blender_session()
     obj = import_model(folder, name="jewel")
     node = json.loads(obj["jm_image_based"])
+    graph = Path(folder) / "jewel.passgraph.json"
+    if graph.is_file():  # the glTF node says which pass of the pass graph draws it
+        from ..domain.passgraph import from_json
+
+        g = from_json(graph.read_text(encoding="utf-8"))
+        p = next(p for p in g.passes if p.kind == "image_based" and obj.name in p.draws)
+        node = dict(node, passgraph=graph.name, pass_id=p.id)
     export.export_glb(obj, glb_path, node)
     bpy.ops.wm.save_as_mainfile(filepath=str(blend_path), compress=True, copy=True)
 

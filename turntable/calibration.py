@@ -15,7 +15,15 @@
   silhouette area), Nelder-Mead on a tight carving of 12 views at 64 voxels - P. Eisert, ICIP 2004,
   in spirit. Only elevation and the horizontal axis offset are free by default (vertical
   offset, roll and distance are nearly degenerate with them at these sizes: measured, a free
-  vertical offset drifts by 1.7 mm); a result is kept only when it lowers the mismatch by 5 %.
+  vertical offset drifts by 1.7 mm); a result is kept only when it lowers the mismatch by 20 %
+(``min_gain``: on the Cycles brooch with its exact rig the search finds spurious gains of
+10-13 % - segmentation takes in partly covered edge pixels, the centre-test hull is
+blocky - and moved the elevation from 20 to 14 degrees and the axis by 0.3 mm, costing 0.04
+IoU; a rig 3 degrees and 0.5 mm off gains 30 %),
+and a parameter whose own change lowers it by less than 1 % (``flat``) keeps its given value:
+measured, for a compact jewel seen from 20 degrees the mismatch is flat in the elevation
+(0.0732 at the true value, 0.0716..0.0733 over -2..+6 degrees), and an unconstrained search
+drifts 5 degrees along that valley.
 """
 
 from __future__ import annotations
@@ -183,7 +191,7 @@ PARAMS = ("elevation", "offset_x", "offset_y", "roll", "distance")
 
 def refine_camera(sils, K, camera: dict, angles, volume, resolution=64, max_views=12,
                   iterations=120, params=("elevation", "offset_x"),
-                  min_gain=0.05) -> tuple[dict, float, float]:
+                  min_gain=0.2, flat=0.01) -> tuple[dict, float, float]:
     """The rig parameters minimising :func:`silhouette_mismatch`; (camera, before, after)."""
     from scipy.optimize import minimize
 
@@ -218,7 +226,14 @@ def refine_camera(sils, K, camera: dict, angles, volume, resolution=64, max_view
                    options={"maxfev": iterations, "xatol": 0.02, "fatol": 1e-4,
                             "initial_simplex": np.vstack([np.zeros(len(free)), np.eye(len(free)) * 1.5])})
     if res.fun < (1 - min_gain) * before:  # only a clear improvement moves the rig
+        y, best = np.array(res.x, float), float(res.fun)
+        for k in range(len(free)):  # a parameter the mismatch hardly sees keeps its given value
+            y0 = y.copy()
+            y0[k] = 0.0
+            f0 = g(y0)
+            if f0 <= best * (1 + flat):
+                y, best = y0, min(best, f0)
         x = np.zeros(5)
-        x[free] = res.x
-        return cam_of(x), before, float(res.fun)
+        x[free] = y
+        return cam_of(x), before, best
     return dict(camera), before, before

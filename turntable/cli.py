@@ -3,7 +3,8 @@
 
 Writes into DIR: ``hull.obj`` (visual hull, mm, atlas uv), ``strip.png`` (each view projected
 into the atlas, tiles in angle order), ``silhouettes.png``, ``model.json`` (angles, intrinsics,
-refined rig, strip layout, blend mode, the ``image_based`` pass node) and, unless
+refined rig, strip layout, blend mode, the ``image_based`` pass node), ``jewel.passgraph.json``
+(the pass graph drawing the glTF node ``jewel`` with an ``image_based`` pass) and, unless
 ``--no-blender``, ``jewel.glb`` and ``jewel.blend`` with the "JM Image-Based" material ready to
 preview. One line per stage on stderr. Outputs are staged in a hidden folder beside DIR and
 moved in only when everything succeeded: on a bad capture (message naming the file, exit 2)
@@ -23,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("capture", help="capture folder with manifest.json")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--resolution", type=int, default=64, help="voxels along the longest side (default 64)")
+    parser.add_argument("--carving", choices=["subpixel", "footprint", "centre"], default="subpixel",
+                        help="subpixel: signed-distance field, 0.25 px guard (default); footprint: "
+                             "voxel bounding spheres (looser); centre: centre test (not covering)")
     parser.add_argument("--triangles", type=int, default=5000, help="triangle budget (default 5000)")
     parser.add_argument("--atlas", type=int, default=256, help="atlas texels per view tile (default 256)")
     parser.add_argument("--blend", choices=["nearest", "linear", "bezier"], default="bezier")
@@ -47,6 +51,7 @@ def run(args) -> int:
 
     opts = pipeline.Options(resolution=args.resolution, triangles=args.triangles, atlas_size=args.atlas,
                             refine=not args.no_refine, blend=args.blend, steepness=args.steepness,
+                            carving=args.carving,
                             segment=SegmentParams(threshold=args.threshold))
     model = pipeline.reconstruct(args.capture, opts, progress)
     st = pipeline.Staging(args.out)

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Error measures against ground truth: PSNR/SSIM (full frame, jewel region, highlights),
-volumetric IoU (manifold3d booleans; voxel sampling fallback) and Chamfer distance (mm)."""
+volumetric IoU (manifold3d booleans) and Chamfer distance (mm), and the exact visual hull of a
+true mesh from a capture's views (the bound of any silhouette method)."""
 
 from __future__ import annotations
 
@@ -63,3 +64,25 @@ def chamfer(v1, f1, v2, f2, n=20000, seed=0) -> float:
     p = trimesh.sample.sample_surface(trimesh.Trimesh(v1, f1, process=False), n, seed=seed)[0]
     q = trimesh.sample.sample_surface(trimesh.Trimesh(v2, f2, process=False), n, seed=seed)[0]
     return float((cKDTree(q).query(p)[0].mean() + cKDTree(p).query(q)[0].mean()) / 2)
+
+
+def exact_visual_hull(K, camera, angles, size, vertices, faces, scale=4, resolution=160):
+    """The visual hull of a true mesh from these views: its silhouettes rasterised at ``scale``
+    times the pixels (``size`` = (w, h)) through the true rig, carved at ``resolution`` by the
+    sub-pixel field without guard; (vertices, faces). IoU with it measures what the pipeline
+    (segmentation, calibration, carving, meshing) loses; IoU of it with the true mesh is what
+    no reconstruction from silhouettes can exceed (concavities, parts never seen edge-on)."""
+    from . import hull
+    from .calibration import projections
+    from .raster import mesh_mask
+
+    K = np.array(K, float).copy()
+    K[:2] *= scale
+    K[:2, 2] += (scale - 1) / 2
+    w, h = size
+    Ps = projections(K, camera, angles)
+    sils = [mesh_mask(vertices, faces, P, (h * scale, w * scale)) for P in Ps]
+    lo, hi = np.min(vertices, 0), np.max(vertices, 0)
+    vol = {"center": ((lo + hi) / 2).tolist(), "size": (hi - lo + 0.1 * (hi - lo).max()).tolist()}
+    g, field, level = hull.carve_subpixel(sils, Ps, vol, resolution, guard_px=0.0, outline_px=0.5)
+    return hull.marching(g, level, field)

@@ -4,9 +4,14 @@ of the imported Blender object (bpy, through ``bpy.ops.export_scene.gltf``).
 
 The pass node (``kind: "image_based"``) is what the pass graph needs to schedule the jewel as
 one pass: its textures (the per-view atlas strip, the hull mesh), the capture angles, the blend
-mode and steepness, the strip layout and the capture calibration. glTF carries the mesh with
-its atlas uv and, as preview material, the tile nearest to 0 degrees; the same node dict rides
-along in the object's ``extras`` (``jm_image_based``) so a runtime can find the strip.
+mode and steepness, the strip layout and the capture calibration. :func:`passgraph_of` puts it
+into the domain pass graph (:mod:`jewel_mirror.domain.passgraph`, schema
+``schemas/passgraph.schema.json``): one ``image_based`` pass drawing the jewel's glTF node with
+the strip texture into a colour target, and the composition over the mirror video - no
+environment cube map, masks or shadows, the captures hold the lighting. The export writes it
+as ``jewel.passgraph.json``. glTF carries the mesh with its atlas uv and, as preview material,
+the tile nearest to 0 degrees; the same node dict rides along in the object's ``extras``
+(``jm_image_based``, with the pass-graph file) so a runtime can find the strip.
 """
 
 from __future__ import annotations
@@ -28,6 +33,43 @@ def pass_node(model, textures: dict | None = None, node_id: str = "image_based")
         "layout": model.strip.layout() if model.strip is not None else None,
         "output": "screen",
     }
+
+
+def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
+    """The pass graph of one image-based jewel from its pass node (:func:`pass_node`, or
+    ``model.json``'s ``pass_node``); ``name`` is the glTF node (object) it draws."""
+    from ..domain import passgraph as pg
+    from ..domain.decomposition import LogEntry
+
+    screen = (int(screen[0]), int(screen[1]))
+    strip = pg.Resource(f"tex.strip:{name}", "texture", "RGB8", _strip_size(node), "static",
+                        uri=node["textures"]["strip"])
+    video = pg.Resource("video.mirror", "video", "RGB8", screen, "live")
+    colour = pg.Resource(f"rt.colour:{name}", "target", "RGBA16F", screen, "rendered")
+    params = {"capture_angles": [pg._q(a) for a in node["capture_angles"]], "blend": node["blend"],
+              "steepness": pg._q(node["steepness"]), "axis": [pg._q(x) for x in node["axis"]],
+              "layout": node.get("layout"), "geometry": node.get("geometry", "")}
+    passes = [
+        pg.Pass(f"image_based:{name}", "image_based", name, (pg.PassInput(strip.id, "views"),), (name,),
+                "jm_image_based", params, colour.id),
+        pg.Pass("composite", "composite", pg.SHARED,
+                (pg.PassInput(video.id, "video"), pg.PassInput(colour.id, "colour")), (),
+                "jm_composite_back_to_front",
+                {"layers": [{"colour": colour.id, "mask": None, "branch": name}], "shadows": [],
+                 "premultiplied": True}, pg.SCREEN),
+    ]
+    log = [LogEntry("image_based", (name,), "captured lighting: no environment cube map, no "
+                    "masks, no shadow layers; the two captures nearest the view angle are blended")]
+    graph = pg.PassGraph(passes=passes, resources=sorted([strip, video, colour], key=lambda r: r.id),
+                         nodes=[pg.Node(name, name, "other", "image_based")],
+                         branches=[pg.Branch(name, (name,))], log=log, screen=screen)
+    pg.validate(graph)
+    return graph
+
+
+def _strip_size(node: dict) -> tuple[int, int]:
+    lay = node.get("layout") or {"tile": 1, "cols": 1, "rows": 1}
+    return int(lay["tile"] * lay["cols"]), int(lay["tile"] * lay["rows"])
 
 
 def export_glb(obj, path, node: dict | None = None) -> str:

@@ -1,18 +1,35 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Visual hull: conservative voxel carving, marching cubes, pymeshlab cleanup, xatlas atlas.
 
-**Carving.** A regular grid of cubic voxels of edge ``h`` covers the volume; ``resolution`` is
-the number of voxels along the longest side of the box (default 64). A voxel is *kept* unless
-some view proves it empty: its centre projects at distance ``> r + margin`` pixels from that
-view's silhouette, ``r`` being the projected radius of the voxel's bounding sphere
-(``f * h * sqrt(3) / 2 / z``) and ``margin`` 0.75 px for the nearest-pixel rounding. So every
-voxel whose cube meets a silhouette ray survives: the hull covers every silhouette
-(conservative) and thin wires thinner than a voxel keep a line of voxels instead of being
-erased. Voxels projecting outside an image are unknown there and kept (a silhouette touching
-the border cannot cut the jewel).
+**Carving** (``carving="subpixel"``, the default). A regular grid of nodes ``h`` apart covers
+the volume; ``resolution`` is the number of voxels along the longest side of the box (default
+64). At every node the *signed distance* of its projection to each view's silhouette outline
+is sampled bilinearly from that view's distance transforms (sub-pixel; the outline
+:data:`OUTLINE_PX` outside the outermost foreground pixel centres), scaled from pixels to mm at the node's
+depth; the field ``phi`` is its maximum over the views and the hull is ``phi <= level``,
+``level`` a guard of 0.25 px outside the outline (the outline is known to half a pixel).
+Marching cubes on ``phi`` puts the surface between nodes to a fraction of a voxel, instead of
+on voxel faces. Conservative by check: if the mesh does not cover every silhouette (coarse
+grids round corners off), the level is raised by quarter voxels until it does. Parts thinner
+than the node spacing (a wire between nodes, every node far from it) are kept by the
+footprint test below: nodes it keeps with no node inside the level set within one voxel are
+set inside, so carving never erases a wire. Nodes projecting outside an image are unknown
+there and not cut by that view (a silhouette touching the border cannot cut the jewel).
 
-**Meshing.** ``skimage.measure.marching_cubes`` at iso level ``level`` (0.3 by default: the
-surface sits a little outside the half-voxel boundary, again conservative).
+``carving="footprint"`` (the former default) keeps a voxel unless its centre projects farther
+than ``r + 0.75`` px from a silhouette, ``r`` the projected radius of its bounding sphere -
+covering, but 1-2 px too fat everywhere (Cycles brooch, 128 px, 46 views, 64 voxels: IoU with
+the true mesh 0.39 against 0.535 subpixel, with its exact visual hull 0.64 against 0.87);
+meshed at iso ``level`` 0.3. ``carving="centre"``: the classic centre test, iso
+0.5, tighter but not covering (comparison only).
+
+What no carving can do: a ring of views about one axis never sees into concavities that no
+view ray grazes (the brooch's plate beside its crystal, the seam of a gem's crown); the
+*exact* visual hull of the true mesh from the same views
+(:func:`jewel_mirror.turntable.evaluate.exact_visual_hull`) bounds the IoU with the true mesh
+(measured: 0.56..0.62 for the upright crystal brooch over +-90 degrees at 0..45 degrees of
+elevation, 0.62 at the default 20; 0.81..0.88 for the synthetic gem, 0.89 at 128 px and 20) -
+``benchmarks/bench_turntable.py`` reports both.
 
 **Cleanup** (pymeshlab): drop components smaller than ``min_component`` of the diagonal, close
 holes, Taubin smoothing (no shrinking), quadric decimation to ``triangles``. Afterwards the
@@ -93,6 +110,84 @@ def _footprint(P, z, h):
     return f * h * 0.8660254 / np.maximum(z, 1e-9)
 
 
+OUTLINE_PX = 0.3
+"""Where the outline of a segmented silhouette lies, px outside its outermost foreground pixel
+centres. 0.5 for a mask of pixel centres (a rasterised mesh); a segmentation at a difference
+threshold also takes in pixels the jewel covers only partly (at threshold 0.08 against a
+contrast of ~0.6, from ~13 % coverage: ~0.37 px beyond the edge), so its outline is nearer.
+Measured on the Cycles brooch, 128 px, 46 views, 64 voxels: IoU with the exact visual hull
+0.858 / 0.891 / 0.913 at 0.5 / 0.3 / 0.1 px (guard 0.25 px), all covering; 0.3 keeps a margin."""
+
+
+def signed_distance(sil: np.ndarray, outline_px: float = 0.5) -> np.ndarray:
+    """Sub-pixel signed distance (px) to a silhouette's outline, negative inside, the outline
+    ``outline_px`` outside the outermost foreground pixel centres (0.5: half way to the
+    background centres); continuous across it (foreground centres at ``1 - outline_px - d``,
+    background ones at ``d - outline_px``, ``d`` the distance to the nearest other pixel)."""
+    import cv2
+
+    s = sil.astype(np.uint8)
+    out = cv2.distanceTransform(1 - s, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    if s.all():  # no background pixel: deep inside everywhere
+        ins = np.full(s.shape, float(sum(s.shape)), np.float32)
+    else:
+        ins = cv2.distanceTransform(s, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    o = float(outline_px)
+    return np.where(s > 0, (1.0 - o) - ins, out - o).astype(np.float32)
+
+
+def distance_field(sils, Ps, g: Grid, outside_keeps: bool = True, outline_px: float = OUTLINE_PX) -> np.ndarray:
+    """phi (nx, ny, nz), mm: at every grid node the largest over the views of the signed
+    distance of its projection to the silhouette outline (bilinear, sub-pixel), scaled from
+    pixels to mm at the node's depth. The visual hull is ``phi <= 0``; marching cubes on
+    phi places its surface between nodes to a fraction of a voxel. A node projecting outside
+    an image is unknown there (``outside_keeps``: that view does not cut it)."""
+    from .textures import sample
+
+    idx = np.indices(g.occupancy.shape).reshape(3, -1).T
+    X = g.origin + idx * g.h
+    phi = np.full(len(X), -np.inf)
+    for sil, P in zip(sils, Ps):
+        h_img, w_img = sil.shape
+        sd = signed_distance(sil, outline_px)
+        uv, z = project(P, X)
+        f = _footprint(P, np.ones(1), 1.0)[0] / 0.8660254  # focal length, px
+        inside = (z > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w_img - 0.5) & \
+            (uv[:, 1] >= -0.5) & (uv[:, 1] <= h_img - 0.5)
+        d = np.full(len(X), -np.inf if outside_keeps else np.inf)
+        if inside.any():
+            v = sample(sd[:, :, None], uv[inside])[:, 0]
+            d[inside] = v * z[inside] / f
+        phi = np.maximum(phi, d)
+    return phi.reshape(g.occupancy.shape)
+
+
+def carve_subpixel(sils, Ps, volume: dict, resolution: int = 64, guard_px: float = 0.25,
+                   outside_keeps: bool = True, outline_px: float = OUTLINE_PX) -> tuple[Grid, np.ndarray, float]:
+    """Sub-pixel conservative carving: (grid, field, level). The field is :func:`distance_field`
+    and the surface its ``level`` set, ``level`` = ``guard_px`` pixels (in mm at the volume's
+    depth) outside the outline: the outline itself is only known to half a pixel, and the
+    guard keeps the mesh over every silhouette pixel. Parts thinner than the grid spacing
+    (a wire between nodes: every node sees it farther than the level) are kept as in the
+    footprint carving (:func:`carve`): nodes that the footprint test keeps and that have no
+    node inside the level set within one voxel are set inside, so carving never erases a
+    wire. ``grid.occupancy`` is the nodes inside."""
+    from scipy import ndimage
+
+    g = make_grid(volume, resolution)
+    phi = distance_field(sils, Ps, g, outside_keeps, outline_px)
+    c = np.asarray(volume["center"], float)
+    zc = float(np.median([project(P, c[None])[1][0] for P in Ps]))
+    f = _footprint(Ps[0], np.ones(1), 1.0)[0] / 0.8660254
+    level = guard_px * zc / f
+    tight = phi <= level
+    foot = carve(sils, Ps, volume, resolution, grid=g, outside_keeps=outside_keeps).occupancy
+    thin = foot & ~ndimage.binary_dilation(tight, np.ones((3, 3, 3), bool))
+    field = np.where(thin, np.minimum(phi, level - 0.3 * g.h), phi)
+    occ = field <= level
+    return Grid(occ, g.origin, g.h), field, level
+
+
 def project_occupancy(g: Grid, Ps, shape) -> list[np.ndarray]:
     """Approximate silhouettes of the occupied voxels (centres splatted, grown by the footprint)."""
     import cv2
@@ -143,13 +238,20 @@ class HullResult:
     uv: np.ndarray | None = None    # per vertex (after the atlas split)
 
 
-def marching(g: Grid, level: float = 0.3):
+def marching(g: Grid, level: float = 0.3, field: np.ndarray | None = None):
+    """Triangles of the occupancy's ``level`` iso surface, or of ``field``'s (inside below)."""
     from skimage import measure
 
-    occ = np.pad(g.occupancy, 1).astype(np.float32)
-    v, f, _n, _ = measure.marching_cubes(occ, level=level)
+    if field is None:
+        occ = np.pad(g.occupancy, 1).astype(np.float32)
+        v, f, _n, _ = measure.marching_cubes(occ, level=level)
+        f = f[:, ::-1]  # outward winding
+    else:
+        big = float(level + 4 * g.h)
+        fld = np.pad(np.minimum(field, big), 1, constant_values=big).astype(np.float32)
+        v, f, _n, _ = measure.marching_cubes(fld, level=float(level))
     v = g.origin + (v - 1) * g.h
-    return v.astype(np.float64), f[:, ::-1].astype(np.int64)  # outward winding
+    return v.astype(np.float64), f.astype(np.int64)
 
 
 def coverage(vertices, faces, sils, Ps) -> np.ndarray:
@@ -185,18 +287,41 @@ def cleanup(vertices, faces, triangles=5000, min_component=0.02, smooth=True, ho
     return np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), np.int64)
 
 
+CARVINGS = ("subpixel", "footprint", "centre")
+
+
 def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_coverage=0.98,
-                cleanup_mesh=True, conservative=True) -> HullResult:
-    g = carve(sils, Ps, volume, resolution, conservative=conservative)
-    if not conservative:
-        level = 0.5
+                cleanup_mesh=True, carving="subpixel", guard_px=0.25) -> HullResult:
+    """``carving``: ``subpixel`` (default: :func:`carve_subpixel`, the distance field's level
+    set), ``footprint`` (voxels whose bounding sphere meets a silhouette, iso ``level``) or
+    ``centre`` (the classic centre test, iso 0.5; not covering, for comparison)."""
+    if carving not in CARVINGS:
+        raise JewelError("carving", carving, " or ".join(CARVINGS))
+    field = None
+    if carving == "subpixel":
+        g, field, level = carve_subpixel(sils, Ps, volume, resolution, guard_px)
+    else:
+        g = carve(sils, Ps, volume, resolution, conservative=carving == "footprint")
+        if carving == "centre":
+            level = 0.5
     n = int(g.occupancy.sum())
     if n == 0:
         raise JewelError("silhouettes", "empty hull", "silhouettes consistent with the camera "
                          "(carving removed every voxel)")
-    v, f = marching(g, level)
+    v, f = marching(g, level, field)
     notes = [f"{n} voxels of {g.h:.3f} mm kept ({resolution} along the longest side)"]
     raw_cov = coverage(v, f, sils, Ps)
+    if field is not None:  # conservative by check: raise the level until every silhouette is covered
+        for k in range(1, 5):
+            if raw_cov.min() >= min_coverage:
+                break
+            lv = level + 0.25 * k * g.h
+            v2, f2 = marching(g, lv, field)
+            cov2 = coverage(v2, f2, sils, Ps)
+            if cov2.min() > raw_cov.min():
+                v, f, raw_cov = v2, f2, cov2
+                notes.append(f"surface moved out by {0.25 * k:.2f} voxel to cover the silhouettes "
+                             f"(coverage {100 * cov2.min():.1f}%)")
     if cleanup_mesh:
         for attempt, kwargs in enumerate(({}, {"min_component": 0.0, "smooth": False}, None)):
             if kwargs is None:

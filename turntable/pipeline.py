@@ -2,9 +2,11 @@
 """The turntable pipeline, stage by stage, with a progress callback ``progress(stage, message)``.
 
 Stages: ``load`` -> ``intrinsics`` -> ``silhouettes`` -> ``refine`` -> ``hull`` -> ``atlas`` ->
-``textures``; :func:`write_outputs` then writes ``hull.obj`` (with atlas uv), ``strip.png``
-(per-view atlas tiles), ``silhouettes.png`` and ``model.json`` (angles, intrinsics, rig,
-layout, blend mode, the image-based pass node), all or nothing.
+``textures``; :func:`write_model_files` then writes ``hull.obj`` (with atlas uv), ``strip.png``
+(per-view atlas tiles), ``silhouettes.png``, ``model.json`` (angles, intrinsics, rig,
+layout, blend mode, the image-based pass node) and ``jewel.passgraph.json`` (the domain pass
+graph with that node as an ``image_based`` pass drawing the glTF node ``jewel``), all or
+nothing.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ class Options:
     steepness: float = 4.0
     segment: jsil.SegmentParams = field(default_factory=jsil.SegmentParams)
     textures: bool = True
-    conservative: bool = True   # False: centre-test carving (comparison only, not covering)
+    carving: str = "subpixel"   # or "footprint", "centre" (hull.CARVINGS; centre: not covering)
+    guard_px: float = 0.25      # subpixel carving: surface this far outside the outline
 
 
 @dataclass
@@ -114,7 +117,7 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
     t = time.perf_counter()
     Ps = jcal.projections(K, camera, cap.angles)
     res = jhull.reconstruct(sils_g, Ps[good], volume, o.resolution, o.triangles,
-                           conservative=o.conservative)
+                           carving=o.carving, guard_px=o.guard_px)
     for n in res.notes:
         progress("hull", n)
     progress("hull", f"{len(res.vertices)} vertices, {len(res.faces)} triangles, silhouette coverage "
@@ -194,3 +197,8 @@ def write_model_files(m: Model, st: Staging) -> None:
     sil = np.concatenate([s.astype(np.uint8) * 255 for s in m.silhouettes], axis=1)
     write_image(st.path("silhouettes.png"), np.repeat(sil[:, :, None], 3, axis=2))
     st.path("model.json").write_text(json.dumps(model_json(m), indent=1, default=float), encoding="utf-8")
+    from ..domain.passgraph import to_json
+    from .export import passgraph_of
+
+    st.path("jewel.passgraph.json").write_text(to_json(passgraph_of(model_json(m)["pass_node"], "jewel")),
+                                               encoding="utf-8")

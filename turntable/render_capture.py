@@ -5,7 +5,9 @@
 jewel (:func:`jewel_mirror.addon.scene.create_jewel`), stands it upright facing the camera
 (``upright``: its +Z turned to -Y; ``"auto"``: when it lies flat, thinnest along Z), centres
 it on the turntable axis (world Z), and renders with
-a fixed camera and fixed lights: views at ``-half_range .. +half_range`` every ``step`` degrees
+a fixed camera raised by ``elevation`` (20 degrees by default, as product turntable rigs look
+slightly down at the jewel) and fixed lights (the report's studio rig,
+:func:`jewel_mirror.addon.reporting.studio_rig`): views at ``-half_range .. +half_range`` every ``step`` degrees
 (the paper: 2 degrees over +-90, 91 views), held-out views at other angles, the empty background
 (the jewel hidden), calibration board photos (a chessboard through the same intrinsics, drawn
 with OpenCV at 4x the size), and ``truth.npz`` (the true mesh in mm in the turntable frame at
@@ -23,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-LENS_MM, SENSOR_MM = 85.0, 36.0
+SENSOR_MM = 36.0
+LENS_MM = 85.0  # = addon.reporting.STUDIO_LENS_MM
 
 
 def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboard"):
@@ -74,7 +77,7 @@ def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboar
 
 
 def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, heldout=None,
-           upright="auto", elevation=10.0, progress=print):
+           upright="auto", elevation=20.0, progress=print, denoise=True, seed=0):
     import bpy
     from mathutils import Euler, Vector
 
@@ -107,6 +110,12 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     radius_m = float(np.linalg.norm(b[1] - b[0])) / 2
     sc = bpy.context.scene
     reporting.cycles_still(sc, size, samples, bounces=8)
+    # the "true images": path-tracing noise (sparkles through the crystal) is not the jewel's,
+    # and differs from view to view; OpenImageDenoise removes it
+    sc.cycles.use_denoising = bool(denoise)
+    sc.cycles.seed = int(seed)  # another seed: the same views with other noise (its floor)
+    if denoise:
+        sc.cycles.denoiser = "OPENIMAGEDENOISE"
     world = bpy.data.worlds.new("JM Capture World")
     world.use_nodes = True
     # camera rays see a green backdrop (the known background); reflections and refractions
@@ -123,25 +132,13 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     wl.new(backdrop.outputs[0], mix.inputs[2])
     wl.new(mix.outputs[0], wn["World Output"].inputs["Surface"])
     sc.world = world
-    cam_data = bpy.data.cameras.new("JM Capture Camera")
-    cam_data.lens, cam_data.sensor_width, cam_data.sensor_fit = LENS_MM, SENSOR_MM, "HORIZONTAL"
-    fov = 2 * math.atan(SENSOR_MM / 2 / LENS_MM)
-    d_m = radius_m / math.tan(fov / 2) / 0.8
-    cam_data.clip_start, cam_data.clip_end = d_m * 0.05, d_m * 10
-    cam = bpy.data.objects.new("JM Capture Camera", cam_data)
-    sc.collection.objects.link(cam)
+    # the report's studio rig (85 mm lens, three area lights), framing the jewel to 80 %
     e = math.radians(elevation)
-    cam.location = Vector((0, -d_m * math.cos(e), d_m * math.sin(e)))
-    cam.rotation_euler = (-cam.location).to_track_quat("-Z", "Y").to_euler()
-    sc.camera = cam
-    for i, (offset, energy) in enumerate((((1.0, -1.5, 1.5), 1.0), ((-1.5, -1.0, 0.5), 0.5), ((0.3, 1.0, 2.0), 0.6))):
-        ld = bpy.data.lights.new(f"JM Capture Light {i}", "AREA")
-        ld.energy = energy * 40.0 * (radius_m / 0.01) ** 2
-        ld.size = radius_m
-        light = bpy.data.objects.new(f"JM Capture Light {i}", ld)
-        sc.collection.objects.link(light)
-        light.location = Vector(offset) * radius_m * 4
-        light.rotation_euler = (-light.location).to_track_quat("-Z", "Y").to_euler()
+    reporting.studio_rig(sc, "JM Capture", (0.0, 0.0, 0.0), radius_m, (0.0, -math.cos(e), math.sin(e)),
+                         (((1.0, -1.5, 1.5), 1.0), ((-1.5, -1.0, 0.5), 0.5), ((0.3, 1.0, 2.0), 0.6)),
+                         energy=40.0, light_size=1.0, light_distance=4.0, lens=LENS_MM, sensor=SENSOR_MM,
+                         fill=0.8)
+    d_m = sc.camera.location.length
     f_px = LENS_MM / SENSOR_MM * size
     K = np.array([[f_px, 0, size / 2 - 0.5], [0, f_px, size / 2 - 0.5], [0, 0, 1.0]])
     camera = {"distance": d_m * 1000, "elevation": elevation, "offset": [0.0, 0.0], "roll": 0.0}

@@ -53,7 +53,7 @@ def default_camera(radius_mm: float, size: int, fill: float = 0.7):
     d = 8.0 * radius_mm
     f = fill * size / 2 * d / radius_mm
     K = np.array([[f, 0, size / 2 - 0.5], [0, f, size / 2 - 0.5], [0, 0, 1.0]])
-    return K, {"distance": d, "elevation": 10.0, "offset": [0.0, 0.0], "roll": 0.0}
+    return K, {"distance": d, "elevation": 20.0, "offset": [0.0, 0.0], "roll": 0.0}
 
 
 def write_capture(folder, vertices, faces, angles, size=96, heldout=(), camera=None, K=None,
