@@ -8,7 +8,7 @@ time per part, the work sizes (candidate pairs, behind relations) and the growth
 ``log(t2 / t1) / log(n2 / n1)`` between consecutive sizes (2 would be all-pairs).
 
     .venv/bin/python benchmarks/bench_decomposition.py [--sizes 10 100 1000 10000]
-        [--repeat 3] [--plot out/bench_decomposition.png]
+        [--repeat 3] [--plot benchmarks/out/bench_decomposition.png]
 """
 
 from __future__ import annotations
@@ -28,13 +28,20 @@ from jewel_mirror.domain.decomposition import SceneOptions, decompose, pave_band
 from jewel_mirror.domain.passgraph import build_passgraph, to_json  # noqa: E402
 
 CONFIGS = {
-    "merge": SceneOptions(),
-    "impostor+batch": SceneOptions(cycle_rule="impostor", batch=True),
+    "merge": (SceneOptions(), True),
+    "merge, instances not declared": (SceneOptions(), False),
+    "impostor+batch": (SceneOptions(cycle_rule="impostor", batch=True), True),
 }
+"""name -> (options, whether the stones are declared identical instances (``Part.instance_of``,
+what ``scene_from_built`` does for a pave): with the merge rule, a pave whose neighbours already
+see each other in one cycle is not searched further)."""
 
 
-def run(n: int, options: SceneOptions, repeat: int) -> dict:
+def run(n: int, options: SceneOptions, repeat: int, instances: bool = True) -> dict:
     scene = pave_band_scene(n, options)
+    if not instances:
+        for part in scene.parts:
+            part.instance_of = None
     best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -55,14 +62,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000])
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--plot", default="", help="write a PNG plot here (e.g. out/bench.png)")
+    ap.add_argument("--plot", default=str(Path(__file__).parent / "out" / "bench_decomposition.png"),
+                    help="write a PNG plot here ('' for none)")
     args = ap.parse_args(argv)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}")
     results = {}
-    for name, options in CONFIGS.items():
+    for name, (options, instances) in CONFIGS.items():
         decompose(pave_band_scene(20, options))  # warm-up
-        rows = [run(n, options, args.repeat if n < 10000 else 1) for n in args.sizes]
+        rows = [run(n, options, args.repeat if n < 10000 else 1, instances) for n in args.sizes]
         results[name] = rows
         print(f"\n## cycle rule / batching: {name}")
         print(f"{'parts':>6} {'decomp ms':>10} {'graph ms':>9} {'json ms':>8} {'total ms':>9} "
@@ -79,8 +87,9 @@ def main(argv=None) -> int:
                   f"{r['behind']:>8} {r['units']:>6} {r['passes']:>6} {r['bytes'] / 1e3:>8.1f}")
             prev = (r["n"], total)
     print("\ntotal = decomposition + pass-graph build (JSON shown apart); growth = exponent "
-          "between consecutive sizes; pairs = candidate pairs after the continuous broad phase "
-          "(grows with the band's width until every stone sees the far side: ~80 per stone)")
+          "between consecutive sizes; pairs = pairs given to the per-direction test after the "
+          "continuous broad phase (without the instance shortcut it grows with the band's width "
+          "until every stone sees the far side: ~80 per stone)")
     if args.plot:
         import matplotlib
 
@@ -92,7 +101,8 @@ def main(argv=None) -> int:
             ns = [r["n"] for r in rows]
             ax.loglog(ns, [r["decompose"] + r["graph"] for r in rows], "o-", label=name)
         ns = [r["n"] for r in next(iter(results.values()))]
-        base = results["merge"][0]["decompose"] + results["merge"][0]["graph"]
+        first = next(iter(results.values()))[0]
+        base = first["decompose"] + first["graph"]
         ax.loglog(ns, [base * n / ns[0] for n in ns], "k:", label="linear")
         ax.loglog(ns, [base * (n / ns[0]) ** 2 for n in ns], "k--", label="quadratic")
         ax.set_xlabel("parts")

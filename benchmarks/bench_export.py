@@ -71,7 +71,8 @@ def bench_jewels(repeat: int) -> list[dict]:
             objects = gltf.jewel_objects(root)
             stones = sum(1 for o in objects if o.type == "MESH"
                          and o.active_material and o.active_material.jewel_material.kind == "gem")
-            bare, full, decomp = [], [], []
+            bare, full, decomp, gltf_s = [], [], [], []
+            gltf.export_jewel(root, tmp, report=False)  # warm-up (imports, caches)
             for _ in range(repeat):
                 t0 = time.perf_counter()
                 gltf.export_objects(objects, tmp / f"{label}.bare.glb", bare=True)
@@ -80,6 +81,7 @@ def bench_jewels(repeat: int) -> list[dict]:
                 result = gltf.export_jewel(root, tmp, report=False)
                 full.append(time.perf_counter() - t0)
                 decomp.append(result.seconds["decompose_passgraph"])
+                gltf_s.append(result.seconds["gltf"])
             t0 = time.perf_counter()
             from jewel_mirror.domain import report, weights
 
@@ -88,7 +90,7 @@ def bench_jewels(repeat: int) -> list[dict]:
             rep = time.perf_counter() - t0
             rows.append({"jewel": label, "stones": stones, "nodes": len(objects),
                          "passes": len(result.graph.passes), "bare_s": min(bare),
-                         "full_s": min(full), "decomp_s": min(decomp),
+                         "full_s": min(full), "decomp_s": min(decomp), "gltf_s": min(gltf_s),
                          "ratio": min(full) / min(bare), "report_s": rep})
     return rows
 
@@ -104,18 +106,22 @@ def bench_batch(n: int) -> dict:
             path = tmp / f"{data['name']}.json"
             path.write_text(json.dumps(data))
             files.append(str(path))
-        times = {}
+        times, cpu = {}, {}
         for jobs in (1, 2):
             out = tmp / f"out{jobs}"
+            before = os.times()
             t0 = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *files,
                                    "--out", str(out), "--jobs", str(jobs), "--quiet"],
                                   cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
             times[jobs] = time.perf_counter() - t0
+            after = os.times()
+            cpu[jobs] = (after.children_user - before.children_user
+                         + after.children_system - before.children_system)
             if proc.returncode != 0:
                 raise SystemExit(f"batch --jobs {jobs} failed: {proc.stderr[-2000:]}")
     return {"jewels": n, "serial_s": times[1], "parallel_s": times[2],
-            "fraction": times[2] / times[1]}
+            "fraction": times[2] / times[1], "serial_cpu_s": cpu[1], "parallel_cpu_s": cpu[2]}
 
 
 def main(argv=None) -> int:
@@ -126,20 +132,39 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}")
-    rows = bench_jewels(args.repeat)
+    # Blender and its exporter print on file descriptor 1: keep it on stderr while exporting
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        rows = bench_jewels(args.repeat)
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
     print(f"{'jewel':<11} {'stones':>6} {'nodes':>6} {'passes':>6} {'bare s':>8} {'full s':>8} "
-          f"{'decomp s':>9} {'ratio':>6} {'report s':>9}")
+          f"{'decomp s':>9} {'gltf+hooks s':>12} {'ratio':>6} {'report s':>9}")
     for r in rows:
         print(f"{r['jewel']:<11} {r['stones']:>6} {r['nodes']:>6} {r['passes']:>6} "
-              f"{r['bare_s']:>8.3f} {r['full_s']:>8.3f} {r['decomp_s']:>9.3f} {r['ratio']:>6.2f} "
-              f"{r['report_s']:>9.3f}")
+              f"{r['bare_s']:>8.3f} {r['full_s']:>8.3f} {r['decomp_s']:>9.3f} {r['gltf_s']:>12.3f} "
+              f"{r['ratio']:>6.2f} {r['report_s']:>9.3f}")
+    print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
+          "(JSON); gltf+hooks = twins + variants + the exporter with our hooks (bare: the "
+          "exporter alone); the rest of full is the XML writer and the atomic writes")
     if not args.no_batch:
         b = bench_batch(args.batch)
         print(f"batch of {b['jewels']}: serial (--jobs 1) {b['serial_s']:.2f} s, "
-              f"2 workers {b['parallel_s']:.2f} s = {100 * b['fraction']:.0f} % of serial")
+              f"2 workers {b['parallel_s']:.2f} s = {100 * b['fraction']:.0f} % of serial "
+              f"(CPU time of the processes: {b['serial_cpu_s']:.2f} s serial, "
+              f"{b['parallel_cpu_s']:.2f} s with 2 workers; a machine with another busy process "
+              "cannot give the 2 workers 2 cores: compare with the load above)")
     print(f"# load after: {os.getloadavg()[0]:.2f}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # bpy's exit handlers can hang after an export (see cli.exit_process): leave without them
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -94,8 +95,15 @@ class Geometry:
     is the hull's and it hides the edges of parts seen over it. Leave False for open shapes
     (bands, hoops, prongs): no such containment is assumed (conservative)."""
 
+    outer: np.ndarray | None = None
+    """Optional (m, 3) points with few vertices whose hull *contains* the part (see
+    :func:`outer_points`): the 8-DOP extents and depth intervals are computed from them (fewer
+    points, conservatively larger); ``points`` stay exact for the silhouette containment test."""
+
     def __post_init__(self):
         self.points = np.ascontiguousarray(self.points, dtype=np.float64).reshape(-1, 3)
+        if self.outer is not None:
+            self.outer = np.ascontiguousarray(self.outer, dtype=np.float64).reshape(-1, 3)
         if self.bounds is None:
             if len(self.points):
                 self.bounds = np.stack([self.points.min(axis=0), self.points.max(axis=0)])
@@ -114,6 +122,9 @@ class Part:
     geometry: Geometry
     casts_shadow: bool = True
     visible: bool = True
+    instance_of: str | None = None
+    """Parts with the same ``instance_of`` are identical instances of one mesh with one
+    material (a pave's stones, named after the instanced part): see :func:`decompose`."""
 
 
 @dataclass(frozen=True)
@@ -273,6 +284,7 @@ def _check_scene(scene: Scene) -> None:
     if not (isinstance(w, int) and isinstance(h, int) and w > 0 and h > 0):
         raise JewelError("options.screen_size", opts.screen_size, "two positive integers")
     seen: set[str] = set()
+    checked: dict[int, Material] = {}
     for i, part in enumerate(scene.parts):
         where = f"parts[{i}]"
         if not isinstance(part.id, str) or not part.id:
@@ -285,15 +297,25 @@ def _check_scene(scene: Scene) -> None:
         if part.role not in ROLES:
             raise JewelError(f"{where}.role", part.role, f"one of {ROLES}")
         m = part.material
-        if m.kind not in MATERIAL_KINDS:
-            raise JewelError(f"{where}.material.kind", m.kind, f"one of {MATERIAL_KINDS}")
-        require_range(f"{where}.material.ior", m.ior, 1.0, 4.0)
-        require_range(f"{where}.material.transmission", m.transmission, 0.0, 1.0)
-        require_range(f"{where}.material.metallic", m.metallic, 0.0, 1.0)
-        require_range(f"{where}.material.roughness", m.roughness, 0.0, 1.0)
+        if id(m) not in checked:  # instances share one material object: checked once
+            if m.kind not in MATERIAL_KINDS:
+                raise JewelError(f"{where}.material.kind", m.kind, f"one of {MATERIAL_KINDS}")
+            require_range(f"{where}.material.ior", m.ior, 1.0, 4.0)
+            require_range(f"{where}.material.transmission", m.transmission, 0.0, 1.0)
+            require_range(f"{where}.material.metallic", m.metallic, 0.0, 1.0)
+            require_range(f"{where}.material.roughness", m.roughness, 0.0, 1.0)
+            checked[id(m)] = m
         pts = part.geometry.points
-        if pts.shape[0] == 0 or not np.all(np.isfinite(pts)):
+        if pts.shape[0] == 0:
             raise JewelError(f"{where}.geometry.points", pts.shape, "a non-empty finite (n, 3) set")
+    if scene.parts:
+        finite = [np.isfinite(p.geometry.points).all() for p in scene.parts] \
+            if not np.isfinite(np.concatenate([p.geometry.points for p in scene.parts])).all() \
+            else None
+        if finite is not None:
+            i = finite.index(False)
+            raise JewelError(f"parts[{i}].geometry.points", scene.parts[i].geometry.points.shape,
+                             "a non-empty finite (n, 3) set")
 
 
 def classify(material: Material) -> str:
@@ -344,13 +366,18 @@ class _Projected:
         counts = np.array([len(p.geometry.points) for p in parts])
         self.offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         self.counts = counts
-        self.points = np.concatenate([p.geometry.points for p in parts])
+        self.points = np.concatenate([p.geometry.points for p in parts])  # exact: containment
         bounds = np.stack([p.geometry.bounds for p in parts])  # (n, 2, 3)
         self.bounds = bounds
         self.centre = bounds.mean(axis=1)
-        owner = np.repeat(np.arange(len(parts)), counts)
-        r2 = np.einsum("ij,ij->i", self.points - self.centre[owner], self.points - self.centre[owner])
-        self.radius = np.sqrt(np.maximum.reduceat(r2, self.offsets))
+        # extents from the outer approximations where given (fewer points, larger)
+        ext = [p.geometry.points if p.geometry.outer is None else p.geometry.outer for p in parts]
+        ext_counts = np.array([len(e) for e in ext])
+        ext_offsets = np.concatenate([[0], np.cumsum(ext_counts)[:-1]]).astype(np.int64)
+        ext_points = np.concatenate(ext)
+        owner = np.repeat(np.arange(len(parts)), ext_counts)
+        rel = ext_points - self.centre[owner]
+        self.radius = np.sqrt(np.maximum.reduceat(np.einsum("ij,ij->i", rel, rel), ext_offsets))
         k = len(d)
         n = len(parts)
         axes = np.stack([u, v, (u + v) * _SQRT_HALF, (u - v) * _SQRT_HALF, d], axis=1)  # k,5,3
@@ -358,11 +385,12 @@ class _Projected:
         self.lo = np.empty((n, 5, k), dtype=np.float32)  # axis-major: contiguous per axis
         self.hi = np.empty((n, 5, k), dtype=np.float32)
         for j in range(k):  # one direction at a time keeps memory at (points, 5)
-            proj = self.points @ axes[j].T
-            self.lo[:, :, j] = np.minimum.reduceat(proj, self.offsets, axis=0)
-            self.hi[:, :, j] = np.maximum.reduceat(proj, self.offsets, axis=0)
+            proj = ext_points @ axes[j].T
+            self.lo[:, :, j] = np.minimum.reduceat(proj, ext_offsets, axis=0)
+            self.hi[:, :, j] = np.maximum.reduceat(proj, ext_offsets, axis=0)
 
-def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange) -> np.ndarray:
+def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
+                     group_of: np.ndarray | None = None, deferred: dict | None = None) -> np.ndarray:
     """(m, 2) pairs i < j among ``members`` that may overlap on screen for some direction.
 
     Continuous and conservative: projecting along ``d`` onto the plane ``y = 0`` (an oblique
@@ -371,6 +399,10 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange) -> 
     range iff ``|dx| <= Tx |dy| + wx_a + wx_b`` and ``|dz| <= Tz |dy| + wz_a + wz_b``, with
     ``w`` the half sizes of their oblique footprints. Small parts are found with a uniform 2D
     search (cKDTree, L-infinity) over scaled ``(x, z)``; the few big parts are tested against all.
+
+    ``group_of`` (part -> instance group or -1, see :func:`_tested_pairs`): inside a group only
+    the *neighbour* pairs are returned, and ``deferred[group]`` gets a function that returns
+    the group's other candidate pairs, should they be needed.
     """
     if len(members) < 2:
         return np.zeros((0, 2), dtype=np.int64)
@@ -385,15 +417,54 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange) -> 
     c = proj.centre
     depth_span = float(c[members, 1].max() - c[members, 1].min())
     n_total = len(proj.radius)
+
+    def finish(keys) -> np.ndarray:
+        keys = np.concatenate(keys) if keys else np.zeros(0, dtype=np.int64)  # unique
+        a, b = keys // n_total, keys % n_total
+        delta = c[b] - c[a]
+        dy = np.abs(delta[:, 1])
+        keep = (np.abs(delta[:, 0]) <= tx * dy + wx[a] + wx[b]) & \
+               (np.abs(delta[:, 2]) <= tz * dy + wz[a] + wz[b])
+        keys = np.sort(keys[keep])  # a canonical order, whatever the search returned
+        return np.stack([keys // n_total, keys % n_total], axis=1)
+
+    def key_of(a, b):
+        return np.minimum(a, b) * n_total + np.maximum(a, b)
+
     keys = []
     if len(small_idx) > 1:
         hx = tx * depth_span + 2 * float(wx[small_idx].max())
         hz = tz * depth_span + 2 * float(wz[small_idx].max())
         scaled = np.stack([c[small_idx, 0] / hx, c[small_idx, 2] / hz], 1)
-        pairs = cKDTree(scaled).query_pairs(1.0, p=np.inf, output_type="ndarray")
-        if len(pairs):
-            a, b = small_idx[pairs[:, 0]], small_idx[pairs[:, 1]]
-            keys.append(np.minimum(a, b) * n_total + np.maximum(a, b))
+        labels = np.full(len(small_idx), -1) if group_of is None else group_of[small_idx]
+        trees = {int(g): (cKDTree(scaled[labels == g]), small_idx[labels == g])
+                 for g in np.unique(labels)}
+        order = sorted(trees)
+        for i, g in enumerate(order):
+            tree_g, idx_g = trees[g]
+            if g < 0:
+                pairs = tree_g.query_pairs(1.0, p=np.inf, output_type="ndarray")
+            else:  # neighbours only (3D distance), the rest on demand
+                reach = NEIGHBOUR_FACTOR * 2 * float(proj.radius[idx_g].max())
+                pairs = cKDTree(c[idx_g]).query_pairs(reach, output_type="ndarray")
+
+                def rest(tree_g=tree_g, idx_g=idx_g):
+                    found = tree_g.query_pairs(1.0, p=np.inf, output_type="ndarray")
+                    if not len(found):
+                        return np.zeros((0, 2), dtype=np.int64)
+                    return finish([key_of(idx_g[found[:, 0]], idx_g[found[:, 1]])])
+                if deferred is not None:
+                    deferred[g] = rest
+            if len(pairs):
+                keys.append(key_of(idx_g[pairs[:, 0]], idx_g[pairs[:, 1]]))
+            for h in order[i + 1:]:  # across groups (and the ungrouped)
+                tree_h, idx_h = trees[h]
+                hits = tree_g.query_ball_tree(tree_h, 1.0, p=np.inf)
+                counts = np.fromiter(map(len, hits), dtype=np.int64, count=len(hits))
+                if counts.sum():
+                    other = idx_h[np.fromiter((j for hit in hits for j in hit), dtype=np.int64,
+                                              count=int(counts.sum()))]
+                    keys.append(key_of(np.repeat(idx_g, counts), other))
     is_big = np.zeros(n_total, dtype=bool)
     is_big[big_idx] = True
     for b in big_idx:  # few parts (the metal of a pave): test against all, each pair once
@@ -401,14 +472,7 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange) -> 
         keys.append(np.minimum(others, b) * n_total + np.maximum(others, b))
     if not keys:
         return np.zeros((0, 2), dtype=np.int64)
-    keys = np.concatenate(keys)  # unique by construction
-    a, b = keys // n_total, keys % n_total
-    delta = c[b] - c[a]
-    dy = np.abs(delta[:, 1])
-    keep = (np.abs(delta[:, 0]) <= tx * dy + wx[a] + wx[b]) & \
-           (np.abs(delta[:, 2]) <= tz * dy + wz[a] + wz[b])
-    keys = np.sort(keys[keep])  # a canonical order, whatever the search returned
-    return np.stack([keys // n_total, keys % n_total], axis=1)
+    return finish(keys)
 
 
 _CHUNK = 8192
@@ -542,6 +606,106 @@ def _hull_2d(proj: _Projected, part: int, j: int) -> np.ndarray | None:
     return cache[key]
 
 
+NEIGHBOUR_FACTOR = 1.5
+"""Pairs of instances whose centres are closer than this times the sum of their radii are
+*neighbours* (tested first, see :func:`_tested_pairs`)."""
+
+
+def _instance_groups(parts: list[Part], refr: np.ndarray, cycle_rule: str) -> np.ndarray:
+    """Part -> index of its group of identical refractive instances, or -1 (merge rule only)."""
+    group_of = np.full(len(parts), -1, dtype=np.int64)
+    if cycle_rule != "merge":
+        return group_of
+    sizes: dict[str, int] = {}
+    for i, p in enumerate(parts):
+        if refr[i] and p.instance_of:
+            sizes[p.instance_of] = sizes.get(p.instance_of, 0) + 1
+    gid = {g: k for k, g in enumerate(sorted(g for g, m in sizes.items() if m > 1))}
+    for i, p in enumerate(parts):
+        if refr[i] and p.instance_of in gid:
+            group_of[i] = gid[p.instance_of]
+    return group_of
+
+
+def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.ndarray,
+                  alpha: float, refr: np.ndarray, group_of: np.ndarray, deferred: dict, log: list):
+    """The narrow phase (:func:`_order_pairs`) on the candidate pairs, with one shortcut for
+    identical instances (:attr:`Part.instance_of`: a pave's stones) under the ``merge`` rule.
+
+    Inside such a group only *neighbour* pairs (:data:`NEIGHBOUR_FACTOR`) come from the broad
+    phase (:func:`_candidate_pairs`). If their dependencies already join every stone of the
+    group into one strongly connected component, the group is one merged unit whatever the
+    other pairs inside it would say (a dependency between two parts of one component changes
+    neither the component nor what it reads from outside): they are neither searched nor
+    tested, and this is logged. What such a pair could still have shown is that one stone's
+    silhouette lies inside the other's for every direction (no edge against the video, so no
+    mask blur): skipping it only keeps a blur that might have been left out (conservative),
+    and two stones of one size that are not neighbours practically never qualify. Otherwise
+    the group's other candidate pairs are searched and tested too.
+    Pairs with a part outside the group are always tested. Returns the tested pairs and
+    :func:`_order_pairs`' arrays for them (canonical order)."""
+    n = len(parts)
+    result = _order_pairs(proj, pairs, d, alpha)
+    if not deferred:
+        return pairs, result
+    a, b = pairs[:, 0], pairs[:, 1]
+    src = np.concatenate([a[result[0]], b[result[1]]])
+    dst = np.concatenate([b[result[0]], a[result[1]]])
+    dep = refr[src]
+    graph = coo_matrix((np.ones(int(dep.sum())), (src[dep], dst[dep])), shape=(n, n)).tocsr()
+    _, comp = connected_components(graph, directed=True, connection="strong")
+    extra = []
+    for g in sorted(deferred):
+        members = np.flatnonzero(group_of == g)
+        if len(np.unique(comp[members])) == 1:
+            log.append(LogEntry("instances_one_cycle", (parts[members[0]].instance_of,),
+                                f"{len(members)} identical instances seen through each other "
+                                "already among neighbours: one merged unit, the other pairs "
+                                "inside it neither searched nor tested"))
+            continue
+        more = deferred[g]()
+        if len(more):
+            more = more[~np.isin(more[:, 0] * n + more[:, 1], a * n + b)]
+        if len(more):
+            extra.append(more)
+    if not extra:
+        return pairs, result
+    more = np.concatenate(extra)
+    r2 = _order_pairs(proj, more, d, alpha)
+    allp = np.concatenate([pairs, more])
+    order = np.lexsort((allp[:, 1], allp[:, 0]))
+    return allp[order], tuple(np.concatenate([x, y])[order] for x, y in zip(result, r2))
+
+
+def outer_points(points: np.ndarray, count: int = 32) -> np.ndarray | None:
+    """At most ``count`` points whose convex hull contains ``points``' (a subset by farthest
+    point sampling, scaled about its centroid just enough), or None when ``points`` has no more
+    than ``count`` points or is degenerate: a cheaper, slightly larger stand-in for the 8-DOP
+    extents of a many-faceted stone (:attr:`Geometry.outer`)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) <= count:
+        return None
+    c = points.mean(axis=0)
+    chosen = [int(np.argmax(np.linalg.norm(points - c, axis=1)))]
+    gap = np.linalg.norm(points - points[chosen[0]], axis=1)
+    while len(chosen) < count:
+        k = int(np.argmax(gap))
+        chosen.append(k)
+        gap = np.minimum(gap, np.linalg.norm(points - points[k], axis=1))
+    subset = points[np.sort(chosen)]
+    try:
+        eq = ConvexHull(subset).equations  # n . x + offset <= 0 inside
+    except (QhullError, ValueError):
+        return None
+    centre = subset.mean(axis=0)
+    depth = -(eq[:, :3] @ centre + eq[:, 3])  # distance of the facets from the centre
+    if np.any(depth <= 1e-12):
+        return None
+    ratio = ((points - centre) @ eq[:, :3].T) / depth
+    scale = max(1.0, float(ratio.max())) * (1.0 + 1e-9)
+    return centre + scale * (subset - centre)
+
+
 # --------------------------------------------------------------------------------------------
 # Decomposition
 # --------------------------------------------------------------------------------------------
@@ -558,6 +722,10 @@ def decompose(scene: Scene) -> Decomposition:
       refracting only what lies behind the whole component. Rule ``impostor``: inside a
       component, a part reads the parts farther along the view axis in the current frame and
       the nearer ones from the previous frame's output (one frame late). Logged per component.
+    * Identical instances (:attr:`Part.instance_of`, a pave's stones) under the ``merge`` rule
+      are searched among neighbours first: when those already join them into one cycle, the
+      other pairs inside the group are skipped (see :func:`_tested_pairs`); the work then grows
+      linearly with the number of stones.
     * Jewels whose bounds are farther apart than ``jewel_distance_mm`` are never tested
       against each other. Each jewel is its own branch; jewels that depend on each other
       (close, overlapping, one seen through the other) share a branch, which is logged.
@@ -601,14 +769,16 @@ def decompose(scene: Scene) -> Decomposition:
                             f"{len(far_pairs)} jewel pairs farther apart than "
                             f"{opts.jewel_distance_mm:g} mm: not tested"))
 
+    refr = np.array([shading[i] == "refractive" for i in ids])
+    group_of = _instance_groups(parts, refr, opts.cycle_rule)
+    deferred: dict = {}
     pair_list = []
     for c in range(n_cl):
         members = np.flatnonzero(cluster_of_jewel[part_jewel] == c)
-        pair_list.append(_candidate_pairs(proj, members, opts.view))
+        pair_list.append(_candidate_pairs(proj, members, opts.view, group_of, deferred))
     pairs = np.concatenate(pair_list) if pair_list else np.zeros((0, 2), dtype=np.int64)
-    b_behind_a, a_behind_b, a_in_b, b_in_a, pad = _order_pairs(proj, pairs, d, alpha)
-
-    refr = np.array([shading[i] == "refractive" for i in ids])
+    pairs, (b_behind_a, a_behind_b, a_in_b, b_in_a, pad) = _tested_pairs(
+        proj, parts, pairs, d, alpha, refr, group_of, deferred, log)
     src = np.concatenate([pairs[b_behind_a, 0], pairs[a_behind_b, 1]])
     dst = np.concatenate([pairs[b_behind_a, 1], pairs[a_behind_b, 0]])
     dep_mask = refr[src]
@@ -889,6 +1059,29 @@ def hull_points(points: np.ndarray) -> np.ndarray:
         return points
 
 
+_HULLS: OrderedDict = OrderedDict()
+_HULLS_KEPT = 256
+
+
+def _hull_of_mesh(mesh) -> tuple[np.ndarray, np.ndarray | None]:
+    """(:func:`hull_points`, :func:`outer_points`) of ``mesh.vertices``, remembered for the
+    very same vertex array (the build cache hands the same mesh to every export of an
+    unchanged part; a rebuilt part has a new array), the last :data:`_HULLS_KEPT` meshes."""
+    vertices = mesh.vertices
+    key = id(vertices)
+    hit = _HULLS.get(key)
+    if hit is not None and hit[0] is vertices:
+        _HULLS.move_to_end(key)
+        return hit[1], hit[2]
+    hull = hull_points(vertices)
+    outer = outer_points(hull)
+    if isinstance(vertices, np.ndarray):
+        _HULLS[key] = (vertices, hull, outer)  # holds the array: its id is not reused
+        while len(_HULLS) > _HULLS_KEPT:
+            _HULLS.popitem(last=False)
+    return hull, outer
+
+
 def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
                      to_mirror=None, node_id: str = "{jewel}/{part}",
                      instance_id: str = "{jewel}/{part}#{k:04d}") -> Scene:
@@ -908,16 +1101,25 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
     for jewel in (jewels if isinstance(jewels, (list, tuple)) else [jewels]):
         jid = jewel.config.name
         for bp in jewel.parts:
-            hull = hull_points(bp.mesh.vertices)
+            hull, outer = _hull_of_mesh(bp.mesh)  # once per mesh, shared by its instances
             role = bp.role if bp.role in ROLES else "other"
             material = material_of(bp)
             mats = to_mirror[None] @ np.asarray(bp.world_matrices(), dtype=np.float64)
             single = getattr(bp, "instances", None) is None
-            for k, m in enumerate(mats):
+            group = None if single else node_id.format(jewel=jid, part=bp.id)
+            # every instance at once: (k, points, 3), and the bounds with them
+            rot, shift = mats[:, :3, :3], mats[:, :3, 3, None]
+            cols = rot @ hull.T + shift  # (k, 3, points): batched matmul, contiguous reductions
+            bounds_all = np.stack([cols.min(axis=2), cols.max(axis=2)], axis=1)
+            pts_all = cols.transpose(0, 2, 1)
+            out_all = None if outer is None else (rot @ outer.T + shift).transpose(0, 2, 1)
+            for k in range(len(mats)):
                 pid = node_id.format(jewel=jid, part=bp.id) if single else \
                     instance_id.format(jewel=jid, part=bp.id, k=k)
-                pts = hull @ m[:3, :3].T + m[:3, 3]
-                parts.append(Part(pid, jid, role, material, Geometry(pts, convex=role == "stone")))
+                parts.append(Part(pid, jid, role, material,
+                                  Geometry(pts_all[k], bounds_all[k], convex=role == "stone",
+                                           outer=None if out_all is None else out_all[k]),
+                                  instance_of=group))
     return Scene(parts, options or SceneOptions())
 
 
@@ -990,5 +1192,5 @@ def pave_band_scene(n_parts: int, options: SceneOptions | None = None,
         centre = np.array([x, 0, 0]) + normal * (radius + 0.43 * stone_diameter - 0.3)
         parts.append(Part(f"band/stone_{k:05d}", "band", "stone", DIAMOND,
                           Geometry(round_stone_points(centre, stone_diameter, normal, 12),
-                                   convex=True)))
+                                   convex=True), instance_of="band/stone"))
     return Scene(parts, options or SceneOptions())

@@ -2,6 +2,12 @@
 """``python -m jewel_mirror export``: export jewels for the runtime mirror (what CI runs)::
 
     python -m jewel_mirror export CONFIG_OR_BLEND... --out DIR [--format glb|gltf] [--jobs N]
+        [--collection NAME]
+
+A ``.blend`` gives every jewel of the extension in it; one without any (a designer's own
+model) gives all its mesh objects as one model named after the file, and ``--collection NAME``
+the objects of that collection, named after it, classified from their materials
+(:mod:`.selection`).
 
 For every jewel NAME: ``NAME.glb`` (``--format gltf``: ``NAME.gltf`` + ``NAME.bin``),
 ``NAME.passgraph.json``, ``NAME.passgraph.xml`` and ``NAME.report.json`` in DIR, each written
@@ -31,6 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="glb (binary, default) or gltf (JSON + .bin)")
     parser.add_argument("--jobs", type=int, default=0, metavar="N",
                         help="worker processes (default: one per CPU; 1: no worker processes)")
+    parser.add_argument("--collection", default="", metavar="NAME",
+                        help=".blend inputs: export the objects of this collection as one model of "
+                        "one's own, classified from their materials (without it: every jewel of "
+                        "the file, or all its mesh objects if it has none)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines, only failures")
 
 
@@ -55,7 +65,8 @@ def run(args) -> int:
     saved = os.dup(1)
     os.dup2(2, 1)
     try:
-        outcomes = export_all(args.inputs, args.out, args.format, args.jobs, progress)
+        outcomes = export_all(args.inputs, args.out, args.format, args.jobs, progress,
+                              args.collection)
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)

@@ -4,20 +4,24 @@
 
 **Materials.** Our materials are thin instances of the ``JM Gem`` / ``JM Metal`` node groups
 (:mod:`jewel_mirror.nodes.materials`); io_scene_gltf2 does not look into group nodes, so it
-would write them as plain white PBR materials. For the export, every such material gets a
-*twin* made only for the export: a Principled BSDF (gem: transmission 1, the stone's IOR and
-colour, roughness 0, a Volume Absorption with the gem group's colour and density, and the
-exporter's own ``glTF Material Output`` group with the stone's thickness; metal: metallic 1,
-base colour = the catalogue's normal-incidence reflectance F0, roughness as in Blender). The
-exporter then writes ``KHR_materials_transmission``, ``_ior`` and ``_volume`` itself, with its
-own unit conversions and extension declarations; the hooks (:mod:`.hooks`) add only what it
-cannot write (dispersion, pass ids, an explicit specular). The twins are swapped in for the
-export and removed afterwards (also on failure), so the user's scene is left as it was.
-This is more robust than writing the extensions in a hook from scratch: the exporter keeps
-``extensionsUsed``, the ``ior``-only-with-transmission rule and the volume-needs-transmission
-rule consistent, and a future exporter change applies to us too. The hook still fills the
-extensions from the catalogue when a gem material reaches it *without* a twin (a plain
-File > Export > glTF of one of our jewels), so either path gives a correct file.
+would write them as plain white PBR materials. For the export, every such material is put in
+its *glTF form*: nodes are added to its own node tree and wired to its active output, a
+Principled BSDF (gem: transmission 1, the stone's IOR and colour, roughness 0, a Volume
+Absorption with the gem group's colour and density, and the exporter's own ``glTF Material
+Output`` group with the stone's thickness; metal: metallic 1, base colour = the catalogue's
+normal-incidence reflectance F0, roughness as in Blender). The exporter then writes
+``KHR_materials_transmission``, ``_ior`` and ``_volume`` itself, with its own unit conversions
+and extension declarations; the hooks (:mod:`.hooks`) add only what it cannot write
+(dispersion, pass ids, an explicit specular). The added nodes are removed and the output's
+original links restored afterwards (also on failure), so the user's scene is left as it was.
+(Until now the meshes' materials were swapped for export copies: that re-evaluated every
+object using them, about 60 ms for a 1000-stone pave, twice the exporter's own work on its
+materials.) This is more robust than writing the extensions in a hook from scratch: the
+exporter keeps ``extensionsUsed``, the ``ior``-only-with-transmission rule and the
+volume-needs-transmission rule consistent, and a future exporter change applies to us too. The
+hook still fills the extensions from the catalogue when a gem material reaches it in its
+group-node form (a plain File > Export > glTF of one of our jewels), so either path gives a
+correct file.
 
 **Variants** (``KHR_materials_variants``): metal and stone alternatives of one design, in the
 jewel file under ``options.variants``::
@@ -68,7 +72,6 @@ EXPORT_VERSION = 1
 VARIANT_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 DEFAULT_VARIANT = "default"
 VARIANTS_PROPERTY = "jewel_variants"
-TWIN_SUFFIX = " (glTF)"
 METAL_ROUGHNESS = 0.08
 _c, _s = math.cos(math.radians(-90.0)), math.sin(math.radians(-90.0))
 WEAR = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, _c, -_s, 0.0], [0.0, _s, _c, 0.0], [0.0, 0.0, 0.0, 1.0]])
@@ -184,88 +187,122 @@ def _bounds_min_extent(mesh) -> float:
     return float((co.max(0) - co.min(0)).min()) if len(co) else 0.0
 
 
-def _principled_twin(mat, colour, metallic: float, roughness: float):
-    """A new material named after ``mat`` whose Principled BSDF feeds the output directly (the
-    form Blender's glTF exporter reads): (twin, bsdf node, output node)."""
-    import bpy
+class _GltfForm:
+    """Nodes put into one of our materials for the export, so that its active output reads a
+    Principled BSDF (the form Blender's glTF exporter understands), and taken out afterwards:
+    the original links of the output's Surface and Volume are saved and restored. Editing the
+    material's node tree only re-evaluates shading; swapping the meshes' materials for export
+    copies (what this replaced) re-evaluated every object using them (a pave's thousand stones,
+    twice per export)."""
 
-    twin = bpy.data.materials.new(mat.name + TWIN_SUFFIX)
-    twin.use_nodes = True
-    nt = twin.node_tree
-    nt.nodes.clear()
-    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
-    bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
-    bsdf.inputs["Metallic"].default_value = metallic
-    bsdf.inputs["Roughness"].default_value = roughness
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    return twin, bsdf, out
+    def __init__(self, mat):
+        nt = mat.node_tree
+        outputs = [n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"]
+        outputs.sort(key=lambda n: not n.is_active_output)
+        self.mat = mat
+        self.added = []
+        if outputs:
+            self.out = outputs[0]
+        else:
+            self.out = self._add("ShaderNodeOutputMaterial")
+        self.saved = {name: [link.from_socket for link in self.out.inputs[name].links]
+                      for name in ("Surface", "Volume")}
+
+    def _add(self, kind):
+        node = self.mat.node_tree.nodes.new(kind)
+        self.added.append(node)
+        return node
+
+    def principled(self, colour, metallic: float, roughness: float):
+        bsdf = self._add("ShaderNodeBsdfPrincipled")
+        bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
+        bsdf.inputs["Metallic"].default_value = metallic
+        bsdf.inputs["Roughness"].default_value = roughness
+        self.mat.node_tree.links.new(bsdf.outputs["BSDF"], self.out.inputs["Surface"])
+        return bsdf
+
+    def restore(self) -> None:
+        nt = self.mat.node_tree
+        for node in reversed(self.added):
+            if node is not self.out:
+                nt.nodes.remove(node)
+        for name, sockets in self.saved.items():
+            for link in list(self.out.inputs[name].links):
+                nt.links.remove(link)
+            for sock in sockets:
+                nt.links.new(sock, self.out.inputs[name])
+        if self.out in self.added:
+            nt.nodes.remove(self.out)
 
 
-def _gem_twin(mat, thickness_m: float):
+def _gem_form(mat, thickness_m: float) -> _GltfForm:
     import bpy
     from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
 
     stone = catalogue.stone(mat.jewel_material.key)
-    twin, bsdf, out = _principled_twin(mat, stone.colour, metallic=0.0, roughness=0.0)
-    nt = twin.node_tree
+    form = _GltfForm(mat)
+    bsdf = form.principled(stone.colour, metallic=0.0, roughness=0.0)
     bsdf.inputs["IOR"].default_value = stone.ior
     bsdf.inputs["Transmission Weight"].default_value = 1.0
-    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
+    absorb = form._add("ShaderNodeVolumeAbsorption")
     absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
     absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
+    mat.node_tree.links.new(absorb.outputs["Volume"], form.out.inputs["Volume"])
     group = bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
-    settings = nt.nodes.new("ShaderNodeGroup")
+    settings = form._add("ShaderNodeGroup")
     settings.node_tree = group
     settings.inputs["Thickness"].default_value = thickness_m
-    _copy_props(mat, twin)
-    return twin
+    return form
 
 
-def _metal_twin(mat):
-
+def _metal_form(mat) -> _GltfForm:
     metal = catalogue.metal(mat.jewel_material.key)
-    twin, _bsdf, _out = _principled_twin(mat, metal.base_colour, metallic=1.0,
-                                         roughness=float(getattr(mat, "roughness", METAL_ROUGHNESS)))
-    twin.use_backface_culling = mat.use_backface_culling
-    _copy_props(mat, twin)
-    return twin
-
-
-def _copy_props(src, dst) -> None:
-    a, b = src.jewel_material, dst.jewel_material
-    for name in ("kind", "key", "ior", "abbe", "dispersion_bg", "density", "base_colour", "edge_tint"):
-        if hasattr(a, name):
-            setattr(b, name, getattr(a, name))
+    form = _GltfForm(mat)
+    form.principled(metal.base_colour, metallic=1.0,
+                    roughness=float(getattr(mat, "roughness", METAL_ROUGHNESS)))
+    return form
 
 
 class _Swap:
-    """Twins and variant data in for the export, everything back out afterwards."""
+    """Our materials in their glTF form and the variant data in for the export, everything
+    back out afterwards."""
 
     def __init__(self, objects, variants, bare: bool):
         self.objects = [o for o in objects if o.type == "MESH"]
         self.variants = variants
         self.bare = bare
-        self.twins: dict[str, object] = {}
-        self.saved: list[tuple[object, int, object]] = []
+        self.forms: dict[str, _GltfForm] = {}
         self.variant_meshes: list = []
         self.scene_variants_added = 0
         self.pref_before = None
+        self._names: dict[str, frozenset] = {}
+
+    def _material_names(self, me) -> frozenset:
+        names = self._names.get(me.name)
+        if names is None:
+            names = self._names[me.name] = frozenset(m.name for m in me.materials if m is not None)
+        return names
 
     def twin_of(self, mat):
-        if mat is None or mat.jewel_material.kind not in ("gem", "metal"):
+        """``mat`` itself, in its glTF form for this export (done once per material)."""
+        if mat is None or mat.jewel_material.kind not in ("gem", "metal") \
+                or not mat.use_nodes or mat.node_tree is None:
             return mat
-        twin = self.twins.get(mat.name)
-        if twin is None:
+        if mat.name not in self.forms:
             if mat.jewel_material.kind == "gem":
-                users = [o.data for o in self.objects if mat in o.data.materials[:]] or [None]
-                extents = [_bounds_min_extent(m) for m in users if m is not None]
-                twin = _gem_twin(mat, float(np.mean(extents)) if extents else 0.001)
+                # one extent per mesh datablock (a pave's 1000 stones share one mesh), the
+                # mean over the objects using it
+                extents, seen = [], {}
+                for o in self.objects:
+                    me = o.data
+                    if mat.name in self._material_names(me):
+                        if me.name not in seen:
+                            seen[me.name] = _bounds_min_extent(me)
+                        extents.append(seen[me.name])
+                self.forms[mat.name] = _gem_form(mat, float(np.mean(extents)) if extents else 0.001)
             else:
-                twin = _metal_twin(mat)
-            self.twins[mat.name] = twin
-        return twin
+                self.forms[mat.name] = _metal_form(mat)
+        return mat
 
     def __enter__(self):
         if self.bare:
@@ -273,14 +310,15 @@ class _Swap:
         meshes = {}
         for o in self.objects:
             meshes[o.data.name] = o.data
-        for me in meshes.values():
-            for i, mat in enumerate(me.materials):
-                twin = self.twin_of(mat)
-                if twin is not mat:
-                    self.saved.append((me, i, mat))
-                    me.materials[i] = twin
-        if self.variants:
-            self._variants_in(meshes)
+        try:
+            for me in meshes.values():
+                for mat in me.materials:
+                    self.twin_of(mat)
+            if self.variants:
+                self._variants_in(meshes)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def _variants_in(self, meshes) -> None:
@@ -331,10 +369,9 @@ class _Swap:
         if self.pref_before is not None:
             bpy.context.preferences.addons["io_scene_gltf2"].preferences.KHR_materials_variants_ui = \
                 self.pref_before
-        for me, i, mat in self.saved:
-            me.materials[i] = mat
-        for twin in self.twins.values():
-            bpy.data.materials.remove(twin)
+        for form in self.forms.values():
+            form.restore()
+        self.forms.clear()
         return False
 
 
@@ -453,6 +490,60 @@ def _edited(graph: PassGraph, name: str) -> PassGraph:
     return graph
 
 
+_BUILT: dict[int, tuple] = {}
+_BUILT_KEPT = 8
+
+
+def _built(root, cfg):
+    """The domain build of the jewel under ``root`` (:func:`~jewel_mirror.addon.scene.built_jewel`),
+    remembered with the configuration it came from: a build depends on the configuration only,
+    so re-exporting an unchanged jewel does not rebuild it (stones are rebuilt on every call
+    there); any edit changes the configuration read back from Blender, and the build is redone."""
+    from ..addon import scene
+
+    hit = _BUILT.get(root.session_uid)
+    if hit is not None and hit[0] == cfg:
+        return hit[1]
+    built = scene.built_jewel(root)
+    _BUILT.pop(root.session_uid, None)
+    _BUILT[root.session_uid] = (cfg, built)
+    while len(_BUILT) > _BUILT_KEPT:
+        _BUILT.pop(next(iter(_BUILT)))
+    return built
+
+
+def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, graph: PassGraph,
+                  graph_json: str, rep_json: str | None) -> dict:
+    """Export ``objects`` with Blender's exporter and write the pass graph (JSON, XML) and the
+    report beside it, all into a temporary folder in ``out_dir`` first and moved into place
+    (``os.replace``) only when all of it succeeded: a failed export leaves any earlier output
+    untouched. Returns {"gltf": s, "write": s, "paths": [final paths]}."""
+    t2 = time.perf_counter()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir))
+    try:
+        model = tmp / f"{name}.{fmt}"
+        export_objects(objects, model, fmt, parsed, ctx)
+        t3 = time.perf_counter()
+        (tmp / f"{name}.passgraph.json").write_text(graph_json, encoding="utf-8", newline="\n")
+        (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph), encoding="utf-8", newline="\n")
+        if rep_json is not None:
+            (tmp / f"{name}.report.json").write_text(rep_json, encoding="utf-8", newline="\n")
+        produced = sorted(p for p in tmp.iterdir() if p.is_file())
+        if not model.exists():
+            raise RuntimeError(f"the exporter wrote no {model.name}")
+        paths = []
+        # the model last: a reader that sees the new model finds its new pass graph beside it
+        for p in sorted(produced, key=lambda p: p.name == model.name):
+            dest = out_dir / p.name
+            os.replace(p, dest)
+            paths.append(dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"gltf": t3 - t2, "write": time.perf_counter() - t3, "paths": paths}
+
+
 def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneOptions | None = None,
                  report: bool = True) -> ExportResult:
     """Export the jewel under ``root`` to ``out_dir``: ``NAME.glb`` (or ``NAME.gltf`` +
@@ -473,7 +564,7 @@ def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneO
         text = root.get(VARIANTS_PROPERTY, "")
         variants = json.loads(text) if text else None
     parsed = parse_variants(variants, cfg)
-    built = scene.built_jewel(root)
+    built = _built(root, cfg)
     graph = passgraph_of(built, options)
     name = cfg.name
     graph = _edited(graph, name)
@@ -485,41 +576,10 @@ def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneO
     objects = jewel_objects(root)
     ctx = context_for(graph, name, parsed, f"{name}.passgraph.json")
     _material_passes(ctx, objects)
-    ctx.twin_of = {}
-    for o in objects:
-        if o.type == "MESH":
-            for m in o.data.materials:
-                if m is not None:
-                    ctx.twin_of[m.name + TWIN_SUFFIX] = m.name
-    for _, chosen in parsed:
-        from ..nodes import materials
-
-        for (_, role), key in chosen.items():
-            mat = materials.material_for(role, key)
-            ctx.twin_of[mat.name + TWIN_SUFFIX] = mat.name
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=out_dir))
-    try:
-        model = tmp / f"{name}.{fmt}"
-        export_objects(objects, model, fmt, parsed, ctx)
-        t3 = time.perf_counter()
-        (tmp / f"{name}.passgraph.json").write_text(graph_json, encoding="utf-8", newline="\n")
-        (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph), encoding="utf-8", newline="\n")
-        if rep_json is not None:
-            (tmp / f"{name}.report.json").write_text(rep_json, encoding="utf-8", newline="\n")
-        produced = sorted(p for p in tmp.iterdir() if p.is_file())
-        missing = [f for f in (model.name,) if not (tmp / f).exists()]
-        if missing:
-            raise RuntimeError(f"the exporter wrote no {missing[0]}")
-        paths = []
-        # the model last: a reader that sees the new model finds its new pass graph beside it
-        for p in sorted(produced, key=lambda p: p.name == model.name):
-            dest = out_dir / p.name
-            os.replace(p, dest)
-            paths.append(dest)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    timing = write_outputs(objects, out_dir, name, fmt, parsed, ctx, graph, graph_json, rep_json)
     t4 = time.perf_counter()
+    paths = timing.pop("paths")
+    t3 = t4 - timing["write"]
     return ExportResult(name, paths, graph, export_log(graph),
                         {"decompose_passgraph": t1 - t0, "report": t2 - t1, "gltf": t3 - t2,
                          "write": t4 - t3, "total": t4 - t0})

@@ -10,15 +10,17 @@ enabled, also the plain File > Export > glTF 2.0; they read only Blender data
 from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
 
 * ``gather_node_hook``: the node's name becomes its *stable id* (``jewel/part``,
-  ``jewel/part#0007`` for an instanced pave stone, ``jewel`` for the root), the id the pass graph
-  references; ``extras.jewel_mirror`` = ``{"id", "jewel", "role", "shading", "passes"}``.
+  ``jewel/part#0007`` for an instanced pave stone, ``jewel`` for the root; ``JEWEL/OBJECT`` for
+  a designer's own objects, :mod:`.selection`), the id the pass graph references;
+  ``extras.jewel_mirror`` = ``{"id", "jewel", "role", "shading", "passes"}``.
 * ``gather_material_hook``: ``KHR_materials_dispersion`` (glTF: ``dispersion = 20 / V_d``, the
   Abbe number) from the catalogue; ``KHR_materials_specular`` stated explicitly for stones (the
-  exporter drops it when it has default values, the runtime should not have to guess); the
-  material's name back to the catalogue material's (export twins, see :mod:`.gltf`);
+  exporter drops it when it has default values, the runtime should not have to guess);
   ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}``. A gem material exported *without*
-  the twins (someone else's export of our group-node material) gets transmission, IOR and volume
-  filled from the catalogue here, so the file is right either way.
+  its glTF form (see :mod:`.gltf`: someone else's export of our group-node material) gets
+  transmission, IOR and volume filled from the catalogue here, so the file is right either way.
+  A designer's own material (:mod:`.selection`) gets dispersion (and the volume it needs) from
+  its Abbe number, and its pass ids.
 * ``gather_gltf_extensions_hook``: ``extras.jewel_mirror`` at the root: format, version, the
   pass graph's file name, the variants.
 
@@ -45,9 +47,17 @@ class ExportContext:
     node_shading: dict[str, str] = field(default_factory=dict)
     material_passes: dict[str, list[str]] = field(default_factory=dict)
     """Catalogue material name (``JM Gem topaz``) -> ids of the passes drawing it."""
-    twin_of: dict[str, str] = field(default_factory=dict)
-    """Export-twin material name -> name of the material it stands for."""
     root_extras: dict = field(default_factory=dict)
+    node_ids: dict[str, str] = field(default_factory=dict)
+    """Blender object name -> stable id, for ordinary objects (:mod:`.selection`)."""
+    node_jewel: dict[str, str] = field(default_factory=dict)
+    node_role: dict[str, str] = field(default_factory=dict)
+    """Stable id -> role (``stone``, ``metal``, ``other``) of ordinary objects."""
+    dispersion: dict[str, float] = field(default_factory=dict)
+    """Ordinary material name -> Abbe number (its ``abbe``/``dispersion`` property)."""
+    thickness: dict[str, float] = field(default_factory=dict)
+    """Ordinary material name -> thickness (metres) for KHR_materials_volume, which
+    KHR_materials_dispersion needs, when the exporter wrote no volume."""
     bare: bool = False
     """True: do nothing (the benchmark's bare export of the same objects)."""
 
@@ -141,6 +151,8 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             return
         root = _root_of(blender_object)
         if root is None:
+            if self.context is not None and blender_object.name in self.context.node_ids:
+                self._ordinary_node(gltf2_object, blender_object)
             return
         sid = stable_id(blender_object)
         gltf2_object.name = sid
@@ -161,6 +173,18 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
                 info["passes"] = list(self.context.node_passes[sid])
         _extras(gltf2_object)[EXTRAS_KEY] = info
 
+    def _ordinary_node(self, gltf2_object, blender_object) -> None:
+        ctx = self.context
+        sid = ctx.node_ids[blender_object.name]
+        gltf2_object.name = sid
+        info = {"id": sid, "jewel": ctx.node_jewel.get(blender_object.name, ""),
+                "role": ctx.node_role.get(sid, "group"), "object": blender_object.name}
+        if sid in ctx.node_shading:
+            info["shading"] = ctx.node_shading[sid]
+        if sid in ctx.node_passes:
+            info["passes"] = list(ctx.node_passes[sid])
+        _extras(gltf2_object)[EXTRAS_KEY] = info
+
     # --- materials ---------------------------------------------------------------------------
     @_recorded
     def gather_material_hook(self, gltf2_material, blender_material, export_settings):
@@ -168,10 +192,10 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             return
         props = getattr(blender_material, "jewel_material", None)
         if props is None or props.kind not in ("gem", "metal"):
+            if self.context is not None and self.context.node_ids:
+                self._ordinary_material(gltf2_material, blender_material)
             return
         name = blender_material.name
-        if self.context is not None:
-            name = self.context.twin_of.get(name, name)
         gltf2_material.name = name
         info = {"kind": props.kind, "key": props.key}
         if gltf2_material.extensions is None:
@@ -206,6 +230,27 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
                         k=[round(float(c), 6) for c in metal.k])
         if self.context is not None and name in self.context.material_passes:
             info["passes"] = list(self.context.material_passes[name])
+        _extras(gltf2_material)[EXTRAS_KEY] = info
+
+    def _ordinary_material(self, gltf2_material, blender_material) -> None:
+        """A designer's own material: dispersion from its Abbe number, pass ids in extras."""
+        ctx = self.context
+        name = blender_material.name
+        info = {"kind": "ordinary"}
+        abbe = ctx.dispersion.get(name)
+        if abbe:
+            if gltf2_material.extensions is None:
+                gltf2_material.extensions = {}
+            ext = gltf2_material.extensions
+            ext["KHR_materials_dispersion"] = _extension(
+                "KHR_materials_dispersion", {"dispersion": round(dispersion_of(abbe), 6)})
+            if "KHR_materials_volume" not in ext:  # dispersion is defined for volumes only
+                ext["KHR_materials_volume"] = _extension(
+                    "KHR_materials_volume", {"thicknessFactor": ctx.thickness.get(name, 0.001)})
+                gltf2_material.double_sided = False  # a volume's surface is closed, one-sided
+            info["abbe"] = round(abbe, 4)
+        if name in ctx.material_passes:
+            info["passes"] = list(ctx.material_passes[name])
         _extras(gltf2_material)[EXTRAS_KEY] = info
 
     # --- root --------------------------------------------------------------------------------

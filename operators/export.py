@@ -4,6 +4,7 @@ buttons, plus the pass graph's node tree for the active jewel."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import bpy
@@ -18,9 +19,20 @@ def _root(context):
     return find_root(context.active_object) if context.active_object else None
 
 
+def _selection(context) -> list:
+    """Selected ordinary objects (used when no jewel of the extension is active)."""
+    return [o for o in context.selected_objects if o.type in {"MESH", "EMPTY"}]
+
+
+def _file_name(path: str) -> str:
+    """A jewel name from the chosen file's stem: letters, digits, '_' and '-'."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", Path(path).stem).strip("_") or "jewel"
+
+
 class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
     """Export the active jewel for the mirror: NAME.glb (or .gltf), NAME.passgraph.json/.xml
-    and NAME.report.json in the chosen folder"""
+    and NAME.report.json in the chosen folder. Without an active jewel: the selected objects
+    (a model of your own), classified from their materials, named after the file"""
 
     bl_idname = "jewel.export_gltf"
     bl_label = "Export Jewel for the Mirror"
@@ -35,16 +47,18 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
 
     @classmethod
     def poll(cls, context):
-        if _root(context) is None:
-            cls.poll_message_set("Select a part of a jewel")
+        if _root(context) is None and not any(o.type == "MESH" for o in _selection(context)):
+            cls.poll_message_set("Select a part of a jewel, or objects with materials")
             return False
         return True
 
     def invoke(self, context, event):
         root = _root(context)
-        if root is not None and not self.filepath:
+        if not self.filepath:
             base = Path(bpy.path.abspath("//") or Path.home())
-            self.filepath = str(base / f"{root.name}.glb")
+            name = root.name if root is not None else \
+                (Path(bpy.data.filepath).stem if bpy.data.filepath else "selection")
+            self.filepath = str(base / f"{name}.glb")
         return ExportHelper.invoke(self, context, event)
 
     def check(self, context):
@@ -52,15 +66,20 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
         return ExportHelper.check(self, context)
 
     def execute(self, context):
-        from ..export import gltf
+        from ..export import gltf, selection
 
         root = _root(context)
-        if root is None:
-            self.report({"ERROR"}, "No jewel selected")
+        chosen = _selection(context)
+        if root is None and not chosen:
+            self.report({"ERROR"}, "No jewel and no objects selected")
             return {"CANCELLED"}
         out_dir = Path(bpy.path.abspath(self.filepath)).parent
         try:
-            result = gltf.export_jewel(root, out_dir, self.export_format)
+            if root is not None:
+                result = gltf.export_jewel(root, out_dir, self.export_format)
+            else:
+                result = selection.export_selection(chosen, out_dir, _file_name(self.filepath),
+                                                    self.export_format)
         except JewelError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -250,14 +249,56 @@ def test_every_overlap_in_the_range_is_found(dx, dy, dz, yaw, pitch, tilt):
 
 
 # --- scale --------------------------------------------------------------------------------
-def test_thousand_stone_pave_is_fast():
+def test_thousand_stone_pave_does_linear_work():
+    """Work sizes, not seconds (the benchmark prints those): a pave of identical instances is
+    tested among neighbours only, a few pairs per stone, and gives the same units as the full
+    search of every overlapping pair."""
     scene = pave_band_scene(1000)
-    decompose(pave_band_scene(50))  # warm up imports and caches
-    start = time.perf_counter()
     dec = decompose(scene)
-    elapsed = time.perf_counter() - start
     assert sum(len(u.parts) for u in dec.units) == 1000
-    assert elapsed < 2.0, f"{elapsed:.2f} s (the benchmark reports the figure on a quiet machine)"
+    assert dec.stats["candidate_pairs"] < 8 * 1000
+    (entry,) = (e for e in dec.log if e.rule == "instances_one_cycle")
+    assert entry.subjects == ("band/stone",) and "999 identical instances" in entry.detail
+    for part in scene.parts:
+        part.instance_of = None
+    full = decompose(scene)
+    assert full.stats["candidate_pairs"] > 8 * dec.stats["candidate_pairs"]
+    assert not [e for e in full.log if e.rule == "instances_one_cycle"]
+    assert [(u.parts, u.reads, u.shading) for u in dec.units] == \
+        [(u.parts, u.reads, u.shading) for u in full.units]
+
+
+def test_instances_that_do_not_form_one_cycle_are_searched_fully():
+    """Identical stones side by side on a plate, seen only in front of it: no cycle among
+    neighbours, so every pair is tested, and the result is the one without the shortcut."""
+    plate = Part("j/plate", "j", "metal", GOLD, Geometry(box_points((0, -2, 0), (20, 1, 3))))
+    stones = [Part(f"j/s{k}", "j", "stone", CRYSTAL,
+                   Geometry(round_stone_points((-15 + 6.0 * k, 1.0, 0), 2.0), convex=True),
+                   instance_of="j/s") for k in range(6)]
+    declared = decompose(Scene([plate, *stones], SceneOptions(view=ViewRange(10.0, 5.0))))
+    for s_ in stones:
+        s_.instance_of = None
+    plain = decompose(Scene([plate, *stones], SceneOptions(view=ViewRange(10.0, 5.0))))
+    assert not [e for e in declared.log if e.rule == "instances_one_cycle"]
+    assert declared.depends == plain.depends
+    assert all(declared.depends[s_.id] == ("j/plate",) for s_ in stones)
+    assert [u.id for u in declared.units] == [u.id for u in plain.units]
+
+
+def test_instances_under_the_impostor_rule_are_searched_fully():
+    dec = decompose(pave_band_scene(120, SceneOptions(cycle_rule="impostor")))
+    assert not [e for e in dec.log if e.rule == "instances_one_cycle"]
+
+
+def test_outer_points_contain_the_hull_with_few_vertices():
+    from jewel_mirror.domain.decomposition import outer_points
+
+    pts = np.random.default_rng(3).normal(size=(400, 3)) * [3.0, 1.0, 2.0]
+    outer = outer_points(pts, 24)
+    assert outer.shape == (24, 3)
+    eq = ConvexHull(outer).equations
+    assert np.all(pts @ eq[:, :3].T + eq[:, 3] <= 1e-9)  # every point inside
+    assert outer_points(pts[:20], 24) is None  # few points: use them as they are
 
 
 # --- from the authoring side ------------------------------------------------------------------

@@ -167,6 +167,33 @@ def test_export_leaves_the_scene_as_it_was(exported, bpy_session):
     assert "jewel_mirror" not in bpy.context.preferences.addons
 
 
+def _node_trees(bpy):
+    return {m.name: (sorted((n.name, n.bl_idname) for n in m.node_tree.nodes),
+                     sorted((lk.from_node.name, lk.from_socket.identifier, lk.to_node.name,
+                             lk.to_socket.identifier) for lk in m.node_tree.links))
+            for m in bpy.data.materials if m.use_nodes and m.node_tree is not None}
+
+
+def test_export_leaves_every_material_node_tree_as_it_was(bpy_empty, tmp_path):
+    """The glTF form (a Principled BSDF wired to the output for the exporter) is taken out
+    again: same nodes, same links, for the design and its variant materials."""
+    bpy = bpy_empty
+    from jewel_mirror.addon import scene
+    from jewel_mirror.domain import config
+    from jewel_mirror.export import gltf
+
+    root = scene.create_jewel(config.load(EXAMPLES / "crystal_brooch.json"))
+    from jewel_mirror.nodes import materials
+
+    materials.material_for("metal", "gold_18k_rose")  # a variant's material, made beforehand
+    before = _node_trees(bpy)
+    assert any("JM Gem" in name for name in before)
+    gltf.export_jewel(root, tmp_path, variants={"rose": {"metal": "gold_18k_rose"}})
+    assert _node_trees(bpy) == before
+    doc = glb_json(tmp_path / "crystal_brooch.glb")
+    assert any("KHR_materials_transmission" in (m.get("extensions") or {}) for m in doc["materials"])
+
+
 @needs_node
 def test_khronos_validator_zero_errors_zero_warnings(exported):
     out, results = exported
@@ -366,3 +393,149 @@ def test_cli_gltf_format_writes_gltf_and_bin(tmp_path):
     doc = json.loads((tmp_path / "crystal_brooch.gltf").read_text())
     assert (tmp_path / doc["buffers"][0]["uri"]).is_file()
     assert "crystal_brooch/crystal" in {n["name"] for n in doc["nodes"]}
+
+
+# --- a designer's own objects (not made by the extension) ---------------------------------------
+def _principled_material(bpy, name, metallic=0.0, transmission=0.0, ior=1.5, colour=(0.8, 0.8, 0.8)):
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    bsdf = mat.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
+    bsdf.inputs["Metallic"].default_value = metallic
+    bsdf.inputs["Transmission Weight"].default_value = transmission
+    bsdf.inputs["IOR"].default_value = ior
+    bsdf.inputs["Roughness"].default_value = 0.1
+    return mat
+
+
+def _own_model(bpy):
+    """Two designs of plain bpy objects: a ring (an Empty parenting a metal torus, a ruby-like
+    stone and an opaque enamel bead) and, in a collection, a pair of linked-duplicate stones."""
+    gold = _principled_material(bpy, "My Gold", metallic=1.0, colour=(1.0, 0.77, 0.33))
+    ruby = _principled_material(bpy, "My Ruby", transmission=1.0, ior=1.762, colour=(0.9, 0.1, 0.2))
+    ruby["abbe"] = 72.2
+    enamel = _principled_material(bpy, "My Enamel", colour=(0.1, 0.2, 0.8))
+    ring = bpy.data.objects.new("MyRing", None)
+    bpy.context.scene.collection.objects.link(ring)
+    bpy.ops.mesh.primitive_torus_add(major_radius=0.009, minor_radius=0.0012, location=(0, 0, 0))
+    band = bpy.context.active_object
+    band.name = "band"
+    bpy.ops.mesh.primitive_ico_sphere_add(radius=0.003, subdivisions=2, location=(0, 0, 0.0115))
+    stone = bpy.context.active_object
+    stone.name = "stone"
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.001, location=(0.006, 0, 0.0085))
+    bead = bpy.context.active_object
+    bead.name = "bead"
+    for obj, mat in ((band, gold), (stone, ruby), (bead, enamel)):
+        obj.data.materials.append(mat)
+        obj.parent = ring
+    coll = bpy.data.collections.new("Studs")
+    bpy.context.scene.collection.children.link(coll)
+    bpy.ops.mesh.primitive_ico_sphere_add(radius=0.002, subdivisions=2, location=(0.1, 0, 0))
+    left = bpy.context.active_object
+    left.name = "stud_left"
+    left.data.materials.append(ruby)
+    right = bpy.data.objects.new("stud_right", left.data)  # a linked duplicate
+    right.location = (0.12, 0, 0)
+    for obj in (left, right):
+        for c in list(obj.users_collection):
+            c.objects.unlink(obj)
+        coll.objects.link(obj)
+    return ring, coll
+
+
+def test_own_objects_export_classified_from_their_materials(bpy_empty, tmp_path):
+    """A designer's own bpy scene (no extension data): classified from the Principled BSDF,
+    one branch per top-level parent / collection, stable ids in the glTF, dispersion from the
+    material's Abbe number; Blender's exporter + hooks, checked by the Khronos validator."""
+    bpy = bpy_empty
+    from jewel_mirror.export import selection
+
+    ring, coll = _own_model(bpy)
+    result = selection.export_selection([ring, *coll.objects], tmp_path, "own_model")
+    names = sorted(p.name for p in result.paths)
+    assert names == ["own_model.glb", "own_model.passgraph.json", "own_model.passgraph.xml",
+                     "own_model.report.json"]
+    graph = json.loads((tmp_path / "own_model.passgraph.json").read_text())
+    shading = {n["id"]: n["shading"] for n in graph["nodes"]}
+    assert shading == {"MyRing/band": "reflective", "MyRing/stone": "refractive",
+                       "MyRing/bead": "opaque", "Studs/stud_left": "refractive",
+                       "Studs/stud_right": "refractive"}
+    assert {b["id"]: b["jewels"] for b in graph["branches"]} == {"MyRing": ["MyRing"],
+                                                                  "Studs": ["Studs"]}
+    doc = glb_json(tmp_path / "own_model.glb")
+    by_name = {n["name"]: n for n in doc["nodes"]}
+    for nid in shading:
+        extras = by_name[nid]["extras"]["jewel_mirror"]
+        assert extras["id"] == nid and extras["shading"] == shading[nid]
+        assert extras["passes"] == [p["id"] for p in graph["passes"] if nid in p["draws"]]
+    mats = {m["name"]: m for m in doc["materials"]}
+    ruby = mats["My Ruby"]["extensions"]
+    assert ruby["KHR_materials_ior"]["ior"] == pytest.approx(1.762, abs=1e-3)
+    assert ruby["KHR_materials_transmission"]["transmissionFactor"] == pytest.approx(1.0)
+    assert ruby["KHR_materials_dispersion"]["dispersion"] == pytest.approx(20 / 72.2, abs=1e-5)
+    assert mats["My Gold"]["pbrMetallicRoughness"].get("metallicFactor", 1.0) == pytest.approx(1.0)  # glTF default
+    report = json.loads((tmp_path / "own_model.report.json").read_text())
+    assert {p["id"]: p["role"] for p in report["parts"]}["MyRing/stone"] == "stone"
+    if HAVE_NPM_TOOLS:
+        proc = subprocess.run([NODE, str(ROOT / "tests/js/validate.mjs"),
+                               str(tmp_path / "own_model.glb")], cwd=ROOT,
+                              capture_output=True, text=True, timeout=120, check=True)
+        for file, rep in json.loads(proc.stdout).items():
+            issues = rep["issues"]
+            assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, (file, issues["messages"])
+    # the scene is left as it was: no material or object added or renamed
+    assert sorted(o.name for o in bpy.data.objects) == [
+        "MyRing", "band", "bead", "stone", "stud_left", "stud_right"]
+
+
+def test_own_objects_bad_input_names_the_field(bpy_empty, tmp_path):
+    bpy = bpy_empty
+    from jewel_mirror.domain.errors import JewelError
+    from jewel_mirror.export import selection
+
+    bpy.ops.mesh.primitive_cube_add(size=0.01)
+    bare = bpy.context.active_object
+    bare.name = "no_material"
+    with pytest.raises(JewelError) as err:
+        selection.export_selection([bare], tmp_path, "bad")
+    assert "objects['no_material'].material_slots" in str(err.value)
+    empty = bpy.data.objects.new("lonely", None)
+    bpy.context.scene.collection.objects.link(empty)
+    with pytest.raises(JewelError) as err:
+        selection.export_selection([empty], tmp_path, "bad")
+    assert "selection" in str(err.value)
+    assert not list(tmp_path.iterdir())
+
+
+def test_export_operator_uses_the_selection_without_an_active_jewel(bpy_empty, tmp_path):
+    bpy = bpy_empty
+    ring, _ = _own_model(bpy)
+    for o in bpy.data.objects:
+        o.select_set(o.name in {"MyRing", "band", "stone", "bead"})
+    bpy.context.view_layer.objects.active = bpy.data.objects["stone"]
+    result = bpy.ops.jewel.export_gltf(filepath=str(tmp_path / "my ring.glb"))
+    assert result == {"FINISHED"}
+    graph = json.loads((tmp_path / "my_ring.passgraph.json").read_text())
+    assert sorted(n["id"] for n in graph["nodes"]) == ["MyRing/band", "MyRing/bead", "MyRing/stone"]
+    assert {n["name"] for n in glb_json(tmp_path / "my_ring.glb")["nodes"]} >= \
+        {"MyRing", "MyRing/band", "MyRing/bead", "MyRing/stone"}
+
+
+def test_cli_blend_of_own_objects_whole_file_and_one_collection(bpy_empty, tmp_path):
+    bpy = bpy_empty
+    _own_model(bpy)
+    blend = tmp_path / "own.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), check_existing=False)
+    out = tmp_path / "out"
+    proc = _cli(blend, "--out", out, "--jobs", "1")
+    assert proc.returncode == 0, proc.stderr
+    graph = json.loads((out / "own.passgraph.json").read_text())
+    assert sorted(b["id"] for b in graph["branches"]) == ["MyRing", "Studs"]
+    proc = _cli(blend, "--out", out, "--collection", "Studs", "--jobs", "1")
+    assert proc.returncode == 0, proc.stderr
+    graph = json.loads((out / "Studs.passgraph.json").read_text())
+    assert sorted(n["id"] for n in graph["nodes"]) == ["Studs/stud_left", "Studs/stud_right"]
+    proc = _cli(blend, "--out", out, "--collection", "Nope", "--jobs", "1")
+    assert proc.returncode == 2
+    assert "--collection" in proc.stderr and "Nope" in proc.stderr and "Studs" in proc.stderr
