@@ -9,6 +9,8 @@ crystal brooch on the tracked cloth, rendered by:
 * the decomposed pass-graph preview (view layers + compositor generated from the pass graph),
   EEVEE and Cycles;
 * Cycles (direct) at 16/64/256 samples;
+* the preview's optional dispersion pass (three renders at per-channel IORs, combined) on
+  Cycles 64 and EEVEE 16 RT, to measure what it buys for this stone against its 3x cost;
 
 all compared with the reference: Cycles at ``--ref-samples`` with dispersion (three renders at
 per-channel IORs, :mod:`jewel_mirror.preview.reference`). Error on the jewel's region (the
@@ -18,6 +20,33 @@ and SSIM, and NVIDIA FLIP when ``flip_evaluator`` imports. Prints a table, write
 mode reaching each PSNR level).
 
     .venv/bin/python benchmarks/bench_preview.py [--size 128] [--ref-samples 512] [--quick]
+
+Why EEVEE's stone stays near 18 dB (topaz emerald cut on a silver plate, isolated with
+minimal scenes: a glass box over an emissive checker, and the preview scene with one setting
+changed at a time, EEVEE 4 spp at 128x96):
+
+* Refraction works in this set-up: with an emissive checker on the plate the checker shows
+  through the stone; the stone's alpha is 1 (film transparency is not the cause); removing the
+  Volume Absorption, SLAB vs SPHERE thickness, full-resolution ray tracing, screen-trace
+  quality and denoising change the PSNR by at most 0.4 dB; a black world turns plate *and*
+  stone black: what the stone shows is the plate's own reflection of the environment.
+* The Thickness written on the Material Output was ignored: EEVEE uses an *unlinked* socket's
+  value not at all (it guesses a thickness from the bounds; thickness 0 unlinked renders the
+  same picture as 10.8 mm unlinked, linked 0 does not). The preview now links a Value node
+  (``JM EEVEE Thickness``); for this stone EEVEE's guess equalled the stone's depth, so the
+  picture does not change.
+* What remains is EEVEE's model: one screen-space refraction through a slab (or sphere) of
+  that thickness, landing on the plate right behind the stone, which EEVEE shades as it looks
+  in front (its bright reflection of the room), tinted once: the "milky" stone. The reference
+  (Cycles) sees through the table mostly light that total internal reflection at the emerald
+  cut's pavilion steps and the plate under the stone bring back from the viewer's side of the
+  environment (the live video: the user), tinted and absorbed at each pass: a darker,
+  saturated stone with a dark step frame. In-stone multiple reflection has no EEVEE setting;
+  on the stone's pixels EEVEE is at 12 dB, on the rest of the jewel region at 20 dB.
+
+Dispersion: the per-channel pass costs 3 renders; for topaz (B-G 0.014) it moves the PSNR by
+hundredths of a dB (the table prints it), so the preview leaves it out below B-G 0.02 and logs
+that (``--dispersion MIN_BG``).
 """
 
 from __future__ import annotations
@@ -102,14 +131,15 @@ def main(argv=None):
     cycles_samples = [16] if args.quick else [16, 64, 256]
     rows = []
 
-    def timed(label, scene, state, engine, samples, raytrace=True, repeat=1):
+    def timed(label, scene, state, engine, samples, raytrace=True, repeat=1, dispersion=False):
         setup._set_engine(scene, engine, samples, raytrace)
+        stones = reference.dispersive_stones(scene, 0.0)[0] if dispersion else {}
         state.last_frame = None
         render.render_frame(scene, state.frame_start + frame, png) if engine == "eevee" else None
         t = time.perf_counter()
         for _ in range(repeat):
             state.last_frame = None
-            img = render.render_frame(scene, state.frame_start + frame, png)
+            img = reference.render_channels(scene, state.frame_start + frame, png, stones)
         dt = (time.perf_counter() - t) / repeat
         print(f"  {label}: {dt:.2f} s", file=sys.stderr, flush=True)
         return label, engine, samples, dt, img
@@ -125,9 +155,12 @@ def main(argv=None):
     print(f"  reference (Cycles {args.ref_samples} x 3 channels): {t_ref:.1f} s", file=sys.stderr)
     for n in cycles_samples:
         results.append(timed(f"Cycles {n}", scene, state, "cycles", n))
+    results.append(timed("Cycles 64 dispersion", scene, state, "cycles", 64, dispersion=True))
     for rt in (True, False):
         for n in eevee_samples:
             results.append(timed(f"EEVEE {n}{' RT' if rt else ''}", scene, state, "eevee", n, rt))
+    results.append(timed("EEVEE 16 RT dispersion", scene, state, "eevee", 16, True,
+                         dispersion=True))
     video_img = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(h, w, 4)[::-1, :, :3]
     video_img = (video_img * 255 + 0.5).astype(np.uint8)
     # decomposed pass-graph preview
@@ -156,15 +189,28 @@ def main(argv=None):
     for r in sorted(rows, key=lambda r: r["seconds"]):
         fl = f"{r['flip']:.3f}" if r["flip"] is not None else "  n/a"
         print(f"{r['mode']:<24} {r['seconds']:8.2f} {r['psnr']:8.2f} {r['ssim']:6.3f} {fl:>6}")
-    print("\ncrossover (fastest mode reaching each PSNR):")
-    for level in (20, 25, 30, 35):
-        ok = [r for r in rows if r["psnr"] >= level]
-        best = min(ok, key=lambda r: r["seconds"]) if ok else None
-        print(f"  >= {level} dB: " + (f"{best['mode']} ({best['seconds']:.2f} s)" if best else "none"))
+    print("\ncrossover (fastest mode reaching each error level):")
+    crossover = {}
+    for name, key, levels, better in (("PSNR", "psnr", (18, 20, 25, 30, 35), 1),
+                                      ("FLIP", "flip", (0.2, 0.1, 0.05, 0.03), -1)):
+        for level in levels:
+            ok = [r for r in rows if r[key] is not None and better * (r[key] - level) >= 0]
+            best = min(ok, key=lambda r: r["seconds"]) if ok else None
+            unit = " dB" if key == "psnr" else ""
+            op = ">=" if better > 0 else "<="
+            text = f"{best['mode']} ({best['seconds']:.2f} s)" if best else "none"
+            crossover[f"{name} {op} {level:g}"] = best["mode"] if best else None
+            print(f"  {name} {op} {level:g}{unit}: {text}")
+    by = {r["mode"]: r for r in rows}
+    for a, b in (("Cycles 64", "Cycles 64 dispersion"), ("EEVEE 16 RT", "EEVEE 16 RT dispersion")):
+        if a in by and b in by:
+            print(f"  dispersion pass on {a}: {by[a]['psnr']:.2f} -> {by[b]['psnr']:.2f} dB, "
+                  f"{by[a]['seconds']:.2f} -> {by[b]['seconds']:.2f} s")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "preview_error_time.json").write_text(json.dumps(
         {"size": [w, h], "box": list(map(int, box)), "reference_seconds": t_ref,
-         "reference_samples": args.ref_samples, "rows": rows}, indent=1))
+         "reference_samples": args.ref_samples, "rows": rows, "crossover": crossover,
+         "machine": _machine()}, indent=1))
     plot(rows, w, h, args.ref_samples)
     import cv2
 
@@ -184,25 +230,44 @@ def main(argv=None):
     return 0
 
 
+def _machine() -> str:
+    import platform
+
+    try:
+        import bpy
+
+        blender = bpy.app.version_string
+    except ImportError:  # pragma: no cover
+        blender = "?"
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, " \
+           f"Blender {blender} (EEVEE through Mesa on the CPU)"
+
+
 def plot(rows, w, h, ref_samples):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    families = (("Cycles", "o", lambda m: m.startswith("Cycles")),
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    families = (("Cycles", "o", lambda m: m.startswith("Cycles") and "dispersion" not in m),
+                ("+ dispersion pass", "*", lambda m: "dispersion" in m),
                 ("EEVEE RT", "s", lambda m: m.startswith("EEVEE") and m.endswith("RT")),
-                ("EEVEE", "s", lambda m: m.startswith("EEVEE") and not m.endswith("RT")),
+                ("EEVEE", "D", lambda m: m.startswith("EEVEE") and not m.endswith("RT")
+                 and "dispersion" not in m),
                 ("pass graph EEVEE RT", "^", lambda m: m.startswith("pass graph EEVEE")),
                 ("pass graph Cycles", "v", lambda m: m.startswith("pass graph Cycles")))
     for lab, marker, sel in families:
         s2 = sorted((r for r in rows if sel(r["mode"])), key=lambda r: r["seconds"])
         if not s2:
             continue
-        ax[0].plot([r["seconds"] for r in s2], [r["psnr"] for r in s2], marker=marker, label=lab)
-        ax[1].plot([r["seconds"] for r in s2], [r["ssim"] for r in s2], marker=marker, label=lab)
-    for a, name in zip(ax, ("PSNR (dB)", "SSIM")):
+        ls = "none" if "dispersion" in lab else "-"  # one point per base mode, not a curve
+        kw = dict(marker=marker, label=lab, linestyle=ls, markersize=9 if ls == "none" else 6)
+        ax[0].plot([r["seconds"] for r in s2], [r["psnr"] for r in s2], **kw)
+        ax[1].plot([r["seconds"] for r in s2], [r["ssim"] for r in s2], **kw)
+        fl = [r for r in s2 if r.get("flip") is not None]
+        ax[2].plot([r["seconds"] for r in fl], [r["flip"] for r in fl], **kw)
+    for a, name in zip(ax, ("PSNR (dB)", "SSIM", "FLIP (lower is better)")):
         a.set_xscale("log")
         a.set_xlabel("seconds per frame (this CPU, EEVEE via Mesa)")
         a.set_ylabel(name + " on the jewel region")

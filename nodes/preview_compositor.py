@@ -142,7 +142,10 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
         accum = mix.outputs["Image"]
         out[f"shadow:{u}"] = tr
 
-    # layers back to front, each through its blurred mask (or its own alpha)
+    # layers back to front, each through its blurred mask (or its own alpha); the layers of a
+    # z-scope per pixel by depth against the scope's layers of other z-keys (see
+    # jewel_mirror.preview.passes)
+    scope, acc = None, {}
     for c in plan.composite:
         u = c["unit"]
         rl = layers[c["colour"]]
@@ -151,7 +154,34 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
         L.new(rl.outputs["Image"], straight.inputs["Image"])
         mix = _tag(N.new("CompositorNodeMixRGB"), f"layer:{u}")
         mix.blend_type = "MIX"
-        L.new(soft[u] if c["mask"] else rl.outputs["Alpha"], mix.inputs["Fac"])
+        m = soft[u] if c["mask"] else rl.outputs["Alpha"]
+        zs = c.get("zscope") if "Depth" in rl.outputs else None
+        if zs != scope:
+            scope, acc = zs, {}
+        if zs is None:
+            L.new(m, mix.inputs["Fac"])
+        else:
+            z, key, tag = rl.outputs["Depth"], c.get("zkey") or u, f"depth:{u}"
+            others = [v for k, v in acc.items() if k != key]
+            if others:
+                cov_o, z_o = others[0]
+                for cov2, z2 in others[1:]:
+                    cov_o = _union(N, L, cov_o, cov2, tag)
+                    z_o = _math(N, L, "MINIMUM", z_o, z2, tag)
+                front = _math(N, L, "LESS_THAN", z, z_o, tag, f"depth:{u} in front")
+                behind = _math(N, L, "SUBTRACT", 1.0, front, tag)
+                hidden = _math(N, L, "MULTIPLY", behind, cov_o, tag)
+                shows = _math(N, L, "SUBTRACT", 1.0, hidden, tag)
+                t = _math(N, L, "MULTIPLY", m, shows, tag, f"depth:{u} weight")
+                out[f"depth:{u}"] = t.node
+                L.new(t, mix.inputs["Fac"])
+            else:
+                L.new(m, mix.inputs["Fac"])
+            if key in acc:
+                cov, zk = acc[key]
+                acc[key] = (_union(N, L, cov, m, tag), _math(N, L, "MINIMUM", zk, z, tag))
+            else:
+                acc[key] = (m, z)
         L.new(accum, mix.inputs[1])
         L.new(straight.outputs["Image"], mix.inputs[2])
         accum = mix.outputs["Image"]
@@ -167,16 +197,42 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
     return out
 
 
+def _math(N, L, op: str, a, b, tag: str, label: str | None = None):
+    """A Math node ``a op b`` (sockets or numbers); returns its output socket."""
+    n = _tag(N.new("CompositorNodeMath"), tag, label)
+    n.operation = op
+    for sock, v in zip(n.inputs, (a, b)):
+        if isinstance(v, (int, float)):
+            sock.default_value = float(v)
+        else:
+            L.new(v, sock)
+    return n.outputs[0]
+
+
+def _union(N, L, a, b, tag: str):
+    """Coverage union ``1 - (1 - a)(1 - b)``."""
+    prod = _math(N, L, "MULTIPLY", _math(N, L, "SUBTRACT", 1.0, a, tag),
+                 _math(N, L, "SUBTRACT", 1.0, b, tag), tag)
+    return _math(N, L, "SUBTRACT", 1.0, prod, tag)
+
+
 def set_shadow_anchor(scene, anchor_px, width: int, height: int) -> None:
-    """Per frame: scale each shadow about the anchor (mirrored pixels, y down) and offset it.
-    The Transform node scales about the picture's centre; ``t = (1 - s)(a - c) + offset``."""
+    """Per frame: scale each shadow about its jewel's anchor (mirrored pixels, y down) and
+    offset it. ``anchor_px``: one ``(x, y)`` for every shadow, or ``{unit: (x, y)}`` (several
+    anchors; shadows of other units are left as they are). The Transform node scales about the
+    picture's centre; ``t = (1 - s)(a - c) + offset``."""
     tree = scene.node_tree
     if tree is None:
         return
-    ax = anchor_px[0] + 0.5 - width / 2.0
-    ay = height / 2.0 - (anchor_px[1] + 0.5)
     for n in tree.nodes:
         if n.bl_idname == "CompositorNodeTransform" and "jm_scale" in n:
+            a = anchor_px
+            if isinstance(anchor_px, dict):
+                a = anchor_px.get(str(n.get("jm_pass", "")).removeprefix("shadow:"))
+                if a is None:
+                    continue
+            ax = a[0] + 0.5 - width / 2.0
+            ay = height / 2.0 - (a[1] + 0.5)
             s = float(n["jm_scale"])
             off = list(n["jm_offset"])
             n.inputs["X"].default_value = (1 - s) * ax + off[0] * width

@@ -7,6 +7,12 @@ background, a copy of the jewel on the tracked anchor, the environment world and
 graph's view layers and compositor tree. Scrubbing the timeline moves the jewel (keyframed
 anchors) and refreshes the video image and the environment (a ``frame_change_pre`` handler,
 registered while the extension is, see :func:`register`/:func:`unregister`).
+
+Several anchors: ``anchors`` may list several ANCHORS.json of the video, separated by ``;``
+(each ``NAME=PATH`` or a path named after its file, see
+:func:`jewel_mirror.preview.media.anchor_name`); the active jewel goes on ``anchor`` (default:
+the first), and ``others`` puts more jewels of the file on anchors: ``JEWEL@ANCHOR; ...``
+(jewel root names). Unknown jewels or anchors are reported and cancel.
 """
 
 from __future__ import annotations
@@ -26,7 +32,12 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
 
     video: StringProperty(name="Video", subtype="FILE_PATH", description="The mirror video")
     anchors: StringProperty(name="ANCHORS.json", subtype="FILE_PATH",
-                            description="Anchors tracked in that video")
+                            description="Anchors tracked in that video (several: separated "
+                                        "by ';', each NAME=PATH or PATH)")
+    anchor: StringProperty(name="Anchor", description="Anchor of the active jewel (default: the "
+                                                       "first anchors file)")
+    others: StringProperty(name="Other jewels",
+                           description="More jewels on anchors: JEWEL@ANCHOR; ... (root names)")
     engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")],
                          default="eevee")
     samples: IntProperty(name="Samples", default=16, min=1, max=4096)
@@ -48,11 +59,21 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
             root = find_root(context.active_object)
             if root is None:
                 raise JewelError("active object", None, "a jewel (or one of its parts)")
-            cfg = config_from_blender(root)
-            inputs, frames = media.load_inputs(bpy.path.abspath(self.video),
-                                               bpy.path.abspath(self.anchors))
-            scene, _state = setup.build_preview(cfg, inputs, engine=self.engine,
+            jewels = [(config_from_blender(root), self.anchor.strip() or None)]
+            for item in filter(None, (t.strip() for t in self.others.split(";"))):
+                name, _, anchor = item.rpartition("@") if "@" in item else (item, "", "")
+                other = bpy.data.objects.get(name)
+                if other is None or find_root(other) is not other:
+                    raise JewelError("others", item, "JEWEL@ANCHOR with the name of a jewel")
+                jewels.append((config_from_blender(other), anchor or None))
+            paths = []
+            for item in filter(None, (t.strip() for t in self.anchors.split(";"))):
+                name, path = media.split_named(item)
+                paths.append(f"{name}={bpy.path.abspath(path)}")
+            anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), paths)
+            scene, _state = setup.build_preview(jewels, anchor_set, engine=self.engine,
                                                 samples=self.samples, frames=frames)
+            inputs = next(iter(anchor_set.values()))
         except JewelError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
@@ -60,7 +81,8 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
         for note in inputs.notes:
             self.report({"WARNING"}, note)
         left_out = [line for line in scene["jm_log"] if line.startswith("left out")]
-        self.report({"INFO"}, f"Mirror Preview: {len(scene.view_layers)} view layers, "
+        rendered = [v for v in scene.view_layers if v.use]
+        self.report({"INFO"}, f"Mirror Preview: {len(rendered)} view layers, "
                               f"{len(inputs.records)} frames; " + "; ".join(left_out))
         return {"FINISHED"}
 

@@ -23,8 +23,11 @@ background image. Conventions, each applied in exactly one place (:func:`anchor_
 * **Depth.** A cloth anchor sits on its pixel's ray at ``distance`` metres; a rigid anchor uses
   the tracked ``position_mm``.
 * **Lost frames.** The Empty holds the last good pose (keyframed) and is keyframed hidden
-  (``hide_viewport`` and ``hide_render`` True), so a parented jewel vanishes instead of
-  floating at a wrong place; it reappears when tracking recovers.
+  (``hide_viewport`` and ``hide_render`` True). Blender does *not* pass hiding on to children:
+  a jewel parented to the Empty stays visible (at the held pose) unless its own objects are
+  keyframed hidden as well. The mirror preview does that for every mesh of the jewel
+  (:func:`jewel_mirror.preview.setup.build_preview`); a jewel parented by hand must be given
+  the same ``hide_viewport``/``hide_render`` keys (e.g. copied from the Empty's).
 """
 
 from __future__ import annotations

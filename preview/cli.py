@@ -9,6 +9,14 @@ video, the jewel on the tracked anchor) with a progress line per frame on stderr
         [--passgraph GRAPH.json] [--no-shadows] [--blur PX] [--recolour] [--overlay [PNG]]
         [--env-shots DIR] [--no-raytrace] [--mode passgraph|direct]
 
+Several jewels on several anchors of one video: give one ANCHORS.json per anchor (named by
+its file, ``left.ANCHORS.json`` -> ``left``, or ``NAME=PATH``) and put a jewel on an anchor with
+``JEWEL@ANCHOR``; ``--jewel JEWEL[@ANCHOR]`` adds more jewels. A jewel without ``@`` goes on the
+first anchor; an unknown anchor name is refused before Blender starts::
+
+    python -m jewel_mirror preview brooch.json@left clip.mp4 left.ANCHORS.json \
+        right.ANCHORS.json --jewel earring.json@right --out preview.mp4
+
 ``--frames A:B``: 0-based video frames, B exclusive. ``--passgraph``: execute this pass graph
 (e.g. an edited export) instead of the one decomposed from the jewel. Every input is checked
 before Blender starts: a missing or unreadable video, anchors for another video (frame size),
@@ -26,9 +34,13 @@ from ..domain.errors import JewelError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("jewel", type=Path, help="jewel file (.json or .toml)")
+    p.add_argument("jewel", help="jewel file (.json or .toml), optionally @ANCHOR")
     p.add_argument("video", help="the recorded mirror video")
-    p.add_argument("anchors", help="its ANCHORS.json (python -m jewel_mirror track)")
+    p.add_argument("anchors", nargs="+", metavar="ANCHORS",
+                   help="its ANCHORS.json (python -m jewel_mirror track), one per anchor "
+                        "(NAME=PATH or PATH, named after the file)")
+    p.add_argument("--jewel", dest="more_jewels", action="append", default=[],
+                   metavar="JEWEL[@ANCHOR]", help="one more jewel (repeatable)")
     p.add_argument("--out", required=True, help="output video (.mp4)")
     p.add_argument("--frames", metavar="A:B", help="video frames A (inclusive) to B (exclusive)")
     p.add_argument("--engine", choices=["eevee", "cycles"], default="eevee")
@@ -45,6 +57,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="optional pass: texture overlay on the tracked cloth")
     p.add_argument("--env-shots", help="folder of fixed environment shots (xp/xm/yp/zp/zm.png)")
     p.add_argument("--log", help="also write the preview's log (what it built, what it left out)")
+    p.add_argument("--dispersion", type=float, nargs="?", const=0.02, metavar="MIN_BG",
+                   help="render stones whose dispersion (B-G) is above MIN_BG (default "
+                        "0.02) per channel at their R/G/B IORs and combine (3 renders a frame)")
+
+
+def split_jewel(text: str) -> tuple[Path, str | None]:
+    """``PATH@ANCHOR`` -> (PATH, ANCHOR); a path without ``@`` (or an existing file whose name
+    holds one) -> (PATH, None)."""
+    if "@" in text and not os.path.exists(text):
+        path, anchor = text.rsplit("@", 1)
+        if not anchor.strip():
+            raise JewelError("jewel", text, "JEWEL or JEWEL@ANCHOR with an anchor name")
+        return Path(path), anchor.strip()
+    return Path(text), None
 
 
 def _options(args):
@@ -79,8 +105,11 @@ def run(args) -> int:
     if args.samples < 1 or args.samples > 65536:
         raise JewelError("--samples", args.samples, "a number of samples in [1, 65536]")
     check_out(args.out)
-    step(f"reading {args.jewel}")
-    cfg = config.load(args.jewel)
+    jewels = []
+    for text in [args.jewel, *args.more_jewels]:
+        path, anchor = split_jewel(text)
+        step(f"reading {path}")
+        jewels.append((config.load(path), anchor))
     graph = None
     if args.passgraph:
         from ..domain.passgraph import from_json
@@ -90,10 +119,17 @@ def run(args) -> int:
         except OSError as e:
             raise JewelError("--passgraph", str(args.passgraph), f"a readable file ({e.strerror})") from None
         graph = from_json(text)
-    step(f"reading {args.video} and {args.anchors}")
-    inputs, frames = media.load_inputs(args.video, args.anchors, args.frames)
-    for note in inputs.notes:
-        step(f"note: {note}")
+    step(f"reading {args.video} and {', '.join(args.anchors)}")
+    anchors, frames = media.load_anchor_set(args.video, args.anchors, args.frames)
+    for cfg, anchor in jewels:
+        if anchor is not None and anchor not in anchors:
+            raise JewelError(f"anchor of {cfg.name}", anchor,
+                             f"one of the anchors given: {', '.join(anchors)}")
+    if args.dispersion is not None and not (0 <= args.dispersion <= 1):
+        raise JewelError("--dispersion", args.dispersion, "a B-G dispersion in [0, 1]")
+    for name, inp in anchors.items():
+        for note in inp.notes:
+            step(f"note: {name}: {note}" if len(anchors) > 1 else f"note: {note}")
     options = _options(args)
     extras = []
     if args.recolour is not None:
@@ -105,11 +141,11 @@ def run(args) -> int:
     from . import render, setup
 
     step(f"building the preview scene ({args.mode}, {args.engine}, {args.samples} samples)")
-    scene, state = setup.build_preview(cfg, inputs, engine=args.engine, samples=args.samples,
+    scene, state = setup.build_preview(jewels, anchors, engine=args.engine, samples=args.samples,
                                        raytrace=not args.no_raytrace, graph=graph,
                                        options=options, frames=frames, extras=extras,
                                        env_shots=args.env_shots, mode=args.mode,
-                                       scene=bpy.context.scene)
+                                       scene=bpy.context.scene, dispersion=args.dispersion)
     for line in scene["jm_log"]:
         step(f"  {line}")
     if args.log:

@@ -105,13 +105,65 @@ def align(doc: dict, video_fps: float, video_frames: int, max_fps_ratio: float =
     return out, notes
 
 
+def anchor_name(path: str) -> str:
+    """The name of the anchor of an ANCHORS.json: its file name without ``.json`` and without a
+    trailing ``ANCHORS`` (``left.ANCHORS.json`` -> ``left``; ``ANCHORS.json`` -> ``anchor``)."""
+    stem = os.path.basename(os.fspath(path))
+    if stem.lower().endswith(".json"):
+        stem = stem[:-5]
+    if stem.lower().endswith("anchors"):
+        stem = stem[:-7]
+    return stem.rstrip("._- ") or "anchor"
+
+
+def split_named(text: str) -> tuple[str, str]:
+    """``NAME=PATH`` -> (NAME, PATH); a plain path is named by :func:`anchor_name`."""
+    text = os.fspath(text)
+    if "=" in text and not os.path.exists(text):
+        name, path = text.split("=", 1)
+        if name.strip():
+            return name.strip(), path
+    return anchor_name(text), text
+
+
+def load_anchor_set(video, anchors, frames: str | None = None) -> tuple[dict, range]:
+    """Several anchors tracked in one video (one ANCHORS.json each, ``NAME=PATH`` or a path
+    named by :func:`anchor_name`): ``({name: Inputs}, frames)``, in the order given (the first
+    is the default anchor). The video is decoded once; every file is checked as in
+    :func:`load_inputs`."""
+    anchors = [anchors] if isinstance(anchors, (str, os.PathLike)) else list(anchors)
+    if not anchors:
+        raise JewelError("anchors", None, "at least one ANCHORS.json")
+    video = os.fspath(video)
+    counted = count_frames(video)
+    out: dict[str, Inputs] = {}
+    for text in anchors:
+        name, path = split_named(text)
+        if name in out:
+            raise JewelError("anchors", text, f"distinct anchor names ({name!r} is given twice; "
+                             "name them NAME=PATH)")
+        out[name] = _inputs(video, path, counted)
+    first = next(iter(out.values()))
+    for name, inp in out.items():
+        if not np.allclose(inp.doc["intrinsics"], first.doc["intrinsics"], rtol=1e-6, atol=1e-6):
+            first.notes.append(f"anchor {name}: other intrinsics than the first anchor's; the "
+                               "camera uses the first's")
+    return out, parse_frames(frames, first.video_frames)
+
+
 def load_inputs(video, anchors, frames: str | None = None) -> tuple[Inputs, range]:
     """Check the video and the anchors (clear :class:`JewelError` otherwise) and align them."""
+    video, anchors = os.fspath(video), os.fspath(anchors)
+    inputs = _inputs(video, anchors, None)
+    return inputs, parse_frames(frames, inputs.video_frames)
+
+
+def _inputs(video: str, anchors: str, counted) -> Inputs:
     from ..tracking.anchors import read_anchors
 
-    video, anchors = os.fspath(video), os.fspath(anchors)
+    anchors = os.fspath(anchors)
     doc = read_anchors(anchors)
-    n, fps, w, h = count_frames(video)
+    n, fps, w, h = counted if counted is not None else count_frames(video)
     fw, fh = (int(v) for v in doc["frame_size"])
     if (fw, fh) != (w, h):
         raise JewelError("anchors.frame_size", [fw, fh],
@@ -120,8 +172,7 @@ def load_inputs(video, anchors, frames: str | None = None) -> tuple[Inputs, rang
     if not all(math.isfinite(v) for row in doc["intrinsics"] for v in row):
         raise JewelError("anchors.intrinsics", "...", "finite numbers", anchors)
     records, notes = align(doc, fps, n)
-    inputs = Inputs(video, anchors, doc, w, h, fps, n, records, notes)
-    return inputs, parse_frames(frames, n)
+    return Inputs(video, anchors, doc, w, h, fps, n, records, notes)
 
 
 def read_frame_rgb(path: str, index: int, cache: dict | None = None) -> np.ndarray:

@@ -25,7 +25,27 @@ pass kind              Blender
                        darkens the video by ``strength``), then each layer back to front: its
                        colour (un-premultiplied) mixed in through its blurred mask (or its own
                        alpha when the graph gave it no mask), into the Composite node.
+                       Layers of a depth group (and, with several jewels, every layer) form a
+                       *z-scope* composed per pixel by depth, see below.
 =====================  ============================================================================
+
+Depth (per-pixel order). The graph orders units back to front, except units occluding each
+other mutually (a ``depth_group``: interpenetrating parts), which the runtime orders per pixel
+with their ``rt.depth`` targets. The preview does the same with Blender's Z passes. A *z-scope*
+is a run of composite layers ordered per pixel: a depth group's layers (each layer its own
+*z-key*), and, with several jewels (independent branches whose order on screen changes with
+their anchors), all layers, the z-key of a layer then being its jewel (its unit inside a depth
+group). The scope's colour view layers render ``use_pass_z``, and each layer ``L`` (straight
+colour ``S``, blurred mask ``m``, depth ``z``, z-key ``k``) is mixed into the picture with
+
+    front = z < Z_o ;  t = m * (front ? 1 : 1 - C_o) ;  picture = mix(picture, S, t)
+
+where ``C_o`` (union ``1 - prod(1 - C)``) and ``Z_o`` (minimum) are the coverage and nearest
+depth accumulated so far by the scope's layers of *other* z-keys: a layer in front is drawn
+over them, a layer behind shows only where they do not cover; layers of one z-key (one jewel's
+own parts) keep the graph's order. Exact for opaque coverage; at soft edges a layer behind
+mixes with the picture rather than with what lies behind alone. Outside z-scopes the order is
+the graph's.
 
 Extra passes of the preview (not in the domain graph 1.0.0, added here with the same shape):
 ``cloth_recolour`` (hue/saturation on the video through the tracked region's mask) and
@@ -147,17 +167,20 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
             u = unit_of_rt(layer["colour"])
             if u in hidden or u not in colour_of:
                 continue
+            group = layer.get("depth_group")
+            if group is None and layer.get("depth"):
+                group = layer["depth"]
             composite.append({"unit": u, "colour": colour_of[u][0],
-                              "mask": u if layer.get("mask") and u in masks else None})
-            if layer.get("depth"):
-                log.append(f"approximated: depth group of {u} composed back to front "
-                           "(no per-pixel depth order in the preview)")
+                              "mask": u if layer.get("mask") and u in masks else None,
+                              "zscope": None if group is None else f"depth group {group}",
+                              "zkey": u})
         for s in comp.params["shadows"]:
             u = unit_of_rt(s["mask"])
             if u in hidden or u not in masks:
                 continue
             shadows.append({"unit": u, "strength": float(s["strength"]),
                             "scale": float(s["scale"]), "offset": list(map(float, s["offset"]))})
+    _close_zscopes(composite, log)
     if comp is None or not comp.params["shadows"]:
         log.append("left out: shadow layers (shadows off or no part casts one)")
     extra_list = []
@@ -170,6 +193,32 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
         log.append("left out: cloth recolouring and texture overlay (not asked for)")
     return PreviewPlan(tuple(graph.screen), environment, live, env_faces, layers, masks, blurs,
                        composite, shadows, extra_list, log, units)
+
+
+def _close_zscopes(composite, log) -> None:
+    """A z-scope is a run of consecutive composite layers: a layer between two members of one
+    depth group joins the group's scope (it is ordered per pixel with them)."""
+    scopes = [c["zscope"] for c in composite]
+    for scope in {s for s in scopes if s is not None}:
+        idx = [i for i, s in enumerate(scopes) if s == scope]
+        for i in range(idx[0], idx[-1] + 1):
+            composite[i]["zscope"] = scope
+    for scope in sorted({c["zscope"] for c in composite if c["zscope"] is not None}):
+        members = [c["unit"] for c in composite if c["zscope"] == scope]
+        log.append(f"{scope} ({', '.join(members)}): composed per pixel by depth (Z passes)")
+
+
+def zscope_all(p: PreviewPlan, name: str = "jewels") -> None:
+    """Several jewels: every layer composed per pixel by depth (one z-scope), since the
+    independent jewels' order on screen changes with their anchors."""
+    if len(p.composite) > 1:
+        for c in p.composite:
+            if c.get("zscope") is None:  # a jewel's own parts keep the graph's order
+                c["zkey"] = c["unit"].split("/", 1)[0]
+            c["zscope"] = name
+        p.log.append(f"several jewels: their {len(p.composite)} layers composed per pixel by "
+                     "depth against the other jewels' (Z passes); inside a jewel the graph's "
+                     "order")
 
 
 def unit_of_rt(resource_id: str) -> str:

@@ -54,31 +54,58 @@ def _ior_sockets(mat):
     return [n.inputs["IOR"] for n in mat.node_tree.nodes if "IOR" in n.inputs]
 
 
-def render_dispersive(scene, frame: int, png: str, samples: int) -> np.ndarray:
-    """The reference frame (RGB uint8): three Cycles renders at per-channel IORs, combined.
-    The scene's engine and the materials' IORs are restored afterwards."""
-    from . import render
+def dispersive_stones(scene, threshold: float = 0.0):
+    """``(stones, log)``: ``{material: (n_R, n_G, n_B)}`` for the gem materials whose
+    dispersion (B-G) is above ``threshold``, and one log line per gem material."""
+    stones, log = {}, []
+    for m, iors in stone_materials(scene).items():
+        spread = float(m.jewel_material.dispersion_bg or 0.0)
+        key = m.jewel_material.key
+        if spread > threshold and len(set(iors)) > 1:
+            stones[m] = iors
+            log.append(f"dispersion: {key} (B-G {spread:g}) rendered per channel at IOR "
+                       f"R/G/B {iors[0]:.4f}/{iors[1]:.4f}/{iors[2]:.4f} (3 renders a frame)")
+        else:
+            log.append(f"left out: dispersion of {key} (B-G {spread:g} <= {threshold:g}): "
+                       "one render at its IOR")
+    return stones, log
 
-    old_engine, old_samples = scene.render.engine, scene.cycles.samples
-    mats = stone_materials(scene)
-    saved = {m: [s.default_value for s in _ior_sockets(m)] for m in mats}
-    scene.render.engine = "CYCLES"
-    scene.cycles.samples = int(samples)
+
+def render_channels(scene, frame: int, png: str, stones) -> np.ndarray:
+    """One frame with the scene's engine as it is set: one render if ``stones`` is empty, else
+    three renders with every stone of ``stones`` at its channel-``c`` IOR, channel ``c`` of
+    render ``c`` kept (:func:`combine_channels`); the IORs are restored afterwards."""
+    from . import render
+    from .setup import state_of
+
+    if not stones:
+        return render.render_frame(scene, frame, png)
+    saved = {m: [s.default_value for s in _ior_sockets(m)] for m in stones}
+    outs = []
     try:
-        if not mats or all(len(set(v)) == 1 for v in mats.values()):
-            return render.render_frame(scene, frame, png)
-        outs = []
         for c in range(3):
-            for m, iors in mats.items():
+            for m, iors in stones.items():
                 for s in _ior_sockets(m):
                     s.default_value = iors[c]
-            st = __import__(f"{__package__}.setup", fromlist=["x"]).state_of(scene)
+            st = state_of(scene)
             if st is not None:
                 st.last_frame = None
             outs.append(render.render_frame(scene, frame, png))
-        return combine_channels(outs)
     finally:
         for m, values in saved.items():
             for s, v in zip(_ior_sockets(m), values):
                 s.default_value = v
+    return combine_channels(outs)
+
+
+def render_dispersive(scene, frame: int, png: str, samples: int) -> np.ndarray:
+    """The reference frame (RGB uint8): three Cycles renders at per-channel IORs, combined.
+    The scene's engine and the materials' IORs are restored afterwards."""
+    old_engine, old_samples = scene.render.engine, scene.cycles.samples
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = int(samples)
+    try:
+        stones, _log = dispersive_stones(scene, 0.0)
+        return render_channels(scene, frame, png, stones)
+    finally:
         scene.render.engine, scene.cycles.samples = old_engine, old_samples

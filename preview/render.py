@@ -126,6 +126,17 @@ def render_frame(scene, frame: int, png: str) -> np.ndarray:
     return np.ascontiguousarray(img[..., ::-1])
 
 
+def render_state_frame(scene, state, frame: int, png: str) -> np.ndarray:
+    """A preview frame: :func:`render_frame`, or per channel for the dispersive stones the
+    preview was built with (``dispersion``, :func:`.reference.render_channels`)."""
+    stones = getattr(state, "dispersive", None)
+    if stones:
+        from .reference import render_channels
+
+        return render_channels(scene, frame, png, stones)
+    return render_frame(scene, frame, png)
+
+
 def render_video(scene, state, out: str, frames: range, progress=None, keep_frames: list | None = None):
     """Render ``frames`` (0-based video frames) to the video file ``out``, atomically.
     ``keep_frames``: a list that receives each RGB frame (tests, the benchmark)."""
@@ -138,7 +149,7 @@ def render_video(scene, state, out: str, frames: range, progress=None, keep_fram
     try:
         for k, i in enumerate(frames):
             t = time.perf_counter()
-            rgb = render_frame(scene, state.frame_start + i, png)
+            rgb = render_state_frame(scene, state, state.frame_start + i, png)
             if not np.all(np.isfinite(rgb)):
                 raise RuntimeError(f"frame {i}: non-finite pixels")
             writer.write(rgb)

@@ -6,14 +6,18 @@
 * the mirror camera (intrinsics from ANCHORS.json, :func:`operators.tracking.setup_camera`; the
   video as its background, flipped as a mirror),
 * per jewel an anchor Empty under the camera, keyframed per *video* frame with
-  :func:`operators.tracking.anchor_to_camera` (the one place the mirror flip happens), and the
-  jewel (built by :func:`addon.scene.create_jewel`) parented to it. Lost frames hold the last
-  pose and hide the Empty and the jewel's objects (see :mod:`.media`),
+  :func:`operators.tracking.anchor_to_camera` (the one place the mirror flip happens) from the
+  jewel's anchor track, and the jewel (built by :func:`addon.scene.create_jewel`) parented to
+  it. Several jewels may sit on several anchors of one video (one ANCHORS.json per anchor,
+  named, see :func:`.media.load_anchor_set`; a jewel names its anchor, default the first).
+  Lost frames hold the last pose and hide the Empty and the jewel's objects (Blender does not
+  pass hiding on to children, so every mesh is keyed, see :mod:`.media`),
 * the world: the environment cube map of Fig. 3 as an equirectangular image
   (:mod:`.environment`), rebuilt per frame by :func:`update_frame` when the graph needs a live
   face,
 * one collection per unit of the pass graph, the view layers and the compositor tree the plan
-  (:mod:`.passes`) says (:mod:`jewel_mirror.nodes.preview_compositor`).
+  (:mod:`.passes`) says (:mod:`jewel_mirror.nodes.preview_compositor`), after a first, not
+  rendered view layer ``JM viewport`` with every part (:data:`VIEWPORT_LAYER`).
 
 ``mode="direct"`` builds the same scene with one view layer holding every part composited over
 the video (what a plain EEVEE/Cycles render gives; the benchmark's non-decomposed modes and the
@@ -39,6 +43,11 @@ from . import passes as passmod
 from .media import Inputs, read_frame_rgb
 
 SCENE_NAME = "Mirror Preview"
+VIEWPORT_LAYER = "JM viewport"
+"""The scene's first view layer: all parts, not rendered (``use`` off). It is the layer a window
+shows and the one whose depsgraph ``frame_set`` evaluates, so scrubbing animates and hides every
+part of every jewel in the viewport (a pass layer excludes the other units' collections, and
+Blender does not animate objects outside the evaluated view layer)."""
 ENV_IMAGE = "JM Environment"
 MASK_MATERIAL = "JM Mask"
 FILL = 0.5
@@ -258,23 +267,40 @@ def _set_engine(scene, engine: str, samples: int, raytrace: bool = True):
         raise JewelError("--engine", engine, "eevee or cycles")
 
 
+THICKNESS_NODE = "JM EEVEE Thickness"
+
+
 def _stone_thickness(mat, objs):
-    """Material Output ``Thickness`` = the stone's depth (m): EEVEE's refraction model treats
-    the stone as a slab that thick (the thinnest side of its bounds)."""
+    """EEVEE's thickness of a stone: the Material Output's ``Thickness`` = the stone's depth (m,
+    the thinnest side of its bounds), through a Value node: EEVEE ignores the socket's own value
+    when nothing is linked to it (it then guesses a thickness from the object's bounds), so the
+    value is *linked* (node ``JM EEVEE Thickness``). With ``thickness_mode`` SLAB, EEVEE refracts
+    twice through a slab that thick (the table and the culet side of the stone).
+    Cycles ignores the socket."""
     if not mat.use_nodes:
-        return
+        return None
     sizes = []
     for o in objs:
         d = np.array(o.dimensions)
         if d.size and d.min() > 0:
             sizes.append(float(d.min()))
     if not sizes:
-        return
-    out = next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
-    if out is not None and "Thickness" in out.inputs:
-        out.inputs["Thickness"].default_value = max(sizes)
+        return None
+    nt = mat.node_tree
+    out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
+    if out is None or "Thickness" not in out.inputs:
+        return None
+    value = nt.nodes.get(THICKNESS_NODE)
+    if value is None:
+        value = nt.nodes.new("ShaderNodeValue")
+        value.name = value.label = THICKNESS_NODE
+        value.location = (out.location[0] - 200, out.location[1] - 300)
+    value.outputs[0].default_value = max(sizes)
+    if not out.inputs["Thickness"].links:
+        nt.links.new(value.outputs[0], out.inputs["Thickness"])
     mat.use_raytrace_refraction = True
     mat.thickness_mode = "SLAB"
+    return value.outputs[0].default_value
 
 
 def _mask_material():
@@ -327,21 +353,31 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
                   raytrace: bool = True, graph=None, options=None, frames=None,
                   extras=(), env_shots=None, env_size=(256, 128), mode: str = "passgraph",
                   mirror: bool = True, fill: float = FILL, separate_masks=None,
-                  frame_start: int = 1, name: str = SCENE_NAME, scene=None):
+                  frame_start: int = 1, name: str = SCENE_NAME, scene=None,
+                  dispersion: float | None = None):
     """Build the preview scene; return ``(scene, state)``.
 
-    ``jewels``: jewel configs (all on the one anchor track of ``inputs``). ``graph``: a pass
+    ``inputs``: the :class:`~.media.Inputs` of one anchor track, or ``{anchor name: Inputs}``
+    (several anchors of one video, the first is the default). ``jewels``: a jewel config, or a
+    list of configs or of ``(config, anchor name)`` pairs; a config without a name goes on the
+    default anchor; an unknown name is a :class:`JewelError`. ``graph``: a pass
     graph (``PassGraph``) to execute instead of the one decomposed from the jewels (how a
     changed graph changes the preview). ``frames``: the video frames to be rendered (pruning
     looks at these; default all). ``extras``: optional preview passes (``cloth_recolour``,
     ``texture_overlay``, see :mod:`.passes`). ``scene``: build into this (empty) scene instead
-    of a new one (headless: the context scene, so that ``frame_set`` evaluates it)."""
+    of a new one (headless: the context scene, so that ``frame_set`` evaluates it).
+    ``dispersion``: a B-G threshold: stones more dispersive are rendered per channel at their
+    R/G/B IORs and combined (:func:`.reference.render_channels`, 3 renders a frame; each colour
+    pass is per channel, so channel ``c`` of the composite is exact for wavelength ``c``); the
+    others, and every stone when None, render once at their IOR (logged)."""
     from ..addon.scene import create_jewel
     from ..operators.tracking import setup_camera
 
     if mode not in ("passgraph", "direct"):
         raise JewelError("mode", mode, "passgraph or direct")
-    jewels = list(jewels if isinstance(jewels, (list, tuple)) else [jewels])
+    anchors, pairs = _anchor_pairs(jewels, inputs)
+    inputs = next(iter(anchors.values()))
+    jewels = [cfg for cfg, _a in pairs]
     frames = range(inputs.video_frames) if frames is None else frames
     if scene is None:
         scene = bpy.data.scenes.new(name)
@@ -370,21 +406,23 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     units_coll = bpy.data.collections.new("JM Units")
     scene.collection.children.link(units_coll)
     roots, graphs, all_poses = [], [], []
-    for cfg in jewels:
+    for cfg, anchor in pairs:
+        track = anchors[anchor]
         root = create_jewel(cfg, collection=scene.collection)
-        distance = _distance(root, inputs.doc, fill)
+        distance = _distance(root, track.doc, fill)
         empty = bpy.data.objects.new(f"Anchor {cfg.name}", None)
         empty.empty_display_type = "ARROWS"
         empty.empty_display_size = 0.02
         empty.rotation_mode = "QUATERNION"
         empty.parent = cam
         scene.collection.objects.link(empty)
-        empty["jewel_mirror_anchors"] = inputs.anchors_path
+        empty["jewel_mirror_anchors"] = track.anchors_path
+        empty["jewel_mirror_anchor"] = anchor
         root.parent = empty
         root.matrix_parent_inverse.identity()
         root.matrix_basis.identity()
         objs = [o for o in root.children_recursive if o.type == "MESH"]
-        poses = _keyframe_anchor(empty, objs, inputs, frame_start, distance, mirror)
+        poses = _keyframe_anchor(empty, objs, track, frame_start, distance, mirror)
         roots.append(root)
         all_poses.append(poses)
         graphs.append(None if graph is not None else passgraph_for(cfg, (W, H), options))
@@ -428,6 +466,8 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
                         separate_masks=separate_masks)
     if mode == "direct":
         plan = _direct_plan(plan, unit_colls, hidden)
+    elif len(pairs) > 1:
+        passmod.zscope_all(plan)
 
     _set_engine(scene, engine, samples, raytrace)
     r = scene.render
@@ -440,16 +480,23 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     scene.view_settings.view_transform = "Standard"
     scene.view_settings.look = "None"
     r.dither_intensity = 0.0
+    stones: dict = {}
     for root in roots:
         for o in root.children_recursive:
             if o.type == "MESH" and o.active_material and o.active_material.jewel_material.kind == "gem":
-                _stone_thickness(o.active_material, [o])
+                stones.setdefault(o.active_material, []).append(o)
+    for mat, objs in stones.items():
+        _stone_thickness(mat, objs)
 
     # view layers, as the plan says
-    default = scene.view_layers[0]
+    # view layers: the first (the one a window shows, and the one whose depsgraph frame_set
+    # evaluates) is "JM viewport", every part in it, not rendered; then the plan's layers
+    viewport = scene.view_layers[0]
+    viewport.name = VIEWPORT_LAYER
+    viewport.use = False
     mask_mat = _mask_material()
-    for i, lp in enumerate(plan.layers):
-        vl = default if i == 0 else scene.view_layers.new(lp.id)
+    for lp in plan.layers:
+        vl = scene.view_layers.new(lp.id)
         vl.name = lp.id
         vl.use = True
         vl["jm_pass"] = lp.id.removeprefix("JM ")
@@ -461,12 +508,14 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
                                        (lp.kind == "beauty" and u not in hidden))
                     if u in lp.sees and engine == "cycles":
                         ulc.indirect_only = True
+        vl.use_pass_z = any(c["colour"] == lp.id and c.get("zscope") for c in plan.composite)
         if lp.kind == "mask":
             vl.material_override = mask_mat
             vl.samples = min(4, max(1, samples))
     if not plan.layers:  # nothing to draw: the video (and cloth passes) only
-        default.name = "JM video"
-        for lc in default.layer_collection.children:
+        vl = scene.view_layers.new("JM video")
+        vl.use = True
+        for lc in vl.layer_collection.children:
             lc.exclude = lc.collection is units_coll
 
     builder = _world(scene, plan, inputs, env_shots, env_size, mirror)
@@ -474,16 +523,65 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     scene["jm_nodes"] = sorted(nodes)
     state = PreviewState(scene, inputs, plan, roots, builder, frame_start, list(extras))
     state.poses = all_poses[0] if all_poses else []
+    state.anchors = anchors
+    state.anchor_of = {cfg.name: a for cfg, a in pairs}
+    state.poses_of = {cfg.name: p for (cfg, _a), p in zip(pairs, all_poses)}
     state.mode = mode
     _STATES[scene.name] = state
-    scene["jm_log"] = passmod.describe(plan) + list(inputs.notes)
+    from .reference import dispersive_stones
+
+    state.dispersive, disp_log = ({}, []) if dispersion is None else \
+        dispersive_stones(scene, float(dispersion))
+    if dispersion is None:
+        disp_log = ["left out: dispersion (one render per frame at each stone's IOR; "
+                    "--dispersion renders dispersive stones per channel)"]
+    scene["jm_log"] = passmod.describe(plan) + disp_log + list(inputs.notes)
     update_frame(scene, frame_start + (frames[0] if len(frames) else 0))
     return scene, state
 
 
+def _anchor_pairs(jewels, inputs):
+    """``({anchor name: Inputs}, [(config, anchor name)])``; jewels of one name on several
+    anchors are renamed ``NAME_ANCHOR`` (pass-graph ids are per jewel name)."""
+    import re
+    from dataclasses import replace
+
+    anchors = dict(inputs) if isinstance(inputs, dict) else {"anchor": inputs}
+    if not anchors:
+        raise JewelError("anchors", None, "at least one ANCHORS.json")
+    default = next(iter(anchors))
+    items = list(jewels) if isinstance(jewels, (list, tuple)) else [jewels]
+    pairs = []
+    for item in items:
+        cfg, name = item if isinstance(item, tuple) else (item, None)
+        name = default if name in (None, "") else name
+        if name not in anchors:
+            raise JewelError(f"anchor of jewel {cfg.name}", name,
+                             f"one of the anchors given: {', '.join(anchors)}")
+        pairs.append((cfg, name))
+    counts: dict = {}
+    for cfg, _a in pairs:
+        counts[cfg.name] = counts.get(cfg.name, 0) + 1
+    out, seen = [], set()
+    for cfg, a in pairs:
+        if counts[cfg.name] > 1:
+            new = f"{cfg.name}_{re.sub(r'[^A-Za-z0-9_-]+', '_', a)}"
+            if new in seen:
+                raise JewelError(f"jewel {cfg.name}", a, "one anchor per copy of a jewel")
+            cfg = replace(cfg, name=new)
+        seen.add(cfg.name)
+        out.append((cfg, a))
+    for other in list(anchors.values())[1:]:
+        first = anchors[default]
+        if (other.width, other.height, other.video_frames) != \
+                (first.width, first.height, first.video_frames):
+            raise JewelError("anchors", other.anchors_path, "anchors of the same video")
+    return anchors, out
+
+
 def _merge(graphs):
-    """Several jewels on one anchor: their graphs are independent branches; the preview runs
-    them one after the other (first jewel's composite first)."""
+    """Several jewels: their graphs are independent branches; the preview runs them one after
+    the other, and composes all their layers per pixel by depth (:func:`.passes.zscope_all`)."""
     if len(graphs) == 1:
         return graphs[0]
     from copy import deepcopy
@@ -543,10 +641,16 @@ def update_frame(scene, frame: int | None = None) -> None:
         if env_img is not None:
             _set_pixels(env_img, st.env.compose(mirrored))
     rec = st.inputs.records[i] if i < len(st.inputs.records) else None
-    good = rec or next((r for r in reversed(st.inputs.records[:i]) if r), None)
-    if good is not None:
-        a = good["anchor"]
-        comp.set_shadow_anchor(scene, ((W - 1) - a[0], a[1]), W, H)
+    at = {}
+    for unit in {s["unit"] for s in st.plan.shadows}:
+        track = st.anchors.get(st.anchor_of.get(unit.split("/", 1)[0]), st.inputs) \
+            if getattr(st, "anchors", None) else st.inputs
+        recs = track.records
+        good = next((r for r in reversed(recs[:i + 1]) if r), None)
+        if good is not None:
+            at[unit] = ((W - 1) - good["anchor"][0], good["anchor"][1])
+    if at:
+        comp.set_shadow_anchor(scene, at, W, H)
     for e in st.extras:
         _update_cloth(st, e, rec, W, H)
     st.last_frame = frame

@@ -194,8 +194,10 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     root = next(o for o in scene.objects if o.jewel.is_jewel)
     assert empty.parent is cam and root.parent is empty
     assert empty.animation_data and empty.animation_data.action
-    assert [vl.name for vl in scene.view_layers] == ["JM colour:crystal_brooch/plate",
+    assert [vl.name for vl in scene.view_layers] == ["JM viewport",
+                                                      "JM colour:crystal_brooch/plate",
                                                       "JM colour:crystal_brooch/crystal"]
+    assert [vl.use for vl in scene.view_layers] == [False, True, True]
     crystal_layer = scene.view_layers["JM colour:crystal_brooch/crystal"]
     units = {lc.name: lc for lc in crystal_layer.layer_collection.children["JM Units"].children}
     assert units["JM crystal_brooch/plate"].indirect_only and not units["JM crystal_brooch/crystal"].exclude
@@ -237,10 +239,10 @@ def test_lost_stretch_hides_and_all_lost_prunes(bpy_empty, tmp_path):
     fc = fc or next(f for f in _fcurves(plate.animation_data.action) if f.data_path == "hide_render")
     hidden = [bool(fc.evaluate(scene.frame_start + i)) for i in range(5)]
     assert hidden == [False, False, True, True, False]
-    assert len(scene.view_layers) == 2
+    assert len([vl for vl in scene.view_layers if vl.use]) == 2
     # lost in every frame: no passes for the jewel, the log says so
     all_lost, _ = _build(bpy, tmp_path, n=3, lost=(0, 1, 2), engine="cycles")
-    assert [vl.name for vl in all_lost.view_layers] == ["JM video"]
+    assert [vl.name for vl in all_lost.view_layers if vl.use] == ["JM video"]
     assert any("hidden in every rendered frame" in line for line in all_lost["jm_log"])
     # far off the frame's edge in every frame: pruned as well; at the edge: kept
     for shift, kept in (((W * 3.0, 0.0), False), ((W * 0.3, 0.0), True)):
@@ -312,6 +314,12 @@ def test_dispersive_reference_grazing_moissanite(bpy_empty, tmp_path):
     png = str(tmp_path / "f.png")
     ref = reference.render_dispersive(scene, 1, png, 8)
     single = render.render_frame(scene, 1, png)
+    # the preview's optional dispersion pass: the same per-channel renders, engine as set
+    stones, log = reference.dispersive_stones(scene, 0.02)
+    assert list(stones) == list(mats) and "moissanite" in log[0]
+    state.dispersive = stones
+    scene.cycles.samples = 8
+    assert np.array_equal(render.render_state_frame(scene, state, 1, png), ref)
     assert np.all(np.isfinite(ref)) and ref.shape == (H, W, 3)
     assert np.abs(ref.astype(int) - single.astype(int)).max() > 0
     assert (single.max(-1) >= 255).sum() <= (ref.max(-1) >= 255).sum() + 4
@@ -332,7 +340,24 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     assert bpy.ops.jewel.mirror_preview(video=video, anchors=anchors, engine="cycles",
                                         samples=2) == {"FINISHED"}
     preview = next(s for s in bpy.data.scenes if s.get("jewel_mirror_preview"))
-    assert len(preview.view_layers) == 2
+    assert len([vl for vl in preview.view_layers if vl.use]) == 2
+    # several anchors: the active jewel on a named one; unknown names cancel
+    a2 = second_anchors(anchors, (6.0, 0.0), "right")
+    assert bpy.context.scene == preview  # the operator shows the preview it built
+    bpy.context.window.scene = orig
+    bpy.context.view_layer.objects.active = root
+    assert bpy.ops.jewel.mirror_preview(video=video, anchors=f"{anchors};{a2}",
+                                        anchor="right", engine="cycles") == {"FINISHED"}
+    bpy.context.window.scene = orig
+    bpy.context.view_layer.objects.active = root
+    with pytest.raises(RuntimeError, match="one of the anchors given: clip, right"):
+        bpy.ops.jewel.mirror_preview(video=video, anchors=f"{anchors};{a2}", anchor="left")
+    latest = [s for s in bpy.data.scenes if s.get("jewel_mirror_preview")][-1]
+    assert latest != preview
+    assert [o["jewel_mirror_anchor"] for o in latest.objects if "jewel_mirror_anchor" in o] \
+        == ["right"]
+    bpy.context.window.scene = orig
+    bpy.context.view_layer.objects.active = root
     # scrubbing: the handler refreshes the mirrored video image for the new frame
     st = setup.state_of(preview)
     preview.frame_set(preview.frame_start + 1)
@@ -343,3 +368,222 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
                                    active_object=root), \
             pytest.raises(RuntimeError, match="existing video file"):
         bpy.ops.jewel.mirror_preview(video=str(tmp_path / "nope.avi"), anchors=anchors)
+
+
+# --------------------------------------------------------------------------------------------
+# Several anchors, scrubbing, per-pixel depth, EEVEE thickness, dispersion pass
+# --------------------------------------------------------------------------------------------
+def second_anchors(anchors, shift, name):
+    """Another anchor of the same video: the first anchor's track, shifted by ``shift`` px
+    (lost frames stay lost)."""
+    from jewel_mirror.tracking.anchors import read_anchors, write_anchors
+
+    doc = read_anchors(anchors)
+    doc["anchor"] = [doc["anchor"][0] + shift[0], doc["anchor"][1] + shift[1]]
+    for f in doc["frames"]:
+        if f["anchor"] is not None:
+            f["anchor"] = [f["anchor"][0] + shift[0], f["anchor"][1] + shift[1]]
+    path = os.path.join(os.path.dirname(anchors), f"{name}.ANCHORS.json")
+    write_anchors(path, doc)
+    return path
+
+
+def _pixel_of(scene, empty, inputs):
+    """Pixel (mirrored picture) the anchor Empty projects to, from its animated location."""
+    from jewel_mirror.preview.setup import _mirrored_K
+
+    K = _mirrored_K(inputs.doc)
+    x, y, z = empty.location
+    return np.array([K[0, 0] * x / -z + K[0, 2], -K[1, 1] * y / -z + K[1, 2]])
+
+
+def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
+    bpy = bpy_empty
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, setup
+
+    video, a1 = make_clip(tmp_path, n=3)
+    a2 = second_anchors(a1, (12.0, -4.0), "right")
+    anchors, frames = media.load_anchor_set(video, [a1, a2])
+    assert list(anchors) == ["clip", "right"]
+    named, _ = media.load_anchor_set(video, [f"left={a1}", a2])
+    assert list(named) == ["left", "right"]
+    with pytest.raises(JewelError, match="distinct anchor names"):
+        media.load_anchor_set(video, [a1, a1])
+    cfg = config.load(BROOCH)
+    with pytest.raises(JewelError, match="one of the anchors given: clip, right"):
+        setup.build_preview([(cfg, "nope")], anchors, engine="cycles")
+    scene, state = setup.build_preview([(cfg, "clip"), (cfg, "right")], anchors,
+                                       engine="cycles", frames=frames, scene=bpy.context.scene)
+    empties = {o["jewel_mirror_anchor"]: o for o in scene.objects if "jewel_mirror_anchor" in o}
+    assert set(empties) == {"clip", "right"}
+    roots = sorted(o.name for o in scene.objects if o.jewel.is_jewel)
+    assert roots == ["crystal_brooch_clip", "crystal_brooch_right"]
+    assert {o.parent.name for o in scene.objects if o.jewel.is_jewel} == \
+        {e.name for e in empties.values()}
+    for k in range(3):
+        scene.frame_set(scene.frame_start + k)
+        for name, e in empties.items():
+            rec = anchors[name].records[k]
+            want = np.array([(W - 1) - rec["anchor"][0], rec["anchor"][1]])
+            assert np.abs(_pixel_of(scene, e, anchors[name]) - want).max() < 0.05
+    # both jewels' layers, composed per pixel by depth
+    colour = [vl for vl in scene.view_layers if vl.name.startswith("JM colour")]
+    assert len(colour) == 4 and all(vl.use_pass_z for vl in colour)
+    assert {c["zscope"] for c in state.plan.composite} == {"jewels"}
+    assert any(str(n.get("jm_pass", "")).startswith("depth:") for n in scene.node_tree.nodes)
+    assert any("several jewels" in line for line in scene["jm_log"])
+    # rendered: a jewel at each anchor, over the video
+    from jewel_mirror.preview import render
+
+    setup._set_engine(scene, "cycles", 2)
+    img = render.render_frame(scene, scene.frame_start, str(tmp_path / "two.png")).astype(int)
+    video_img = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(H, W, 4)[::-1, :, :3]
+    changed = np.abs(img - video_img * 255).max(-1) > 40
+    for name in anchors:
+        x, y = (W - 1) - anchors[name].records[0]["anchor"][0], anchors[name].records[0]["anchor"][1]
+        assert changed[int(round(y)), int(round(x))], name
+    # CLI: unknown anchor names are refused before Blender, exit 2, no output
+    out = tmp_path / "p.mp4"
+    assert _main(["preview", f"{BROOCH}@nope", video, a1, a2, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "one of the anchors given: clip, right" in err and not out.exists()
+    assert _main(["preview", str(BROOCH), video, a1, "--jewel", f"{BROOCH}@left",
+                  "--out", str(out)]) == 2
+    assert "one of the anchors given: clip" in capsys.readouterr().err
+
+
+def test_scrubbing_moves_jewel_rebuilds_environment_hides_lost(bpy_empty, tmp_path):
+    """frame_set (what scrubbing does) runs the frame_change handler: the jewel is at the
+    tracked pose of that frame, the world image is rebuilt from that video frame, the jewel's
+    objects are hidden (viewport and render) where the anchor is lost."""
+    bpy = bpy_empty
+    from jewel_mirror.preview import media, setup
+
+    setup.register_handler()
+    assert setup.frame_change in bpy.app.handlers.frame_change_pre
+    clip = make_clip(tmp_path, n=5, lost=(2,))
+    inputs, _ = media.load_inputs(*clip)
+    scene, state = _build(bpy, tmp_path, clip=clip, engine="cycles", scene=bpy.context.scene)
+    assert state.plan.environment == "live"
+    empty = next(o for o in scene.objects if o.name.startswith("Anchor"))
+    meshes = [o for o in scene.objects if o.type == "MESH" and o.name.startswith("crystal_brooch")]
+    env_img = bpy.data.images["JM Environment"]
+    seen_env = {}
+    for k in (4, 0, 3, 2, 1):  # out of order, as a user scrubs
+        scene.frame_set(scene.frame_start + k)
+        assert state.last_frame == scene.frame_start + k  # the handler ran, for this frame
+        rec = inputs.records[k]
+        held = rec or inputs.records[1]  # lost frame 2 holds frame 1's pose
+        want = np.array([(W - 1) - held["anchor"][0], held["anchor"][1]])
+        assert np.abs(_pixel_of(scene, empty, inputs) - want).max() < 0.05
+        lost = rec is None
+        for o in [empty, *meshes]:
+            assert o.hide_viewport == lost and o.hide_render == lost, (k, o.name)
+        layer = bpy.context.view_layer  # what the viewport shows: every part, not rendered
+        assert layer.name == setup.VIEWPORT_LAYER and not layer.use
+        assert all(o.name in layer.objects for o in meshes)
+        assert all(o.visible_get(view_layer=layer) != lost for o in meshes)
+        frame = media.read_frame_rgb(inputs.video, k)
+        want_env = state.env.compose(np.ascontiguousarray(frame[:, ::-1]))
+        got = np.array(env_img.pixels[:], np.float32).reshape(*want_env.shape[:2], 4)[..., :3]
+        assert np.abs(got - want_env)[state.env.live_sel[::1]].max() < 2.5 / 255
+        seen_env[k] = got
+        vid = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(H, W, 4)[::-1, :, :3]
+        assert np.abs(vid * 255 - frame[:, ::-1]).max() < 1.5
+    assert np.abs(seen_env[4] - seen_env[0]).max() > 0.05  # the live faces follow the video
+
+
+def _depth_graph(reverse: bool, group: bool):
+    g = brooch_graph()
+    comp = g.pass_by_id("composite")
+    layers = comp.params["layers"]
+    if reverse:
+        layers.reverse()
+    for layer in layers:
+        if group:
+            layer["depth_group"] = 0
+    return g
+
+
+def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
+    """Plate and crystal in one depth group, listed front to back (the wrong order for a
+    back-to-front composition): with the Z passes the crystal stays in front of the plate."""
+    bpy = bpy_empty
+    from jewel_mirror.preview import render, setup
+
+    clip = make_clip(tmp_path, n=2)
+    png = str(tmp_path / "d.png")
+    out = {}
+    for key, (rev, grp) in {"graph": (False, False), "z": (True, True),
+                            "wrong": (True, False)}.items():
+        scene, state = _build(bpy, tmp_path, clip=clip, engine="cycles", samples=4,
+                              graph=_depth_graph(rev, grp), scene=bpy.context.scene)
+        if grp:
+            assert all(c["zscope"] == "depth group 0" for c in state.plan.composite)
+            assert all(vl.use_pass_z for vl in scene.view_layers if vl.name.startswith("JM colour"))
+            assert any("composed per pixel by depth" in line for line in scene["jm_log"])
+        out[key] = render.render_frame(scene, scene.frame_start, png).astype(float)
+        setup._STATES.pop(scene.name, None)
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    # the crystal's pixels: where the correct render differs from the plate-on-top render
+    where = np.abs(out["graph"] - out["wrong"]).max(-1) > 30
+    assert where.sum() > 20
+    err_z = np.abs(out["z"] - out["graph"])[where].mean()
+    err_wrong = np.abs(out["wrong"] - out["graph"])[where].mean()
+    assert err_z < 0.25 * err_wrong, (err_z, err_wrong)
+
+
+def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
+    bpy = bpy_empty
+    from jewel_mirror.preview import setup
+
+    scene, state = _build(bpy, tmp_path, n=2, engine="eevee", samples=1, dispersion=0.02)
+    mat = bpy.data.materials["JM Gem topaz"]
+    out = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
+    # EEVEE ignores an unlinked Thickness socket: the stone's depth is linked to it
+    link = out.inputs["Thickness"].links[0]
+    assert link.from_node.name == setup.THICKNESS_NODE
+    crystal = next(o for o in scene.objects if o.name.endswith(":crystal"))
+    assert link.from_socket.default_value == pytest.approx(min(crystal.dimensions))
+    assert mat.use_raytrace_refraction and mat.thickness_mode == "SLAB"
+    assert scene.eevee.use_raytracing
+    # topaz (B-G 0.014) is below the threshold: no per-channel renders, logged
+    assert state.dispersive == {}
+    assert any(line.startswith("left out: dispersion of topaz") for line in scene["jm_log"])
+    s2, st2 = _build(bpy, tmp_path, n=2, engine="eevee", samples=1, dispersion=0.01)
+    assert list(st2.dispersive) == [mat] and len(set(st2.dispersive[mat])) == 3
+    assert any(line.startswith("dispersion: topaz") for line in s2["jm_log"])
+    setup.remove_preview(s2)
+
+
+def test_several_jewels_ordered_per_pixel_by_depth(bpy_empty, tmp_path):
+    """Two overlapping jewels: the one nearer the camera is in front wherever they overlap,
+    whichever comes first in the composition."""
+    bpy = bpy_empty
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, render, setup
+
+    video, a1 = make_clip(tmp_path, n=2)
+    a2 = second_anchors(a1, (5.0, 0.0), "near")
+    cfg = config.load(BROOCH)
+    png = str(tmp_path / "z.png")
+    out = {}
+    for key, pairs, push in (("alone", [(cfg, "clip")], None),
+                             ("behind", [(cfg, "clip"), (cfg, "near")], 0.03),
+                             ("front", [(cfg, "clip"), (cfg, "near")], -0.03)):
+        anchors, _ = media.load_anchor_set(video, [a1, a2])
+        scene, state = setup.build_preview(pairs, anchors, engine="cycles", samples=2,
+                                           scene=bpy.context.scene)
+        if push is not None:  # the second jewel farther from (behind) or nearer the camera
+            root = next(o for o in scene.objects if o.name == "crystal_brooch_near")
+            root.location.z = -push
+        out[key] = render.render_frame(scene, scene.frame_start, png).astype(float)
+        setup._STATES.pop(scene.name, None)
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    video_img = media.read_frame_rgb(video, 0)[:, ::-1].astype(float)
+    first = np.abs(out["alone"] - video_img).max(-1) > 40  # where the first jewel is seen
+    assert first.sum() > 30
+    err_behind = np.abs(out["behind"] - out["alone"])[first].mean()
+    err_front = np.abs(out["front"] - out["alone"])[first].mean()
+    assert err_behind < 0.5 * err_front, (err_behind, err_front)
