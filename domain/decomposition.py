@@ -356,6 +356,8 @@ def view_directions(view: ViewRange) -> tuple[np.ndarray, np.ndarray, np.ndarray
 # Geometry over the range of directions
 # --------------------------------------------------------------------------------------------
 _SQRT_HALF = math.sqrt(0.5)
+_PROJECT_CHUNK = 1 << 16
+"""Values (float64) of one block of projections in :class:`_Projected`: 16 MB."""
 
 
 class _Projected:
@@ -384,10 +386,20 @@ class _Projected:
         self.axes = axes
         self.lo = np.empty((n, 5, k), dtype=np.float32)  # axis-major: contiguous per axis
         self.hi = np.empty((n, 5, k), dtype=np.float32)
-        for j in range(k):  # one direction at a time keeps memory at (points, 5)
-            proj = ext_points @ axes[j].T
-            self.lo[:, :, j] = np.minimum.reduceat(proj, ext_offsets, axis=0)
-            self.hi[:, :, j] = np.maximum.reduceat(proj, ext_offsets, axis=0)
+        # All 5 k axes in one product, the parts grouped by point count (a pave's stones all
+        # have the same): (parts, points, 5, k) reduced over the points, in chunks of about
+        # _PROJECT_CHUNK values (a per-direction loop with reduceat cost 30 ms for 1000 stones).
+        cols = np.ascontiguousarray(axes.transpose(1, 0, 2).reshape(5 * k, 3).T)  # (3, 5k)
+        for c in np.unique(ext_counts):
+            idx = np.flatnonzero(ext_counts == c)
+            step = max(1, _PROJECT_CHUNK // (int(c) * 5 * k))
+            for s in range(0, len(idx), step):
+                sel = idx[s:s + step]
+                rows = (ext_offsets[sel][:, None] + np.arange(c)).ravel()
+                proj = (ext_points[rows] @ cols).reshape(len(sel), int(c), 5, k)
+                self.lo[sel] = proj.min(axis=1)
+                self.hi[sel] = proj.max(axis=1)
+
 
 def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
                      group_of: np.ndarray | None = None, deferred: dict | None = None) -> np.ndarray:
@@ -572,10 +584,19 @@ def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     b_in_a = a_in_b.copy()
     rows = np.flatnonzero(a_in_b)
     if len(rows):
-        p = pad[rows][:, None, :]
-        la, ha, lb, hb = lo_a[rows], hi_a[rows], lo_b[rows], hi_b[rows]
-        a_in_b[rows] = np.all((la >= lb + p) & (ha <= hb - p), axis=(1, 2))
-        b_in_a[rows] = np.all((lb >= la + p) & (hb <= ha - p), axis=(1, 2))
+        # necessary on the first direction: only the pairs that pass it are tested on all
+        # (the same result; a pave's equal stones never pass, and skip the big test)
+        p0 = pad[rows, 0][:, None]
+        la, ha, lb, hb = lo_a[rows, :, 0], hi_a[rows, :, 0], lo_b[rows, :, 0], hi_b[rows, :, 0]
+        a_in_b[rows] = np.all((la >= lb + p0) & (ha <= hb - p0), axis=1)
+        b_in_a[rows] = np.all((lb >= la + p0) & (hb <= ha - p0), axis=1)
+        for inside, lo_i, hi_i, lo_o, hi_o in ((a_in_b, lo_a, hi_a, lo_b, hi_b),
+                                               (b_in_a, lo_b, hi_b, lo_a, hi_a)):
+            sel = np.flatnonzero(inside)
+            if len(sel):
+                p = pad[sel][:, None, :]
+                inside[sel] = np.all((lo_i[sel] >= lo_o[sel] + p) & (hi_i[sel] <= hi_o[sel] - p),
+                                     axis=(1, 2))
     return (np.any(overlap & b_behind, axis=1), np.any(overlap & a_behind, axis=1),
             a_in_b, b_in_a, pad.max(axis=1).astype(np.float64))
 

@@ -6,22 +6,24 @@
 (:mod:`jewel_mirror.nodes.materials`); io_scene_gltf2 does not look into group nodes, so it
 would write them as plain white PBR materials. For the export, every such material is put in
 its *glTF form*: nodes are added to its own node tree and wired to its active output, a
-Principled BSDF (gem: transmission 1, the stone's IOR and colour, roughness 0, a Volume
-Absorption with the gem group's colour and density, and the exporter's own ``glTF Material
-Output`` group with the stone's thickness; metal: metallic 1, base colour = the catalogue's
-normal-incidence reflectance F0, roughness as in Blender). The exporter then writes
-``KHR_materials_transmission``, ``_ior`` and ``_volume`` itself, with its own unit conversions
-and extension declarations; the hooks (:mod:`.hooks`) add only what it cannot write
-(dispersion, pass ids, an explicit specular). The added nodes are removed and the output's
-original links restored afterwards (also on failure), so the user's scene is left as it was.
-(Until now the meshes' materials were swapped for export copies: that re-evaluated every
-object using them, about 60 ms for a 1000-stone pave, twice the exporter's own work on its
-materials.) This is more robust than writing the extensions in a hook from scratch: the
-exporter keeps ``extensionsUsed``, the ``ior``-only-with-transmission rule and the
-volume-needs-transmission rule consistent, and a future exporter change applies to us too. The
-hook still fills the extensions from the catalogue when a gem material reaches it in its
-group-node form (a plain File > Export > glTF of one of our jewels), so either path gives a
-correct file.
+Principled BSDF (gem: transmission 1, the stone's IOR and colour, roughness 0; metal:
+metallic 1, base colour = the catalogue's normal-incidence reflectance F0, roughness as in
+Blender). The exporter then writes ``KHR_materials_transmission`` and ``_ior`` itself, with its
+own unit conversions and extension declarations; the hooks (:mod:`.hooks`) add what it cannot
+write (dispersion, pass ids, an explicit specular) and ``KHR_materials_volume`` of a gem
+(colour and density of its absorption, the stone's thickness), with the values, order and
+single-sidedness the exporter would give it from a Volume Absorption and its ``glTF Material
+Output`` group node (:func:`.hooks.gem_volume`): that group node is not put into the material,
+because assigning a node group to a node changes the file's ID relations and the next scene
+update rebuilds the dependency graph of every object (about 30 ms for a 1000-stone pave). The
+added nodes are removed and the output's original Surface link restored afterwards (also on
+failure), so the user's scene is left as it was. (Until now the meshes' materials were swapped
+for export copies: that re-evaluated every object using them, about 60 ms for a 1000-stone
+pave, twice the exporter's own work on its materials.) The exporter still keeps
+``extensionsUsed``, the ``ior``-only-with-transmission rule and the volume-needs-transmission
+rule consistent (it applies them to what the hooks wrote too). The hook still fills the
+extensions from the catalogue when a gem material reaches it in its group-node form (a plain
+File > Export > glTF of one of our jewels), so either path gives a correct file.
 
 **Variants** (``KHR_materials_variants``): metal and stone alternatives of one design, in the
 jewel file under ``options.variants``::
@@ -205,8 +207,9 @@ class _GltfForm:
             self.out = outputs[0]
         else:
             self.out = self._add("ShaderNodeOutputMaterial")
+        # only the Surface is relinked (to the Principled BSDF); the Volume is left alone
         self.saved = {name: [link.from_socket for link in self.out.inputs[name].links]
-                      for name in ("Surface", "Volume")}
+                      for name in ("Surface",)}
 
     def _add(self, kind):
         node = self.mat.node_tree.nodes.new(kind)
@@ -235,23 +238,20 @@ class _GltfForm:
             nt.nodes.remove(self.out)
 
 
-def _gem_form(mat, thickness_m: float) -> _GltfForm:
-    import bpy
-    from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
-
+def _gem_form(mat) -> _GltfForm:
+    """A gem material's glTF form: a Principled BSDF with the stone's colour, IOR and
+    transmission (the exporter writes ``KHR_materials_transmission`` and ``_ior`` from it).
+    ``KHR_materials_volume`` is written by the material hook (:func:`.hooks.gem_volume`, with
+    the thickness of :attr:`.hooks.ExportContext.gem_thickness`) exactly as the exporter
+    would from a Volume Absorption and its ``glTF Material Output`` group node: putting that
+    group node into the material changes the file's ID relations, and the next scene update
+    rebuilt the dependency graph of every object (about 30 ms for a 1000-stone pave, twice
+    per export)."""
     stone = catalogue.stone(mat.jewel_material.key)
     form = _GltfForm(mat)
     bsdf = form.principled(stone.colour, metallic=0.0, roughness=0.0)
     bsdf.inputs["IOR"].default_value = stone.ior
     bsdf.inputs["Transmission Weight"].default_value = 1.0
-    absorb = form._add("ShaderNodeVolumeAbsorption")
-    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
-    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    mat.node_tree.links.new(absorb.outputs["Volume"], form.out.inputs["Volume"])
-    group = bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
-    settings = form._add("ShaderNodeGroup")
-    settings.node_tree = group
-    settings.inputs["Thickness"].default_value = thickness_m
     return form
 
 
@@ -276,6 +276,8 @@ class _Swap:
         self.scene_variants_added = 0
         self.pref_before = None
         self._names: dict[str, frozenset] = {}
+        self.thickness: dict[str, float] = {}
+        """Gem material name -> KHR_materials_volume thickness (metres), for the hook."""
 
     def _material_names(self, me) -> frozenset:
         names = self._names.get(me.name)
@@ -299,7 +301,8 @@ class _Swap:
                         if me.name not in seen:
                             seen[me.name] = _bounds_min_extent(me)
                         extents.append(seen[me.name])
-                self.forms[mat.name] = _gem_form(mat, float(np.mean(extents)) if extents else 0.001)
+                self.thickness[mat.name] = float(np.mean(extents)) if extents else 0.001
+                self.forms[mat.name] = _gem_form(mat)
             else:
                 self.forms[mat.name] = _metal_form(mat)
         return mat
@@ -412,7 +415,8 @@ def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=N
     hooks.CONTEXT.bare = bare
     hooks.ERRORS.clear()
     try:
-        with _Swap(objects, list(variants), bare):
+        with _Swap(objects, list(variants), bare) as swap:
+            hooks.CONTEXT.gem_thickness = swap.thickness
             for o in bpy.context.view_layer.objects:
                 o.select_set(False)
             for o in objects:
@@ -453,12 +457,19 @@ def context_for(graph: PassGraph, name: str, variants, passgraph_file: str):
 
 
 def _material_passes(ctx, objects) -> None:
+    """The pass ids of every material (from the nodes using it), and the nodes' ids and
+    extras for the hook (:func:`.hooks.jewel_nodes`, computed once here)."""
     from . import hooks
 
+    hooks.jewel_nodes(objects, ctx)
+    nodes = ctx.jewel_nodes
     for o in objects:
         if o.type != "MESH" or not o.data.materials:
             continue
-        passes = ctx.node_passes.get(hooks.stable_id(o), [])
+        hit = nodes.get(o.name)
+        passes = ctx.node_passes.get(hit[0] if hit is not None else hooks.stable_id(o), [])
+        if not passes:
+            continue
         for mat in o.data.materials:
             if mat is not None:
                 known = ctx.material_passes.setdefault(mat.name, [])

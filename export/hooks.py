@@ -12,11 +12,14 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
 * ``gather_node_hook``: the node's name becomes its *stable id* (``jewel/part``,
   ``jewel/part#0007`` for an instanced pave stone, ``jewel`` for the root; ``JEWEL/OBJECT`` for
   a designer's own objects, :mod:`.selection`), the id the pass graph references;
-  ``extras.jewel_mirror`` = ``{"id", "jewel", "role", "shading", "passes"}``.
+  ``extras.jewel_mirror`` = ``{"id", "jewel", "role", "shading", "passes"}`` (for an export
+  from :mod:`.gltf` computed once beforehand, :func:`jewel_nodes`).
 * ``gather_material_hook``: ``KHR_materials_dispersion`` (glTF: ``dispersion = 20 / V_d``, the
   Abbe number) from the catalogue; ``KHR_materials_specular`` stated explicitly for stones (the
   exporter drops it when it has default values, the runtime should not have to guess);
-  ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}``. A gem material exported *without*
+  ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}``; ``KHR_materials_volume`` of a gem
+  in its glTF form, as the exporter would write it from nodes (:func:`gem_volume`). A gem
+  material exported *without*
   its glTF form (see :mod:`.gltf`: someone else's export of our group-node material) gets
   transmission, IOR and volume filled from the catalogue here, so the file is right either way.
   A designer's own material (:mod:`.selection`) gets dispersion (and the volume it needs) from
@@ -31,6 +34,7 @@ exception in :data:`ERRORS`, and :mod:`.gltf` fails the export when any was reco
 from __future__ import annotations
 
 import re
+import struct
 import traceback
 from dataclasses import dataclass, field
 
@@ -58,6 +62,12 @@ class ExportContext:
     thickness: dict[str, float] = field(default_factory=dict)
     """Ordinary material name -> thickness (metres) for KHR_materials_volume, which
     KHR_materials_dispersion needs, when the exporter wrote no volume."""
+    jewel_nodes: dict[str, tuple[str, dict]] = field(default_factory=dict)
+    """Blender object name -> (stable id, node extras) of the jewels' objects of this export,
+    computed once (:func:`jewel_nodes`); the node hook computes any other jewel object itself."""
+    gem_thickness: dict[str, float] = field(default_factory=dict)
+    """Gem material name (``JM Gem diamond``) -> KHR_materials_volume thickness (metres), set
+    by :mod:`.gltf` for the materials it put in their glTF form (:func:`gem_volume`)."""
     bare: bool = False
     """True: do nothing (the benchmark's bare export of the same objects)."""
 
@@ -74,6 +84,11 @@ def stable_id(obj) -> str:
     root = _root_of(obj)
     if root is None:
         return obj.name
+    return _stable_id_under(obj, root)
+
+
+def _stable_id_under(obj, root) -> str:
+    """:func:`stable_id` of ``obj`` whose jewel root (:func:`_root_of`) is ``root``."""
     if obj is root:
         return root.name
     props = getattr(obj, "jewel_part", None)
@@ -85,6 +100,50 @@ def stable_id(obj) -> str:
         if m:
             return f"{root.name}/{m['part']}#{int(m['k']):04d}"
     return obj.name
+
+
+def jewel_node(obj, root, context: ExportContext | None) -> tuple[str, dict]:
+    """(stable id, ``extras.jewel_mirror``) of the glTF node of ``obj``, an object of the jewel
+    under ``root`` (:func:`_root_of`): ``{"id", "jewel", "role", "part" | "instance_of",
+    "shading", "passes"}`` (shading and passes where the export's pass graph has them)."""
+    sid = _stable_id_under(obj, root)
+    if obj is root:
+        info = {"id": sid, "jewel": root.name, "role": "jewel"}
+    else:
+        props = obj.jewel_part
+        info = {"id": sid, "jewel": root.name, "role": _role_of(obj)}
+        if props.is_part:
+            info["part"] = props.part_id
+        else:
+            info["instance_of"] = props.instance_of
+    if context is not None:
+        if sid in context.node_shading:
+            info["shading"] = context.node_shading[sid]
+        if sid in context.node_passes:
+            info["passes"] = list(context.node_passes[sid])
+    return sid, info
+
+
+def jewel_nodes(objects, context: ExportContext) -> None:
+    """:func:`jewel_node` of every object of ``objects`` (parents before their children, as
+    :func:`~.gltf.jewel_objects` lists them) that belongs to a jewel, into
+    ``context.jewel_nodes``: computed once per export, for the pass ids of the materials and
+    for :meth:`glTF2ExportUserExtension.gather_node_hook`. The jewel root of each object is
+    carried down from its parent (what :func:`_root_of` finds, without walking up again)."""
+    roots: dict[str, object] = {}
+    out = context.jewel_nodes
+    for o in objects:
+        jewel = getattr(o, "jewel", None)
+        if jewel is not None and jewel.is_jewel:
+            root = o
+        elif o.parent is not None and o.parent.name in roots:
+            root = roots[o.parent.name]
+        else:
+            root = _root_of(o)
+        if root is None:
+            continue
+        roots[o.name] = root
+        out[o.name] = jewel_node(o, root, context)
 
 
 def _root_of(obj):
@@ -149,28 +208,20 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
     def gather_node_hook(self, gltf2_object, blender_object, export_settings):
         if self.context is not None and self.context.bare:
             return
+        ctx = self.context
+        if ctx is not None and ctx.jewel_nodes:
+            hit = ctx.jewel_nodes.get(blender_object.name)
+            if hit is not None:
+                gltf2_object.name = hit[0]
+                _extras(gltf2_object)[EXTRAS_KEY] = hit[1]
+                return
         root = _root_of(blender_object)
         if root is None:
-            if self.context is not None and blender_object.name in self.context.node_ids:
+            if ctx is not None and blender_object.name in ctx.node_ids:
                 self._ordinary_node(gltf2_object, blender_object)
             return
-        sid = stable_id(blender_object)
+        sid, info = jewel_node(blender_object, root, ctx)
         gltf2_object.name = sid
-        props = blender_object.jewel_part
-        if blender_object is root:
-            info = {"id": sid, "jewel": root.name, "role": "jewel"}
-        else:
-            role = _role_of(blender_object)
-            info = {"id": sid, "jewel": root.name, "role": role}
-            if props.is_part:
-                info["part"] = props.part_id
-            else:
-                info["instance_of"] = props.instance_of
-        if self.context is not None:
-            if sid in self.context.node_shading:
-                info["shading"] = self.context.node_shading[sid]
-            if sid in self.context.node_passes:
-                info["passes"] = list(self.context.node_passes[sid])
         _extras(gltf2_object)[EXTRAS_KEY] = info
 
     def _ordinary_node(self, gltf2_object, blender_object) -> None:
@@ -207,6 +258,9 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             stone = catalogue.stone(props.key)
             if "KHR_materials_transmission" not in ext:  # exported without the twins
                 _fill_gem(gltf2_material, stone)
+            elif "KHR_materials_volume" not in ext and self.context is not None \
+                    and name in self.context.gem_thickness:
+                gem_volume(gltf2_material, stone, self.context.gem_thickness[name])
             current = ext.get("KHR_materials_specular")
             if current is None or not getattr(current, "extension", None):
                 # the exporter leaves an empty one when the values are glTF's defaults
@@ -265,6 +319,35 @@ def _role_of(obj) -> str:
     mat = obj.active_material
     kind = getattr(getattr(mat, "jewel_material", None), "kind", "") if mat else ""
     return {"gem": "stone", "metal": "metal"}.get(kind, "other")
+
+
+def _f32(x) -> float:
+    """``x`` as Blender stores it in a node socket (single precision), as the exporter reads it."""
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def gem_volume(gltf2_material, stone, thickness_m: float) -> None:
+    """``KHR_materials_volume`` of a gem in its glTF form (:mod:`.gltf`): what the exporter's
+    own ``export_volume`` writes for a Volume Absorption (the stone's absorption colour and
+    density) and a ``glTF Material Output`` node with ``thickness_m``: the same single
+    precision values, keys in its order, the extension right after
+    ``KHR_materials_transmission`` (where the exporter puts it) and the material single-sided
+    (the exporter's rule for volumes). Nothing if the thickness is 0 (the exporter's rule)."""
+    thickness = _f32(thickness_m)
+    if thickness == 0.0:
+        return
+    volume = {"attenuationColor": [_f32(float(c)) for c in stone.absorption.colour]}
+    density = _f32(float(stone.absorption.density_per_m))
+    volume["attenuationDistance"] = 1.0 / density if density != 0 else None
+    volume["thicknessFactor"] = thickness
+    ext = _extension("KHR_materials_volume", volume)
+    items = list(gltf2_material.extensions.items())
+    gltf2_material.extensions.clear()
+    for key, value in items:
+        gltf2_material.extensions[key] = value
+        if key == "KHR_materials_transmission":
+            gltf2_material.extensions["KHR_materials_volume"] = ext
+    gltf2_material.double_sided = False
 
 
 def _fill_gem(gltf2_material, stone) -> None:

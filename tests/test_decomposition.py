@@ -331,3 +331,23 @@ def test_scene_from_built_jewel_duck_typed():
     assert all("pin/base" in dec.depends[f"pin/row.stones#000{k}"] for k in range(3))
     assert dec.depends["pin/base"] == ()
     assert len(hull_points(np.random.default_rng(0).normal(size=(500, 3)))) < 500
+
+
+def test_projected_extents_are_the_per_direction_extremes_of_each_parts_points():
+    """_Projected computes every part's 8-DOP and depth interval for all directions in blocks
+    of parts with the same point count: the same float32 values as projecting each part's
+    points on each direction's axes one by one (mixed point counts: outer points and not)."""
+    from jewel_mirror.domain import decomposition as dec
+
+    scene = dec.pave_band_scene(60)
+    parts = sorted(scene.parts, key=lambda p: p.id)
+    for p in parts[1::3]:
+        p.geometry.outer = dec.outer_points(p.geometry.points, 8)
+    d, u, v, _ = dec.view_directions(scene.options.view)
+    proj = dec._Projected(parts, d, u, v)
+    for i, p in enumerate(parts):
+        pts = p.geometry.points if p.geometry.outer is None else p.geometry.outer
+        for j in range(len(d)):
+            values = pts @ proj.axes[j].T  # (points, 5)
+            assert np.array_equal(proj.lo[i, :, j], values.min(axis=0).astype(np.float32))
+            assert np.array_equal(proj.hi[i, :, j], values.max(axis=0).astype(np.float32))

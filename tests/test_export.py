@@ -539,3 +539,53 @@ def test_cli_blend_of_own_objects_whole_file_and_one_collection(bpy_empty, tmp_p
     proc = _cli(blend, "--out", out, "--collection", "Nope", "--jobs", "1")
     assert proc.returncode == 2
     assert "--collection" in proc.stderr and "Nope" in proc.stderr and "Studs" in proc.stderr
+
+
+def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_empty, tmp_path):
+    """The hook writes a gem's KHR_materials_volume (no glTF Material Output group node is put
+    into the material: that rebuilt the dependency graph of every object). It must be what
+    Blender's exporter itself writes for a Volume Absorption with the stone's colour and density
+    and that group node with the same thickness: same values, same key order, the extension at
+    the same place, the material single-sided; and no node group is left in the file."""
+    bpy = bpy_empty
+    from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
+
+    from jewel_mirror.addon import scene
+    from jewel_mirror.domain import catalogue, config
+    from jewel_mirror.export import gltf
+
+    root = scene.create_jewel(config.load(EXAMPLES / "crystal_brooch.json"))
+    groups_before = sorted(g.name for g in bpy.data.node_groups)
+    gltf.export_jewel(root, tmp_path / "ours", report=False)
+    assert sorted(g.name for g in bpy.data.node_groups) == groups_before
+    ours = {m["name"]: m for m in glb_json(tmp_path / "ours" / "crystal_brooch.glb")["materials"]}
+    topaz = ours["JM Gem topaz"]
+    volume = topaz["extensions"]["KHR_materials_volume"]
+    stone = catalogue.stone("topaz")
+    assert stone.absorption.density_per_m > 0  # the case with an attenuation distance
+
+    # the exporter's own volume: the nodes it reads, in the material, our hooks not enabled
+    mat = bpy.data.materials["JM Gem topaz"]
+    form = gltf._gem_form(mat)
+    absorb = form._add("ShaderNodeVolumeAbsorption")
+    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
+    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
+    saved_volume = [lk.from_socket for lk in form.out.inputs["Volume"].links]
+    mat.node_tree.links.new(absorb.outputs["Volume"], form.out.inputs["Volume"])
+    settings = form._add("ShaderNodeGroup")
+    settings.node_tree = bpy.data.node_groups.get(get_gltf_node_name()) \
+        or create_settings_group(get_gltf_node_name())
+    settings.inputs["Thickness"].default_value = volume["thicknessFactor"]
+    try:
+        gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)
+    finally:
+        form.restore()
+        for sock in saved_volume:
+            mat.node_tree.links.new(sock, form.out.inputs["Volume"])
+    ref = {m["name"]: m for m in glb_json(tmp_path / "ref.glb")["materials"]}["JM Gem topaz"]
+    ref_volume = ref["extensions"]["KHR_materials_volume"]
+    assert list(volume.items()) == list(ref_volume.items())
+    assert "attenuationDistance" in volume
+    assert topaz["doubleSided"] is ref["doubleSided"] is False
+    ours_order = [k for k in topaz["extensions"] if k in ref["extensions"]]
+    assert ours_order == list(ref["extensions"])
