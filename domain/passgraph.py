@@ -45,10 +45,11 @@ from .decomposition import (
 from .errors import JewelError
 
 FORMAT = "jewel_mirror.passgraph"
-VERSION = "1.0.0"
+VERSION = "1.1.0"
+"""1.1.0 added the ``image_based`` pass kind and shading; a reader takes any 1.x up to its own."""
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "passgraph.schema.json"
 PASS_KINDS = ("environment_cubemap", "colour", "mask", "blur", "shadow", "composite", "image_based")
-"""``shadow`` is reserved (a separate shadow-accumulation pass); 1.0.0 never writes one: as in
+"""``shadow`` is reserved (a separate shadow-accumulation pass); 1.x never writes one: as in
 the paper's step 8, shadows are layers of the composition (blurred masks, scaled and offset)."""
 IMAGE_BASED_BLENDS = ("nearest", "linear", "bezier")
 """``image_based`` passes: a jewel rendered from turntable captures (paper, section 2), its hull
@@ -381,11 +382,22 @@ def export_log(graph: PassGraph) -> list[str]:
 # --------------------------------------------------------------------------------------------
 # Validation
 # --------------------------------------------------------------------------------------------
+def readable_version(version) -> bool:
+    """True for a semantic version this reader understands: same major, minor not newer."""
+    try:
+        major, minor, _patch = (int(x) for x in str(version).split("."))
+    except ValueError:
+        return False
+    ours = tuple(int(x) for x in VERSION.split(".")[:2])
+    return major == ours[0] and minor <= ours[1]
+
+
 def validate(graph: PassGraph) -> None:
     """Raise :class:`JewelError` on a malformed graph: duplicate id, dangling input, cycle,
     passes out of topological order, unknown node, unused or unwritten resource."""
-    if graph.version != VERSION:
-        raise JewelError("version", graph.version, f"pass graph version {VERSION}")
+    if not readable_version(graph.version):
+        raise JewelError("version", graph.version,
+                         f"a pass graph version 1.x no newer than {VERSION}")
     for what, items in (("nodes", graph.nodes), ("resources", graph.resources),
                         ("passes", graph.passes), ("branches", graph.branches)):
         seen: set[str] = set()

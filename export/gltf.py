@@ -457,17 +457,25 @@ def context_for(graph: PassGraph, name: str, variants, passgraph_file: str):
 
 
 def _material_passes(ctx, objects) -> None:
-    """The pass ids of every material (from the nodes using it), and the nodes' ids and
-    extras for the hook (:func:`.hooks.jewel_nodes`, computed once here)."""
     from . import hooks
 
     hooks.jewel_nodes(objects, ctx)
     nodes = ctx.jewel_nodes
+
+    def id_of(o):
+        hit = nodes.get(o.name)
+        return hit[0] if hit is not None else hooks.stable_id(o)
+
+    collect_material_passes(ctx, objects, id_of)
+
+
+def collect_material_passes(ctx, objects, id_of) -> None:
+    """``ctx.material_passes``: for every material, the sorted ids of the passes that draw an
+    object using it (``id_of(object)`` is the object's glTF node id in ``ctx.node_passes``)."""
     for o in objects:
         if o.type != "MESH" or not o.data.materials:
             continue
-        hit = nodes.get(o.name)
-        passes = ctx.node_passes.get(hit[0] if hit is not None else hooks.stable_id(o), [])
+        passes = ctx.node_passes.get(id_of(o), [])
         if not passes:
             continue
         for mat in o.data.materials:

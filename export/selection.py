@@ -221,15 +221,7 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
                 if m is not None and m.name in ctx.dispersion:
                     thickness.setdefault(m.name, []).append(float(min(o.dimensions)))
     ctx.thickness = {k: round(float(np.mean(v)), 6) or 0.001 for k, v in thickness.items()}
-    for o in objs:
-        if o.type == "MESH":
-            passes = ctx.node_passes.get(ids[o.name], [])
-            for m in o.data.materials:
-                if m is not None:
-                    known = ctx.material_passes.setdefault(m.name, [])
-                    known.extend(p for p in passes if p not in known)
-    for v in ctx.material_passes.values():
-        v.sort()
+    gltf.collect_material_passes(ctx, objs, lambda o: ids[o.name])
     seconds = gltf.write_outputs(objs, Path(out_dir), name, fmt, [], ctx, graph, graph_json,
                                  _report(scene, name))
     paths = seconds.pop("paths")

@@ -47,7 +47,7 @@ own parts) keep the graph's order. Exact for opaque coverage; at soft edges a la
 mixes with the picture rather than with what lies behind alone. Outside z-scopes the order is
 the graph's.
 
-Extra passes of the preview (not in the domain graph 1.0.0, added here with the same shape):
+Extra passes of the preview (not in the domain graph 1.x, added here with the same shape):
 ``cloth_recolour`` (hue/saturation on the video through the tracked region's mask) and
 ``texture_overlay`` (an RGBA texture warped onto the tracked region by the anchors'
 homography), both read the video and feed the composite's background.

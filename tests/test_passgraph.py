@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import random
+import re
 import xml.etree.ElementTree as ET
 
 import jsonschema
@@ -29,6 +30,7 @@ from jewel_mirror.domain.decomposition import (
 from jewel_mirror.domain.errors import JewelError
 from jewel_mirror.domain.passgraph import (
     SCHEMA_PATH,
+    VERSION,
     PassInput,
     build_passgraph,
     export_log,
@@ -235,7 +237,18 @@ def test_json_matches_published_schema():
     for scene in (brooch_scene(), metal_only_scene(), enamel_scene(), pave_band_scene(30)):
         data = json.loads(to_json(build_passgraph(scene)))
         jsonschema.validate(data, schema, cls=jsonschema.Draft202012Validator)
-        assert data["version"] == schema["properties"]["version"]["const"]
+        assert data["version"] == VERSION
+        assert re.fullmatch(schema["properties"]["version"]["pattern"], VERSION)
+
+
+def test_reader_takes_older_minor_versions_and_refuses_newer_ones():
+    data = to_dict(build_passgraph(brooch_scene()))
+    assert from_json(json.dumps(dict(data, version="1.0.0"))).version == "1.0.0"
+    major, minor, _ = VERSION.split(".")
+    newer = f"{major}.{int(minor) + 1}.0"
+    with pytest.raises(JewelError) as info:
+        from_json(json.dumps(dict(data, version=newer)))
+    assert info.value.field == "version" and VERSION in info.value.expected
 
 
 def test_json_topological_and_references():
