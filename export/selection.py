@@ -108,10 +108,10 @@ def selection_objects(objects) -> list:
     return list(seen.values())
 
 
-def jewel_of_object(obj, chosen: set[str] | None = None) -> str:
-    """The jewel (branch) an object belongs to: see the module doc. ``chosen`` (names):
-    ancestors outside it still name the jewel (selecting a ring's meshes without its Empty
-    exports the same ring)."""
+def jewel_of_object(obj) -> str:
+    """The jewel (branch) an object belongs to: see the module doc. Ancestors that are not
+    exported still name the jewel (selecting a ring's meshes without its Empty exports the
+    same ring)."""
     top = obj
     while top.parent is not None:
         top = top.parent
@@ -128,10 +128,9 @@ def jewel_of_object(obj, chosen: set[str] | None = None) -> str:
 
 def stable_ids(objects) -> dict[str, str]:
     """{object name: ``JEWEL/OBJECT``, or ``JEWEL`` for the object the jewel is named after}."""
-    chosen = {o.name for o in objects}
     out = {}
     for o in objects:
-        jewel = jewel_of_object(o, chosen)
+        jewel = jewel_of_object(o)
         out[o.name] = jewel if jewel == o.name else f"{jewel}/{o.name}"
     return out
 
@@ -151,7 +150,6 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
         raise JewelError("selection", sorted(o.name for o in objects) or "nothing",
                          "at least one mesh object with a material")
     ids = stable_ids(objects)
-    chosen = {o.name for o in objects}
     hulls: dict[str, np.ndarray] = {}
     materials: dict[str, Material] = {}
     parts = []
@@ -174,7 +172,7 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
         world = to_mirror @ np.array(o.matrix_world, dtype=np.float64)
         pts = m_to_mm(hull @ world[:3, :3].T + world[:3, 3])
         role = {"gem": "stone", "metal": "metal"}.get(material.kind, "other")
-        parts.append(Part(ids[o.name], jewel_of_object(o, chosen), role, material,
+        parts.append(Part(ids[o.name], jewel_of_object(o), role, material,
                           Geometry(pts, convex=role == "stone")))
     return Scene(parts, options or SceneOptions()), ids
 
@@ -209,8 +207,7 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
     objs = selection_objects(objects)
     ctx = gltf.context_for(graph, name, [], f"{name}.passgraph.json")
     ctx.node_ids = ids
-    chosen = {o.name for o in objs}
-    ctx.node_jewel = {o.name: jewel_of_object(o, chosen) for o in objs}
+    ctx.node_jewel = {o.name: jewel_of_object(o) for o in objs}
     ctx.node_role = {p.id: p.role for p in scene.parts}
     ctx.dispersion = {m.name: m.abbe for m in {p.material.name: p.material for p in scene.parts}.values()
                       if m.abbe}
