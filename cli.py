@@ -9,6 +9,7 @@ unexpected failure. Subcommands that need Blender import the ``bpy`` module lazi
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from pathlib import Path
@@ -44,6 +45,10 @@ def blender_session():
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     register()
+    # Blender's and the exporter's modules are long-lived: moved out of the collector's view,
+    # a full collection no longer walks them (about 30 ms each, falling into any export)
+    gc.collect()
+    gc.freeze()
     return bpy
 
 
