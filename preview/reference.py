@@ -57,15 +57,18 @@ def _ior_sockets(mat):
 def dispersive_stones(scene, threshold: float = 0.0):
     """``(stones, log)``: ``{material: (n_R, n_G, n_B)}`` for the gem materials whose
     dispersion (B-G) is above ``threshold``, and one log line per gem material."""
-    stones, log = {}, []
+    stones, log, said = {}, [], set()
     for m, iors in stone_materials(scene).items():
         spread = float(m.jewel_material.dispersion_bg or 0.0)
         key = m.jewel_material.key
+        first = key not in said  # one line per gem (the preview has a copy per stone depth)
+        said.add(key)
         if spread > threshold and len(set(iors)) > 1:
             stones[m] = iors
-            log.append(f"dispersion: {key} (B-G {spread:g}) rendered per channel at IOR "
-                       f"R/G/B {iors[0]:.4f}/{iors[1]:.4f}/{iors[2]:.4f} (3 renders a frame)")
-        else:
+            if first:
+                log.append(f"dispersion: {key} (B-G {spread:g}) rendered per channel at IOR "
+                           f"R/G/B {iors[0]:.4f}/{iors[1]:.4f}/{iors[2]:.4f} (3 renders a frame)")
+        elif first:
             log.append(f"left out: dispersion of {key} (B-G {spread:g} <= {threshold:g}): "
                        "one render at its IOR")
     return stones, log

@@ -270,22 +270,17 @@ def _set_engine(scene, engine: str, samples: int, raytrace: bool = True):
 THICKNESS_NODE = "JM EEVEE Thickness"
 
 
-def _stone_thickness(mat, objs):
+PREVIEW_OF = "jewel_mirror_preview_of"
+"""Custom property on the preview's own copies of stone materials: the original's name."""
+
+
+def _stone_thickness(mat, depth: float) -> float:
     """EEVEE's thickness of a stone: the Material Output's ``Thickness`` = the stone's depth (m,
     the thinnest side of its bounds), through a Value node: EEVEE ignores the socket's own value
     when nothing is linked to it (it then guesses a thickness from the object's bounds), so the
     value is *linked* (node ``JM EEVEE Thickness``). With ``thickness_mode`` SLAB, EEVEE refracts
     twice through a slab that thick (the table and the culet side of the stone).
     Cycles ignores the socket."""
-    if not mat.use_nodes:
-        return None
-    sizes = []
-    for o in objs:
-        d = np.array(o.dimensions)
-        if d.size and d.min() > 0:
-            sizes.append(float(d.min()))
-    if not sizes:
-        return None
     nt = mat.node_tree
     out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
     if out is None or "Thickness" not in out.inputs:
@@ -295,12 +290,44 @@ def _stone_thickness(mat, objs):
         value = nt.nodes.new("ShaderNodeValue")
         value.name = value.label = THICKNESS_NODE
         value.location = (out.location[0] - 200, out.location[1] - 300)
-    value.outputs[0].default_value = max(sizes)
+    value.outputs[0].default_value = depth
     if not out.inputs["Thickness"].links:
         nt.links.new(value.outputs[0], out.inputs["Thickness"])
     mat.use_raytrace_refraction = True
     mat.thickness_mode = "SLAB"
     return value.outputs[0].default_value
+
+
+def _preview_stone_materials(roots) -> dict:
+    """``{material: [objects]}``: the preview's own copy of every stone material, one per stone
+    depth, with EEVEE's thickness linked (:func:`_stone_thickness`). The designer's shared
+    catalogue materials are never changed: the copies sit on object-linked slots of the
+    preview's objects (their meshes untouched) and go with :func:`remove_preview`."""
+    uses: dict = {}
+    for root in roots:
+        for o in root.children_recursive:
+            if o.type != "MESH":
+                continue
+            dims = [float(d) for d in o.dimensions]
+            if not dims or min(dims) <= 0:
+                continue
+            for i, slot in enumerate(o.material_slots):
+                m = slot.material
+                if m is None or not m.use_nodes or m.jewel_material.kind != "gem" or PREVIEW_OF in m:
+                    continue
+                uses.setdefault((m.name, round(min(dims), 6)), (m, []))[1].append((o, i))
+    out = {}
+    for (name, depth), (m, slots) in sorted(uses.items(), key=lambda kv: kv[0]):
+        copy = m.copy()
+        copy.name = f"{name} (preview)"
+        copy[PREVIEW_OF] = name
+        _stone_thickness(copy, depth)
+        for o, i in slots:
+            slot = o.material_slots[i]
+            slot.link = "OBJECT"
+            slot.material = copy
+        out[copy] = [o for o, _ in slots]
+    return out
 
 
 def _mask_material():
@@ -480,13 +507,7 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     scene.view_settings.view_transform = "Standard"
     scene.view_settings.look = "None"
     r.dither_intensity = 0.0
-    stones: dict = {}
-    for root in roots:
-        for o in root.children_recursive:
-            if o.type == "MESH" and o.active_material and o.active_material.jewel_material.kind == "gem":
-                stones.setdefault(o.active_material, []).append(o)
-    for mat, objs in stones.items():
-        _stone_thickness(mat, objs)
+    _preview_stone_materials(roots)
 
     # view layers, as the plan says
     # view layers: the first (the one a window shows, and the one whose depsgraph frame_set
@@ -730,4 +751,18 @@ def unregister_handler() -> None:
 def remove_preview(scene) -> None:
     """Delete a preview scene and its state."""
     _STATES.pop(scene.name, None)
+    collections = list(scene.collection.children_recursive)  # parents before children
+    objects = list(scene.objects)
+    data = list({o.data.as_pointer(): o.data for o in objects if o.data is not None}.values())
     bpy.data.scenes.remove(scene)
+    # what it made and nothing else uses any more: its collections, objects (the jewels' copies,
+    # anchors, camera), their data, and the stone materials made for it
+    for c in collections:
+        if c.users == 0:
+            bpy.data.collections.remove(c)
+    for o in objects:
+        if o.users == 0:
+            bpy.data.objects.remove(o)
+    bpy.data.batch_remove([d for d in data if d.users == 0])
+    for m in [m for m in bpy.data.materials if PREVIEW_OF in m and m.users == 0]:
+        bpy.data.materials.remove(m)

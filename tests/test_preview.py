@@ -538,23 +538,38 @@ def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     bpy = bpy_empty
     from jewel_mirror.preview import setup
 
+    shared = bpy.data.materials.get("JM Gem topaz")
+    before = None if shared is None else (len(shared.node_tree.nodes), shared.thickness_mode,
+                                          shared.use_raytrace_refraction)
     scene, state = _build(bpy, tmp_path, n=2, engine="eevee", samples=1, dispersion=0.02)
-    mat = bpy.data.materials["JM Gem topaz"]
+    crystal = next(o for o in scene.objects if o.name.endswith(":crystal"))
+    mat = crystal.active_material
+    # the preview's own copy: the designer's shared catalogue material is left as it was
+    assert mat[setup.PREVIEW_OF] == "JM Gem topaz" and mat.name != "JM Gem topaz"
+    shared = bpy.data.materials["JM Gem topaz"]
+    assert shared.node_tree.nodes.get(setup.THICKNESS_NODE) is None
+    if before is not None:
+        assert (len(shared.node_tree.nodes), shared.thickness_mode,
+                shared.use_raytrace_refraction) == before
     out = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
     # EEVEE ignores an unlinked Thickness socket: the stone's depth is linked to it
     link = out.inputs["Thickness"].links[0]
     assert link.from_node.name == setup.THICKNESS_NODE
-    crystal = next(o for o in scene.objects if o.name.endswith(":crystal"))
-    assert link.from_socket.default_value == pytest.approx(min(crystal.dimensions))
+    assert link.from_socket.default_value == pytest.approx(min(crystal.dimensions), abs=1e-6)
     assert mat.use_raytrace_refraction and mat.thickness_mode == "SLAB"
     assert scene.eevee.use_raytracing
     # topaz (B-G 0.014) is below the threshold: no per-channel renders, logged
     assert state.dispersive == {}
     assert any(line.startswith("left out: dispersion of topaz") for line in scene["jm_log"])
     s2, st2 = _build(bpy, tmp_path, n=2, engine="eevee", samples=1, dispersion=0.01)
-    assert list(st2.dispersive) == [mat] and len(set(st2.dispersive[mat])) == 3
+    [(m2, iors)] = st2.dispersive.items()
+    assert m2[setup.PREVIEW_OF] == "JM Gem topaz" and len(set(iors)) == 3
     assert any(line.startswith("dispersion: topaz") for line in s2["jm_log"])
     setup.remove_preview(s2)
+    setup.remove_preview(scene)
+    # removing the previews removes the materials made for them, not the shared one
+    assert not [m.name for m in bpy.data.materials if setup.PREVIEW_OF in m]
+    assert "JM Gem topaz" in bpy.data.materials
 
 
 def test_several_jewels_ordered_per_pixel_by_depth(bpy_empty, tmp_path):
