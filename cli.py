@@ -140,9 +140,32 @@ def run_validate(args) -> int:
 def _demo_args(p):
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     p.add_argument("--example", default="solitaire_ring", help="bundled example to build")
+    p.add_argument("--mirror-example", default="crystal_brooch",
+                   help="bundled example worn in the mirror preview (default: the paper's brooch)")
+    p.add_argument("--no-mirror", action="store_true",
+                   help="only the report and picture (no export, tracking or mirror preview)")
+
+
+DEMO_VIDEO = {"size": (240, 180), "frames": 12, "fps": 12.0, "samples": 8}
+"""The demo's generated mirror recording: small, so that the whole demo takes about a minute."""
+
+
+def _demo_subcommand(*argv) -> None:
+    """Run one of our subcommands as a child process (its own Blender session), its progress
+    lines passed through; a failure stops the demo with its exit code."""
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, argv)],
+                          cwd=str(ROOT.parent), stdin=subprocess.DEVNULL)
+    if proc.returncode != 0:
+        raise SystemExit(proc.returncode)
 
 
 def run_demo(args) -> int:
+    """The whole product on bundled samples: the example's report and picture; then, unless
+    ``--no-mirror``, the glTF + pass-graph export of both examples, a generated mirror recording
+    (a person's cloth moving, nothing downloaded), its anchors tracked, and the mirror preview
+    of the brooch worn on it (Cycles, a few samples)."""
     from .domain import config
 
     path = EXAMPLES / f"{args.example}.json"
@@ -150,6 +173,33 @@ def run_demo(args) -> int:
     cfg = config.load(path)
     for message in write_report_with_picture(cfg, args.out, 256, 16, source=str(path)):
         step(message)
+    if args.no_mirror:
+        return 0
+    mirror = EXAMPLES / f"{args.mirror_example}.json"
+    config.load(mirror)  # a bad example fails here, before any work
+    out = Path(args.out)
+    step("demo: export (glTF + pass graph + report)")
+    _demo_subcommand("export", path, *([mirror] if mirror != path else []),
+                     "--out", out / "export", "--jobs", "1")
+    from .tracking import synthetic
+
+    w, h = DEMO_VIDEO["size"]
+    region = (int(w * 0.3), int(h * 0.3), int(w * 0.7), int(h * 0.7))
+    anchor = ((region[0] + region[2]) // 2, (region[1] + region[3]) // 2)
+    video = out / "mirror.avi"
+    step(f"demo: recording a mirror video ({w}x{h}, {DEMO_VIDEO['frames']} frames) -> {video}")
+    seq = synthetic.make_sequence(w, h, DEMO_VIDEO["frames"], image="coffee", noise=0.5,
+                                  fps=DEMO_VIDEO["fps"], region=region, anchor=anchor)
+    synthetic.write_video(seq.frames, str(video), DEMO_VIDEO["fps"])
+    anchors = out / "mirror.ANCHORS.json"
+    step("demo: tracking the anchor")
+    _demo_subcommand("track", video, "--region", ",".join(map(str, region)),
+                     "--anchor", ",".join(map(str, anchor)), "--out", anchors)
+    step("demo: mirror preview")
+    _demo_subcommand("preview", mirror, video, anchors, "--out", out / "preview.mp4",
+                     "--engine", "cycles", "--samples", DEMO_VIDEO["samples"],
+                     "--log", out / "preview.log")
+    step(f"demo: done, see {out}")
     return 0
 
 
@@ -158,7 +208,8 @@ def _subcommands():
         "report": (_report_args, run_report, "build a jewel and print (and write) its product report"),
         "validate": (_validate_args, run_validate, "check jewel files against the schema"),
         "schema": (_schema_args, run_schema, "print the JSON Schema of jewel files"),
-        "demo": (_demo_args, run_demo, "build a bundled example and write its report and picture"),
+        "demo": (_demo_args, run_demo,
+                 "the whole product on bundled samples: report, export, tracking, mirror preview"),
     }
     try:
         from .tracking import cli as tracking_cli

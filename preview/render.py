@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from ..domain.config import publish
 from ..domain.errors import JewelError
 
 
@@ -74,7 +75,7 @@ class VideoOut:
         if not self.frames or not os.path.getsize(self.tmp):
             self.abort()
             raise JewelError("--out", self.path, "at least one rendered frame")
-        os.replace(self.tmp, self.path)
+        publish(self.tmp, self.path)
         return self.path
 
     def abort(self) -> None:

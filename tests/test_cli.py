@@ -56,13 +56,16 @@ def test_schema_command_prints_the_published_schema():
 
 
 @pytest.mark.slow
-def test_demo_writes_report_files_and_a_rendered_picture(tmp_path):
-    """The README's demo: one tiny Cycles render (shared: the only render of this suite)."""
+def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
+    """The README's demo: report + picture, export, a generated mirror video tracked, and the
+    mirror preview of the brooch on it (tiny Cycles renders)."""
     proc = cli("demo", "--out", tmp_path / "demo", timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
-    assert names == ["solitaire_ring.png", "solitaire_ring.report.csv", "solitaire_ring.report.html",
+    assert names == ["export", "mirror.ANCHORS.json", "mirror.avi", "preview.log", "preview.mp4",
+                     "solitaire_ring.png", "solitaire_ring.report.csv", "solitaire_ring.report.html",
                      "solitaire_ring.report.json"]
+    _check_demo_mirror(tmp_path / "demo", proc.stderr)
     png = (tmp_path / "demo" / "solitaire_ring.png").read_bytes()
     assert png.startswith(b"\x89PNG")
     import numpy as np
@@ -81,3 +84,31 @@ def test_demo_writes_report_files_and_a_rendered_picture(tmp_path):
     assert report["stones"][0]["carat_each"] == pytest.approx(1.0, abs=1e-3)
     assert "data:image/png;base64," in (tmp_path / "demo" / "solitaire_ring.report.html").read_text()
     assert "rendering" in proc.stderr
+
+
+def _check_demo_mirror(out, stderr):
+    import cv2
+    import numpy as np
+
+    for jewel in ("solitaire_ring", "crystal_brooch"):
+        assert (out / "export" / f"{jewel}.glb").read_bytes()[:4] == b"glTF"
+        graph = json.loads((out / "export" / f"{jewel}.passgraph.json").read_text())
+        assert graph["passes"][-1]["output"] == "screen"
+    anchors = json.loads((out / "mirror.ANCHORS.json").read_text())
+    assert anchors["frame_count"] == 12 and not any(f["lost"] for f in anchors["frames"])
+    video, preview = cv2.VideoCapture(str(out / "mirror.avi")), cv2.VideoCapture(str(out / "preview.mp4"))
+    frames = 0
+    while True:
+        ok_v, raw = video.read()
+        ok_p, shown = preview.read()
+        if not (ok_v and ok_p):
+            break
+        frames += 1
+        assert shown.shape == raw.shape == (180, 240, 3)
+        # the mirror shows the recording flipped, with the brooch on it: a compact part of the
+        # picture differs from the flipped recording, the rest is the recording
+        changed = np.abs(shown.astype(int) - raw[:, ::-1].astype(int)).max(axis=2) > 40
+        assert 0.005 < changed.mean() < 0.3, (frames, changed.mean())
+    assert frames == 12 and not (ok_v or ok_p)
+    assert "frame 11 (12/12)" in stderr and "demo: done" in stderr
+

@@ -288,6 +288,9 @@ def test_cli_render_writes_video_with_progress(rendered):
     frames = iio.imread(out, index=None)
     assert frames.shape == (4, H, W, 3) and np.all(np.isfinite(frames))
     assert not [f for f in os.listdir(out.parent) if "partial" in f]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's private 0600
     # black and white frames went through (the environment too) without breaking the picture
     assert frames[1].mean() < 60 and frames[2].mean() > 150
 

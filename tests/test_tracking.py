@@ -229,6 +229,9 @@ def test_cli_writes_valid_anchors(video, tmp_path, capsys):
                     f["anchor"][1] - s.anchors[f["index"]][1]) for f in good]
     assert max(err) < 1.5  # through MJPG compression
     assert "frames" in capsys.readouterr().err
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's private 0600
 
 
 def test_cli_rigid(tmp_path):

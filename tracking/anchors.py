@@ -12,11 +12,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..domain.config import write_atomic
 from ..domain.errors import JewelError
 
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "anchors.schema.json"
@@ -127,23 +127,11 @@ def write_anchors(path, doc: dict) -> str:
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise JewelError("--out", path, "a file in an existing folder")
+    text = json.dumps(doc, indent=1, sort_keys=True, allow_nan=False) + "\n"
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".anchors-", suffix=".tmp", dir=folder)
+        write_atomic(path, text)
     except OSError as e:
-        raise JewelError("--out", path, f"a writable location ({e.strerror})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1, sort_keys=True, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except OSError as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         raise JewelError("--out", path, f"a writable file ({e.strerror})") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
