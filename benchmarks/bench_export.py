@@ -6,8 +6,8 @@ Per jewel (best of ``--repeat``, the two measurements alternated in the same pro
 * ``bare``: Blender's glTF exporter on the jewel's objects, nothing of ours (no twins, no
   hooks, our add-on not even visible to the exporter);
 * ``full``: :func:`jewel_mirror.export.gltf.export_jewel` without the product report:
-  decomposition + pass graph (JSON + XML) + export twins + variants + hooks + the same
-  exporter + atomic writes. ``ratio = full / bare`` (goal < 1.3);
+  decomposition + pass graph (JSON; the XML is opt-in and not written) + export twins +
+  variants + hooks + the same exporter + atomic writes. ``ratio = full / bare`` (goal < 1.3);
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
 
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
               f"{r['ratio']:>6.2f} {r['report_s']:>9.3f}")
     print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
           "(JSON); gltf+hooks = twins + variants + the exporter with our hooks (bare: the "
-          "exporter alone); the rest of full is the XML writer and the atomic writes")
+          "exporter alone); the rest of full is the atomic writes (no XML: opt-in)")
     if not args.no_batch:
         b = bench_batch(args.batch)
         print(f"batch of {b['jewels']}: serial (--jobs 1) {b['serial_s']:.2f} s, "

@@ -101,15 +101,26 @@ class Geometry:
     points, conservatively larger); ``points`` stay exact for the silhouette containment test."""
 
     def __post_init__(self):
-        self.points = np.ascontiguousarray(self.points, dtype=np.float64).reshape(-1, 3)
+        self.points = _rows3(self.points)
         if self.outer is not None:
-            self.outer = np.ascontiguousarray(self.outer, dtype=np.float64).reshape(-1, 3)
+            self.outer = _rows3(self.outer)
         if self.bounds is None:
             if len(self.points):
                 self.bounds = np.stack([self.points.min(axis=0), self.points.max(axis=0)])
             else:
                 self.bounds = np.zeros((2, 3))
-        self.bounds = np.asarray(self.bounds, dtype=np.float64).reshape(2, 3)
+        b = self.bounds
+        if not (type(b) is np.ndarray and b.dtype == np.float64 and b.shape == (2, 3)):
+            self.bounds = np.asarray(b, dtype=np.float64).reshape(2, 3)
+
+
+def _rows3(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 (n, 3) array; ``a`` itself when it already is one
+    (:func:`scene_from_built` hands every instance such rows: no conversion per instance)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 3 \
+            and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3)
 
 
 @dataclass
@@ -286,28 +297,27 @@ def _check_scene(scene: Scene) -> None:
     seen: set[str] = set()
     checked: dict[int, Material] = {}
     for i, part in enumerate(scene.parts):
-        where = f"parts[{i}]"
         if not isinstance(part.id, str) or not part.id:
-            raise JewelError(f"{where}.id", part.id, "a non-empty string")
+            raise JewelError(f"parts[{i}].id", part.id, "a non-empty string")
         if part.id in seen:
-            raise JewelError(f"{where}.id", part.id, "an id used by no other part")
+            raise JewelError(f"parts[{i}].id", part.id, "an id used by no other part")
         seen.add(part.id)
         if not isinstance(part.jewel, str) or not part.jewel:
-            raise JewelError(f"{where}.jewel", part.jewel, "a non-empty string")
+            raise JewelError(f"parts[{i}].jewel", part.jewel, "a non-empty string")
         if part.role not in ROLES:
-            raise JewelError(f"{where}.role", part.role, f"one of {ROLES}")
+            raise JewelError(f"parts[{i}].role", part.role, f"one of {ROLES}")
         m = part.material
         if id(m) not in checked:  # instances share one material object: checked once
             if m.kind not in MATERIAL_KINDS:
-                raise JewelError(f"{where}.material.kind", m.kind, f"one of {MATERIAL_KINDS}")
-            require_range(f"{where}.material.ior", m.ior, 1.0, 4.0)
-            require_range(f"{where}.material.transmission", m.transmission, 0.0, 1.0)
-            require_range(f"{where}.material.metallic", m.metallic, 0.0, 1.0)
-            require_range(f"{where}.material.roughness", m.roughness, 0.0, 1.0)
+                raise JewelError(f"parts[{i}].material.kind", m.kind, f"one of {MATERIAL_KINDS}")
+            require_range(f"parts[{i}].material.ior", m.ior, 1.0, 4.0)
+            require_range(f"parts[{i}].material.transmission", m.transmission, 0.0, 1.0)
+            require_range(f"parts[{i}].material.metallic", m.metallic, 0.0, 1.0)
+            require_range(f"parts[{i}].material.roughness", m.roughness, 0.0, 1.0)
             checked[id(m)] = m
         pts = part.geometry.points
         if pts.shape[0] == 0:
-            raise JewelError(f"{where}.geometry.points", pts.shape, "a non-empty finite (n, 3) set")
+            raise JewelError(f"parts[{i}].geometry.points", pts.shape, "a non-empty finite (n, 3) set")
     if scene.parts:
         finite = [np.isfinite(p.geometry.points).all() for p in scene.parts] \
             if not np.isfinite(np.concatenate([p.geometry.points for p in scene.parts])).all() \
@@ -1132,13 +1142,18 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
             rot, shift = mats[:, :3, :3], mats[:, :3, 3, None]
             cols = rot @ hull.T + shift  # (k, 3, points): batched matmul, contiguous reductions
             bounds_all = np.stack([cols.min(axis=2), cols.max(axis=2)], axis=1)
-            pts_all = cols.transpose(0, 2, 1)
-            out_all = None if outer is None else (rot @ outer.T + shift).transpose(0, 2, 1)
+            # contiguous once for all instances: each Geometry then takes its rows as they are
+            # (a strided view per instance was copied by Geometry, 1000 small copies)
+            pts_all = np.ascontiguousarray(cols.transpose(0, 2, 1))
+            out_all = None if outer is None else \
+                np.ascontiguousarray((rot @ outer.T + shift).transpose(0, 2, 1))
+            convex = role == "stone"
+            part_id = bp.id
             for k in range(len(mats)):
-                pid = node_id.format(jewel=jid, part=bp.id) if single else \
-                    instance_id.format(jewel=jid, part=bp.id, k=k)
+                pid = node_id.format(jewel=jid, part=part_id) if single else \
+                    instance_id.format(jewel=jid, part=part_id, k=k)
                 parts.append(Part(pid, jid, role, material,
-                                  Geometry(pts_all[k], bounds_all[k], convex=role == "stone",
+                                  Geometry(pts_all[k], bounds_all[k], convex=convex,
                                            outer=None if out_all is None else out_all[k]),
                                   instance_of=group))
     return Scene(parts, options or SceneOptions())

@@ -561,14 +561,23 @@ def _check_floats(value, path="") -> None:
             _check_floats(v, f"{path}[{i}]")
 
 
-def to_json(graph: PassGraph) -> str:
+def to_json(graph: PassGraph, validated: bool = False) -> str:
     """Deterministic JSON: sorted keys, passes in topological order, resources and nodes by id,
-    no timestamps, floats as built (6 significant digits), LF line ends."""
-    validate(graph)
+    no timestamps, floats as built (6 significant digits), LF line ends.
+
+    The graph is checked (:func:`validate`) first unless the caller says it just was
+    (``validated=True``: e.g. the export, for the graph :func:`build_passgraph` returned
+    unchanged). A non-finite number is a :class:`JewelError` naming its path."""
+    if not validated:
+        validate(graph)
     data = to_dict(graph)
-    _check_floats(data)
-    return json.dumps(data, sort_keys=True, indent=1, ensure_ascii=True, allow_nan=False,
-                      separators=(",", ": ")) + "\n"
+    try:
+        text = json.dumps(data, sort_keys=True, indent=1, ensure_ascii=True, allow_nan=False,
+                          separators=(",", ": "))
+    except ValueError:  # NaN or infinity somewhere (allow_nan=False): say where
+        _check_floats(data)
+        raise
+    return text + "\n"
 
 
 _SCHEMA = None

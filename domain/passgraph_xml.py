@@ -55,8 +55,11 @@ def _param(name, value, indent: str, out: list[str]) -> None:
                    f' value={quoteattr(shown)}/>')
 
 
-def to_xml(graph: PassGraph) -> str:
-    validate(graph)
+def to_xml(graph: PassGraph, validated: bool = False) -> str:
+    """The XML document of ``graph``, checked first (:func:`~.passgraph.validate`) unless the
+    caller just did (``validated=True``)."""
+    if not validated:
+        validate(graph)
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f"<passgraph{_attrs([('format', FORMAT), ('version', graph.version)])}"
            f"{_attrs([('screen', list(graph.screen))])}>"]

@@ -104,8 +104,9 @@ def _session():
     return _SESSION
 
 
-def run_job(job: Job, out_dir: str, fmt: str) -> list[Outcome]:
-    """Export one job in this process (its ``bpy``); never raises."""
+def run_job(job: Job, out_dir: str, fmt: str, xml: bool = False) -> list[Outcome]:
+    """Export one job in this process (its ``bpy``); never raises. ``xml``: also write
+    ``NAME.passgraph.xml``."""
     t0 = time.perf_counter()
     try:
         bpy = _session()
@@ -125,7 +126,7 @@ def run_job(job: Job, out_dir: str, fmt: str) -> list[Outcome]:
             roots = [(o, None) for o in sorted(bpy.data.objects, key=lambda o: o.name)
                      if o.jewel.is_jewel and o.parent is None]
             if job.collection or not roots:
-                return [_export_own(job, out_dir, fmt, t0)]
+                return [_export_own(job, out_dir, fmt, t0, xml)]
     except JewelError as err:
         return [Outcome(job.source, job.name or Path(job.source).stem, False, str(err), True,
                         seconds=time.perf_counter() - t0)]
@@ -137,7 +138,7 @@ def run_job(job: Job, out_dir: str, fmt: str) -> list[Outcome]:
         t1 = time.perf_counter()
         name = root.name
         try:
-            result = gltf.export_jewel(root, out_dir, fmt, variants=variants)
+            result = gltf.export_jewel(root, out_dir, fmt, variants=variants, xml=xml)
             outcomes.append(Outcome(job.source, result.name, True,
                                     paths=[str(p) for p in result.paths],
                                     seconds=time.perf_counter() - (t0 if len(roots) == 1 else t1),
@@ -151,7 +152,7 @@ def run_job(job: Job, out_dir: str, fmt: str) -> list[Outcome]:
     return outcomes
 
 
-def _export_own(job: Job, out_dir: str, fmt: str, t0: float) -> Outcome:
+def _export_own(job: Job, out_dir: str, fmt: str, t0: float, xml: bool = False) -> Outcome:
     """A .blend's own objects (not jewels of the extension): the named collection's, or all
     mesh objects of the file, as one model (:mod:`.selection`)."""
     import bpy
@@ -173,7 +174,7 @@ def _export_own(job: Job, out_dir: str, fmt: str, t0: float) -> Outcome:
             if not any(o.type == "MESH" for o in objects):
                 raise JewelError("input", job.source, "a .blend holding jewels or mesh objects")
         name = "".join(c if c.isalnum() or c in "_-" else "_" for c in name) or "model"
-        result = selection.export_selection(objects, out_dir, name, fmt)
+        result = selection.export_selection(objects, out_dir, name, fmt, xml=xml)
         return Outcome(job.source, result.name, True, paths=[str(p) for p in result.paths],
                        seconds=time.perf_counter() - t0, log=result.log)
     except JewelError as err:
@@ -239,11 +240,12 @@ def _start_pool(workers: int):
 
 
 def export_all(sources, out_dir, fmt: str = "glb", jobs: int = 0, progress=None,
-               collection: str = "") -> list[Outcome]:
+               collection: str = "", xml: bool = False) -> list[Outcome]:
     """Export every jewel of ``sources`` into ``out_dir``; returns one outcome per jewel (input
     order). ``jobs``: worker processes (0: one per CPU, at most one per job; 1: in this
     process). ``progress(done, total, outcome)`` is called as each jewel finishes.
     ``collection``: for .blend inputs, the collection whose objects are exported as one model.
+    ``xml``: also write each jewel's ``NAME.passgraph.xml``.
 
     With several workers, they are started *before* the inputs are read and checked, so that
     their Blender start (about a second each) overlaps the parent's own work; the longest jobs
@@ -253,14 +255,15 @@ def export_all(sources, out_dir, fmt: str = "glb", jobs: int = 0, progress=None,
     workers = max(1, min(workers, len(sources)))
     pool = _start_pool(workers) if workers > 1 else None
     try:
-        return _export_all(sources, str(out_dir), fmt, pool, workers, progress, collection)
+        return _export_all(sources, str(out_dir), fmt, pool, workers, progress, collection, xml)
     finally:
         if pool is not None:
             pool.terminate()
             pool.join()
 
 
-def _export_all(sources, out_dir, fmt, pool, workers, progress, collection) -> list[Outcome]:
+def _export_all(sources, out_dir, fmt, pool, workers, progress, collection,
+                xml=False) -> list[Outcome]:
     planned, failed = plan(sources, collection)
     total = len(planned) + len(failed)
     done = 0
@@ -281,7 +284,7 @@ def _export_all(sources, out_dir, fmt, pool, workers, progress, collection) -> l
         return [o for i in sorted(results) for o in results[i]]
     if pool is None:
         for job in planned:
-            outs = run_job(job, out_dir, fmt)
+            outs = run_job(job, out_dir, fmt, xml)
             results[order[job.source]] = outs
             report(outs)
     else:
@@ -289,7 +292,7 @@ def _export_all(sources, out_dir, fmt, pool, workers, progress, collection) -> l
         # long jewel at the end; one job per message (chunksize 1) keeps the workers balanced
         longest_first = sorted(planned, key=lambda j: -j.cost)
         for job, outs in pool.imap_unordered(_run_packed,
-                                             [(j, out_dir, fmt) for j in longest_first]):
+                                             [(j, out_dir, fmt, xml) for j in longest_first]):
             results[order[job.source]] = outs
             report(outs)
     return [o for i in sorted(results) for o in results[i]]

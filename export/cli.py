@@ -2,7 +2,7 @@
 """``python -m jewel_mirror export``: export jewels for the runtime mirror (what CI runs)::
 
     python -m jewel_mirror export CONFIG_OR_BLEND... --out DIR [--format glb|gltf] [--jobs N]
-        [--collection NAME]
+        [--collection NAME] [--xml]
 
 A ``.blend`` gives every jewel of the extension in it; one without any (a designer's own
 model) gives all its mesh objects as one model named after the file, and ``--collection NAME``
@@ -10,7 +10,7 @@ the objects of that collection, named after it, classified from their materials
 (:mod:`.selection`).
 
 For every jewel NAME: ``NAME.glb`` (``--format gltf``: ``NAME.gltf`` + ``NAME.bin``),
-``NAME.passgraph.json``, ``NAME.passgraph.xml`` and ``NAME.report.json`` in DIR, each written
+``NAME.passgraph.json`` and ``NAME.report.json`` (``--xml``: also ``NAME.passgraph.xml``) in DIR, each written
 atomically (a failed export leaves earlier good output untouched). Jewels are exported in
 parallel worker processes (``--jobs``, default one per CPU), a progress line per jewel on
 stderr, a summary at the end. Exit code 0 if every jewel was written, 2 if some input was wrong
@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=".blend inputs: export the objects of this collection as one model of "
                         "one's own, classified from their materials (without it: every jewel of "
                         "the file, or all its mesh objects if it has none)")
+    parser.add_argument("--xml", action="store_true",
+                        help="also write NAME.passgraph.xml (the pass graph's XML form)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines, only failures")
 
 
@@ -66,7 +68,7 @@ def run(args) -> int:
     os.dup2(2, 1)
     try:
         outcomes = export_all(args.inputs, args.out, args.format, args.jobs, progress,
-                              args.collection)
+                              args.collection, getattr(args, "xml", False))
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Export one jewel: ``NAME.glb`` (or ``.gltf`` + ``.bin``) through Blender's own exporter,
-``NAME.passgraph.json`` / ``.xml`` and ``NAME.report.json``, all written atomically.
+``NAME.passgraph.json``, ``NAME.report.json`` and, when asked (``xml=True``),
+``NAME.passgraph.xml``, all written atomically.
 
 **Materials.** Our materials are thin instances of the ``JM Gem`` / ``JM Metal`` node groups
 (:mod:`jewel_mirror.nodes.materials`); io_scene_gltf2 does not look into group nodes, so it
@@ -452,7 +453,10 @@ def context_for(graph: PassGraph, name: str, variants, passgraph_file: str):
     ctx.root_extras = {"format": EXPORT_FORMAT, "version": EXPORT_VERSION, "jewel": name,
                        "passgraph": passgraph_file, "passgraph_version": graph.version,
                        "frame": "model (front +Z, Blender Z up; glTF +Y up)",
-                       "variants": [v for v, _ in variants]}
+                       "variants": [v for v, _ in variants],
+                       # what every node's extras.jewel_mirror holds: its jewel, role and shading
+                       # are the pass graph's nodes[], the passes drawing it those listing it
+                       "node_extras": ["id"]}
     return ctx
 
 
@@ -472,13 +476,19 @@ def _material_passes(ctx, objects) -> None:
 def collect_material_passes(ctx, objects, id_of) -> None:
     """``ctx.material_passes``: for every material, the sorted ids of the passes that draw an
     object using it (``id_of(object)`` is the object's glTF node id in ``ctx.node_passes``)."""
+    done: set = set()  # (mesh, passes) already collected: a pave's stones share both
     for o in objects:
-        if o.type != "MESH" or not o.data.materials:
+        if o.type != "MESH":
             continue
-        passes = ctx.node_passes.get(id_of(o), [])
+        passes = ctx.node_passes.get(id_of(o))
         if not passes:
             continue
-        for mat in o.data.materials:
+        me = o.data
+        key = (me.name, tuple(passes))
+        if key in done:
+            continue
+        done.add(key)
+        for mat in me.materials:
             if mat is not None:
                 known = ctx.material_passes.setdefault(mat.name, [])
                 known.extend(p for p in passes if p not in known)
@@ -532,9 +542,9 @@ def _built(root, cfg):
 
 
 def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, graph: PassGraph,
-                  graph_json: str, rep_json: str | None) -> dict:
-    """Export ``objects`` with Blender's exporter and write the pass graph (JSON, XML) and the
-    report beside it, all into a temporary folder in ``out_dir`` first and moved into place
+                  graph_json: str, rep_json: str | None, xml: bool = False) -> dict:
+    """Export ``objects`` with Blender's exporter and write the pass graph (JSON; XML too if
+    ``xml``) and the report beside it, all into a temporary folder in ``out_dir`` first and moved into place
     (``os.replace``) only when all of it succeeded: a failed export leaves any earlier output
     untouched. Returns {"gltf": s, "write": s, "paths": [final paths]}."""
     t2 = time.perf_counter()
@@ -546,7 +556,9 @@ def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, grap
         export_objects(objects, model, fmt, parsed, ctx)
         t3 = time.perf_counter()
         (tmp / f"{name}.passgraph.json").write_text(graph_json, encoding="utf-8", newline="\n")
-        (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph), encoding="utf-8", newline="\n")
+        if xml:  # ``graph`` is the one ``graph_json`` was written from: validated there
+            (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph, validated=True),
+                                                        encoding="utf-8", newline="\n")
         if rep_json is not None:
             (tmp / f"{name}.report.json").write_text(rep_json, encoding="utf-8", newline="\n")
         produced = sorted(p for p in tmp.iterdir() if p.is_file())
@@ -564,9 +576,10 @@ def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, grap
 
 
 def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneOptions | None = None,
-                 report: bool = True) -> ExportResult:
+                 report: bool = True, xml: bool = False) -> ExportResult:
     """Export the jewel under ``root`` to ``out_dir``: ``NAME.glb`` (or ``NAME.gltf`` +
-    ``NAME.bin``), ``NAME.passgraph.json``, ``NAME.passgraph.xml``, ``NAME.report.json``.
+    ``NAME.bin``), ``NAME.passgraph.json``, ``NAME.report.json`` and, if ``xml``,
+    ``NAME.passgraph.xml`` (the paper-style second writer, opt-in).
 
     Everything is written into a temporary folder beside the outputs first and moved into
     place (``os.replace``) only when all of it succeeded: a failed export leaves any earlier
@@ -587,7 +600,8 @@ def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneO
     graph = passgraph_of(built, options)
     name = cfg.name
     graph = _edited(graph, name)
-    graph_json = to_json(graph)
+    # validated once: by build_passgraph, or (edited in the node tree) by from_dict
+    graph_json = to_json(graph, validated=True)
     t1 = time.perf_counter()
     rep_json = jreport.to_json(jreport.product_report(built, weights.jewel_weights(built))) \
         if report else None
@@ -595,7 +609,8 @@ def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneO
     objects = jewel_objects(root)
     ctx = context_for(graph, name, parsed, f"{name}.passgraph.json")
     _material_passes(ctx, objects)
-    timing = write_outputs(objects, out_dir, name, fmt, parsed, ctx, graph, graph_json, rep_json)
+    timing = write_outputs(objects, out_dir, name, fmt, parsed, ctx, graph, graph_json, rep_json,
+                           xml)
     t4 = time.perf_counter()
     paths = timing.pop("paths")
     t3 = t4 - timing["write"]

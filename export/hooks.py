@@ -11,9 +11,14 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
 
 * ``gather_node_hook``: the node's name becomes its *stable id* (``jewel/part``,
   ``jewel/part#0007`` for an instanced pave stone, ``jewel`` for the root; ``JEWEL/OBJECT`` for
-  a designer's own objects, :mod:`.selection`), the id the pass graph references;
-  ``extras.jewel_mirror`` = ``{"id", "jewel", "role", "shading", "passes"}`` (for an export
-  from :mod:`.gltf` computed once beforehand, :func:`jewel_nodes`).
+  a designer's own objects, :mod:`.selection`), the id the pass graph references, and
+  ``extras.jewel_mirror`` = ``{"id"}``, nothing else, in an export with a pass graph (:mod:`.gltf`,
+  :mod:`.selection`; computed once beforehand, :func:`jewel_nodes`): the node's jewel, role and
+  shading are in the pass graph's ``nodes``, the passes that draw it are those whose ``draws``
+  list its id (a copy in every node added 150 KB of JSON to a 1000-stone pave). A designer's own
+  node also carries its Blender ``object`` name, and its ``jewel`` and ``role`` when the graph
+  has no node of it (an Empty). Without a pass graph (a plain File > Export of a jewel):
+  ``{"id", "jewel", "role", "part" | "instance_of"}``.
 * ``gather_material_hook``: ``KHR_materials_dispersion`` (glTF: ``dispersion = 20 / V_d``, the
   Abbe number) from the catalogue; ``KHR_materials_specular`` stated explicitly for stones (the
   exporter drops it when it has default values, the runtime should not have to guess);
@@ -87,26 +92,35 @@ def stable_id(obj) -> str:
     return _stable_id_under(obj, root)
 
 
-def _stable_id_under(obj, root) -> str:
-    """:func:`stable_id` of ``obj`` whose jewel root (:func:`_root_of`) is ``root``."""
+def _stable_id_under(obj, root, name: str | None = None) -> str:
+    """:func:`stable_id` of ``obj`` (named ``name``, its ``obj.name`` if None) whose jewel
+    root (:func:`_root_of`) is ``root``."""
     if obj is root:
         return root.name
+    if name is None:
+        name = obj.name
     props = getattr(obj, "jewel_part", None)
-    if props is not None and props.is_part:
+    if props is None:
+        return name
+    if props.is_part:
         return f"{root.name}/{props.part_id}"
-    prefix = f"{root.name}:"
-    if props is not None and props.instance_of and obj.name.startswith(prefix):
-        m = INSTANCE_NAME.match(obj.name[len(prefix):])
-        if m:
-            return f"{root.name}/{m['part']}#{int(m['k']):04d}"
-    return obj.name
+    if props.instance_of:
+        prefix = f"{root.name}:"
+        if name.startswith(prefix):
+            m = INSTANCE_NAME.match(name[len(prefix):])
+            if m:
+                return f"{root.name}/{m['part']}#{int(m['k']):04d}"
+    return name
 
 
 def jewel_node(obj, root, context: ExportContext | None) -> tuple[str, dict]:
     """(stable id, ``extras.jewel_mirror``) of the glTF node of ``obj``, an object of the jewel
-    under ``root`` (:func:`_root_of`): ``{"id", "jewel", "role", "part" | "instance_of",
-    "shading", "passes"}`` (shading and passes where the export's pass graph has them)."""
+    under ``root`` (:func:`_root_of`): ``{"id"}`` in an export with a pass graph (``context``
+    with :attr:`ExportContext.root_extras`: the graph has the rest), else ``{"id", "jewel",
+    "role", "part" | "instance_of"}``."""
     sid = _stable_id_under(obj, root)
+    if context is not None and context.root_extras:
+        return sid, {"id": sid}
     if obj is root:
         info = {"id": sid, "jewel": root.name, "role": "jewel"}
     else:
@@ -116,11 +130,6 @@ def jewel_node(obj, root, context: ExportContext | None) -> tuple[str, dict]:
             info["part"] = props.part_id
         else:
             info["instance_of"] = props.instance_of
-    if context is not None:
-        if sid in context.node_shading:
-            info["shading"] = context.node_shading[sid]
-        if sid in context.node_passes:
-            info["passes"] = list(context.node_passes[sid])
     return sid, info
 
 
@@ -132,18 +141,25 @@ def jewel_nodes(objects, context: ExportContext) -> None:
     carried down from its parent (what :func:`_root_of` finds, without walking up again)."""
     roots: dict[str, object] = {}
     out = context.jewel_nodes
+    ids_only = bool(context.root_extras)  # {"id"} only: see jewel_node
     for o in objects:
+        name = o.name
         jewel = getattr(o, "jewel", None)
         if jewel is not None and jewel.is_jewel:
             root = o
-        elif o.parent is not None and o.parent.name in roots:
-            root = roots[o.parent.name]
         else:
-            root = _root_of(o)
+            parent = o.parent
+            root = roots.get(parent.name) if parent is not None else None
+            if root is None:
+                root = _root_of(o)
         if root is None:
             continue
-        roots[o.name] = root
-        out[o.name] = jewel_node(o, root, context)
+        roots[name] = root
+        if ids_only:
+            sid = _stable_id_under(o, root, name)
+            out[name] = (sid, {"id": sid})
+        else:
+            out[name] = jewel_node(o, root, context)
 
 
 def _root_of(obj):
@@ -228,12 +244,10 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
         ctx = self.context
         sid = ctx.node_ids[blender_object.name]
         gltf2_object.name = sid
-        info = {"id": sid, "jewel": ctx.node_jewel.get(blender_object.name, ""),
-                "role": ctx.node_role.get(sid, "group"), "object": blender_object.name}
-        if sid in ctx.node_shading:
-            info["shading"] = ctx.node_shading[sid]
-        if sid in ctx.node_passes:
-            info["passes"] = list(ctx.node_passes[sid])
+        info = {"id": sid, "object": blender_object.name}
+        if sid not in ctx.node_shading:  # no node of the pass graph (an Empty): say what it is
+            info["jewel"] = ctx.node_jewel.get(blender_object.name, "")
+            info["role"] = ctx.node_role.get(sid, "group")
         _extras(gltf2_object)[EXTRAS_KEY] = info
 
     # --- materials ---------------------------------------------------------------------------

@@ -191,9 +191,9 @@ def _report(scene: Scene, name: str) -> str:
 
 
 def export_selection(objects, out_dir, name: str, fmt: str = "glb",
-                     options: SceneOptions | None = None):
+                     options: SceneOptions | None = None, xml: bool = False):
     """Export ordinary objects (with their descendants) as ``NAME.glb`` (or ``.gltf``),
-    ``NAME.passgraph.json`` / ``.xml`` and ``NAME.report.json`` (a parts report: role,
+    ``NAME.passgraph.json`` (``.xml`` too if ``xml``) and ``NAME.report.json`` (a parts report: role,
     material, IOR; no catalogue weights), atomically like :func:`.gltf.export_jewel`."""
     from . import gltf
 
@@ -202,11 +202,12 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
     t0 = time.perf_counter()
     scene, ids = scene_of_selection(objects, options)
     graph = build_passgraph(scene_decomposed(scene))
-    graph_json = to_json(graph)
+    graph_json = to_json(graph, validated=True)  # build_passgraph validated it
     t1 = time.perf_counter()
     objs = selection_objects(objects)
     ctx = gltf.context_for(graph, name, [], f"{name}.passgraph.json")
     ctx.node_ids = ids
+    ctx.root_extras["node_extras"] = ["id", "object"]  # see hooks._ordinary_node
     ctx.node_jewel = {o.name: jewel_of_object(o) for o in objs}
     ctx.node_role = {p.id: p.role for p in scene.parts}
     ctx.dispersion = {m.name: m.abbe for m in {p.material.name: p.material for p in scene.parts}.values()
@@ -220,7 +221,7 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
     ctx.thickness = {k: round(float(np.mean(v)), 6) or 0.001 for k, v in thickness.items()}
     gltf.collect_material_passes(ctx, objs, lambda o: ids[o.name])
     seconds = gltf.write_outputs(objs, Path(out_dir), name, fmt, [], ctx, graph, graph_json,
-                                 _report(scene, name))
+                                 _report(scene, name), xml)
     paths = seconds.pop("paths")
     seconds["decompose_passgraph"] = t1 - t0
     seconds["total"] = time.perf_counter() - t0

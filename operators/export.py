@@ -30,8 +30,8 @@ def _file_name(path: str) -> str:
 
 
 class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
-    """Export the active jewel for the mirror: NAME.glb (or .gltf), NAME.passgraph.json/.xml
-    and NAME.report.json in the chosen folder. Without an active jewel: the selected objects
+    """Export the active jewel for the mirror: NAME.glb (or .gltf), NAME.passgraph.json
+    (and .xml if asked) and NAME.report.json in the chosen folder. Without an active jewel: the selected objects
     (a model of your own), classified from their materials, named after the file"""
 
     bl_idname = "jewel.export_gltf"
@@ -44,6 +44,9 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
         name="Format", items=(("glb", "glTF Binary (.glb)", "One binary file"),
                               ("gltf", "glTF Separate (.gltf + .bin)", "JSON and a binary buffer")),
         default="glb")
+    write_xml: bpy.props.BoolProperty(
+        name="Pass Graph XML", default=False,
+        description="Also write NAME.passgraph.xml, the pass graph in the paper's XML style")
 
     @classmethod
     def poll(cls, context):
@@ -76,10 +79,10 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
         out_dir = Path(bpy.path.abspath(self.filepath)).parent
         try:
             if root is not None:
-                result = gltf.export_jewel(root, out_dir, self.export_format)
+                result = gltf.export_jewel(root, out_dir, self.export_format, xml=self.write_xml)
             else:
                 result = selection.export_selection(chosen, out_dir, _file_name(self.filepath),
-                                                    self.export_format)
+                                                    self.export_format, xml=self.write_xml)
         except JewelError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}

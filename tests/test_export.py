@@ -69,12 +69,13 @@ def exported(bpy_session, tmp_path_factory):
     return out, results
 
 
-def test_every_example_gives_the_four_outputs(exported):
+def test_every_example_gives_the_three_outputs(exported):
     out, results = exported
     assert {"crystal_brooch", "solitaire_ring", "pave_band"} <= set(results)
     for name in results:
-        for suffix in (".glb", ".passgraph.json", ".passgraph.xml", ".report.json"):
+        for suffix in (".glb", ".passgraph.json", ".report.json"):
             assert (out / f"{name}{suffix}").stat().st_size > 0, (name, suffix)
+        assert not (out / f"{name}.passgraph.xml").exists(), "the XML is written on request only"
     assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary files left"
 
 
@@ -88,10 +89,13 @@ def test_pass_graph_references_glTF_nodes_by_stable_ids(exported):
         assert drawn == {n["id"] for n in graph["nodes"]}
         for nid in drawn:
             assert nid in nodes, (name, nid)
-            extras = nodes[nid]["extras"]["jewel_mirror"]
-            assert extras["id"] == nid
-            assert extras["passes"] == [p["id"] for p in graph["passes"] if nid in p["draws"]]
+            # the id only: jewel, role, shading and the drawing passes are the pass graph's
+            assert nodes[nid]["extras"]["jewel_mirror"] == {"id": nid}
+        named = [n for n in doc["nodes"] if "extras" in n]
+        assert len(named) == len(doc["nodes"])
+        assert all(n["extras"]["jewel_mirror"] == {"id": n["name"]} for n in named)
         assert doc["extras"]["jewel_mirror"]["passgraph"] == f"{name}.passgraph.json"
+        assert doc["extras"]["jewel_mirror"]["node_extras"] == ["id"]
 
 
 def test_pave_instances_are_nodes_named_as_the_decomposition_names_them(exported):
@@ -267,16 +271,25 @@ def test_blender_reimport_gives_back_parts_names_and_materials(exported, bpy_emp
 
 
 def test_pass_graph_json_is_byte_identical_across_two_exports(exported, bpy_empty, tmp_path):
+    import xml.etree.ElementTree as ET
+
     from jewel_mirror.addon import scene
     from jewel_mirror.domain import config
+    from jewel_mirror.domain.passgraph import from_json
+    from jewel_mirror.domain.passgraph_xml import to_xml
     from jewel_mirror.export import gltf
 
     out, _ = exported
     root = scene.create_jewel(config.load(EXAMPLES / "crystal_brooch.json"))
-    gltf.export_jewel(root, tmp_path, variants=VARIANTS)
-    for suffix in (".passgraph.json", ".passgraph.xml"):
-        assert (tmp_path / f"crystal_brooch{suffix}").read_bytes() == \
-            (out / f"crystal_brooch{suffix}").read_bytes()
+    result = gltf.export_jewel(root, tmp_path, variants=VARIANTS, xml=True)
+    assert (tmp_path / "crystal_brooch.passgraph.json").read_bytes() == \
+        (out / "crystal_brooch.passgraph.json").read_bytes()
+    # asked for, the XML is written beside it: the same graph, as the writer gives it
+    assert tmp_path / "crystal_brooch.passgraph.xml" in result.paths
+    text = (tmp_path / "crystal_brooch.passgraph.xml").read_text(encoding="utf-8")
+    assert text == to_xml(from_json((out / "crystal_brooch.passgraph.json").read_text()))
+    steps = ET.fromstring(text).find("passes")
+    assert [s.get("id") for s in steps] == [p.id for p in result.graph.passes]
 
 
 def test_crystal_brooch_gives_the_papers_eight_steps(exported):
@@ -372,7 +385,7 @@ def test_cli_batch_with_one_bad_jewel_still_writes_the_good_ones(tmp_path):
     bad.write_text('{"format": "jewel_mirror.jewel", "version": 1, "name": "bad"}')
     out = tmp_path / "out"
     proc = _cli(EXAMPLES / "crystal_brooch.json", bad, EXAMPLES / "solitaire_ring.json",
-                "--out", out, "--jobs", "2")
+                "--out", out, "--jobs", "2", "--xml")  # --xml: through the workers too
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
     assert any("ok crystal_brooch" in line for line in lines)
@@ -454,8 +467,7 @@ def test_own_objects_export_classified_from_their_materials(bpy_empty, tmp_path)
     ring, coll = _own_model(bpy)
     result = selection.export_selection([ring, *coll.objects], tmp_path, "own_model")
     names = sorted(p.name for p in result.paths)
-    assert names == ["own_model.glb", "own_model.passgraph.json", "own_model.passgraph.xml",
-                     "own_model.report.json"]
+    assert names == ["own_model.glb", "own_model.passgraph.json", "own_model.report.json"]
     graph = json.loads((tmp_path / "own_model.passgraph.json").read_text())
     shading = {n["id"]: n["shading"] for n in graph["nodes"]}
     assert shading == {"MyRing/band": "reflective", "MyRing/stone": "refractive",
@@ -466,9 +478,10 @@ def test_own_objects_export_classified_from_their_materials(bpy_empty, tmp_path)
     doc = glb_json(tmp_path / "own_model.glb")
     by_name = {n["name"]: n for n in doc["nodes"]}
     for nid in shading:
-        extras = by_name[nid]["extras"]["jewel_mirror"]
-        assert extras["id"] == nid and extras["shading"] == shading[nid]
-        assert extras["passes"] == [p["id"] for p in graph["passes"] if nid in p["draws"]]
+        # the id and the Blender object; shading and passes are the pass graph's
+        assert by_name[nid]["extras"]["jewel_mirror"] == {"id": nid, "object": nid.split("/")[1]}
+    empty = by_name["MyRing"]["extras"]["jewel_mirror"]  # no graph node: says what it is
+    assert empty == {"id": "MyRing", "object": "MyRing", "jewel": "MyRing", "role": "group"}
     mats = {m["name"]: m for m in doc["materials"]}
     ruby = mats["My Ruby"]["extensions"]
     assert ruby["KHR_materials_ior"]["ior"] == pytest.approx(1.762, abs=1e-3)

@@ -320,6 +320,14 @@ def test_export_log_lines():
     assert any(line.startswith("shadows_off") for line in lines)
 
 
+def test_non_finite_number_is_named_by_its_path():
+    g = build_passgraph(brooch_scene())
+    g.passes[-1].params["bad"] = float("inf")
+    with pytest.raises(JewelError, match="finite") as info:
+        to_json(g)
+    assert "bad" in info.value.field
+
+
 def test_xml_writer_deterministic_and_complete():
     g = build_passgraph(brooch_scene())
     text = to_xml(g)

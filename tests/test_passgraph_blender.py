@@ -97,6 +97,9 @@ def test_export_operator_and_menu(brooch, tmp_path, bpy_empty):
     assert result == {"FINISHED"}
     assert (tmp_path / "crystal_brooch.glb").is_file()
     assert (tmp_path / "crystal_brooch.passgraph.json").is_file()
+    assert not (tmp_path / "crystal_brooch.passgraph.xml").exists()  # opt-in
+    assert bpy.ops.jewel.export_gltf(filepath=str(tmp_path / "anything.glb"), write_xml=True) == {"FINISHED"}
+    assert (tmp_path / "crystal_brooch.passgraph.xml").read_text().startswith("<?xml")
     assert bpy.ops.jewel.passgraph_tree() == {"FINISHED"}
     assert export_ops.menu_export in bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize()
     bpy.context.view_layer.objects.active = None
