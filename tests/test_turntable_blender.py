@@ -128,10 +128,12 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path):
     (n,) = struct.unpack("<I", glb[12:16])
     gltf = json.loads(glb[20:20 + n])
     extras = next(nd["extras"] for nd in gltf["nodes"] if nd.get("name") == "jewel")
+    assert extras["jewel_mirror"] == {"id": "jewel"}  # found like a modelled jewel's node
     node = json.loads(extras["jm_image_based"])
     graph = from_json((out / node["passgraph"]).read_text())
     p = graph.pass_by_id(node["pass_id"])
     assert p.kind == "image_based" and p.draws == ("jewel",) and p.params["capture_angles"] == node["capture_angles"]
+    _khronos_valid(out / "jewel.glb")
     from jewel_mirror.operators import turntable as ops
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -143,3 +145,22 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path):
     node = obj.data.materials[0].node_tree.nodes["JM Image-Based"]
     assert node.inputs["Blend Mode"].default_value == 1.0 and node.inputs["Steepness"].default_value == 2.0
     assert len(obj.data.polygons) > 0
+
+
+def _khronos_valid(glb):
+    """The Khronos glTF-Validator (npm, run with node) finds no error and no warning. One info
+    is expected and justified: the view strip is not a power of two in size (tiles of the
+    capture size side by side), which WebGL 2 samples and mipmaps like any other texture."""
+    import json
+    import shutil
+
+    node = shutil.which("node")
+    root = Path(__file__).resolve().parents[1]
+    if node is None or not (root / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip("node + npm gltf-validator (tools/setup.sh)")
+    proc = subprocess.run([node, str(root / "tests/js/validate.mjs"), str(glb)], cwd=root,
+                          capture_output=True, text=True, timeout=120, check=True)
+    issues = json.loads(proc.stdout)[str(glb)]["issues"]
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    assert {m["code"] for m in issues["messages"]} <= {"IMAGE_NPOT_DIMENSIONS"}, issues["messages"]
+

@@ -11,7 +11,8 @@ the strip texture into a colour target, and the composition over the mirror vide
 environment cube map, masks or shadows, the captures hold the lighting. The export writes it
 as ``jewel.passgraph.json``. glTF carries the mesh with its atlas uv and, as preview material,
 the tile nearest to 0 degrees; the same node dict rides along in the object's ``extras``
-(``jm_image_based``, with the pass-graph file) so a runtime can find the strip.
+(``jm_image_based``, with the pass-graph file) so a runtime can find the strip, and
+``extras.jewel_mirror.id`` names the node as for a modelled jewel (the id its pass draws).
 """
 
 from __future__ import annotations
@@ -78,6 +79,8 @@ def export_glb(obj, path, node: dict | None = None) -> str:
 
     if node is not None:
         obj["jm_image_based"] = json.dumps(node)
+    # found like a modelled jewel's nodes: by extras.jewel_mirror.id (= its pass-graph draws id)
+    obj["jewel_mirror"] = {"id": obj.name}
     for o in bpy.context.view_layer.objects:
         o.select_set(False)
     obj.select_set(True)
