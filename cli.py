@@ -156,7 +156,7 @@ def _demo_subcommand(*argv) -> None:
     import subprocess
 
     proc = subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, argv)],
-                          cwd=str(ROOT.parent), stdin=subprocess.DEVNULL)
+                          stdin=subprocess.DEVNULL)
     if proc.returncode != 0:
         raise SystemExit(proc.returncode)
 
@@ -177,7 +177,7 @@ def run_demo(args) -> int:
         return 0
     mirror = EXAMPLES / f"{args.mirror_example}.json"
     config.load(mirror)  # a bad example fails here, before any work
-    out = Path(args.out)
+    out = Path(args.out).resolve()
     step("demo: export (glTF + pass graph + report)")
     _demo_subcommand("export", path, *([mirror] if mirror != path else []),
                      "--out", out / "export", "--jobs", "1")

@@ -59,7 +59,8 @@ def test_schema_command_prints_the_published_schema():
 def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
     """The README's demo: report + picture, export, a generated mirror video tracked, and the
     mirror preview of the brooch on it (tiny Cycles renders)."""
-    proc = cli("demo", "--out", tmp_path / "demo", timeout=900)
+    # a relative --out, as `make demo` gives it: every step writes under the caller's folder
+    proc = cli("demo", "--out", "demo", cwd=tmp_path, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
     assert names == ["export", "mirror.ANCHORS.json", "mirror.avi", "preview.log", "preview.mp4",
