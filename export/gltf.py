@@ -155,7 +155,7 @@ def _stone_key(part) -> str | None:
 
 
 # --------------------------------------------------------------------------------------------
-# Blender: twins, variants, the exporter call
+# Blender: glTF forms of our materials, variants, the exporter call
 # --------------------------------------------------------------------------------------------
 @dataclass
 class ExportResult:
@@ -193,7 +193,8 @@ def _bounds_min_extent(mesh) -> float:
 class _GltfForm:
     """Nodes put into one of our materials for the export, so that its active output reads a
     Principled BSDF (the form Blender's glTF exporter understands), and taken out afterwards:
-    the original links of the output's Surface and Volume are saved and restored. Editing the
+    the original links of the output's Surface are saved and restored (its Volume is never
+    touched). Editing the
     material's node tree only re-evaluates shading; swapping the meshes' materials for export
     copies (what this replaced) re-evaluated every object using them (a pave's thousand stones,
     twice per export)."""
@@ -209,8 +210,7 @@ class _GltfForm:
         else:
             self.out = self._add("ShaderNodeOutputMaterial")
         # only the Surface is relinked (to the Principled BSDF); the Volume is left alone
-        self.saved = {name: [link.from_socket for link in self.out.inputs[name].links]
-                      for name in ("Surface",)}
+        self.surface = [link.from_socket for link in self.out.inputs["Surface"].links]
 
     def _add(self, kind):
         node = self.mat.node_tree.nodes.new(kind)
@@ -230,11 +230,11 @@ class _GltfForm:
         for node in reversed(self.added):
             if node is not self.out:
                 nt.nodes.remove(node)
-        for name, sockets in self.saved.items():
-            for link in list(self.out.inputs[name].links):
-                nt.links.remove(link)
-            for sock in sockets:
-                nt.links.new(sock, self.out.inputs[name])
+        surface = self.out.inputs["Surface"]
+        for link in list(surface.links):
+            nt.links.remove(link)
+        for sock in self.surface:
+            nt.links.new(sock, surface)
         if self.out in self.added:
             nt.nodes.remove(self.out)
 
@@ -286,7 +286,7 @@ class _Swap:
             names = self._names[me.name] = frozenset(m.name for m in me.materials if m is not None)
         return names
 
-    def twin_of(self, mat):
+    def in_gltf_form(self, mat):
         """``mat`` itself, in its glTF form for this export (done once per material)."""
         if mat is None or mat.jewel_material.kind not in ("gem", "metal") \
                 or not mat.use_nodes or mat.node_tree is None:
@@ -317,7 +317,7 @@ class _Swap:
         try:
             for me in meshes.values():
                 for mat in me.materials:
-                    self.twin_of(mat)
+                    self.in_gltf_form(mat)
             if self.variants:
                 self._variants_in(meshes)
         except BaseException:
@@ -357,7 +357,7 @@ class _Swap:
             for key, idxs in sorted(by_material.items()):
                 entry = me.gltf2_variant_mesh_data.add()
                 entry.material_slot_index = 0
-                entry.material = self.twin_of(materials.material_for(role, key))
+                entry.material = self.in_gltf_form(materials.material_for(role, key))
                 for idx in idxs:
                     entry.variants.add().variant.variant_idx = idx
 

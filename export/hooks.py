@@ -270,7 +270,7 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
 
         if props.kind == "gem":
             stone = catalogue.stone(props.key)
-            if "KHR_materials_transmission" not in ext:  # exported without the twins
+            if "KHR_materials_transmission" not in ext:  # exported without its glTF form
                 _fill_gem(gltf2_material, stone)
             elif "KHR_materials_volume" not in ext and self.context is not None \
                     and name in self.context.gem_thickness:
@@ -366,7 +366,7 @@ def gem_volume(gltf2_material, stone, thickness_m: float) -> None:
 
 def _fill_gem(gltf2_material, stone) -> None:
     """Transmission, IOR and volume from the catalogue, for a gem material the exporter could
-    not read (our group-node material exported without the twins)."""
+    not read (our group-node material exported without its glTF form)."""
     from io_scene_gltf2.io.com import gltf2_io
 
     pbr = gltf2_material.pbr_metallic_roughness

@@ -274,7 +274,7 @@ PREVIEW_OF = "jewel_mirror_preview_of"
 """Custom property on the preview's own copies of stone materials: the original's name."""
 
 
-def _stone_thickness(mat, depth: float) -> float:
+def _stone_thickness(mat, depth: float) -> None:
     """EEVEE's thickness of a stone: the Material Output's ``Thickness`` = the stone's depth (m,
     the thinnest side of its bounds), through a Value node: EEVEE ignores the socket's own value
     when nothing is linked to it (it then guesses a thickness from the object's bounds), so the
@@ -284,7 +284,7 @@ def _stone_thickness(mat, depth: float) -> float:
     nt = mat.node_tree
     out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
     if out is None or "Thickness" not in out.inputs:
-        return None
+        return
     value = nt.nodes.get(THICKNESS_NODE)
     if value is None:
         value = nt.nodes.new("ShaderNodeValue")
@@ -295,7 +295,6 @@ def _stone_thickness(mat, depth: float) -> float:
         nt.links.new(value.outputs[0], out.inputs["Thickness"])
     mat.use_raytrace_refraction = True
     mat.thickness_mode = "SLAB"
-    return value.outputs[0].default_value
 
 
 def _preview_stone_materials(roots) -> dict:
