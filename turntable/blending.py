@@ -128,7 +128,7 @@ PULL_INTERPOLATION = 2  # cv2.INTER_CUBIC: bilinear smooths sub-pixel shifts as 
 
 
 def _pull(img: np.ndarray, flow: np.ndarray, s: float) -> np.ndarray:
-    """``img`` sampled at ``p - s * flow(p)`` (bilinear, edges replicated)."""
+    """``img`` sampled at ``p - s * flow(p)`` (:data:`PULL_INTERPOLATION`, edges replicated)."""
     import cv2
 
     h, w = img.shape[:2]
