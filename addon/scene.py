@@ -96,10 +96,11 @@ def part_objects(root) -> list:
     out = []
 
     def walk(o):
-        for c in sorted(o.children, key=lambda c: c.get("jewel_order", 0)):
-            if c.jewel_part.is_part:
-                out.append(c)
-                walk(c)
+        # parts first, then their order: a pave's thousand stones are children too
+        for c in sorted((c for c in o.children if c.jewel_part.is_part),
+                        key=lambda c: c.get("jewel_order", 0)):
+            out.append(c)
+            walk(c)
 
     walk(root)
     return out

@@ -29,6 +29,7 @@ between samples.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -112,6 +113,17 @@ class Geometry:
         b = self.bounds
         if not (type(b) is np.ndarray and b.dtype == np.float64 and b.shape == (2, 3)):
             self.bounds = np.asarray(b, dtype=np.float64).reshape(2, 3)
+
+
+def _geometry_of_rows(points: np.ndarray, bounds: np.ndarray, convex: bool,
+                      outer: np.ndarray | None) -> Geometry:
+    """A :class:`Geometry` of arrays already in its form (C-contiguous float64 (n, 3) rows and
+    (2, 3) bounds, as :func:`scene_from_built` cuts them for every instance at once): what
+    ``__post_init__`` would leave as it is, without checking it again per instance (a
+    1000-stone pave: 2 ms)."""
+    g = object.__new__(Geometry)
+    g.points, g.bounds, g.convex, g.outer = points, bounds, convex, outer
+    return g
 
 
 def _rows3(a) -> np.ndarray:
@@ -318,14 +330,20 @@ def _check_scene(scene: Scene) -> None:
         pts = part.geometry.points
         if pts.shape[0] == 0:
             raise JewelError(f"parts[{i}].geometry.points", pts.shape, "a non-empty finite (n, 3) set")
-    if scene.parts:
-        finite = [np.isfinite(p.geometry.points).all() for p in scene.parts] \
-            if not np.isfinite(np.concatenate([p.geometry.points for p in scene.parts])).all() \
-            else None
-        if finite is not None:
-            i = finite.index(False)
-            raise JewelError(f"parts[{i}].geometry.points", scene.parts[i].geometry.points.shape,
-                             "a non-empty finite (n, 3) set")
+
+
+def _check_finite(scene: Scene, proj: _Projected) -> None:
+    """Every point of every part of ``scene`` finite: the visible parts' checked at once on the
+    projections' concatenation of them (``proj``), before anything is computed from them."""
+    def finite(p: Part) -> bool:
+        return bool(np.isfinite(p.geometry.points).all() and np.isfinite(p.geometry.bounds).all())
+
+    if np.isfinite(proj.points).all() and np.isfinite(proj.bounds).all() \
+            and all(finite(p) for p in scene.parts if not p.visible):
+        return
+    i = next(i for i, p in enumerate(scene.parts) if not finite(p))
+    raise JewelError(f"parts[{i}].geometry.points", scene.parts[i].geometry.points.shape,
+                     "a non-empty finite (n, 3) set")
 
 
 def classify(material: Material) -> str:
@@ -367,7 +385,7 @@ def view_directions(view: ViewRange) -> tuple[np.ndarray, np.ndarray, np.ndarray
 # --------------------------------------------------------------------------------------------
 _SQRT_HALF = math.sqrt(0.5)
 _PROJECT_CHUNK = 1 << 16
-"""Values (float64) of one block of projections in :class:`_Projected`: 16 MB."""
+"""Values (float64) of one block of projections in :class:`_Projected`: 512 KB."""
 
 
 class _Projected:
@@ -524,11 +542,16 @@ def _separation(proj: _Projected, pairs: np.ndarray) -> tuple[np.ndarray, np.nda
     return sep_n, found
 
 
-def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float):
+def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float,
+                 dirs: np.ndarray | None = None):
     """For each pair (a, b): whether b lies behind a (a in front, overlapping on screen) for
     some sampled direction, whether a lies behind b, and whether one may contain the other's
     silhouette for every direction (8-DOP test; confirmed on hulls by :func:`_contained`).
     Returns boolean arrays and the per-pair padding (worst over directions).
+
+    ``dirs``: test only these of the sampled directions (indices into ``d``), with the same
+    padding: the relations found are then a subset of those of the full test, and no
+    containment is concluded (it must hold for every direction). See :func:`_tested_pairs`.
 
     Shortcut: a pair whose separating plane keeps the same side towards the camera for every
     direction (e.g. a stone in front of a stone on the far side of a band) has a fixed order,
@@ -555,15 +578,24 @@ def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     fixed = (front | back) & ~nested
     out_ba[fixed], out_ab[fixed] = front[fixed], back[fixed]
     rest = np.flatnonzero(~fixed)
+    if dirs is None:
+        lo, hi, d_test = proj.lo, proj.hi, d
+    else:
+        lo, hi, d_test = proj.lo[:, :, dirs], proj.hi[:, :, dirs], d[dirs]
     for s in range(0, len(rest), _CHUNK):
         idx = rest[s:s + _CHUNK]
-        r = _order_chunk(proj, pairs[idx], d, alpha, sep_n[idx], found[idx])
+        r = _order_chunk(proj, pairs[idx], d_test, alpha, sep_n[idx], found[idx], lo, hi,
+                         contain=dirs is None)
         out_ba[idx], out_ab[idx], in_ab[idx], in_ba[idx], pad_out[idx] = r
     return out_ba, out_ab, in_ab, in_ba, pad_out
 
 
 def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float,
-                 sep_n: np.ndarray, found: np.ndarray):
+                 sep_n: np.ndarray, found: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 contain: bool = True):
+    """:func:`_order_pairs` on pairs without a fixed order, per direction of ``d``, whose
+    projections are ``lo`` and ``hi`` (:class:`_Projected`'s, or those directions' of them);
+    no containment unless ``contain``."""
     a, b = pairs[:, 0], pairs[:, 1]
     delta = proj.centre[b] - proj.centre[a]
     dist = np.linalg.norm(delta, axis=1)
@@ -573,8 +605,8 @@ def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     pad = (alpha * (proj.radius[a][:, None] + proj.radius[b][:, None] + along
                     + alpha * dist[:, None]) + 0.5 * alpha * alpha * dist[:, None]
            + 1e-6).astype(np.float32)
-    lo_a, hi_a = proj.lo[a, :4], proj.hi[a, :4]  # (m, 4, k): the 2D 8-DOP
-    lo_b, hi_b = proj.lo[b, :4], proj.hi[b, :4]
+    lo_a, hi_a = lo[a, :4], hi[a, :4]  # (m, 4, k): the 2D 8-DOP
+    lo_b, hi_b = lo[b, :4], hi[b, :4]
     overlap = np.ones(pad.shape, dtype=bool)
     for ax in range(4):
         overlap &= lo_a[:, ax] < hi_b[:, ax] + pad
@@ -585,12 +617,12 @@ def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     a_behind = nd < slack
     rest = np.flatnonzero(~found)  # no separating plane: compare depth intervals
     if len(rest):
-        da_lo, da_hi = proj.lo[a[rest], 4], proj.hi[a[rest], 4]
-        db_lo, db_hi = proj.lo[b[rest], 4], proj.hi[b[rest], 4]
+        da_lo, da_hi = lo[a[rest], 4], hi[a[rest], 4]
+        db_lo, db_hi = lo[b[rest], 4], hi[b[rest], 4]
         b_behind[rest] = db_hi > da_lo - pad[rest]
         a_behind[rest] = da_hi > db_lo - pad[rest]
     # Containment is only possible where they overlap for every direction.
-    a_in_b = overlap.all(axis=1)
+    a_in_b = overlap.all(axis=1) if contain else np.zeros(len(pairs), dtype=bool)
     b_in_a = a_in_b.copy()
     rows = np.flatnonzero(a_in_b)
     if len(rows):
@@ -664,28 +696,37 @@ def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.
     identical instances (:attr:`Part.instance_of`: a pave's stones) under the ``merge`` rule.
 
     Inside such a group only *neighbour* pairs (:data:`NEIGHBOUR_FACTOR`) come from the broad
-    phase (:func:`_candidate_pairs`). If their dependencies already join every stone of the
-    group into one strongly connected component, the group is one merged unit whatever the
-    other pairs inside it would say (a dependency between two parts of one component changes
-    neither the component nor what it reads from outside): they are neither searched nor
-    tested, and this is logged. What such a pair could still have shown is that one stone's
-    silhouette lies inside the other's for every direction (no edge against the video, so no
-    mask blur): skipping it only keeps a blur that might have been left out (conservative),
-    and two stones of one size that are not neighbours practically never qualify. Otherwise
-    the group's other candidate pairs are searched and tested too.
-    Pairs with a part outside the group are always tested. Returns the tested pairs and
-    :func:`_order_pairs`' arrays for them (canonical order)."""
+    phase (:func:`_candidate_pairs`), and they are first tested on a few of the sampled
+    directions only (:func:`_coarse_directions`): what that finds is a subset of what all of
+    them would. If those dependencies already join every stone of the group into one strongly
+    connected component, the group is one merged unit whatever the full test and the other
+    pairs inside it would add (a dependency between two parts of one component changes neither
+    the component nor what it reads from outside): they are neither searched nor tested, and
+    this is logged. What the full test of such a pair could still have shown is that one
+    stone's silhouette lies inside the other's for every direction (no edge against the video,
+    so no mask blur): skipping it only keeps a blur that might have been left out
+    (conservative), and two stones of one size that are neighbours or not practically never
+    qualify. Otherwise the group's neighbour pairs are tested on every direction, and its other
+    candidate pairs are searched and tested too.
+    Pairs with a part outside the group are always tested on every direction. Returns the
+    tested pairs and :func:`_order_pairs`' arrays for them (canonical order)."""
     n = len(parts)
-    result = _order_pairs(proj, pairs, d, alpha)
     if not deferred:
-        return pairs, result
+        return pairs, _order_pairs(proj, pairs, d, alpha)
     a, b = pairs[:, 0], pairs[:, 1]
+    inner = (group_of[a] >= 0) & (group_of[a] == group_of[b])
+    result = (*(np.zeros(len(pairs), dtype=bool) for _ in range(4)), np.zeros(len(pairs)))
+    for mask, dirs in ((~inner, None), (inner, _coarse_directions(d))):
+        idx = np.flatnonzero(mask)
+        for x, y in zip(result, _order_pairs(proj, pairs[idx], d, alpha, dirs)):
+            x[idx] = y
     src = np.concatenate([a[result[0]], b[result[1]]])
     dst = np.concatenate([b[result[0]], a[result[1]]])
     dep = refr[src]
     graph = coo_matrix((np.ones(int(dep.sum())), (src[dep], dst[dep])), shape=(n, n)).tocsr()
     _, comp = connected_components(graph, directed=True, connection="strong")
     extra = []
+    redo = np.zeros(len(pairs), dtype=bool)
     for g in sorted(deferred):
         members = np.flatnonzero(group_of == g)
         if len(np.unique(comp[members])) == 1:
@@ -694,11 +735,16 @@ def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.
                                 "already among neighbours: one merged unit, the other pairs "
                                 "inside it neither searched nor tested"))
             continue
+        redo |= inner & (group_of[a] == g)
         more = deferred[g]()
         if len(more):
             more = more[~np.isin(more[:, 0] * n + more[:, 1], a * n + b)]
         if len(more):
             extra.append(more)
+    idx = np.flatnonzero(redo)
+    if len(idx):
+        for x, y in zip(result, _order_pairs(proj, pairs[idx], d, alpha)):
+            x[idx] = y
     if not extra:
         return pairs, result
     more = np.concatenate(extra)
@@ -706,6 +752,15 @@ def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.
     allp = np.concatenate([pairs, more])
     order = np.lexsort((allp[:, 1], allp[:, 0]))
     return allp[order], tuple(np.concatenate([x, y])[order] for x, y in zip(result, r2))
+
+
+def _coarse_directions(d: np.ndarray) -> np.ndarray:
+    """Indices of the sampled directions at the smallest, middle and largest yaw (every pitch
+    of each): the corners and edges of the range, where neighbours overlap most."""
+    yaw = np.round(np.degrees(np.arctan2(d[:, 0], -d[:, 1])), 6)
+    levels = np.unique(yaw)
+    keep = levels[[0, len(levels) // 2, len(levels) - 1]]
+    return np.flatnonzero(np.isin(yaw, keep))
 
 
 def outer_points(points: np.ndarray, count: int = 32) -> np.ndarray | None:
@@ -779,6 +834,7 @@ def decompose(scene: Scene) -> Decomposition:
         return Decomposition([], shading, ([], empty, empty, empty.astype(bool)), {}, log, opts, d,
                              jewel_of, role_of)
     proj = _Projected(parts, d, u, v)
+    _check_finite(scene, proj)
 
     # Interaction clusters: jewels whose bounds are within the distance threshold.
     jewels = sorted({p.jewel for p in parts})
@@ -788,7 +844,7 @@ def decompose(scene: Scene) -> Decomposition:
                              proj.bounds[part_jewel == i, 1].max(0)]) for i in range(len(jewels))])
     gap = np.maximum(0.0, np.maximum(jb[None, :, 0] - jb[:, None, 1], jb[:, None, 0] - jb[None, :, 1]))
     near = np.linalg.norm(gap, axis=2) <= opts.jewel_distance_mm
-    n_cl, cluster_of_jewel = connected_components(near, directed=False)
+    n_cl, cluster_of_jewel = _components(near)
     far_pairs = [(jewels[i], jewels[k]) for i in range(len(jewels))
                  for k in range(i + 1, len(jewels)) if cluster_of_jewel[i] != cluster_of_jewel[k]]
     if far_pairs and len(far_pairs) <= 64:
@@ -877,8 +933,7 @@ def decompose(scene: Scene) -> Decomposition:
             target[us].add(ut)
     # Branches: one per jewel, joined where a dependency crosses jewels.
     ju, jv = part_jewel[dsrc], part_jewel[ddst]
-    jlink = coo_matrix((np.ones(len(ju)), (ju, jv)), shape=(len(jewels),) * 2)
-    _, jbranch = connected_components(jlink, directed=False)
+    _, jbranch = _components(coo_matrix((np.ones(len(ju)), (ju, jv)), shape=(len(jewels),) * 2))
     branch_jewels: dict[int, list[str]] = {}
     for i, b in enumerate(jbranch.tolist()):
         branch_jewels.setdefault(b, []).append(jewels[i])
@@ -937,6 +992,14 @@ def decompose(scene: Scene) -> Decomposition:
                "behind_relations": int(len(src)), "dependencies": int(len(dsrc)),
                "units": len(units)},
     )
+
+
+def _components(graph) -> tuple[int, np.ndarray]:
+    """Connected components of an undirected graph on jewels (scipy's; one jewel, the usual
+    export, is its own: scipy spends 0.2 ms checking a 1x1 graph)."""
+    if graph.shape[0] == 1:
+        return 1, np.zeros(1, dtype=np.int32)
+    return connected_components(graph, directed=False)
 
 
 def _unique_pairs(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
@@ -1149,12 +1212,11 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
                 np.ascontiguousarray((rot @ outer.T + shift).transpose(0, 2, 1))
             convex = role == "stone"
             part_id = bp.id
-            for k in range(len(mats)):
+            outs = itertools.repeat(None) if out_all is None else out_all
+            for k, (pts, bnd, out) in enumerate(zip(pts_all, bounds_all, outs)):
                 pid = node_id.format(jewel=jid, part=part_id) if single else \
                     instance_id.format(jewel=jid, part=part_id, k=k)
-                parts.append(Part(pid, jid, role, material,
-                                  Geometry(pts_all[k], bounds_all[k], convex=convex,
-                                           outer=None if out_all is None else out_all[k]),
+                parts.append(Part(pid, jid, role, material, _geometry_of_rows(pts, bnd, convex, out),
                                   instance_of=group))
     return Scene(parts, options or SceneOptions())
 

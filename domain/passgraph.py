@@ -565,6 +565,9 @@ def to_json(graph: PassGraph, validated: bool = False) -> str:
     """Deterministic JSON: sorted keys, passes in topological order, resources and nodes by id,
     no timestamps, floats as built (6 significant digits), LF line ends.
 
+    Laid out one entry per line (:func:`_lines`): each top-level key on its line, and each
+    element of a top-level list (a pass, a resource, a node, a log entry) on its own.
+
     The graph is checked (:func:`validate`) first unless the caller says it just was
     (``validated=True``: e.g. the export, for the graph :func:`build_passgraph` returned
     unchanged). A non-finite number is a :class:`JewelError` naming its path."""
@@ -572,12 +575,30 @@ def to_json(graph: PassGraph, validated: bool = False) -> str:
         validate(graph)
     data = to_dict(graph)
     try:
-        text = json.dumps(data, sort_keys=True, indent=1, ensure_ascii=True, allow_nan=False,
-                          separators=(",", ": "))
+        return _lines(data)
     except ValueError:  # NaN or infinity somewhere (allow_nan=False): say where
         _check_floats(data)
         raise
-    return text + "\n"
+
+
+_ENCODER = json.JSONEncoder(sort_keys=True, ensure_ascii=True, allow_nan=False,
+                            separators=(", ", ": "))
+
+
+def _lines(data: dict) -> str:
+    """``data`` (a JSON object) as JSON text, one entry per line: ``json.dumps`` with an indent
+    runs Python's pure encoder (a 1000-stone graph: 7 ms); this encodes each line with the C
+    encoder (about 2x faster) and keeps a file one can read and diff pass by pass."""
+    encode = _ENCODER.encode
+    out = []
+    for key in sorted(data):
+        value = data[key]
+        if isinstance(value, list) and value:
+            items = ",\n  ".join(map(encode, value))
+            out.append(f" {encode(key)}: [\n  {items}\n ]")
+        else:
+            out.append(f" {encode(key)}: {encode(value)}")
+    return "{\n" + ",\n".join(out) + "\n}\n"
 
 
 _SCHEMA = None

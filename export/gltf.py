@@ -4,27 +4,26 @@
 ``NAME.passgraph.xml``, all written atomically.
 
 **Materials.** Our materials are thin instances of the ``JM Gem`` / ``JM Metal`` node groups
-(:mod:`jewel_mirror.nodes.materials`); io_scene_gltf2 does not look into group nodes, so it
-would write them as plain white PBR materials. For the export, every such material is put in
-its *glTF form*: nodes are added to its own node tree and wired to its active output, a
-Principled BSDF (gem: transmission 1, the stone's IOR and colour, roughness 0; metal:
-metallic 1, base colour = the catalogue's normal-incidence reflectance F0, roughness as in
-Blender). The exporter then writes ``KHR_materials_transmission`` and ``_ior`` itself, with its
-own unit conversions and extension declarations; the hooks (:mod:`.hooks`) add what it cannot
-write (dispersion, pass ids, an explicit specular) and ``KHR_materials_volume`` of a gem
-(colour and density of its absorption, the stone's thickness), with the values, order and
-single-sidedness the exporter would give it from a Volume Absorption and its ``glTF Material
-Output`` group node (:func:`.hooks.gem_volume`): that group node is not put into the material,
-because assigning a node group to a node changes the file's ID relations and the next scene
-update rebuilds the dependency graph of every object (about 30 ms for a 1000-stone pave). The
-added nodes are removed and the output's original Surface link restored afterwards (also on
-failure), so the user's scene is left as it was. (Until now the meshes' materials were swapped
-for export copies: that re-evaluated every object using them, about 60 ms for a 1000-stone
-pave, twice the exporter's own work on its materials.) The exporter still keeps
+(:mod:`jewel_mirror.nodes.materials`); io_scene_gltf2 does not look into group nodes. Each of
+them therefore carries its *glTF form* (:func:`jewel_mirror.nodes.materials.gltf_form`): a
+Principled BSDF on the active output, which the exporter reads, while Cycles and EEVEE render
+the group through outputs of their own targets. The export only checks it (a material made
+before the form existed gets it, once) and changes nothing in the material: adding and
+removing nodes around every export re-evaluated the shading of every object using the
+material, and swapping the meshes' materials for export copies (before that) re-evaluated the
+objects themselves, about 60 ms for a 1000-stone pave. The exporter writes
+``KHR_materials_transmission`` and ``_ior`` itself, with its own unit conversions and
+extension declarations; the hooks (:mod:`.hooks`) add what it cannot write (dispersion, pass
+ids, an explicit specular) and ``KHR_materials_volume`` of a gem (colour and density of its
+absorption, the stone's thickness), with the values, order and single-sidedness the exporter
+would give it from a Volume Absorption and its ``glTF Material Output`` group node
+(:func:`.hooks.gem_volume`): that group node is not put into the material, because assigning
+a node group to a node changes the file's ID relations and the next scene update rebuilds the
+dependency graph of every object (about 30 ms for a 1000-stone pave). The exporter still keeps
 ``extensionsUsed``, the ``ior``-only-with-transmission rule and the volume-needs-transmission
 rule consistent (it applies them to what the hooks wrote too). The hook still fills the
-extensions from the catalogue when a gem material reaches it in its group-node form (a plain
-File > Export > glTF of one of our jewels), so either path gives a correct file.
+extensions from the catalogue when a gem material reaches it without its glTF form (a designer
+made another output active), so either path gives a correct file.
 
 **Variants** (``KHR_materials_variants``): metal and stone alternatives of one design, in the
 jewel file under ``options.variants``::
@@ -190,95 +189,24 @@ def _bounds_min_extent(mesh) -> float:
     return float((co.max(0) - co.min(0)).min()) if len(co) else 0.0
 
 
-class _GltfForm:
-    """Nodes put into one of our materials for the export, so that its active output reads a
-    Principled BSDF (the form Blender's glTF exporter understands), and taken out afterwards:
-    the original links of the output's Surface are saved and restored (its Volume is never
-    touched). Editing the
-    material's node tree only re-evaluates shading; swapping the meshes' materials for export
-    copies (what this replaced) re-evaluated every object using them (a pave's thousand stones,
-    twice per export)."""
-
-    def __init__(self, mat):
-        nt = mat.node_tree
-        outputs = [n for n in nt.nodes if n.type == "OUTPUT_MATERIAL"]
-        outputs.sort(key=lambda n: not n.is_active_output)
-        self.mat = mat
-        self.added = []
-        if outputs:
-            self.out = outputs[0]
-        else:
-            self.out = self._add("ShaderNodeOutputMaterial")
-        # only the Surface is relinked (to the Principled BSDF); the Volume is left alone
-        self.surface = [link.from_socket for link in self.out.inputs["Surface"].links]
-
-    def _add(self, kind):
-        node = self.mat.node_tree.nodes.new(kind)
-        self.added.append(node)
-        return node
-
-    def principled(self, colour, metallic: float, roughness: float):
-        bsdf = self._add("ShaderNodeBsdfPrincipled")
-        bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
-        bsdf.inputs["Metallic"].default_value = metallic
-        bsdf.inputs["Roughness"].default_value = roughness
-        self.mat.node_tree.links.new(bsdf.outputs["BSDF"], self.out.inputs["Surface"])
-        return bsdf
-
-    def restore(self) -> None:
-        nt = self.mat.node_tree
-        for node in reversed(self.added):
-            if node is not self.out:
-                nt.nodes.remove(node)
-        surface = self.out.inputs["Surface"]
-        for link in list(surface.links):
-            nt.links.remove(link)
-        for sock in self.surface:
-            nt.links.new(sock, surface)
-        if self.out in self.added:
-            nt.nodes.remove(self.out)
-
-
-def _gem_form(mat) -> _GltfForm:
-    """A gem material's glTF form: a Principled BSDF with the stone's colour, IOR and
-    transmission (the exporter writes ``KHR_materials_transmission`` and ``_ior`` from it).
-    ``KHR_materials_volume`` is written by the material hook (:func:`.hooks.gem_volume`, with
-    the thickness of :attr:`.hooks.ExportContext.gem_thickness`) exactly as the exporter
-    would from a Volume Absorption and its ``glTF Material Output`` group node: putting that
-    group node into the material changes the file's ID relations, and the next scene update
-    rebuilt the dependency graph of every object (about 30 ms for a 1000-stone pave, twice
-    per export)."""
-    stone = catalogue.stone(mat.jewel_material.key)
-    form = _GltfForm(mat)
-    bsdf = form.principled(stone.colour, metallic=0.0, roughness=0.0)
-    bsdf.inputs["IOR"].default_value = stone.ior
-    bsdf.inputs["Transmission Weight"].default_value = 1.0
-    return form
-
-
-def _metal_form(mat) -> _GltfForm:
-    metal = catalogue.metal(mat.jewel_material.key)
-    form = _GltfForm(mat)
-    form.principled(metal.base_colour, metallic=1.0,
-                    roughness=float(getattr(mat, "roughness", METAL_ROUGHNESS)))
-    return form
-
-
 class _Swap:
-    """Our materials in their glTF form and the variant data in for the export, everything
-    back out afterwards."""
+    """The variant data in for the export and back out afterwards; our materials' glTF form
+    (:func:`~jewel_mirror.nodes.materials.gltf_form`) checked, and the gems' volume thickness
+    found, on the way in."""
 
     def __init__(self, objects, variants, bare: bool):
         self.objects = [o for o in objects if o.type == "MESH"]
         self.variants = variants
         self.bare = bare
-        self.forms: dict[str, _GltfForm] = {}
+        self.forms: set[str] = set()
         self.variant_meshes: list = []
         self.scene_variants_added = 0
         self.pref_before = None
         self._names: dict[str, frozenset] = {}
         self.thickness: dict[str, float] = {}
         """Gem material name -> KHR_materials_volume thickness (metres), for the hook."""
+        self.meshes: dict[str, tuple] = {}
+        """Mesh name -> (mesh, number of the exported objects using it)."""
 
     def _material_names(self, me) -> frozenset:
         names = self._names.get(me.name)
@@ -287,45 +215,44 @@ class _Swap:
         return names
 
     def in_gltf_form(self, mat):
-        """``mat`` itself, in its glTF form for this export (done once per material)."""
-        if mat is None or mat.jewel_material.kind not in ("gem", "metal") \
-                or not mat.use_nodes or mat.node_tree is None:
+        """``mat``, its glTF form checked (once per material and export) and, for a gem, the
+        thickness of its KHR_materials_volume found (:attr:`thickness`)."""
+        if mat is None or mat.name in self.forms:
             return mat
-        if mat.name not in self.forms:
-            if mat.jewel_material.kind == "gem":
-                # one extent per mesh datablock (a pave's 1000 stones share one mesh), the
-                # mean over the objects using it
-                extents, seen = [], {}
-                for o in self.objects:
-                    me = o.data
-                    if mat.name in self._material_names(me):
-                        if me.name not in seen:
-                            seen[me.name] = _bounds_min_extent(me)
-                        extents.append(seen[me.name])
-                self.thickness[mat.name] = float(np.mean(extents)) if extents else 0.001
-                self.forms[mat.name] = _gem_form(mat)
-            else:
-                self.forms[mat.name] = _metal_form(mat)
+        from ..nodes import materials
+
+        self.forms.add(mat.name)
+        if materials.gltf_form(mat) is not None and mat.jewel_material.kind == "gem":
+            # one extent per mesh datablock (a pave's 1000 stones share one mesh), the mean
+            # over the objects using it
+            extent = weight = 0.0
+            for me, users in self.meshes.values():
+                if mat.name in self._material_names(me):
+                    extent += users * _bounds_min_extent(me)
+                    weight += users
+            self.thickness[mat.name] = extent / weight if weight else 0.001
         return mat
 
     def __enter__(self):
         if self.bare:
             return self
-        meshes = {}
+        meshes = self.meshes
         for o in self.objects:
-            meshes[o.data.name] = o.data
+            me = o.data
+            hit = meshes.get(me.name)
+            meshes[me.name] = (me, 1 if hit is None else hit[1] + 1)
         try:
-            for me in meshes.values():
+            for me, _ in meshes.values():
                 for mat in me.materials:
                     self.in_gltf_form(mat)
             if self.variants:
-                self._variants_in(meshes)
+                self._variants_in()
         except BaseException:
             self.__exit__(None, None, None)
             raise
         return self
 
-    def _variants_in(self, meshes) -> None:
+    def _variants_in(self) -> None:
         import bpy
 
         from ..nodes import materials
@@ -373,8 +300,6 @@ class _Swap:
         if self.pref_before is not None:
             bpy.context.preferences.addons["io_scene_gltf2"].preferences.KHR_materials_variants_ui = \
                 self.pref_before
-        for form in self.forms.values():
-            form.restore()
         self.forms.clear()
         return False
 

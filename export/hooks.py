@@ -92,9 +92,9 @@ def stable_id(obj) -> str:
     return _stable_id_under(obj, root)
 
 
-def _stable_id_under(obj, root, name: str | None = None) -> str:
+def _stable_id_under(obj, root, name: str | None = None, root_name: str | None = None) -> str:
     """:func:`stable_id` of ``obj`` (named ``name``, its ``obj.name`` if None) whose jewel
-    root (:func:`_root_of`) is ``root``."""
+    root (:func:`_root_of`) is ``root`` (named ``root_name``, its ``root.name`` if None)."""
     if obj is root:
         return root.name
     if name is None:
@@ -102,14 +102,16 @@ def _stable_id_under(obj, root, name: str | None = None) -> str:
     props = getattr(obj, "jewel_part", None)
     if props is None:
         return name
+    if root_name is None:
+        root_name = root.name
     if props.is_part:
-        return f"{root.name}/{props.part_id}"
+        return f"{root_name}/{props.part_id}"
     if props.instance_of:
-        prefix = f"{root.name}:"
+        prefix = f"{root_name}:"
         if name.startswith(prefix):
             m = INSTANCE_NAME.match(name[len(prefix):])
             if m:
-                return f"{root.name}/{m['part']}#{int(m['k']):04d}"
+                return f"{root_name}/{m['part']}#{int(m['k']):04d}"
     return name
 
 
@@ -139,27 +141,28 @@ def jewel_nodes(objects, context: ExportContext) -> None:
     ``context.jewel_nodes``: computed once per export, for the pass ids of the materials and
     for :meth:`glTF2ExportUserExtension.gather_node_hook`. The jewel root of each object is
     carried down from its parent (what :func:`_root_of` finds, without walking up again)."""
-    roots: dict[str, object] = {}
+    roots: dict[str, tuple] = {}  # object name -> (its jewel root, the root's name)
     out = context.jewel_nodes
     ids_only = bool(context.root_extras)  # {"id"} only: see jewel_node
     for o in objects:
         name = o.name
         jewel = getattr(o, "jewel", None)
         if jewel is not None and jewel.is_jewel:
-            root = o
+            hit = (o, name)
         else:
             parent = o.parent
-            root = roots.get(parent.name) if parent is not None else None
-            if root is None:
+            hit = roots.get(parent.name) if parent is not None else None
+            if hit is None:
                 root = _root_of(o)
-        if root is None:
+                hit = None if root is None else (root, root.name)
+        if hit is None:
             continue
-        roots[name] = root
+        roots[name] = hit
         if ids_only:
-            sid = _stable_id_under(o, root, name)
+            sid = _stable_id_under(o, hit[0], name, hit[1])
             out[name] = (sid, {"id": sid})
         else:
-            out[name] = jewel_node(o, root, context)
+            out[name] = jewel_node(o, hit[0], context)
 
 
 def _root_of(obj):

@@ -12,6 +12,16 @@ Two node groups carry the physics, every material is a thin instance of one of t
 
 One material per catalogue entry (``JM Gem diamond``, ``JM Metal yellow_gold_18k``) is shared by
 every part that uses it.
+
+Every material also carries its **glTF form** (:func:`gltf_form`): Blender's glTF exporter does
+not look into group nodes and reads the material's *active* output, so a Principled BSDF
+(``JM glTF``: gem: transmission 1, the stone's IOR and colour, roughness 0; metal: metallic 1,
+base colour = the catalogue's normal-incidence reflectance F0, the material's roughness) feeds
+the active output ``JM glTF Output`` (target All), while Cycles and EEVEE each render the group
+through an output of their own (targets Cycles and EEVEE: an engine takes the output of its own
+target before one for All). Any glTF export of our jewels (ours, or a plain File > Export)
+then writes transmission and IOR from it; nothing is added to or removed from the material
+during an export (that re-evaluated the shading of every object using it, every time).
 """
 
 from __future__ import annotations
@@ -19,6 +29,12 @@ from __future__ import annotations
 import bpy
 
 GEM_GROUP = "JM Gem"
+GLTF_NODE = "JM glTF"
+"""The Principled BSDF of a material's glTF form."""
+GLTF_OUTPUT = "JM glTF Output"
+RENDER_TARGETS = ("CYCLES", "EEVEE")
+_BELOW = {"CYCLES": 180, "EEVEE": 360}
+"""Where each engine's own output goes in the node editor: below the output it copies."""
 METAL_GROUP = "JM Metal"
 MATERIAL_PREFIX = {"gem": "JM Gem ", "metal": "JM Metal "}
 
@@ -96,7 +112,7 @@ def _material(name: str, group: bpy.types.ShaderNodeTree) -> tuple[bpy.types.Mat
     node = tree.nodes.new("ShaderNodeGroup")
     node.node_tree = group
     node.name = "Jewel Mirror"
-    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    out = tree.nodes.new("ShaderNodeOutputMaterial")  # one for All: see gltf_form
     out.location = (300, 0)
     tree.links.new(node.outputs["Surface"], out.inputs["Surface"])
     if "Volume" in node.outputs:
@@ -111,6 +127,76 @@ def _existing(name: str, key: str):
             and mat.jewel_material.key == key:
         return mat
     return None
+
+
+def _render_outputs(nt) -> None:
+    """Give Cycles and EEVEE each a Material Output of its own target, rendering what it renders
+    now (its links and values copied from the output it uses, when that one serves All)."""
+    for target in RENDER_TARGETS:
+        current = nt.get_output_node(target)
+        if current is None or current.target == target:
+            continue
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        out.name = out.label = f"JM {target.title()} Output"
+        out.target = target
+        out.location = (current.location[0], current.location[1] - _BELOW[target])
+        for sock in current.inputs:
+            for link in sock.links:
+                nt.links.new(link.from_socket, out.inputs[sock.name])
+            if hasattr(sock, "default_value") and not sock.is_linked:
+                out.inputs[sock.name].default_value = sock.default_value
+
+
+def _gltf_values(mat) -> dict[str, object]:
+    """The glTF form's Principled BSDF inputs for our material ``mat``."""
+    from ..domain import catalogue
+
+    props = mat.jewel_material
+    if props.kind == "gem":
+        stone = catalogue.stone(props.key)
+        return {"Base Color": (*map(float, stone.colour), 1.0), "Metallic": 0.0, "Roughness": 0.0,
+                "IOR": float(stone.ior), "Transmission Weight": 1.0}
+    metal = catalogue.metal(props.key)
+    return {"Base Color": (*map(float, metal.base_colour), 1.0), "Metallic": 1.0,
+            "Roughness": float(mat.roughness)}
+
+
+def gltf_form(mat):
+    """The Principled BSDF of our material ``mat``'s glTF form (see the module doc), its inputs
+    brought up to date (only those that changed are set: a set value re-evaluates the shading).
+    A material without one (made before the form existed) gets it here: each engine keeps what
+    it renders through an output of its own target, and the output it rendered through
+    becomes the active ``JM glTF Output``. None for a material that is not ours."""
+    if mat is None or mat.jewel_material.kind not in ("gem", "metal") or not mat.use_nodes \
+            or mat.node_tree is None:
+        return None
+    nt = mat.node_tree
+    bsdf = nt.nodes.get(GLTF_NODE)
+    if bsdf is None:
+        _render_outputs(nt)
+        out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
+                    and n.target == "ALL"), None)
+        if out is None:
+            out = nt.nodes.new("ShaderNodeOutputMaterial")
+        out.name = out.label = GLTF_OUTPUT
+        for sock in out.inputs:
+            for link in list(sock.links):
+                nt.links.remove(link)
+        bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+        bsdf.name = bsdf.label = GLTF_NODE
+        bsdf.location = (out.location[0] - 300, out.location[1] + 400)
+        out.location = (out.location[0], out.location[1] + 400)
+        nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+        for n in nt.nodes:
+            if n.bl_idname == "ShaderNodeOutputMaterial":
+                n.is_active_output = n is out
+    for name, value in _gltf_values(mat).items():
+        sock = bsdf.inputs[name]
+        current = sock.default_value
+        pairs = zip(current, value) if isinstance(value, tuple) else ((current, value),)
+        if any(abs(a - b) > 1e-6 for a, b in pairs):  # the socket holds single precision
+            sock.default_value = value
+    return bsdf
 
 
 def gem_material(key: str, refresh: bool = False) -> bpy.types.Material:
@@ -136,6 +222,7 @@ def gem_material(key: str, refresh: bool = False) -> bpy.types.Material:
     props.kind, props.key, props.ior = "gem", key, stone.ior
     props.abbe, props.dispersion_bg = stone.abbe, stone.dispersion_bg
     props.density = stone.density
+    gltf_form(mat)
     return mat
 
 
@@ -155,6 +242,7 @@ def metal_material(key: str, refresh: bool = False) -> bpy.types.Material:
     props = mat.jewel_material
     props.kind, props.key, props.density = "metal", key, metal.density
     props.base_colour, props.edge_tint = metal.base_colour, metal.edge_tint
+    gltf_form(mat)
     return mat
 
 

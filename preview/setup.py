@@ -282,7 +282,7 @@ def _stone_thickness(mat, depth: float) -> None:
     twice through a slab that thick (the table and the culet side of the stone).
     Cycles ignores the socket."""
     nt = mat.node_tree
-    out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"), None)
+    out = nt.get_output_node("EEVEE")  # the output EEVEE renders (ours have one of their own)
     if out is None or "Thickness" not in out.inputs:
         return
     value = nt.nodes.get(THICKNESS_NODE)

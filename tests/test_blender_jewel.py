@@ -65,6 +65,56 @@ def test_materials_are_shared_node_groups(bpy_empty):
     assert len([g for g in bpy.data.node_groups if g.name.startswith("JM ")]) == 2
 
 
+def _shaded_by(output):
+    """The node feeding ``output``'s Surface."""
+    return output.inputs["Surface"].links[0].from_node
+
+
+def test_materials_render_the_group_and_export_their_gltf_form(bpy_empty):
+    """Cycles and EEVEE render the catalogue's node group; the output glTF's exporter reads
+    (the active one) is a Principled BSDF with the catalogue's values. A material made before
+    the form existed (one output for every engine) gets it without changing what renders."""
+    from jewel_mirror.addon import scene
+    from jewel_mirror.domain import catalogue
+    from jewel_mirror.nodes import materials
+
+    root = scene.create_jewel(config.load(ROOT / "examples" / "stud_earrings.json"))
+    gem, metal = part(root, "left_stone").data.materials[0], part(root, "left").data.materials[0]
+    for mat in (gem, metal):
+        nt = mat.node_tree
+        for engine in materials.RENDER_TARGETS:
+            assert _shaded_by(nt.get_output_node(engine)).name == "Jewel Mirror"
+        exported = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
+                        and n.is_active_output)
+        assert _shaded_by(exported).name == materials.GLTF_NODE
+    stone = catalogue.stone(gem.jewel_material.key)
+    bsdf = gem.node_tree.nodes[materials.GLTF_NODE]
+    assert bsdf.inputs["IOR"].default_value == pytest.approx(stone.ior, abs=1e-6)
+    assert bsdf.inputs["Transmission Weight"].default_value == 1.0
+    assert metal.node_tree.nodes[materials.GLTF_NODE].inputs["Metallic"].default_value == 1.0
+    # the volume of the group still reaches the render outputs
+    assert gem.node_tree.get_output_node("CYCLES").inputs["Volume"].is_linked
+
+    # an older material: one output (All) rendering the group, no glTF form
+    nt = gem.node_tree
+    for n in [n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
+              and n.target != "ALL"] + [nt.nodes[materials.GLTF_NODE]]:
+        nt.nodes.remove(n)
+    old = nt.get_output_node("ALL")
+    nt.links.new(nt.nodes["Jewel Mirror"].outputs["Surface"], old.inputs["Surface"])
+    nt.links.new(nt.nodes["Jewel Mirror"].outputs["Volume"], old.inputs["Volume"])
+    old.inputs["Thickness"].default_value = 0.0042
+    assert materials.gltf_form(gem) == nt.nodes[materials.GLTF_NODE]
+    for engine in materials.RENDER_TARGETS:
+        out = nt.get_output_node(engine)
+        assert out.target == engine and _shaded_by(out).name == "Jewel Mirror"
+        assert out.inputs["Volume"].is_linked
+        assert out.inputs["Thickness"].default_value == pytest.approx(0.0042)
+    assert _shaded_by(nt.get_output_node("ALL")).name == materials.GLTF_NODE
+    assert materials.gltf_form(gem) == nt.nodes[materials.GLTF_NODE]  # once
+    assert len([n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"]) == 3
+
+
 def test_a_property_edit_regenerates_only_the_affected_parts(bpy_empty):
     from jewel_mirror.addon import scene
 

@@ -268,6 +268,27 @@ def test_thousand_stone_pave_does_linear_work():
         [(u.parts, u.reads, u.shading) for u in full.units]
 
 
+def test_a_subset_of_directions_finds_a_subset_of_the_relations():
+    """The first, coarse test of a group's neighbour pairs (a few of the sampled directions)
+    may miss relations but never invents one, and concludes no containment: what makes its
+    one-cycle conclusion safe."""
+    from jewel_mirror.domain import decomposition as dm
+
+    scene = pave_band_scene(200)
+    parts = sorted(scene.parts, key=lambda p: p.id)
+    d, u, v, alpha = dm.view_directions(scene.options.view)
+    proj = dm._Projected(parts, d, u, v)
+    pairs = dm._candidate_pairs(proj, np.arange(len(parts)), scene.options.view)
+    dirs = dm._coarse_directions(d)
+    assert 0 < len(dirs) < len(d) and int(np.argmax(d @ [0.0, -1.0, 0.0])) in dirs
+    full = dm._order_pairs(proj, pairs, d, alpha)
+    coarse = dm._order_pairs(proj, pairs, d, alpha, dirs)
+    for found_coarse, found_full in zip(coarse[:2], full[:2]):
+        assert not np.any(found_coarse & ~found_full)
+        assert found_coarse.sum() > 0.5 * found_full.sum()  # most are seen at the corners
+    assert not coarse[2].any() and not coarse[3].any()
+
+
 def test_instances_that_do_not_form_one_cycle_are_searched_fully():
     """Identical stones side by side on a plate, seen only in front of it: no cycle among
     neighbours, so every pair is tested, and the result is the one without the shortcut."""

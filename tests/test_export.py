@@ -179,8 +179,8 @@ def _node_trees(bpy):
 
 
 def test_export_leaves_every_material_node_tree_as_it_was(bpy_empty, tmp_path):
-    """The glTF form (a Principled BSDF wired to the output for the exporter) is taken out
-    again: same nodes, same links, for the design and its variant materials."""
+    """The materials carry their glTF form (a Principled BSDF on the output the exporter reads):
+    the export adds, removes and relinks nothing, for the design and its variant materials."""
     bpy = bpy_empty
     from jewel_mirror.addon import scene
     from jewel_mirror.domain import config
@@ -579,22 +579,21 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
 
     # the exporter's own volume: the nodes it reads, in the material, our hooks not enabled
     mat = bpy.data.materials["JM Gem topaz"]
-    form = gltf._gem_form(mat)
-    absorb = form._add("ShaderNodeVolumeAbsorption")
+    nt = mat.node_tree
+    out = nt.get_output_node("ALL")  # the glTF form's output, the one the exporter reads
+    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
     absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
     absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    saved_volume = [lk.from_socket for lk in form.out.inputs["Volume"].links]
-    mat.node_tree.links.new(absorb.outputs["Volume"], form.out.inputs["Volume"])
-    settings = form._add("ShaderNodeGroup")
+    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
+    settings = nt.nodes.new("ShaderNodeGroup")
     settings.node_tree = bpy.data.node_groups.get(get_gltf_node_name()) \
         or create_settings_group(get_gltf_node_name())
     settings.inputs["Thickness"].default_value = volume["thicknessFactor"]
     try:
         gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)
     finally:
-        form.restore()
-        for sock in saved_volume:
-            mat.node_tree.links.new(sock, form.out.inputs["Volume"])
+        nt.nodes.remove(settings)
+        nt.nodes.remove(absorb)
     ref = {m["name"]: m for m in glb_json(tmp_path / "ref.glb")["materials"]}["JM Gem topaz"]
     ref_volume = ref["extensions"]["KHR_materials_volume"]
     assert list(volume.items()) == list(ref_volume.items())

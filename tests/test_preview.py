@@ -554,7 +554,7 @@ def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     if before is not None:
         assert (len(shared.node_tree.nodes), shared.thickness_mode,
                 shared.use_raytrace_refraction) == before
-    out = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
+    out = mat.node_tree.get_output_node("EEVEE")
     # EEVEE ignores an unlinked Thickness socket: the stone's depth is linked to it
     link = out.inputs["Thickness"].links[0]
     assert link.from_node.name == setup.THICKNESS_NODE
