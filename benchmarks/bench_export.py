@@ -11,9 +11,10 @@ Per jewel (best of ``--repeat``, the two measurements alternated in the same pro
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
 
-Then a 20-jewel batch (copies of the examples under distinct names) through the command line,
-``--jobs 1`` against ``--jobs 2``, wall clock including Blender's start (goal: parallel <= 60 %
-of serial).
+Then two 20-jewel batches through the command line, ``--jobs 1`` against ``--jobs 2``, wall
+clock including Blender's start (goal: parallel <= 60 % of serial): copies of the five examples
+under distinct names (small jobs: each worker's fixed start weighs most), and copies of the
+100-stone ring (the jobs outweigh the start).
 
     .venv/bin/python benchmarks/bench_export.py [--repeat 5] [--batch 20] [--no-batch]
 """
@@ -95,13 +96,22 @@ def bench_jewels(repeat: int) -> list[dict]:
     return rows
 
 
-def bench_batch(n: int) -> dict:
-    names = ["crystal_brooch", "solitaire_ring", "pave_band", "halo_pendant", "stud_earrings"]
+BATCHES = {"examples": ["crystal_brooch", "solitaire_ring", "pave_band", "halo_pendant",
+                         "stud_earrings"],
+           "rings": ["ring_100"]}
+"""Batch name -> the jewels copied into it, in turn: example files, or :func:`configs` labels."""
+
+
+def bench_batch(n: int, kind: str = "examples") -> dict:
+    names = BATCHES[kind]
+    made = configs()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         files = []
         for i in range(n):
-            data = json.loads((EXAMPLES / f"{names[i % len(names)]}.json").read_text())
+            name = names[i % len(names)]
+            data = copy.deepcopy(made[name]) if name in made else \
+                json.loads((EXAMPLES / f"{name}.json").read_text())
             data["name"] = f"{data['name']}_{i:02d}"
             path = tmp / f"{data['name']}.json"
             path.write_text(json.dumps(data))
@@ -120,7 +130,7 @@ def bench_batch(n: int) -> dict:
                          + after.children_system - before.children_system)
             if proc.returncode != 0:
                 raise SystemExit(f"batch --jobs {jobs} failed: {proc.stderr[-2000:]}")
-    return {"jewels": n, "serial_s": times[1], "parallel_s": times[2],
+    return {"kind": kind, "jewels": n, "serial_s": times[1], "parallel_s": times[2],
             "fraction": times[2] / times[1], "serial_cpu_s": cpu[1], "parallel_cpu_s": cpu[2]}
 
 
@@ -151,9 +161,10 @@ def main(argv=None) -> int:
     print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
           "(JSON); gltf+hooks = glTF forms + variants + the exporter with our hooks (bare: the "
           "exporter alone); the rest of full is the atomic writes (no XML: opt-in)")
-    if not args.no_batch:
-        b = bench_batch(args.batch)
-        print(f"batch of {b['jewels']}: serial (--jobs 1) {b['serial_s']:.2f} s, "
+    for kind in () if args.no_batch else BATCHES:
+        b = bench_batch(args.batch, kind)
+        print(f"batch of {b['jewels']} ({', '.join(BATCHES[kind])}): serial (--jobs 1) "
+              f"{b['serial_s']:.2f} s, "
               f"2 workers {b['parallel_s']:.2f} s = {100 * b['fraction']:.0f} % of serial "
               f"(CPU time of the processes: {b['serial_cpu_s']:.2f} s serial, "
               f"{b['parallel_cpu_s']:.2f} s with 2 workers; a machine with another busy process "

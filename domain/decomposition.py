@@ -28,6 +28,7 @@ between samples.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import itertools
 import math
@@ -358,10 +359,12 @@ def classify(material: Material) -> str:
 # --------------------------------------------------------------------------------------------
 # Viewing directions
 # --------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=16)
 def view_directions(view: ViewRange) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Sampled directions ``d`` (k, 3), screen axes ``u`` (right) and ``v`` (up), and ``alpha``:
     the largest angle (radians, L1 over yaw and pitch, an upper bound of the frame's rotation)
-    from any direction in the range to its nearest sample."""
+    from any direction in the range to its nearest sample. Remembered per range (the arrays
+    are read-only)."""
 
     def grid(half: float) -> tuple[np.ndarray, float]:
         if half <= 0:
@@ -377,6 +380,8 @@ def view_directions(view: ViewRange) -> tuple[np.ndarray, np.ndarray, np.ndarray
     d = np.stack([np.cos(theta) * np.sin(psi), -np.cos(theta) * np.cos(psi), -np.sin(theta)], 1)
     u = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], 1)
     v = np.cross(u, d)
+    for a in (d, u, v):
+        a.flags.writeable = False
     return d, u, v, gap_y + gap_p
 
 
@@ -1045,20 +1050,21 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
     # levels (longest read chain), peeling the read graph layer by layer (vectorised Kahn)
     lv = np.zeros(m, dtype=np.int64)
     dep_in = np.bincount(dep[:, 1], minlength=m) if len(dep) else np.zeros(m, dtype=np.int64)
-    dep_csr = coo_matrix((np.ones(len(dep)), (dep[:, 0], dep[:, 1])), shape=(m, m)).tocsr()
+    dep_start, dep_target = _adjacency(dep, m)  # dep holds no duplicates (from sets)
     frontier = np.flatnonzero(dep_in == 0)
     remaining = dep_in.copy()
     depth_now = 0
     while len(frontier):
         lv[frontier] = depth_now
-        hit = dep_csr[frontier].indices
+        lens = dep_start[frontier + 1] - dep_start[frontier]
+        hit = dep_target[np.repeat(dep_start[frontier] - (np.cumsum(lens) - lens), lens)
+                         + np.arange(int(lens.sum()))]
         np.subtract.at(remaining, hit, 1)
         frontier = np.unique(hit[remaining[hit] == 0])
         depth_now += 1
     level = {u: int(lv[i]) for i, u in enumerate(keys)}
-    order_e = np.argsort(edges[:, 0], kind="stable")
-    starts = np.searchsorted(edges[order_e, 0], np.arange(m + 1))
-    targets = edges[order_e, 1].tolist()
+    starts, targets = _adjacency(edges, m)
+    starts, targets = starts.tolist(), targets.tolist()
     after = {i: targets[starts[i]:starts[i + 1]] for i in range(m)}
     indeg = np.bincount(edges[:, 1], minlength=m).tolist() if len(edges) else [0] * m
 
@@ -1097,6 +1103,13 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
     if batch:
         units = _batch(units, log)
     return units
+
+
+def _adjacency(edges: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Edges (e, 2) on nodes 0..m-1 as adjacency lists: node i's targets are
+    ``targets[starts[i]:starts[i + 1]]``, in the order the edges were given."""
+    order = np.argsort(edges[:, 0], kind="stable")
+    return np.searchsorted(edges[order, 0], np.arange(m + 1)), edges[order, 1]
 
 
 def _batch(units: list[Unit], log) -> list[Unit]:
