@@ -7,14 +7,18 @@ and run time; visual hull IoU / Chamfer against voxel resolution and reconstruct
 
 A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.render_capture`: 91 views,
 2 degrees, +-90, camera raised 20 degrees, denoised, in a child process) plus held-out views at
-odd degrees; captures of 46, 23 and 12 views are every 2nd/4th/8th view of it. For each
+odd degrees (half way between two captures of the 91) and *between* (at half degrees: a quarter
+of the way, where the Bezier and linear blends differ); captures of 46, 23 and 12 views are
+every 2nd/4th/8th view of it. Every line is printed for the odd, the between and all held-out
+views. For each
 density it renders the held-out views with the naive peer (the two nearest images blended, no
 geometry) and with ours (:func:`jewel_mirror.turntable.blending.render_view`: hull warp +
 residual flow, flow only, none, selected per pixel by photo-consistency), each with the three
 blend modes (nearest, linear, Bezier), on the same views and the same masks, printing PSNR
 (full frame, jewel region = pixels differing from the background, the highlights = the
 brightest 10% of jewel pixels), SSIM and ms per view; ablations (hull warp alone, hull + flow,
-flow alone) in linear mode. Then hull IoU and Chamfer (mm) to the true mesh for several
+flow alone) in linear mode; the Bezier blend against the linear one on highlights per view, and
+for several steepness values. Then hull IoU and Chamfer (mm) to the true mesh for several
 resolutions with reconstruction times, and IoU to the *exact visual hull of the true mesh*
 from the same views (silhouettes rasterised from truth.npz at 4x the pixels, carved at 160,
 :func:`jewel_mirror.turntable.evaluate.exact_visual_hull`):
@@ -38,7 +42,16 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 
 from jewel_mirror.turntable import blending, capture, evaluate, pipeline  # noqa: E402
 
-HELDOUT = [-83.0, -61.0, -37.0, -13.0, 3.0, 21.0, 45.0, 67.0, 85.0]
+HELDOUT_ODD = [-83.0, -61.0, -37.0, -13.0, 3.0, 21.0, 45.0, 67.0, 85.0]
+HELDOUT_BETWEEN = [-74.5, -52.5, -29.5, -8.5, 9.5, 30.5, 51.5, 72.5, 88.5]
+HELDOUT = HELDOUT_ODD + HELDOUT_BETWEEN
+RIGS = {"rings at 20 and 60 deg elevation, +-90 deg": [(20.0, 90), (60.0, 90)],
+        "rings at -60, 20 and 60 deg, +-90 deg": [(-60.0, 90), (20.0, 90), (60.0, 90)],
+        "full turns at -60, 0, 20, 60 and 85 deg": [(e, 180) for e in (-60.0, 0.0, 20.0, 60.0, 85.0)]}
+"""Capture rigs (camera elevation, half range of the turn) for the visual hull bound."""
+STEEPNESS = (0.5, 1.0, 2.0, 4.0, 8.0)
+"""Bezier steepness values compared (4, the default, included)."""
+SETS = {"odd": set(HELDOUT_ODD), "between": set(HELDOUT_BETWEEN), "all": set(HELDOUT)}
 METHODS = ("naive-nearest", "naive-linear", "naive-bezier", "ours-nearest", "ours-linear", "ours-bezier",
            "warp-linear", "hull-linear", "flow-linear")
 
@@ -51,7 +64,7 @@ def main(argv=None):
     p.add_argument("--out", default=os.path.join(HERE, "out"))
     p.add_argument("--resolutions", default="32,48,64,96,128")
     a = p.parse_args(argv)
-    folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20")
+    folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}")
     root = os.path.dirname(HERE)
     if not os.path.isfile(os.path.join(folder, "manifest.json")):
         t = time.perf_counter()
@@ -65,15 +78,18 @@ def main(argv=None):
     full = capture.load(folder)
     truth = np.load(os.path.join(folder, "truth.npz"))
     rows = []
-    print(f"\nheld-out views {HELDOUT} deg, {a.jewel}, {a.size} px")
-    print(f"{'views':>5} {'method':>14} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} {'ms/view':>8} "
-          f"{'vs naive':>8}")
+    models = {}
+    print(f"\nheld-out views: odd {HELDOUT_ODD} deg, between {HELDOUT_BETWEEN} deg; {a.jewel}, "
+          f"{a.size} px; PSNR of the full frame, the jewel region (jw) and its highlights (hl)")
+    print(f"{'views':>5} {'method':>14} {'set':>7} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} "
+          f"{'ms/view':>8} {'vs naive':>8}")
     for every in (1, 2, 4, 8):
         keep = np.arange(0, len(full.angles), every)
         cap = capture.subset(full, keep)
         model = pipeline.reconstruct(cap, pipeline.Options(textures=False))
+        models[len(keep)] = model
         for method in METHODS:
-            ps, pj, ph, ss, ms = [], [], [], [], []
+            each = []
             for ang, img, _ in full.heldout:
                 t = time.perf_counter()
                 how, mode = method.split("-")
@@ -81,32 +97,57 @@ def main(argv=None):
                     out = blending.naive_view(cap.images, cap.angles, ang, mode)
                 else:
                     out = blending.render_view(model, ang, mode, method="select" if how == "ours" else how)
-                ms.append(1000 * (time.perf_counter() - t))
+                ms = 1000 * (time.perf_counter() - t)
                 jw = np.abs(img.astype(float) - full.background).max(axis=2) > 20
                 hl = evaluate.highlight_mask(img, full.background)
-                ps.append(evaluate.psnr(out, img))
-                pj.append(evaluate.psnr(out, img, jw))
-                ph.append(evaluate.psnr(out, img, hl))
-                ss.append(evaluate.ssim(out, img))
-            r = dict(views=len(keep), method=method, psnr=np.mean(ps), psnr_jewel=np.mean(pj),
-                     psnr_hl=np.mean(ph), ssim=np.mean(ss), ms=np.median(ms), psnr_hl_each=ph)
-            rows.append(r)
-            ref = next((q for q in rows if q["views"] == r["views"] and q["method"] == "naive-" + mode), r)
-            print(f"{r['views']:>5} {method:>14} {r['psnr']:6.2f} {r['psnr_jewel']:6.2f} {r['psnr_hl']:6.2f} "
-                  f"{r['ssim']:6.3f} {r['ms']:8.1f} {r['psnr'] - ref['psnr']:+8.2f}")
+                each.append(dict(angle=ang, psnr=evaluate.psnr(out, img), psnr_jewel=evaluate.psnr(out, img, jw),
+                                 psnr_hl=evaluate.psnr(out, img, hl), ssim=evaluate.ssim(out, img), ms=ms))
+            for name, angles in SETS.items():
+                sel = [e for e in each if e["angle"] in angles]
+                r = dict(views=len(keep), method=method, set=name,
+                         **{k: float(np.mean([e[k] for e in sel])) for k in ("psnr", "psnr_jewel", "psnr_hl", "ssim")},
+                         ms=float(np.median([e["ms"] for e in sel])), psnr_hl_each=[e["psnr_hl"] for e in sel],
+                         psnr_each=[e["psnr"] for e in sel])
+                rows.append(r)
+                ref = next((q for q in rows if q["views"] == r["views"] and q["set"] == name
+                            and q["method"] == "naive-" + mode), r)
+                print(f"{r['views']:>5} {method:>14} {name:>7} {r['psnr']:6.2f} {r['psnr_jewel']:6.2f} "
+                      f"{r['psnr_hl']:6.2f} {r['ssim']:6.3f} {r['ms']:8.1f} {r['psnr'] - ref['psnr']:+8.2f}")
     print("\nBezier vs linear on highlights (dB per held-out view, + = Bezier better):")
     for v in (91, 46, 23, 12):
         for how in ("ours", "naive"):
-            lin = next(r for r in rows if r["views"] == v and r["method"] == how + "-linear")["psnr_hl_each"]
-            bez = next(r for r in rows if r["views"] == v and r["method"] == how + "-bezier")["psnr_hl_each"]
-            d = np.array(bez) - np.array(lin)
-            print(f"  {v:>3} views {how:>5}: mean {d.mean():+.3f}, min {d.min():+.3f}: "
-                  + " ".join(f"{x:+.2f}" for x in d))
+            for name in ("odd", "between"):
+                lin = next(r for r in rows if r["views"] == v and r["set"] == name
+                           and r["method"] == how + "-linear")["psnr_hl_each"]
+                bez = next(r for r in rows if r["views"] == v and r["set"] == name
+                           and r["method"] == how + "-bezier")["psnr_hl_each"]
+                d = np.array(bez) - np.array(lin)
+                print(f"  {v:>3} views {how:>5} {name:>7}: mean {d.mean():+.3f}, min {d.min():+.3f}: "
+                      + " ".join(f"{x:+.2f}" for x in d))
+    print("\nBezier steepness (ours, every held-out view): highlight PSNR minus the linear blend's, "
+          "mean / worst view")
+    print(f"{'steepness':>9} " + " ".join(f"{str(v) + ' views':>16}" for v in models))
+    for steep in STEEPNESS:
+        cells = []
+        for model in models.values():
+            d = []
+            for ang, img, _ in full.heldout:
+                hl = evaluate.highlight_mask(img, full.background)
+                d.append(evaluate.psnr(blending.render_view(model, ang, "bezier", steepness=steep), img, hl)
+                         - evaluate.psnr(blending.render_view(model, ang, "linear"), img, hl))
+            cells.append(f"{np.mean(d):+7.3f} / {np.min(d):+6.3f}")
+        print(f"{steep:>9g} " + " ".join(f"{c:>16}" for c in cells))
     cap = capture.subset(full, np.arange(0, len(full.angles), 2))
     exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, truth["vertices"],
                                        truth["faces"])
     print(f"\nexact visual hull of the true mesh (46 views): IoU with the true mesh "
           f"{evaluate.iou(exact[0], exact[1], truth['vertices'], truth['faces']):.3f} (the bound)")
+    print("the same bound for richer rigs (what one more rotation axis would give; 4 deg steps):")
+    for label, rigs in RIGS.items():
+        rr = [(dict(cap.camera, elevation=e), cap.angles if span == 90 else np.arange(-180.0, 180.0, 4.0))
+              for e, span in rigs]
+        vb = evaluate.exact_visual_hull_of_rigs(cap.K, rr, cap.size, truth["vertices"], truth["faces"])
+        print(f"  {label:<44} IoU {evaluate.iou(*vb, truth['vertices'], truth['faces']):.3f}")
     print("visual hull vs the true mesh (46 views)")
     print(f"{'res':>4} {'carving':>9} {'voxel mm':>8} {'IoU':>6} {'IoU exVH':>8} {'Chamfer mm':>10} {'time s':>7} "
           f"{'cover':>6}")
@@ -133,7 +174,7 @@ def main(argv=None):
 
         fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
         for method in ("naive-linear", "ours-nearest", "ours-linear", "ours-bezier", "hull-linear", "flow-linear"):
-            rr = [r for r in rows if r["method"] == method]
+            rr = [r for r in rows if r["method"] == method and r["set"] == "all"]
             ax[0].plot([r["views"] for r in rr], [r["psnr_jewel"] for r in rr], "o-", label=method)
             ax[1].plot([r["ms"] for r in rr], [r["psnr_jewel"] for r in rr], "o", label=method)
         ax[0].set_xlabel("captured views")

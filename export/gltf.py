@@ -50,6 +50,7 @@ model frame (the exporter's usual ``+Y`` up conversion); the runtime places it o
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -495,8 +496,11 @@ def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, grap
             dest = out_dir / p.name
             os.replace(p, dest)
             paths.append(dest)
+        with contextlib.suppress(OSError):  # empty now: a quarter of a millisecond less than
+            tmp.rmdir()                      # rmtree (which takes whatever else is left)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
     return {"gltf": t3 - t2, "write": time.perf_counter() - t3, "paths": paths}
 
 

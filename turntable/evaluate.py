@@ -72,6 +72,12 @@ def exact_visual_hull(K, camera, angles, size, vertices, faces, scale=4, resolut
     sub-pixel field without guard; (vertices, faces). IoU with it measures what the pipeline
     (segmentation, calibration, carving, meshing) loses; IoU of it with the true mesh is what
     no reconstruction from silhouettes can exceed (concavities, parts never seen edge-on)."""
+    return exact_visual_hull_of_rigs(K, [(camera, angles)], size, vertices, faces, scale, resolution)
+
+
+def exact_visual_hull_of_rigs(K, rigs, size, vertices, faces, scale=4, resolution=160):
+    """:func:`exact_visual_hull` from several rigs at once, ``rigs`` = [(camera, angles)]: e.g.
+    turntable rings at other camera elevations, what a second rotation axis would add."""
     from . import hull
     from .calibration import projections
     from .raster import mesh_mask
@@ -80,7 +86,7 @@ def exact_visual_hull(K, camera, angles, size, vertices, faces, scale=4, resolut
     K[:2] *= scale
     K[:2, 2] += (scale - 1) / 2
     w, h = size
-    Ps = projections(K, camera, angles)
+    Ps = [P for camera, angles in rigs for P in projections(K, camera, angles)]
     sils = [mesh_mask(vertices, faces, P, (h * scale, w * scale)) for P in Ps]
     lo, hi = np.min(vertices, 0), np.max(vertices, 0)
     vol = {"center": ((lo + hi) / 2).tolist(), "size": (hi - lo + 0.1 * (hi - lo).max()).tolist()}
