@@ -29,6 +29,7 @@ in OUT/turntable_capture_* (rebuilt if absent).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -45,10 +46,12 @@ from jewel_mirror.turntable import blending, capture, evaluate, pipeline  # noqa
 HELDOUT_ODD = [-83.0, -61.0, -37.0, -13.0, 3.0, 21.0, 45.0, 67.0, 85.0]
 HELDOUT_BETWEEN = [-74.5, -52.5, -29.5, -8.5, 9.5, 30.5, 51.5, 72.5, 88.5]
 HELDOUT = HELDOUT_ODD + HELDOUT_BETWEEN
-RIGS = {"rings at 20 and 60 deg elevation, +-90 deg": [(20.0, 90), (60.0, 90)],
-        "rings at -60, 20 and 60 deg, +-90 deg": [(-60.0, 90), (20.0, 90), (60.0, 90)],
-        "full turns at -60, 0, 20, 60 and 85 deg": [(e, 180) for e in (-60.0, 0.0, 20.0, 60.0, 85.0)]}
-"""Capture rigs (camera elevation, half range of the turn) for the visual hull bound."""
+RIGS = {"the ring + full turns tilted -60 and 60 deg": [(0.0, 90), (-60.0, 180), (60.0, 180)],
+        "the ring + full turns tilted -60, -30, 30, 60 deg":
+            [(0.0, 90)] + [(t, 180) for t in (-60.0, -30.0, 30.0, 60.0)]}
+"""Capture rigs for the visual hull bound: (tilt of the second axis, half range of the turn)."""
+TILTED = [(float(a), t) for t in (-60.0, 60.0) for a in range(-180, 180, 8)]
+"""The tilted views rendered for the hull with a second axis (full turns at 8 deg)."""
 STEEPNESS = (0.5, 1.0, 2.0, 4.0, 8.0)
 """Bezier steepness values compared (4, the default, included)."""
 SETS = {"odd": set(HELDOUT_ODD), "between": set(HELDOUT_BETWEEN), "all": set(HELDOUT)}
@@ -142,10 +145,10 @@ def main(argv=None):
                                        truth["faces"])
     print(f"\nexact visual hull of the true mesh (46 views): IoU with the true mesh "
           f"{evaluate.iou(exact[0], exact[1], truth['vertices'], truth['faces']):.3f} (the bound)")
-    print("the same bound for richer rigs (what one more rotation axis would give; 4 deg steps):")
+    print("the same bound for richer rigs (a second rotation axis: the jewel tilted; 4 deg steps):")
     for label, rigs in RIGS.items():
-        rr = [(dict(cap.camera, elevation=e), cap.angles if span == 90 else np.arange(-180.0, 180.0, 4.0))
-              for e, span in rigs]
+        rr = [(cap.camera, cap.angles if span == 90 else np.arange(-180.0, 180.0, 4.0), tilt)
+              for tilt, span in rigs]
         vb = evaluate.exact_visual_hull_of_rigs(cap.K, rr, cap.size, truth["vertices"], truth["faces"])
         print(f"  {label:<44} IoU {evaluate.iou(*vb, truth['vertices'], truth['faces']):.3f}")
     print("visual hull vs the true mesh (46 views)")
@@ -166,6 +169,26 @@ def main(argv=None):
                 hull_rows.append((res, h, i, c, dt, ix))
             print(f"{res:>4} {carving:>9} {h:8.3f} {i:6.3f} {ix:8.3f} {c:10.3f} {dt:7.2f} {model.coverage.min():6.3f}"
                   + ("  (not covering)" if carving == "centre" else ""))
+    tilted_folder = folder + "_tilted"
+    if not os.path.isfile(os.path.join(tilted_folder, "manifest.json")):
+        t = time.perf_counter()
+        code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
+                f"r.render({os.path.join(root, 'examples', a.jewel + '.json')!r}, {tilted_folder!r}, 8.0, 88.0, "
+                f"{a.size}, {a.samples}, heldout=[], tilted={TILTED!r}, progress=lambda m: None); "
+                "sys.stdout.flush(); os._exit(0)")
+        subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        print(f"\nrendered {tilted_folder} in {time.perf_counter() - t:.1f} s")
+    tilted = capture.load(tilted_folder, with_heldout=False).tilted
+    print(f"\nthe 46 views + {len(tilted)} tilted views (full turns at 8 deg, tilts -60 and 60 deg)")
+    for res in (64, 128):
+        t = time.perf_counter()
+        model = pipeline.reconstruct(dataclasses.replace(cap, tilted=tilted),
+                                     pipeline.Options(resolution=res, textures=False))
+        dt = time.perf_counter() - t
+        i = evaluate.iou(model.vertices, model.faces, truth["vertices"], truth["faces"])
+        c = evaluate.chamfer(model.vertices, model.faces, truth["vertices"], truth["faces"])
+        print(f"{res:>4} subpixel IoU {i:.3f} Chamfer {c:.3f} mm {dt:6.2f} s cover {model.coverage.min():.3f}")
     try:
         import matplotlib
 

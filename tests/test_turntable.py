@@ -107,6 +107,50 @@ def test_hull_iou_at_default_resolution(gem_capture, gem_model):
     assert evaluate.iou(loose.vertices, loose.faces, *exact) < evaluate.iou(gem_model.vertices, gem_model.faces, *exact)
 
 
+def test_tilted_views_carve_what_one_ring_cannot(tmp_path):
+    """A stone on a plate: no view of a ring around the vertical axis looks along the plate
+    beside the stone, so the ring's hull keeps that space; views of the second axis (the jewel
+    tilted +-60 deg, a full turn each) carve it, and the hull still covers every silhouette."""
+    from jewel_mirror.turntable import evaluate
+
+    v, f = synthetic.plate_and_stone_mesh()
+    ring = np.arange(-88, 89, 8.0)
+    tilted = [(a, t) for t in (-60.0, 60.0) for a in np.arange(-180, 180, 30.0)]
+    synthetic.write_capture(tmp_path / "ring", v, f, ring, 96)
+    synthetic.write_capture(tmp_path / "both", v, f, ring, 96, tilted=tilted)
+    one = pipeline.reconstruct(capture.load(tmp_path / "ring"), pipeline.Options(textures=False))
+    cap = capture.load(tmp_path / "both")
+    assert len(cap.tilted) == 24 and len(cap.angles) == len(ring)
+    both = pipeline.reconstruct(cap, pipeline.Options(textures=False))
+    iou_one, iou_both = (evaluate.iou(m.vertices, m.faces, v, f) for m in (one, both))
+    assert iou_both > iou_one + 0.08, (iou_one, iou_both)
+    assert both.coverage.min() > 0.97  # conservative for the ring and the tilted views
+    assert list(both.angles) == list(ring)  # blending and export keep the ring
+    assert capture.subset(cap, [0, 1], tilted=False).tilted == []
+
+
+def test_tilted_views_checked_by_name(tmp_path):
+    v, f = synthetic.gem_mesh()
+    d = synthetic.write_capture(tmp_path / "t", v, f, [-40.0, 0.0, 40.0], 48,
+                                tilted=[(0.0, 45.0), (90.0, 45.0)])
+    good = _manifest(d)
+    for change, field in ((lambda m: m["tilted"][0].pop("tilt"), "tilted[0].tilt"),
+                          (lambda m: m["tilted"][1].update(angle=0.0), "tilted[1]"),
+                          (lambda m: m["tilted"][0].update(tilt=120), "tilted[0].tilt"),
+                          (lambda m: m["tilted"][1].update(file=m["views"][0]["file"]), "tilted[1].file")):
+        m = json.loads(json.dumps(good))
+        change(m)
+        (d / "manifest.json").write_text(json.dumps(m))
+        with pytest.raises(JewelError) as info:
+            capture.load(d)
+        assert info.value.field == field
+    (d / "manifest.json").write_text(json.dumps(good))
+    capture.write_image(d / good["tilted"][1]["file"], np.zeros((20, 30, 3), np.uint8))
+    with pytest.raises(JewelError) as info:
+        capture.load(d)
+    assert info.value.field == "tilted[1].file"
+
+
 def test_image_based_pass_graph(gem_model):
     from jewel_mirror.domain import passgraph as pg
     from jewel_mirror.turntable.export import passgraph_of

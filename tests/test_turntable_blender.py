@@ -103,13 +103,32 @@ def test_ibr_group_capture_angle_and_between():
 
 @pytest.fixture(scope="module")
 def blender_capture(tmp_path_factory):
-    """One small Cycles capture (7 views at 30 deg, 64 px, 4 samples) in a child process."""
+    """One small Cycles capture (7 views at 30 deg, 64 px, 4 samples, 2 views tilted by 60 deg)
+    in a child process."""
     d = tmp_path_factory.mktemp("cycles_capture")
     code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
             f"r.render({str(ROOT / 'examples' / 'crystal_brooch.json')!r}, {str(d)!r}, 30.0, 90.0, 64, 4, "
-            "heldout=[15.0], progress=lambda m: None); sys.stdout.flush(); os._exit(0)")
+            "heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)], progress=lambda m: None); "
+            "sys.stdout.flush(); os._exit(0)")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
     return d
+
+
+def test_tilted_views_have_the_pose_of_calibration(blender_capture):
+    """The Cycles render's tilt (the turntable Empty's Euler XYZ) is the pose the hull carves
+    with (calibration.view_pose): the true mesh seen through it is the tilted view's silhouette."""
+    from jewel_mirror.turntable import calibration, capture, silhouettes
+    from jewel_mirror.turntable.raster import mesh_mask
+
+    cap = capture.load(blender_capture)
+    truth = np.load(blender_capture / "truth.npz")
+    assert [(a, t) for a, t, _, _ in cap.tilted] == [(0.0, 60.0), (90.0, -60.0)]
+    w, h = cap.size
+    for a, tilt, img, _ in cap.tilted:
+        P = calibration.projections(cap.K, cap.camera, [a], [tilt])[0]
+        true = mesh_mask(truth["vertices"], truth["faces"], P, (h, w))
+        seen = silhouettes.segment(img, cap.background)
+        assert (true & seen).sum() / (true | seen).sum() > 0.8
 
 
 def test_capture_reconstruct_and_import(blender_capture, tmp_path):
@@ -117,6 +136,7 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path):
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(blender_capture), "--out",
                         str(out), "--resolution", "32", "--atlas", "64"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
+    assert "2 tilted views carve too" in r.stderr
     assert (out / "jewel.glb").stat().st_size > 0 and (out / "jewel.blend").is_file()
     # the glTF node carries the image-based pass node and names its pass in jewel.passgraph.json
     import json

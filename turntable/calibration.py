@@ -63,8 +63,8 @@ def rig_pose(camera: dict) -> np.ndarray:
 
 
 def view_pose(camera: dict, angle: float, tilt: float = 0.0) -> np.ndarray:
-    """4x4 jewel->camera matrix of the view at turntable ``angle`` (degrees). ``tilt`` is the
-    hook for a second axis (about X, applied first); 0 for one-axis captures."""
+    """4x4 jewel->camera matrix of the view at turntable ``angle`` (degrees), the jewel first
+    tilted by ``tilt`` degrees about X (the second axis; 0 for the turntable's own ring)."""
     T = np.eye(4)
     T[:3, :3] = rz(angle)
     if tilt:
@@ -74,9 +74,10 @@ def view_pose(camera: dict, angle: float, tilt: float = 0.0) -> np.ndarray:
     return rig_pose(camera) @ T
 
 
-def projections(K: np.ndarray, camera: dict, angles) -> np.ndarray:
-    """(N, 3, 4) projection matrices."""
-    return np.stack([K @ view_pose(camera, a)[:3] for a in angles])
+def projections(K: np.ndarray, camera: dict, angles, tilts=None) -> np.ndarray:
+    """(N, 3, 4) projection matrices (``tilts``: one per angle, see :func:`view_pose`)."""
+    tilts = np.zeros(len(angles)) if tilts is None else tilts
+    return np.stack([K @ view_pose(camera, a, t)[:3] for a, t in zip(angles, tilts)])
 
 
 def project(P: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

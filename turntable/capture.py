@@ -27,6 +27,7 @@ Layout (paths inside the manifest are relative to the folder)::
       "camera": {"distance": mm, "elevation": deg, "offset": [x, y], "roll": deg},
       "volume": {"center": [x, y, z], "size": mm},               optional carving box
       "heldout": [{"file": .., "angle": ..}],                      optional
+      "tilted": [{"file": .., "angle": .., "tilt": ..}],           optional, see below
       "truth": "truth.npz"                                         optional
     }
 
@@ -35,9 +36,15 @@ Angle convention: at capture angle ``a`` the jewel is turned by ``+a`` degrees a
 turntable: it looks at the axis from ``distance`` mm, raised by ``elevation`` degrees, from the
 jewel's -Y side at angle 0; ``offset`` (camera-frame mm) and ``roll`` are small corrections that
 calibration refines. Angles must be strictly increasing (a duplicated angle is an error); uneven
-steps are allowed, a missing view is just an absent angle. A second rotation axis would add a
-second angle per view (``"tilt"``) and change nothing else (the per-view pose is composed in
-:func:`jewel_mirror.turntable.calibration.view_pose`).
+steps are allowed, a missing view is just an absent angle.
+
+A second rotation axis: ``tilted`` views were taken with the jewel first tilted by ``tilt``
+degrees about the turntable's X axis (right-handed, towards the camera for a positive tilt at
+angle 0), then turned by ``angle`` (the pose is composed in
+:func:`jewel_mirror.turntable.calibration.view_pose`): rings of views from above or below, in
+any order, each (angle, tilt) once. They carve the visual hull with the views (a single ring
+never looks along what lies beside a stone on a plate); the view-dependent blending, the
+textures and the export use the ``views`` ring.
 """
 
 from __future__ import annotations
@@ -70,6 +77,8 @@ class Capture:
     heldout: list[tuple[float, np.ndarray, str]] = field(default_factory=list)
     truth: str | None = None
     manifest: dict = field(default_factory=dict)
+    tilted: list[tuple[float, float, np.ndarray, str]] = field(default_factory=list)
+    """Views of a second rotation axis: (angle, tilt, image, file), for the visual hull."""
 
     @property
     def size(self) -> tuple[int, int]:
@@ -192,6 +201,25 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
         camera[key] = _number(camera[key], f"camera.{key}", file)
     if camera["distance"] <= 0:
         raise JewelError("camera.distance", camera["distance"], "a positive distance in mm", file)
+    tilted, seen = [], set(names)
+    entries = m.get("tilted", [])
+    for i, (name, a) in enumerate(_views(entries, "tilted", folder, file)):
+        if "tilt" not in entries[i]:
+            raise JewelError(f"tilted[{i}].tilt", None, "the tilt in degrees about the X axis", file)
+        tilt = _number(entries[i]["tilt"], f"tilted[{i}].tilt", file)
+        if not -90.0 <= tilt <= 90.0:
+            raise JewelError(f"tilted[{i}].tilt", tilt, "a tilt from -90 to 90 degrees", file)
+        if name in seen:
+            raise JewelError(f"tilted[{i}].file", name, "an image file listed once (duplicated view)", file)
+        if any(a == a2 and tilt == t2 for a2, t2, _, _ in tilted):
+            raise JewelError(f"tilted[{i}]", {"angle": a, "tilt": tilt},
+                             f"each angle and tilt once: duplicated view {name}", file)
+        seen.add(name)
+        img = read_image(folder / name, f"tilted[{i}].file", file)
+        if img.shape[:2] != (h, w):
+            raise JewelError(f"tilted[{i}].file", str(folder / name), f"an image of {w}x{h} like the "
+                             f"background (got {img.shape[1]}x{img.shape[0]})", str(folder / name))
+        tilted.append((a, tilt, img, name))
     heldout = []
     if with_heldout:
         for i, (name, a) in enumerate(_views(m.get("heldout", []), "heldout", folder, file)):
@@ -201,7 +229,7 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
                                  str(folder / name))
             heldout.append((a, img, name))
     return Capture(folder, angles, images, names, background, K, camera, axis, calib,
-                   m.get("volume"), heldout, m.get("truth"), m)
+                   m.get("volume"), heldout, m.get("truth"), m, tilted)
 
 
 def write_manifest(folder: Path, manifest: dict) -> Path:
@@ -223,9 +251,10 @@ def write_image(path: Path, rgb: np.ndarray) -> None:
     write_atomic(path, buf.tobytes())
 
 
-def subset(cap: Capture, keep: np.ndarray) -> Capture:
-    """The capture restricted to the views ``keep`` (indices)."""
+def subset(cap: Capture, keep: np.ndarray, tilted: bool = True) -> Capture:
+    """The capture restricted to the views ``keep`` (indices), with its tilted views or not."""
     keep = list(keep)
     return Capture(cap.folder, cap.angles[keep], [cap.images[i] for i in keep],
                    [cap.files[i] for i in keep], cap.background, cap.K, cap.camera, cap.axis,
-                   cap.calibration, cap.volume, cap.heldout, cap.truth, cap.manifest)
+                   cap.calibration, cap.volume, cap.heldout, cap.truth, cap.manifest,
+                   list(cap.tilted) if tilted else [])

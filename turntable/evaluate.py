@@ -76,8 +76,8 @@ def exact_visual_hull(K, camera, angles, size, vertices, faces, scale=4, resolut
 
 
 def exact_visual_hull_of_rigs(K, rigs, size, vertices, faces, scale=4, resolution=160):
-    """:func:`exact_visual_hull` from several rigs at once, ``rigs`` = [(camera, angles)]: e.g.
-    turntable rings at other camera elevations, what a second rotation axis would add."""
+    """:func:`exact_visual_hull` from several rigs at once, ``rigs`` = [(camera, angles)] or
+    [(camera, angles, tilt)]: e.g. the rings of a second rotation axis (the jewel tilted)."""
     from . import hull
     from .calibration import projections
     from .raster import mesh_mask
@@ -86,7 +86,8 @@ def exact_visual_hull_of_rigs(K, rigs, size, vertices, faces, scale=4, resolutio
     K[:2] *= scale
     K[:2, 2] += (scale - 1) / 2
     w, h = size
-    Ps = [P for camera, angles in rigs for P in projections(K, camera, angles)]
+    Ps = [P for camera, angles, *tilt in rigs
+          for P in projections(K, camera, angles, [tilt[0] if tilt else 0.0] * len(angles))]
     sils = [mesh_mask(vertices, faces, P, (h * scale, w * scale)) for P in Ps]
     lo, hi = np.min(vertices, 0), np.max(vertices, 0)
     vol = {"center": ((lo + hi) / 2).tolist(), "size": (hi - lo + 0.1 * (hi - lo).max()).tolist()}

@@ -6,7 +6,8 @@ Stages: ``load`` -> ``intrinsics`` -> ``silhouettes`` -> ``refine`` -> ``hull`` 
 (per-view atlas tiles), ``silhouettes.png``, ``model.json`` (angles, intrinsics, rig,
 layout, blend mode, the image-based pass node) and ``jewel.passgraph.json`` (the domain pass
 graph with that node as an ``image_based`` pass drawing the glTF node ``jewel``), all or
-nothing.
+nothing. The capture's tilted views (a second rotation axis, :mod:`.capture`) carve the hull
+with its ring; everything else uses the ring.
 """
 
 from __future__ import annotations
@@ -116,7 +117,21 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
     timings["refine"] = time.perf_counter() - t
     t = time.perf_counter()
     Ps = jcal.projections(K, camera, cap.angles)
-    res = jhull.reconstruct(sils_g, Ps[good], volume, o.resolution, o.triangles,
+    carve_sils, carve_Ps = sils_g, list(Ps[good])
+    if cap.tilted:  # the second axis: more silhouettes for the hull, nothing else
+        t_sils = jsil.segment_all([img for _, _, img, _ in cap.tilted], cap.background, o.segment)
+        t_flags = jsil.check_views(t_sils)
+        for (a, tilt, _, name), r in zip(cap.tilted, t_flags):
+            if r:
+                progress("silhouettes", f"tilted view {name} ({a:g} deg, tilt {tilt:g}) left out "
+                         f"of the carving: {r}")
+        use = [k for k, r in enumerate(t_flags) if not r]
+        carve_sils = sils_g + [t_sils[k] for k in use]
+        carve_Ps += list(jcal.projections(K, camera, [cap.tilted[k][0] for k in use],
+                                          [cap.tilted[k][1] for k in use]))
+        progress("hull", f"{len(use)} tilted views carve too (tilts "
+                 f"{', '.join(f'{x:g}' for x in sorted({cap.tilted[k][1] for k in use}))} deg)")
+    res = jhull.reconstruct(carve_sils, np.asarray(carve_Ps), volume, o.resolution, o.triangles,
                            carving=o.carving, guard_px=o.guard_px)
     for n in res.notes:
         progress("hull", n)

@@ -77,7 +77,7 @@ def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboar
 
 
 def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, heldout=None,
-           upright="auto", elevation=20.0, progress=print, denoise=True, seed=0):
+           upright="auto", elevation=20.0, progress=print, denoise=True, seed=0, tilted=()):
     import bpy
     from mathutils import Euler, Vector
 
@@ -143,9 +143,9 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     K = np.array([[f_px, 0, size / 2 - 0.5], [0, f_px, size / 2 - 0.5], [0, 0, 1.0]])
     camera = {"distance": d_m * 1000, "elevation": elevation, "offset": [0.0, 0.0], "roll": 0.0}
 
-    def shot(name, angle=None):
-        if angle is not None:
-            turn.rotation_euler = (0, 0, math.radians(angle))
+    def shot(name, angle=None, tilt=0.0):
+        if angle is not None:  # Euler XYZ: Rz(angle) Rx(tilt), calibration.view_pose's pose
+            turn.rotation_euler = (math.radians(tilt), 0, math.radians(angle))
         with tempfile.TemporaryDirectory() as tmp:
             p = Path(tmp) / "f.png"
             sc.render.filepath = str(p)
@@ -169,6 +169,13 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
         shot(name, a)
         held.append({"file": name, "angle": float(a)})
     progress(f"{len(held)} held-out views")
+    tilt_views = []
+    for a, tilt in tilted:  # the second axis: (angle, tilt) views for the visual hull
+        name = f"tilted/tilt_{tilt:+06.1f}_{a:+07.2f}.png"
+        shot(name, a, tilt)
+        tilt_views.append({"file": name, "angle": float(a), "tilt": float(tilt)})
+    if tilt_views:
+        progress(f"{len(tilt_views)} tilted views")
     # the true mesh at angle 0 (turntable frame, mm) before hiding the jewel
     turn.rotation_euler = (0, 0, 0)
     bpy.context.view_layer.update()
@@ -200,6 +207,7 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
         "axis": [0, 0, 1], "views": views, "background": "background.png",
         "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
         "calibration": calib, "camera": camera, "heldout": held, "truth": "truth.npz",
+        **({"tilted": tilt_views} if tilt_views else {}),
         "source": {"jewel": cfg.name, "samples": samples, "renderer": "Cycles CPU"}})
     progress(f"wrote {folder}")
     return folder
@@ -217,8 +225,14 @@ if __name__ == "__main__":
     p.add_argument("--half-range", type=float, default=90.0)
     p.add_argument("--size", type=int, default=128)
     p.add_argument("--samples", type=int, default=16)
+    p.add_argument("--tilts", default="", help="second axis: tilts in degrees, e.g. -60,60, each "
+                   "a full turn of tilted views (for the visual hull)")
+    p.add_argument("--tilt-step", type=float, default=8.0)
     a = p.parse_args()
+    tilts = [float(x) for x in a.tilts.split(",") if x.strip()]
+    n = max(1, int(round(360.0 / a.tilt_step)))
     render(a.config, a.folder, a.step, a.half_range, a.size, a.samples,
-           progress=lambda m: print(m, file=sys.stderr, flush=True))
+           progress=lambda m: print(m, file=sys.stderr, flush=True),
+           tilted=[(-180.0 + k * 360.0 / n, t) for t in tilts for k in range(n)])
     sys.stdout.flush()
     os._exit(0)

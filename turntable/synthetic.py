@@ -21,9 +21,9 @@ def background(w, h):
 
 
 def render(vertices, faces, K, camera, angle, size, base=(0.85, 0.7, 0.3), shininess=60.0,
-           bg=None, specular=0.9):
+           bg=None, specular=0.9, tilt=0.0):
     w, h = size
-    T = view_pose(camera, angle)
+    T = view_pose(camera, angle, tilt)
     P = K @ T[:3]
     uv, z = project(P, vertices)
     tri = uv[faces]
@@ -57,8 +57,9 @@ def default_camera(radius_mm: float, size: int, fill: float = 0.7):
 
 
 def write_capture(folder, vertices, faces, angles, size=96, heldout=(), camera=None, K=None,
-                  frames=None, manifest_extra=None, names=None):
-    """A capture folder of the mesh (``frames`` overrides some views' images by index)."""
+                  frames=None, manifest_extra=None, names=None, tilted=()):
+    """A capture folder of the mesh (``frames`` overrides some views' images by index;
+    ``tilted``: (angle, tilt) views of the second axis)."""
     folder = Path(folder)
     (folder / "views").mkdir(parents=True, exist_ok=True)
     radius = float(np.linalg.norm(vertices, axis=1).max())
@@ -80,10 +81,18 @@ def write_capture(folder, vertices, faces, angles, size=96, heldout=(), camera=N
         (folder / "heldout").mkdir(exist_ok=True)
         jcap.write_image(folder / name, render(vertices, faces, K, camera, a, (size, size), bg=bg))
         held.append({"file": name, "angle": float(a)})
+    tilt_views = []
+    for j, (a, tilt) in enumerate(tilted):
+        name = f"tilted/tilted_{j:03d}.png"
+        (folder / "tilted").mkdir(exist_ok=True)
+        jcap.write_image(folder / name, render(vertices, faces, K, camera, a, (size, size), bg=bg,
+                                               tilt=tilt))
+        tilt_views.append({"file": name, "angle": float(a), "tilt": float(tilt)})
     np.savez(folder / "truth.npz", vertices=vertices, faces=faces)
     m = {"axis": [0, 0, 1], "views": views, "background": "background.png",
          "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-         "camera": camera, "heldout": held, "truth": "truth.npz", **(manifest_extra or {})}
+         "camera": camera, "heldout": held, "truth": "truth.npz",
+         **({"tilted": tilt_views} if tilt_views else {}), **(manifest_extra or {})}
     jcap.write_manifest(folder, m)
     return folder
 
@@ -96,6 +105,18 @@ def gem_mesh():
     oct_ = trimesh.creation.icosphere(subdivisions=0, radius=3.5)
     oct_.apply_translation([0, -2.0, 0])
     m = trimesh.util.concatenate([box, oct_])
+    return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+
+def plate_and_stone_mesh():
+    """A plate facing -Y with a block standing on its front (a stone on a brooch): what lies
+    in front of the plate beside the block no view of a single ring looks along."""
+    import trimesh
+
+    plate = trimesh.creation.box((7.0, 1.0, 7.0))
+    block = trimesh.creation.box((2.5, 3.0, 2.5))
+    block.apply_translation([0, -2.0, 0])
+    m = trimesh.util.concatenate([plate, block])
     return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
 
 
