@@ -59,6 +59,22 @@ METHODS = ("naive-nearest", "naive-linear", "naive-bezier", "ours-nearest", "our
            "warp-linear", "hull-linear", "flow-linear")
 
 
+def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> None:
+    """Render the Cycles capture of ``a.jewel`` into ``folder`` in a child process, unless it
+    is there already (``kw``: :func:`~jewel_mirror.turntable.render_capture.render`'s)."""
+    if os.path.isfile(os.path.join(folder, "manifest.json")):
+        return
+    t = time.perf_counter()
+    args = ", ".join(f"{k}={v!r}" for k, v in kw.items())
+    code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
+            f"r.render({os.path.join(os.path.dirname(HERE), 'examples', a.jewel + '.json')!r}, {folder!r}, "
+            f"{step}, {half_range}, {a.size}, {a.samples}, {args}, progress=lambda m: None); "
+            "sys.stdout.flush(); os._exit(0)")
+    subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--jewel", default="crystal_brooch")
@@ -68,16 +84,7 @@ def main(argv=None):
     p.add_argument("--resolutions", default="32,48,64,96,128")
     a = p.parse_args(argv)
     folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}")
-    root = os.path.dirname(HERE)
-    if not os.path.isfile(os.path.join(folder, "manifest.json")):
-        t = time.perf_counter()
-        code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
-                f"r.render({os.path.join(root, 'examples', a.jewel + '.json')!r}, {folder!r}, 2.0, 90.0, "
-                f"{a.size}, {a.samples}, heldout={HELDOUT!r}, progress=lambda m: None); "
-                "sys.stdout.flush(); os._exit(0)")
-        subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
-        print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
+    _cached_capture(a, folder, 2.0, 90.0, heldout=HELDOUT)
     full = capture.load(folder)
     truth = np.load(os.path.join(folder, "truth.npz"))
     rows = []
@@ -170,15 +177,7 @@ def main(argv=None):
             print(f"{res:>4} {carving:>9} {h:8.3f} {i:6.3f} {ix:8.3f} {c:10.3f} {dt:7.2f} {model.coverage.min():6.3f}"
                   + ("  (not covering)" if carving == "centre" else ""))
     tilted_folder = folder + "_tilted"
-    if not os.path.isfile(os.path.join(tilted_folder, "manifest.json")):
-        t = time.perf_counter()
-        code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
-                f"r.render({os.path.join(root, 'examples', a.jewel + '.json')!r}, {tilted_folder!r}, 8.0, 88.0, "
-                f"{a.size}, {a.samples}, heldout=[], tilted={TILTED!r}, progress=lambda m: None); "
-                "sys.stdout.flush(); os._exit(0)")
-        subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
-        print(f"\nrendered {tilted_folder} in {time.perf_counter() - t:.1f} s")
+    _cached_capture(a, tilted_folder, 8.0, 88.0, heldout=[], tilted=TILTED)
     tilted = capture.load(tilted_folder, with_heldout=False).tilted
     print(f"\nthe 46 views + {len(tilted)} tilted views (full turns at 8 deg, tilts -60 and 60 deg)")
     for res in (64, 128):
