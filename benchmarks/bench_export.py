@@ -3,10 +3,11 @@
 
 Per jewel (best of ``--repeat``, the two measurements alternated in the same process):
 
-* ``bare``: Blender's glTF exporter on the jewel's objects, nothing of ours (no glTF forms, no
+* ``bare``: Blender's glTF exporter on the jewel's objects as they are (their materials carry
+  their glTF form, :mod:`jewel_mirror.nodes.materials`), nothing of ours (no variants, no
   hooks, our add-on not even visible to the exporter);
 * ``full``: :func:`jewel_mirror.export.gltf.export_jewel` without the product report:
-  decomposition + pass graph (JSON; the XML is opt-in and not written) + glTF forms of the materials +
+  decomposition + pass graph (JSON; the XML is opt-in and not written) + the glTF forms checked +
   variants + hooks + the same exporter + atomic writes. ``ratio = full / bare`` (goal < 1.3);
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
@@ -159,7 +160,7 @@ def main(argv=None) -> int:
               f"{r['bare_s']:>8.3f} {r['full_s']:>8.3f} {r['decomp_s']:>9.3f} {r['gltf_s']:>12.3f} "
               f"{r['ratio']:>6.2f} {r['report_s']:>9.3f}")
     print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
-          "(JSON); gltf+hooks = glTF forms + variants + the exporter with our hooks (bare: the "
+          "(JSON); gltf+hooks = node ids, glTF forms checked, variants, the exporter with our hooks (bare: the "
           "exporter alone); the rest of full is the atomic writes (no XML: opt-in)")
     for kind in () if args.no_batch else BATCHES:
         b = bench_batch(args.batch, kind)

@@ -333,13 +333,14 @@ def _check_scene(scene: Scene) -> None:
             raise JewelError(f"parts[{i}].geometry.points", pts.shape, "a non-empty finite (n, 3) set")
 
 
-def _check_finite(scene: Scene, proj: _Projected) -> None:
+def _check_finite(scene: Scene, proj: _Projected | None) -> None:
     """Every point of every part of ``scene`` finite: the visible parts' checked at once on the
-    projections' concatenation of them (``proj``), before anything is computed from them."""
+    projections' concatenation of them (``proj``, None when no part is visible), before
+    anything is computed from them."""
     def finite(p: Part) -> bool:
         return bool(np.isfinite(p.geometry.points).all() and np.isfinite(p.geometry.bounds).all())
 
-    if np.isfinite(proj.points).all() and np.isfinite(proj.bounds).all() \
+    if (proj is None or (np.isfinite(proj.points).all() and np.isfinite(proj.bounds).all())) \
             and all(finite(p) for p in scene.parts if not p.visible):
         return
     i = next(i for i, p in enumerate(scene.parts) if not finite(p))
@@ -835,6 +836,7 @@ def decompose(scene: Scene) -> Decomposition:
     jewel_of = {p.id: p.jewel for p in parts}
     role_of = {p.id: p.role for p in parts}
     if n == 0:
+        _check_finite(scene, None)
         empty = np.zeros(0, dtype=np.int64)
         return Decomposition([], shading, ([], empty, empty, empty.astype(bool)), {}, log, opts, d,
                              jewel_of, role_of)

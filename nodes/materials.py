@@ -189,7 +189,7 @@ def gltf_form(mat):
         nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
         for n in nt.nodes:
             if n.bl_idname == "ShaderNodeOutputMaterial":
-                n.is_active_output = n is out
+                n.is_active_output = n == out  # wrappers differ: compare the nodes
     for name, value in _gltf_values(mat).items():
         sock = bsdf.inputs[name]
         current = sock.default_value

@@ -209,6 +209,14 @@ def test_bad_scene_raises_jewel_error(change, field):
     assert info.value.field == field
 
 
+def test_an_invisible_part_with_bad_points_is_still_refused():
+    bad = Part("x", "j", "stone", CRYSTAL, Geometry(np.full((3, 3), np.nan)), visible=False)
+    for parts in ([bad], [*brooch_scene().parts, bad]):
+        with pytest.raises(JewelError) as info:
+            decompose(Scene(parts))
+        assert info.value.field == f"parts[{len(parts) - 1}].geometry.points"
+
+
 def test_bad_options_raise_jewel_error():
     with pytest.raises(JewelError) as info:
         decompose(Scene(brooch_scene().parts, SceneOptions(cycle_rule="raytrace")))
