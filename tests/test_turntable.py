@@ -151,6 +151,23 @@ def test_tilted_views_checked_by_name(tmp_path):
     assert info.value.field == "tilted[1].file"
 
 
+def test_an_uncovered_silhouette_moves_the_surface_out_only_there(gem_model):
+    """Coverage asked above what the first surface gives: the surface moves out first only at
+    the nodes seen on the uncovered pixels (a small part of the grid), and covers more."""
+    m = gem_model
+    good = [i for i in range(len(m.silhouettes)) if i not in m.bad_views]
+    sils, Ps = [m.silhouettes[i] for i in good], m.Ps[good]
+    g, field, level = hull.carve_subpixel(sils, Ps, m.volume, 48)
+    v, f = hull.marching(g, level, field)
+    cov = hull.coverage(v, f, sils, Ps)
+    wanted = min(float(cov.min()) + 0.003, 0.999)
+    near = hull._seen_on_uncovered(g, v, f, sils, Ps, cov, wanted)
+    assert 0 < near.mean() < 0.2
+    res = hull.reconstruct(sils, Ps, m.volume, 48, min_coverage=wanted, cleanup_mesh=False)
+    assert any("where silhouettes were uncovered" in n for n in res.notes), res.notes
+    assert res.coverage.min() > cov.min()
+
+
 def test_image_based_pass_graph(gem_model):
     from jewel_mirror.domain import passgraph as pg
     from jewel_mirror.turntable.export import passgraph_of

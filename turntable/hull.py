@@ -10,7 +10,8 @@ depth; the field ``phi`` is its maximum over the views and the hull is ``phi <= 
 ``level`` a guard of 0.25 px outside the outline (the outline is known to half a pixel).
 Marching cubes on ``phi`` puts the surface between nodes to a fraction of a voxel, instead of
 on voxel faces. Conservative by check: if the mesh does not cover every silhouette (coarse
-grids round corners off), the level is raised by quarter voxels until it does. Parts thinner
+grids round corners off), the surface moves out by quarter voxels, first only at the nodes
+seen on the uncovered pixels, then (if that stops helping) everywhere. Parts thinner
 than the node spacing (a wire between nodes, every node far from it) are kept by the
 footprint test below: nodes it keeps with no node inside the level set within one voxel are
 set inside, so carving never erases a wire. Nodes projecting outside an image are unknown
@@ -254,6 +255,33 @@ def marching(g: Grid, level: float = 0.3, field: np.ndarray | None = None):
     return v.astype(np.float64), f.astype(np.int64)
 
 
+def _seen_on_uncovered(g: Grid, vertices, faces, sils, Ps, cov, min_coverage: float,
+                       reach_px: int = 2) -> np.ndarray:
+    """Grid nodes that some view whose silhouette the mesh covers less than ``min_coverage``
+    sees within ``reach_px`` pixels of a silhouette pixel the mesh leaves uncovered: where
+    moving the surface out covers it."""
+    import cv2
+
+    from .raster import mesh_mask
+
+    idx = np.indices(g.occupancy.shape).reshape(3, -1).T
+    X = g.origin + idx * g.h
+    near = np.zeros(len(X), bool)
+    kernel = np.ones((2 * reach_px + 1,) * 2, np.uint8)
+    for s, P, c in zip(sils, Ps, cov):
+        if c >= min_coverage:
+            continue
+        gap = s & ~mesh_mask(vertices, faces, P, s.shape)
+        gap = cv2.dilate(gap.astype(np.uint8), kernel) > 0
+        uv, z = project(P, X)
+        col, row = np.round(uv[:, 0]), np.round(uv[:, 1])
+        ok = (z > 0) & (col >= 0) & (col < s.shape[1]) & (row >= 0) & (row < s.shape[0])
+        hit = np.zeros(len(X), bool)
+        hit[ok] = gap[row[ok].astype(int), col[ok].astype(int)]
+        near |= hit
+    return near.reshape(g.occupancy.shape)
+
+
 def coverage(vertices, faces, sils, Ps) -> np.ndarray:
     from .raster import mesh_mask
 
@@ -311,12 +339,27 @@ def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_
     v, f = marching(g, level, field)
     notes = [f"{n} voxels of {g.h:.3f} mm kept ({resolution} along the longest side)"]
     raw_cov = coverage(v, f, sils, Ps)
-    if field is not None:  # conservative by check: raise the level until every silhouette is covered
+    if field is not None:  # conservative by check: move the surface out until every silhouette is covered
+        # first by a quarter voxel at a time only where a silhouette is left uncovered (the nodes
+        # seen on those pixels), then, if that stops helping, everywhere (the level itself)
+        local = 0
         for k in range(1, 5):
             if raw_cov.min() >= min_coverage:
                 break
-            lv = level + 0.25 * k * g.h
-            v2, f2 = marching(g, lv, field)
+            near = _seen_on_uncovered(g, v, f, sils, Ps, raw_cov, min_coverage)
+            grown = np.where(near, field - 0.25 * g.h, field)
+            v2, f2 = marching(g, level, grown)
+            cov2 = coverage(v2, f2, sils, Ps)
+            if cov2.min() <= raw_cov.min():
+                break
+            v, f, raw_cov, field, local = v2, f2, cov2, grown, k
+        if local:
+            notes.append(f"surface moved out by up to {0.25 * local:.2f} voxel where silhouettes "
+                         f"were uncovered (coverage {100 * raw_cov.min():.1f}%)")
+        for k in range(1, 5):
+            if raw_cov.min() >= min_coverage:
+                break
+            v2, f2 = marching(g, level + 0.25 * k * g.h, field)
             cov2 = coverage(v2, f2, sils, Ps)
             if cov2.min() > raw_cov.min():
                 v, f, raw_cov = v2, f2, cov2
