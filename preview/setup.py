@@ -616,7 +616,7 @@ def _merge(graphs):
             elif p.kind != "environment_cubemap":
                 g.passes.insert(len(g.passes) - 1, p)
         g.resources += [r for r in other.resources if r.id not in {x.id for x in g.resources}]
-        g.log += other.log
+        g.log += [e for e in other.log if e not in g.log]  # the shared scene's entries once
     return g
 
 

@@ -436,6 +436,8 @@ def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
     assert {c["zscope"] for c in state.plan.composite} == {"jewels"}
     assert any(str(n.get("jm_pass", "")).startswith("depth:") for n in scene.node_tree.nodes)
     assert any("several jewels" in line for line in scene["jm_log"])
+    graph_lines = [line for line in scene["jm_log"] if line.startswith("graph: ")]
+    assert len(graph_lines) == len(set(graph_lines))  # two jewels, each decision said once
     # rendered: a jewel at each anchor, over the video
     from jewel_mirror.preview import render
 
