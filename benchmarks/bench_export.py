@@ -9,6 +9,8 @@ Per jewel (best of ``--repeat``, the two measurements alternated in the same pro
 * ``full``: :func:`jewel_mirror.export.gltf.export_jewel` without the product report:
   decomposition + pass graph (JSON; the XML is opt-in and not written) + the glTF forms checked +
   variants + hooks + the same exporter + atomic writes. ``ratio = full / bare`` (goal < 1.3);
+  ``w/o replace``: the same without the atomic writes (the pass graph written and every output
+  moved into place), shown apart;
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
 
@@ -73,7 +75,7 @@ def bench_jewels(repeat: int) -> list[dict]:
             objects = gltf.jewel_objects(root)
             stones = sum(1 for o in objects if o.type == "MESH"
                          and o.active_material and o.active_material.jewel_material.kind == "gem")
-            bare, full, decomp, gltf_s = [], [], [], []
+            bare, full, decomp, gltf_s, unsafe = [], [], [], [], []
             gltf.export_jewel(root, tmp, report=False)  # warm-up (imports, caches)
             for _ in range(repeat):
                 t0 = time.perf_counter()
@@ -84,6 +86,7 @@ def bench_jewels(repeat: int) -> list[dict]:
                 full.append(time.perf_counter() - t0)
                 decomp.append(result.seconds["decompose_passgraph"])
                 gltf_s.append(result.seconds["gltf"])
+                unsafe.append(full[-1] - result.seconds["write"])
             t0 = time.perf_counter()
             from jewel_mirror.domain import report, weights
 
@@ -93,7 +96,8 @@ def bench_jewels(repeat: int) -> list[dict]:
             rows.append({"jewel": label, "stones": stones, "nodes": len(objects),
                          "passes": len(result.graph.passes), "bare_s": min(bare),
                          "full_s": min(full), "decomp_s": min(decomp), "gltf_s": min(gltf_s),
-                         "ratio": min(full) / min(bare), "report_s": rep})
+                         "ratio": min(full) / min(bare), "ratio_unsafe": min(unsafe) / min(bare),
+                         "report_s": rep})
     return rows
 
 
@@ -154,14 +158,17 @@ def main(argv=None) -> int:
         os.dup2(saved, 1)
         os.close(saved)
     print(f"{'jewel':<11} {'stones':>6} {'nodes':>6} {'passes':>6} {'bare s':>8} {'full s':>8} "
-          f"{'decomp s':>9} {'gltf+hooks s':>12} {'ratio':>6} {'report s':>9}")
+          f"{'decomp s':>9} {'gltf+hooks s':>12} {'ratio':>6} {'w/o replace':>11} {'report s':>9}")
     for r in rows:
         print(f"{r['jewel']:<11} {r['stones']:>6} {r['nodes']:>6} {r['passes']:>6} "
               f"{r['bare_s']:>8.3f} {r['full_s']:>8.3f} {r['decomp_s']:>9.3f} {r['gltf_s']:>12.3f} "
-              f"{r['ratio']:>6.2f} {r['report_s']:>9.3f}")
+              f"{r['ratio']:>6.2f} {r['ratio_unsafe']:>11.2f} {r['report_s']:>9.3f}")
     print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
           "(JSON); gltf+hooks = node ids, glTF forms checked, variants, the exporter with our hooks (bare: the "
-          "exporter alone); the rest of full is the atomic writes (no XML: opt-in)")
+          "exporter alone); the rest of full is the atomic writes (no XML: opt-in); w/o replace = "
+          "the ratio without the writes' moving into place (ext4 writes a replaced file's data out "
+          "then: the price of atomic outputs, not of decomposition, pass graph or hooks; shown "
+          "apart, the goal is on ratio)")
     for kind in () if args.no_batch else BATCHES:
         b = bench_batch(args.batch, kind)
         print(f"batch of {b['jewels']} ({', '.join(BATCHES[kind])}): serial (--jobs 1) "
