@@ -22,7 +22,8 @@ for several steepness values. Then hull IoU and Chamfer (mm) to the true mesh fo
 resolutions with reconstruction times, and IoU to the *exact visual hull of the true mesh*
 from the same views (silhouettes rasterised from truth.npz at 4x the pixels, carved at 160,
 :func:`jewel_mirror.turntable.evaluate.exact_visual_hull`):
-what no silhouette method can exceed. Plot: OUT/bench_turntable.png. The capture is cached
+what no silhouette method can exceed. Plot: OUT/bench_turntable.png (another ``--jewel``:
+OUT/bench_turntable_JEWEL.png). The capture is cached
 in OUT/turntable_capture_* (rebuilt if absent).
 """
 
@@ -214,7 +215,8 @@ def main(argv=None):
         ax[2].set_ylabel("IoU")
         ax2.set_ylabel("Chamfer (mm)")
         fig.tight_layout()
-        path = os.path.join(a.out, "bench_turntable.png")
+        path = os.path.join(a.out, "bench_turntable.png" if a.jewel == "crystal_brooch"
+                            else f"bench_turntable_{a.jewel}.png")
         fig.savefig(path, dpi=90)
         print(f"\nplot: {path}")
     except ImportError:
