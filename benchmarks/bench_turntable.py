@@ -138,14 +138,15 @@ def main(argv=None):
     print("\nBezier steepness (ours, every held-out view): highlight PSNR minus the linear blend's, "
           "mean / worst view")
     print(f"{'steepness':>9} " + " ".join(f"{str(v) + ' views':>16}" for v in models))
+    highlights = [evaluate.highlight_mask(img, full.background) for _, img, _ in full.heldout]
     for steep in STEEPNESS:
         cells = []
-        for model in models.values():
-            d = []
-            for ang, img, _ in full.heldout:
-                hl = evaluate.highlight_mask(img, full.background)
-                d.append(evaluate.psnr(blending.render_view(model, ang, "bezier", steepness=steep), img, hl)
-                         - evaluate.psnr(blending.render_view(model, ang, "linear"), img, hl))
+        for v, model in models.items():
+            # the linear blend's, per held-out view in order, from the table above
+            lin = next(r for r in rows if r["views"] == v and r["set"] == "all"
+                       and r["method"] == "ours-linear")["psnr_hl_each"]
+            d = [evaluate.psnr(blending.render_view(model, ang, "bezier", steepness=steep), img, hl) - ref
+                 for (ang, img, _), hl, ref in zip(full.heldout, highlights, lin)]
             cells.append(f"{np.mean(d):+7.3f} / {np.min(d):+6.3f}")
         print(f"{steep:>9g} " + " ".join(f"{c:>16}" for c in cells))
     cap = capture.subset(full, np.arange(0, len(full.angles), 2))

@@ -182,14 +182,16 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
         raise JewelError("background", None, "the empty background image", file)
     background = read_image(folder / m["background"], "background", file)
     h, w = background.shape[:2]
-    images = []
-    for i, name in enumerate(names):
-        img = read_image(folder / name, f"views[{i}].file", file)
+
+    def view_image(name: str, field_name: str) -> np.ndarray:
+        img = read_image(folder / name, field_name, file)
         if img.shape[:2] != (h, w):
-            raise JewelError(f"views[{i}].file", str(folder / name),
+            raise JewelError(field_name, str(folder / name),
                              f"an image of {w}x{h} like the background (got {img.shape[1]}x{img.shape[0]})",
                              str(folder / name))
-        images.append(img)
+        return img
+
+    images = [view_image(name, f"views[{i}].file") for i, name in enumerate(names)]
     K = parse_intrinsics(m["intrinsics"], "intrinsics", file) if "intrinsics" in m else None
     calib = m.get("calibration")
     if K is None and not isinstance(calib, dict):
@@ -215,19 +217,11 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
             raise JewelError(f"tilted[{i}]", {"angle": a, "tilt": tilt},
                              f"each angle and tilt once: duplicated view {name}", file)
         seen.add(name)
-        img = read_image(folder / name, f"tilted[{i}].file", file)
-        if img.shape[:2] != (h, w):
-            raise JewelError(f"tilted[{i}].file", str(folder / name), f"an image of {w}x{h} like the "
-                             f"background (got {img.shape[1]}x{img.shape[0]})", str(folder / name))
-        tilted.append((a, tilt, img, name))
+        tilted.append((a, tilt, view_image(name, f"tilted[{i}].file"), name))
     heldout = []
     if with_heldout:
         for i, (name, a) in enumerate(_views(m.get("heldout", []), "heldout", folder, file)):
-            img = read_image(folder / name, f"heldout[{i}].file", file)
-            if img.shape[:2] != (h, w):
-                raise JewelError(f"heldout[{i}].file", str(folder / name), f"an image of {w}x{h}",
-                                 str(folder / name))
-            heldout.append((a, img, name))
+            heldout.append((a, view_image(name, f"heldout[{i}].file"), name))
     return Capture(folder, angles, images, names, background, K, camera, axis, calib,
                    m.get("volume"), heldout, m.get("truth"), m, tilted)
 

@@ -62,6 +62,10 @@ class Grid:
             idx = np.argwhere(self.occupancy)
         return self.origin + idx * self.h
 
+    def nodes(self) -> np.ndarray:
+        """Every node's centre (n, 3), in the order of ``occupancy.ravel()``."""
+        return self.centres(np.indices(self.occupancy.shape).reshape(3, -1).T)
+
 
 def make_grid(volume: dict, resolution: int) -> Grid:
     c = np.asarray(volume["center"], float)
@@ -145,8 +149,7 @@ def distance_field(sils, Ps, g: Grid, outside_keeps: bool = True, outline_px: fl
     an image is unknown there (``outside_keeps``: that view does not cut it)."""
     from .textures import sample
 
-    idx = np.indices(g.occupancy.shape).reshape(3, -1).T
-    X = g.origin + idx * g.h
+    X = g.nodes()
     phi = np.full(len(X), -np.inf)
     for sil, P in zip(sils, Ps):
         h_img, w_img = sil.shape
@@ -264,8 +267,7 @@ def _seen_on_uncovered(g: Grid, vertices, faces, sils, Ps, cov, min_coverage: fl
 
     from .raster import mesh_mask
 
-    idx = np.indices(g.occupancy.shape).reshape(3, -1).T
-    X = g.origin + idx * g.h
+    X = g.nodes()
     near = np.zeros(len(X), bool)
     kernel = np.ones((2 * reach_px + 1,) * 2, np.uint8)
     for s, P, c in zip(sils, Ps, cov):
