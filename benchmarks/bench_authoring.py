@@ -5,7 +5,8 @@
 
 Prints a table of median times (and the spread) for: the solitaire ring; a ring with 100 pavé
 stones; pavé bands of 10, 100 and 1000 stones (to show the growth); regenerating one property of
-the centre stone; and the report (exact metal union + spacing checks). "domain" is the
+the centre stone; the report (exact metal union + spacing checks); then one 6.5 mm stone of
+every cut, and placing 1000 stones around a band and over a surface. "domain" is the
 Blender-free build (config -> meshes and matrices), "blender" the whole build into Blender
 objects, "regenerate" a property edit through the update callback. Goals on a 2-core machine:
 100-stone ring < 0.5 s, one-property regeneration < 100 ms, 1000 stones < 3 s, growing no worse
@@ -58,6 +59,26 @@ def timed(fn, repeat: int) -> tuple[float, float, float]:
         fn()
         times.append(time.perf_counter() - t)
     return statistics.median(times), min(times), max(times)
+
+
+def print_parts(repeat: int, ms) -> None:
+    """One stone of every cut, and 1000 stones placed, median ms of ``4 * repeat`` runs."""
+    from jewel_mirror.domain import cuts, scatter
+    from jewel_mirror.domain.mounts import shank
+
+    n = 4 * repeat
+    print(f"\nOne 6.5 mm stone per cut (mesh, facets, checks), median ms (min-max) of {n} runs")
+    for cut in cuts.CUT_NAMES:
+        cuts.build_stone(cut, 6.5)
+        print(f"  {cut:<10}{ms(timed(lambda c=cut: cuts.build_stone(c, 6.5), n)):>22}")
+    band = shank(inner_diameter=30.0, width=15.0, thickness=3.0, profile="flat")
+    places = (("around a band", lambda: scatter.around_band(outer_radius=30.0, width=8.0,
+                                                            diameter=1.0, gap=0.1, count=1000)),
+              ("over a surface", lambda: scatter.over_surface(band, diameter=1.0, gap=0.1,
+                                                              count=1000)))
+    print("1000 stones of 1 mm placed with 0.1 mm gaps")
+    for name, place in places:
+        print(f"  {name:<16}{ms(timed(place, max(1, repeat))):>22}")
 
 
 def main(argv=None) -> int:
@@ -118,6 +139,7 @@ def main(argv=None) -> int:
     band = [r for r in rows if r["case"].startswith("pave band")]
     per_stone = [1000 * r["blender" if "blender" in r else "domain"][0] / r["stones"] for r in band]
     print("ms per stone, pave bands 10/100/1000: " + " / ".join(f"{x:.2f}" for x in per_stone))
+    print_parts(args.repeat, ms)
     try:
         import matplotlib
 

@@ -2,7 +2,6 @@
 """Pavé / scatter: counts, gaps, frames, capacity errors, spacing checks."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -64,9 +63,7 @@ def test_spacing_violations_finds_planted_overlaps():
 
 
 def test_pave_1000_stones_along_band():
-    t = time.perf_counter()
     pl = around_band(outer_radius=30.0, width=8.0, diameter=1.0, gap=0.1, count=1000)
-    elapsed = time.perf_counter() - t
     assert len(pl) == 1000
     _frames_ok(pl)
     _gaps_ok(pl, 1.0, 0.1)
@@ -74,7 +71,6 @@ def test_pave_1000_stones_along_band():
     assert np.allclose(np.hypot(c[:, 0], c[:, 2]), 30.0)  # on the outer surface
     assert np.allclose(pl[:, :3, 2], np.c_[c[:, 0], 0 * c[:, 0], c[:, 2]] / 30.0)  # +Z radial
     assert np.abs(c[:, 1]).max() <= 4.0 - 0.5 + 1e-9
-    print(f"1000 stones around a band in {elapsed * 1000:.1f} ms")
 
 
 def test_band_on_a_shank_and_capacity_error():
@@ -122,13 +118,10 @@ def test_along_curve_open_closed_rows():
 
 def test_over_surface_poisson():
     band = shank(inner_diameter=30.0, width=15.0, thickness=3.0, profile="flat")
-    t = time.perf_counter()
     pl = over_surface(band, diameter=1.0, gap=0.1, count=1000)
-    elapsed = time.perf_counter() - t
     assert len(pl) == 1000
     _frames_ok(pl)
     _gaps_ok(pl, 1.0, 0.1)
-    print(f"1000 stones over a surface in {elapsed * 1000:.1f} ms")
     # only the outer surface (faces whose normal points away from the Y axis)
     n = band.face_normals()
     centre = band.vertices[band.faces].mean(axis=1)
