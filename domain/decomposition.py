@@ -102,6 +102,14 @@ class Geometry:
     :func:`outer_points`): the 8-DOP extents and depth intervals are computed from them (fewer
     points, conservatively larger); ``points`` stay exact for the silhouette containment test."""
 
+    frame: tuple[np.ndarray, np.ndarray, np.ndarray, int] | None = None
+    """Optional ``(local, rotations, shifts, k)`` of instance ``k`` of a shared mesh: ``outer``
+    (or ``points`` where ``outer`` is None) is ``local @ rotations[k].T + shifts[k]``, the
+    three arrays the very same for every instance ((m, 3), (K, 3, 3), (K, 3);
+    :func:`scene_from_built` sets them). Lets :class:`_Projected` project ``local`` once per
+    distinct rotation (a pave band's 1034 stones have 188) instead of once per instance.
+    Whoever changes ``outer`` or ``points`` of such a geometry clears it."""
+
     def __post_init__(self):
         self.points = _rows3(self.points)
         if self.outer is not None:
@@ -117,13 +125,13 @@ class Geometry:
 
 
 def _geometry_of_rows(points: np.ndarray, bounds: np.ndarray, convex: bool,
-                      outer: np.ndarray | None) -> Geometry:
+                      outer: np.ndarray | None, frame=None) -> Geometry:
     """A :class:`Geometry` of arrays already in its form (C-contiguous float64 (n, 3) rows and
     (2, 3) bounds, as :func:`scene_from_built` cuts them for every instance at once): what
     ``__post_init__`` would leave as it is, without checking it again per instance (a
     1000-stone pave: 2 ms)."""
     g = object.__new__(Geometry)
-    g.points, g.bounds, g.convex, g.outer = points, bounds, convex, outer
+    g.points, g.bounds, g.convex, g.outer, g.frame = points, bounds, convex, outer, frame
     return g
 
 
@@ -420,12 +428,23 @@ class _Projected:
         self.axes = axes
         self.lo = np.empty((n, 5, k), dtype=np.float32)  # axis-major: contiguous per axis
         self.hi = np.empty((n, 5, k), dtype=np.float32)
+        cols = np.ascontiguousarray(axes.transpose(1, 0, 2).reshape(5 * k, 3).T)  # (3, 5k)
+        # Instances of one mesh (Geometry.frame): p . a = local . (R^T a) + shift . a, the
+        # local points projected once per distinct rotation.
+        framed: dict[tuple[int, int], list[int]] = {}
+        for i, p in enumerate(parts):
+            f = p.geometry.frame
+            if f is not None:
+                framed.setdefault((id(f[0]), id(f[1])), []).append(i)
+        loose = np.ones(n, dtype=bool)
+        for members in framed.values():
+            if len(members) > 1 and self._project_instances(parts, members, cols, k):
+                loose[members] = False
         # All 5 k axes in one product, the parts grouped by point count (a pave's stones all
         # have the same): (parts, points, 5, k) reduced over the points, in chunks of about
         # _PROJECT_CHUNK values (a per-direction loop with reduceat cost 30 ms for 1000 stones).
-        cols = np.ascontiguousarray(axes.transpose(1, 0, 2).reshape(5 * k, 3).T)  # (3, 5k)
-        for c in np.unique(ext_counts):
-            idx = np.flatnonzero(ext_counts == c)
+        for c in np.unique(ext_counts[loose]):
+            idx = np.flatnonzero((ext_counts == c) & loose)
             step = max(1, _PROJECT_CHUNK // (int(c) * 5 * k))
             for s in range(0, len(idx), step):
                 sel = idx[s:s + step]
@@ -433,6 +452,29 @@ class _Projected:
                 proj = (ext_points[rows] @ cols).reshape(len(sel), int(c), 5, k)
                 self.lo[sel] = proj.min(axis=1)
                 self.hi[sel] = proj.max(axis=1)
+
+    def _project_instances(self, parts, members: list[int], cols: np.ndarray, k: int) -> bool:
+        """Project instances of one mesh per distinct rotation; False (nothing done) when
+        more than half of them have a rotation of their own (no gain)."""
+        local, rotations, shifts, _ = parts[members[0]].geometry.frame
+        ks = np.fromiter((parts[i].geometry.frame[3] for i in members), dtype=np.int64,
+                         count=len(members))
+        distinct, which = np.unique(rotations.reshape(-1, 9)[ks], axis=0, return_inverse=True)
+        if 2 * len(distinct) > len(members):
+            return False
+        local_lo = np.empty((len(distinct), 5 * k))
+        local_hi = np.empty((len(distinct), 5 * k))
+        step = max(1, _PROJECT_CHUNK // (len(local) * 5 * k))
+        for s in range(0, len(distinct), step):
+            r = distinct[s:s + step].reshape(-1, 3, 3)
+            proj = local @ (r.transpose(0, 2, 1) @ cols)  # (rotations, points, 5k)
+            local_lo[s:s + step] = proj.min(axis=1)
+            local_hi[s:s + step] = proj.max(axis=1)
+        moved = shifts[ks] @ cols  # (m, 5k)
+        which = which.reshape(-1)
+        self.lo[members] = (local_lo[which] + moved).reshape(-1, 5, k)
+        self.hi[members] = (local_hi[which] + moved).reshape(-1, 5, k)
+        return True
 
 
 def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
@@ -1228,10 +1270,14 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
             convex = role == "stone"
             part_id = bp.id
             outs = itertools.repeat(None) if out_all is None else out_all
+            local = hull if outer is None else outer
+            rotations, shifts = np.ascontiguousarray(rot), np.ascontiguousarray(shift[:, :, 0])
             for k, (pts, bnd, out) in enumerate(zip(pts_all, bounds_all, outs)):
                 pid = node_id.format(jewel=jid, part=part_id) if single else \
                     instance_id.format(jewel=jid, part=part_id, k=k)
-                parts.append(Part(pid, jid, role, material, _geometry_of_rows(pts, bnd, convex, out),
+                frame = None if single else (local, rotations, shifts, k)
+                parts.append(Part(pid, jid, role, material,
+                                  _geometry_of_rows(pts, bnd, convex, out, frame),
                                   instance_of=group))
     return Scene(parts, options or SceneOptions())
 

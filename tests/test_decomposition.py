@@ -362,6 +362,48 @@ def test_scene_from_built_jewel_duck_typed():
     assert len(hull_points(np.random.default_rng(0).normal(size=(500, 3)))) < 500
 
 
+def test_instances_are_projected_once_per_rotation_with_the_same_extents():
+    """A pave's stones (instances of one mesh, Geometry.frame) are projected once per distinct
+    rotation and moved: the same 8-DOPs and depth intervals as projecting every instance's own
+    points; instances that are nearly all rotated differently take the direct path."""
+    from types import SimpleNamespace
+
+    from jewel_mirror.domain import decomposition as dec
+
+    stone = SimpleNamespace(vertices=dec.hull_points(np.concatenate(
+        [round_stone_points((0, 0, 0), 1.3, (0, 0, 1), 24), [[0.1, 0.2, -0.5]]])))
+    rng = np.random.default_rng(3)
+
+    def turned(angle, scale=1.0):
+        c, s = math.cos(angle), math.sin(angle)
+        m = np.eye(4)
+        m[:3, :3] = scale * np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        return m
+
+    rows = []  # 4 rotations (one scaled) x 6 stones along x, shuffled
+    for k in range(24):
+        m = turned(0.3 * (k % 4), 1.2 if k % 4 == 3 else 1.0)
+        m[:3, 3] = [1.6 * (k // 4), 0.0, 3.0] + 0.01 * rng.normal(size=3)
+        rows.append(m)
+    rows = [rows[i] for i in rng.permutation(len(rows))]
+    for instances, framed in ((rows, True), ([turned(0.1 * k) for k in range(6)], False)):
+        built = SimpleNamespace(config=SimpleNamespace(name="j"), parts=[SimpleNamespace(
+            id="s", role="stone", material="diamond", mesh=stone, instances=instances,
+            world_matrices=lambda instances=instances: np.array(instances))])
+        scene = dec.scene_from_built(built, lambda bp: DIAMOND)
+        parts = sorted(scene.parts, key=lambda p: p.id)
+        assert all(p.geometry.frame is not None for p in parts)
+        d, u, v, _ = dec.view_directions(scene.options.view)
+        proj = dec._Projected(parts, d, u, v)
+        cols = np.ascontiguousarray(proj.axes.transpose(1, 0, 2).reshape(-1, 3).T)
+        assert proj._project_instances(parts, list(range(len(parts))), cols, len(d)) == framed
+        for i, p in enumerate(parts):
+            pts = p.geometry.points if p.geometry.outer is None else p.geometry.outer
+            values = (pts @ cols).reshape(len(pts), 5, len(d))
+            assert np.allclose(proj.lo[i], values.min(axis=0), rtol=0, atol=1e-5)
+            assert np.allclose(proj.hi[i], values.max(axis=0), rtol=0, atol=1e-5)
+
+
 def test_projected_extents_are_the_per_direction_extremes_of_each_parts_points():
     """_Projected computes every part's 8-DOP and depth interval for all directions in blocks
     of parts with the same point count: the same float32 values as projecting each part's
