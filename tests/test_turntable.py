@@ -11,7 +11,7 @@ import pytest
 
 from jewel_mirror.cli import main
 from jewel_mirror.domain.errors import JewelError
-from jewel_mirror.turntable import blending, calibration, capture, hull, pipeline, silhouettes, synthetic
+from jewel_mirror.turntable import blending, calibration, capture, evaluate, hull, pipeline, silhouettes, synthetic
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +92,6 @@ def test_hull_iou_at_default_resolution(gem_capture, gem_model):
     """IoU with the exact visual hull of the true mesh from the same views (what carving,
     segmentation and meshing lose) and with the true mesh (bounded by that hull: a ring of
     views over +-88 degrees cannot carve the gem's concave seams)."""
-    from jewel_mirror.turntable import evaluate
 
     cap = capture.load(gem_capture)
     t = np.load(gem_capture / "truth.npz")
@@ -105,6 +104,31 @@ def test_hull_iou_at_default_resolution(gem_capture, gem_model):
     sils = [s for s in gem_model.silhouettes]
     loose = hull.reconstruct(sils, gem_model.Ps, gem_model.volume, 64, carving="footprint")
     assert evaluate.iou(loose.vertices, loose.faces, *exact) < evaluate.iou(gem_model.vertices, gem_model.faces, *exact)
+
+
+def test_iou_of_a_marching_cubes_mesh_and_of_an_open_one():
+    """Marching cubes on a field with nodes exactly on the level gives near-degenerate
+    triangles; merging their vertices (trimesh's ``process``) made the closed mesh
+    non-manifold and the IoU 0 (or a crash). Measured as it is, the cube is the cube; the
+    hull's marching cubes leaves no such triangles; a mesh with a hole is refused, not scored."""
+    import trimesh
+    from skimage import measure
+
+    x = np.arange(-4.0, 5.0)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    field = np.maximum(np.maximum(np.abs(X), np.abs(Y)), np.abs(Z)) - 2.0
+    v, f, _, _ = measure.marching_cubes(field.astype(np.float32), level=0.0)
+    box = trimesh.creation.box(extents=(4, 4, 4))
+    box.apply_translation((4, 4, 4))
+    assert evaluate.iou(v, f, box.vertices, box.faces) == pytest.approx(1.0, abs=1e-6)
+    g = hull.Grid(field <= 0, np.zeros(3), 1.0)
+    hv, hf = hull.marching(g, 0.0, field)
+    welded = trimesh.Trimesh(hv, hf, process=True)  # every coincident vertex merged
+    assert welded.is_watertight and welded.is_winding_consistent and len(welded.vertices) == len(hv)
+    # the surface a thousandth of a voxel outside the nodes on the level: 4.002^3 / 4^3
+    assert evaluate.iou(hv, hf, box.vertices, box.faces) == pytest.approx(64 / 4.002 ** 3, abs=2e-4)
+    with pytest.raises(ValueError, match="mesh 1 is not a closed manifold"):
+        evaluate.iou(v, f[: len(f) // 2], box.vertices, box.faces)
 
 
 def test_tilted_views_carve_what_one_ring_cannot(tmp_path):

@@ -29,32 +29,36 @@ def highlight_mask(img, background, q=0.9):
     return fg & (g >= np.quantile(g[fg], q))
 
 
-def _manifold(v, f):
+def _manifold(v, f, which=1):
+    """A mesh as a manifold3d solid: vertices repeated along open edges (a UV atlas' seams)
+    welded (``Mesh.merge``, open edges only: marching cubes' near-degenerate triangles on
+    closed surfaces stay as they are; merging every coincident vertex made them non-manifold),
+    its connected parts united (a truth mesh may be a union of overlapping closed parts). A
+    mesh that is not closed, or encloses no volume, raises ValueError naming it (an IoU of 0
+    would be read as a result)."""
     import manifold3d as m3
 
-    return m3.Manifold(m3.Mesh(vert_properties=np.asarray(v, np.float32), tri_verts=np.asarray(f, np.uint32)))
-
-
-def _split(v, f):
-    import trimesh
-
-    return [(p.vertices, p.faces) for p in trimesh.Trimesh(v, f, process=True).split(only_watertight=False)]
+    mesh = m3.Mesh(vert_properties=np.asarray(v, np.float32), tri_verts=np.asarray(f, np.uint32))
+    mesh.merge()
+    solid = m3.Manifold(mesh)
+    if solid.status() != m3.Error.NoError:
+        raise ValueError(f"iou: mesh {which} is not a closed manifold ({solid.status().name})")
+    parts = [p for p in solid.decompose() if p.volume() > 0]
+    if not parts:
+        raise ValueError(f"iou: mesh {which} encloses no volume")
+    out = parts[0]
+    for p in parts[1:]:
+        out = out + p
+    return out
 
 
 def iou(v1, f1, v2, f2) -> float:
-    """Volume IoU of two closed meshes (each may be a union of closed parts)."""
-    def union(v, f):
-        parts = [_manifold(pv, pf) for pv, pf in _split(v, f)]
-        parts = [p for p in parts if p.volume() > 0]
-        out = parts[0]
-        for p in parts[1:]:
-            out = out + p
-        return out
-
-    a, b = union(v1, f1), union(v2, f2)
+    """Volume IoU of two closed meshes (each may be a union of closed parts), see
+    :func:`_manifold`."""
+    a, b = _manifold(v1, f1, 1), _manifold(v2, f2, 2)
     inter = (a ^ b).volume()
     uni = (a + b).volume()
-    return float(inter / uni) if uni > 0 else 0.0
+    return float(inter / uni)
 
 
 def chamfer(v1, f1, v2, f2, n=20000, seed=0) -> float:

@@ -253,7 +253,15 @@ def marching(g: Grid, level: float = 0.3, field: np.ndarray | None = None):
     else:
         big = float(level + 4 * g.h)
         fld = np.pad(np.minimum(field, big), 1, constant_values=big).astype(np.float32)
-        v, f, _n, _ = measure.marching_cubes(fld, level=float(level))
+        # a node on the level puts the vertices of all its edges on the node (a node within a
+        # float's step of it, within a float's step of the node): several vertices in one place
+        # and zero-area triangles between them, a surface closed by index but not once they
+        # are welded. Nodes within a thousandth of a voxel of the level count as that much
+        # inside: the surface passes at least that far outside them (conservative).
+        at = np.float32(level)
+        step = np.float32(1e-3 * g.h)
+        fld[np.abs(fld - at) < step] = at - step
+        v, f, _n, _ = measure.marching_cubes(fld, level=float(at))
     v = g.origin + (v - 1) * g.h
     return v.astype(np.float64), f.astype(np.int64)
 
