@@ -12,7 +12,9 @@ Several anchors: ``anchors`` may list several ANCHORS.json of the video, separat
 (each ``NAME=PATH`` or a path named after its file, see
 :func:`jewel_mirror.preview.media.anchor_name`); the active jewel goes on ``anchor`` (default:
 the first), and ``others`` puts more jewels of the file on anchors: ``JEWEL@ANCHOR; ...``
-(jewel root names). Unknown jewels or anchors are reported and cancel.
+(jewel root names). Unknown jewels or anchors are reported and cancel. An image-based jewel
+imported from a turntable capture (Import Turntable Capture) previews the same
+way: the preview imports its reconstruction folder again.
 """
 
 from __future__ import annotations
@@ -21,6 +23,47 @@ import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
 from ..domain.errors import JewelError
+
+
+def _jewel_object(obj):
+    """The jewel root of ``obj`` (a modelled jewel), ``obj`` itself if it is an imported
+    image-based jewel (:func:`~jewel_mirror.turntable.blender_io.import_model`), else None."""
+    from ..addon.scene import find_root
+    from ..turntable.blender_io import CAPTURE_FOLDER
+
+    if obj is None:
+        return None
+    root = find_root(obj)
+    if root is not None:
+        return root
+    return obj if CAPTURE_FOLDER in obj else None
+
+
+def _jewel_of(obj):
+    """What the preview builds for :func:`_jewel_object`'s result: the jewel's configuration,
+    or the image-based jewel of the reconstruction folder it was imported from (named after
+    the object, with its material's blend mode and steepness)."""
+    from ..addon.scene import config_from_blender, find_root
+    from ..turntable.blender_io import CAPTURE_FOLDER
+    from ..turntable.export import load_reconstruction
+
+    if find_root(obj) is not None:
+        return config_from_blender(obj)
+    jewel = load_reconstruction(obj[CAPTURE_FOLDER], name=obj.name)
+    # the blend mode and steepness as the designer set them on the material
+    from dataclasses import replace
+
+    from ..nodes import ibr
+
+    mat = obj.active_material
+    group = ibr.group_node(mat) if mat is not None and mat.node_tree else None
+    if group is None:
+        return jewel
+    mode = {v: k for k, v in ibr.MODES.items()}.get(int(round(group.inputs["Blend Mode"].default_value)))
+    node = dict(jewel.node, steepness=float(group.inputs["Steepness"].default_value))
+    if mode is not None:
+        node["blend"] = mode
+    return replace(jewel, node=node)
 
 
 class JEWEL_OT_mirror_preview(bpy.types.Operator):
@@ -44,28 +87,26 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        from ..addon.scene import find_root
-
-        return context.mode == "OBJECT" and find_root(context.active_object) is not None
+        return context.mode == "OBJECT" and _jewel_object(context.active_object) is not None
 
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self, width=400)
 
     def execute(self, context):
-        from ..addon.scene import config_from_blender, find_root
         from ..preview import media, setup
 
         try:
-            root = find_root(context.active_object)
-            if root is None:
-                raise JewelError("active object", None, "a jewel (or one of its parts)")
-            jewels = [(config_from_blender(root), self.anchor.strip() or None)]
+            obj = _jewel_object(context.active_object)
+            if obj is None:
+                raise JewelError("active object", None, "a jewel (or one of its parts) or an "
+                                 "imported image-based jewel")
+            jewels = [(_jewel_of(obj), self.anchor.strip() or None)]
             for item in filter(None, (t.strip() for t in self.others.split(";"))):
                 name, _, anchor = item.rpartition("@") if "@" in item else (item, "", "")
                 other = bpy.data.objects.get(name)
-                if other is None or find_root(other) is not other:
+                if other is None or _jewel_object(other) is not other:
                     raise JewelError("others", item, "JEWEL@ANCHOR with the name of a jewel")
-                jewels.append((config_from_blender(other), anchor or None))
+                jewels.append((_jewel_of(other), anchor or None))
             paths = []
             for item in filter(None, (t.strip() for t in self.anchors.split(";"))):
                 name, path = media.split_named(item)

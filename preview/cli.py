@@ -12,7 +12,9 @@ video, the jewel on the tracked anchor) with a progress line per frame on stderr
 Several jewels on several anchors of one video: give one ANCHORS.json per anchor (named by
 its file, ``left.ANCHORS.json`` -> ``left``, or ``NAME=PATH``) and put a jewel on an anchor with
 ``JEWEL@ANCHOR``; ``--jewel JEWEL[@ANCHOR]`` adds more jewels. A jewel without ``@`` goes on the
-first anchor; an unknown anchor name is refused before Blender starts::
+first anchor; an unknown anchor name is refused before Blender starts. A jewel may be a
+turntable reconstruction folder (``python -m jewel_mirror turntable CAPTURE --out DIR``: DIR),
+an image-based jewel whose blend of the two nearest captures follows the anchor's turn::
 
     python -m jewel_mirror preview brooch.json@left clip.mp4 left.ANCHORS.json \
         right.ANCHORS.json --jewel earring.json@right --out preview.mp4
@@ -34,7 +36,8 @@ from ..domain.errors import JewelError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("jewel", help="jewel file (.json or .toml), optionally @ANCHOR")
+    p.add_argument("jewel", help="jewel file (.json or .toml) or turntable reconstruction folder "
+                                 "(image-based), optionally @ANCHOR")
     p.add_argument("video", help="the recorded mirror video")
     p.add_argument("anchors", nargs="+", metavar="ANCHORS",
                    help="its ANCHORS.json (python -m jewel_mirror track), one per anchor "
@@ -100,6 +103,7 @@ def check_out(path: str) -> str:
 def run(args) -> int:
     from ..cli import blender_session, step
     from ..domain import config
+    from ..turntable.export import is_reconstruction, load_reconstruction
     from . import media
 
     if args.samples < 1 or args.samples > 65536:
@@ -109,7 +113,10 @@ def run(args) -> int:
     for text in [args.jewel, *args.more_jewels]:
         path, anchor = split_jewel(text)
         step(f"reading {path}")
-        jewels.append((config.load(path), anchor))
+        if is_reconstruction(path):  # an image-based jewel (python -m jewel_mirror turntable)
+            jewels.append((load_reconstruction(path), anchor))
+        else:
+            jewels.append((config.load(path), anchor))
     graph = None
     if args.passgraph:
         from ..domain.passgraph import from_json

@@ -15,6 +15,9 @@ pass kind              Blender
                        (Cycles: *indirect only*, seen only through the stone; EEVEE: visible, their
                        pixels are cut by the mask), every other unit's collection is excluded.
                        Film transparent.
+``image_based:<unit>`` a colour view layer as above drawing the reconstructed jewel, whose
+                       "JM Image-Based" material blends the two captures nearest the view angle
+                       (its lighting is the captures': no environment, mask or shadow).
 ``mask:<unit>``        the colour layer's *Alpha* output when that layer holds only the unit
                        (or Cycles with indirect-only backgrounds); otherwise a view layer
                        ``JM mask:<unit>`` with a flat emission override and few samples.
@@ -134,7 +137,7 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
     skipped = []
     colour_of = {}
     for p in graph.passes:
-        if p.kind != "colour":
+        if p.kind not in ("colour", "image_based"):
             continue
         u = unit_of(p.id)
         units[u] = tuple(p.draws)

@@ -10,6 +10,9 @@
   jewel's anchor track, and the jewel (built by :func:`addon.scene.create_jewel`) parented to
   it. Several jewels may sit on several anchors of one video (one ANCHORS.json per anchor,
   named, see :func:`.media.load_anchor_set`; a jewel names its anchor, default the first).
+  A jewel may also be image-based (:class:`~jewel_mirror.turntable.export.ImageBasedJewel`,
+  a turntable reconstruction): its hull with the "JM Image-Based" material, whose blend of
+  the two nearest captures follows the anchor's turn, drawn by its ``image_based`` pass,
   Lost frames hold the last pose and hide the Empty and the jewel's objects (Blender does not
   pass hiding on to children, so every mesh is keyed, see :mod:`.media`),
 * the world: the environment cube map of Fig. 3 as an equirectangular image
@@ -38,6 +41,8 @@ import numpy as np
 
 from ..domain.errors import JewelError
 from ..nodes import preview_compositor as comp
+from ..turntable.export import ImageBasedJewel
+from ..turntable.export import passgraph_of as image_based_passgraph
 from . import environment as envmod
 from . import passes as passmod
 from .media import Inputs, read_frame_rgb
@@ -93,6 +98,45 @@ def passgraph_for(cfg, screen, options=None):
         WEAR, material_of = _wear(), _material_of
     opts = replace(options or SceneOptions(), screen_size=(int(screen[0]), int(screen[1])))
     return build_passgraph(scene_from_built(jbuild.build(cfg), material_of, opts, to_mirror=WEAR))
+
+
+CAPTURE_PART = "capture"
+"""An image-based jewel's one part: its object is ``NAME:capture``, its pass-graph node
+``NAME/capture`` (a modelled jewel's parts are named the same way)."""
+
+
+def _image_based_root(jewel: ImageBasedJewel, collection):
+    """An Empty named after the jewel with the reconstruction (:func:`~jewel_mirror.turntable.
+    blender_io.import_model`: hull mesh, atlas uv, "JM Image-Based" material) under it, turned
+    as the capture saw it: the turntable camera looked from -Y with +Z up, the mirror's from the
+    anchor's +Z with +Y up (``Rx(-90 deg)``, as a modelled jewel is worn), so that the anchor's
+    rest pose shows the capture at 0 degrees and a turn of the anchor about its up axis shows
+    the capture of that angle."""
+    import mathutils
+
+    from ..turntable.blender_io import import_model
+
+    root = bpy.data.objects.new(jewel.name, None)
+    root.empty_display_type = "PLAIN_AXES"
+    root.empty_display_size = 0.005
+    collection.objects.link(root)
+    root["jewel_mirror_image_based"] = str(jewel.folder)
+    obj = import_model(jewel.folder, name=f"{root.name}:{CAPTURE_PART}",
+                       blend=jewel.node.get("blend"), steepness=jewel.node.get("steepness"))
+    for c in list(obj.users_collection):
+        c.objects.unlink(obj)
+    collection.objects.link(obj)
+    obj.parent = root
+    obj.matrix_basis = mathutils.Matrix.Rotation(math.radians(-90.0), 4, "X")
+    for mat in obj.data.materials:  # made for the preview: removed with it (remove_preview)
+        mat[PREVIEW_OF] = str(jewel.folder)
+        for n in mat.node_tree.nodes:
+            if n.type == "GROUP" and n.node_tree is not None:
+                n.node_tree[PREVIEW_OF] = str(jewel.folder)
+                for m in n.node_tree.nodes:
+                    if m.type == "TEX_IMAGE" and m.image is not None:
+                        m.image[PREVIEW_OF] = str(jewel.folder)
+    return root
 
 
 def _wear():  # pragma: no cover
@@ -271,7 +315,9 @@ THICKNESS_NODE = "JM EEVEE Thickness"
 
 
 PREVIEW_OF = "jewel_mirror_preview_of"
-"""Custom property on the preview's own copies of stone materials: the original's name."""
+"""Custom property on what the preview made for itself (removed with it): its copies of stone
+materials (the original's name); an image-based jewel's material, node group and view strip
+(its reconstruction folder)."""
 
 
 def _stone_thickness(mat, depth: float) -> None:
@@ -384,11 +430,12 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     """Build the preview scene; return ``(scene, state)``.
 
     ``inputs``: the :class:`~.media.Inputs` of one anchor track, or ``{anchor name: Inputs}``
-    (several anchors of one video, the first is the default). ``jewels``: a jewel config, or a
-    list of configs or of ``(config, anchor name)`` pairs; a config without a name goes on the
-    default anchor; an unknown name is a :class:`JewelError`. ``graph``: a pass
-    graph (``PassGraph``) to execute instead of the one decomposed from the jewels (how a
-    changed graph changes the preview). ``frames``: the video frames to be rendered (pruning
+    (several anchors of one video, the first is the default). ``jewels``: a jewel config (or an
+    :class:`~jewel_mirror.turntable.export.ImageBasedJewel`), or a list of them or of
+    ``(jewel, anchor name)`` pairs; a jewel without an anchor name goes on the default anchor;
+    an unknown name is a :class:`JewelError`. ``graph``: a pass graph (``PassGraph``) to
+    execute instead of the one decomposed from the jewels (how a changed graph changes the
+    preview). ``frames``: the video frames to be rendered (pruning
     looks at these; default all). ``extras``: optional preview passes (``cloth_recolour``,
     ``texture_overlay``, see :mod:`.passes`). ``scene``: build into this (empty) scene instead
     of a new one (headless: the context scene, so that ``frame_set`` evaluates it).
@@ -431,11 +478,14 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
 
     units_coll = bpy.data.collections.new("JM Units")
     scene.collection.children.link(units_coll)
-    roots, graphs, all_poses = [], [], []
+    roots, graphs, all_poses, distances = [], [], [], []
     for cfg, anchor in pairs:
         track = anchors[anchor]
-        root = create_jewel(cfg, collection=scene.collection)
+        image_based = isinstance(cfg, ImageBasedJewel)
+        root = _image_based_root(cfg, scene.collection) if image_based else \
+            create_jewel(cfg, collection=scene.collection)
         distance = _distance(root, track.doc, fill)
+        distances.append(distance)
         empty = bpy.data.objects.new(f"Anchor {cfg.name}", None)
         empty.empty_display_type = "ARROWS"
         empty.empty_display_size = 0.02
@@ -451,8 +501,17 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
         poses = _keyframe_anchor(empty, objs, track, frame_start, distance, mirror)
         roots.append(root)
         all_poses.append(poses)
-        graphs.append(None if graph is not None else passgraph_for(cfg, (W, H), options))
+        if graph is not None:
+            graphs.append(None)
+        elif image_based:
+            graphs.append(image_based_passgraph(cfg.node, f"{cfg.name}/{CAPTURE_PART}", (W, H)))
+        else:
+            graphs.append(passgraph_for(cfg, (W, H), options))
     g = graph if graph is not None else _merge(graphs)
+    # Blender's default near plane (0.1 m) cuts a small jewel placed nearer than that (a stud
+    # on a small video): the clip range follows the jewels' depths
+    cam.data.clip_start = min(0.1, 0.05 * min(distances, default=2.0))
+    cam.data.clip_end = max(100.0, 100.0 * max(distances, default=1.0))
 
     # one collection per unit; the corners of its bounds in its anchor's frame, for pruning
     root_of = {r.jewel and r.name: r for r in roots}
@@ -461,7 +520,7 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     import mathutils
 
     for p in g.passes:
-        if p.kind != "colour":
+        if p.kind not in ("colour", "image_based"):
             continue
         u = passmod.unit_of(p.id)
         coll = bpy.data.collections.new(f"JM {u}")
@@ -606,6 +665,9 @@ def _merge(graphs):
         return graphs[0]
     from copy import deepcopy
 
+    # the environment is shared: the first graph that has one (an image-based jewel's has
+    # none, its captures hold its lighting) is the base, the others' passes join it
+    graphs = sorted(graphs, key=lambda g: not any(p.kind == "environment_cubemap" for p in g.passes))
     g = deepcopy(graphs[0])
     comp_pass = g.pass_by_id("composite")
     for other in graphs[1:]:
@@ -765,3 +827,7 @@ def remove_preview(scene) -> None:
     bpy.data.batch_remove([d for d in data if d.users == 0])
     for m in [m for m in bpy.data.materials if PREVIEW_OF in m and m.users == 0]:
         bpy.data.materials.remove(m)
+    # an image-based jewel's node group and view strip (made with its material)
+    for coll in (bpy.data.node_groups, bpy.data.images):
+        for d in [d for d in coll if PREVIEW_OF in d and d.users == 0]:
+            coll.remove(d)

@@ -607,3 +607,118 @@ def test_several_jewels_ordered_per_pixel_by_depth(bpy_empty, tmp_path):
     err_behind = np.abs(out["behind"] - out["alone"])[first].mean()
     err_front = np.abs(out["front"] - out["alone"])[first].mean()
     assert err_behind < 0.5 * err_front, (err_behind, err_front)
+
+
+# --------------------------------------------------------------------------------------------
+# Image-based jewels (a turntable reconstruction) in the preview
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def reconstruction(tmp_path_factory):
+    """A turntable reconstruction of the synthetic gem (23 views at 8 deg, 64 px), made by the
+    command line in a child process (pymeshlab and Blender's libraries clash in one)."""
+    import subprocess
+    import sys
+
+    from jewel_mirror.turntable import synthetic
+
+    d = tmp_path_factory.mktemp("turntable")
+    v, f = synthetic.gem_mesh()
+    synthetic.write_capture(d / "capture", v, f, np.arange(-88, 89, 8.0), 64)
+    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(d / "capture"),
+                        "--out", str(d / "gem"), "--no-blender", "--resolution", "32",
+                        "--atlas", "64"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return d / "gem"
+
+
+def test_image_based_jewel_is_checked_and_planned(reconstruction, tmp_path, capsys):
+    from jewel_mirror.cli import main
+    from jewel_mirror.preview import passes
+    from jewel_mirror.turntable.export import is_reconstruction, load_reconstruction, passgraph_of
+
+    assert is_reconstruction(reconstruction) and is_reconstruction(reconstruction / "model.json")
+    assert not is_reconstruction(BROOCH) and not is_reconstruction(tmp_path)
+    jewel = load_reconstruction(reconstruction / "model.json", name="my gem!")
+    assert jewel.name == "my_gem" and jewel.folder == reconstruction.resolve()
+    # its pass graph, executed: one colour layer with the captures' lighting, nothing else
+    p = passes.plan(passgraph_of(jewel.node, "my_gem/capture", (W, H)))
+    assert [(lp.id, lp.kind, lp.draws) for lp in p.layers] == \
+        [("JM colour:my_gem/capture", "colour", ("my_gem/capture",))]
+    assert p.environment == "none" and p.masks == {} and p.shadows == []
+    assert p.composite == [{"unit": "my_gem/capture", "colour": "JM colour:my_gem/capture",
+                            "mask": None, "zscope": None, "zkey": "my_gem/capture"}]
+    # a broken reconstruction: the field and the file named, before Blender starts
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(reconstruction, broken)
+    (broken / "strip.png").unlink()
+    with pytest.raises(JewelError) as e:
+        load_reconstruction(broken)
+    assert e.value.field == "model.json.strip" and "strip.png" in str(e.value)
+    doc = json.loads((broken / "model.json").read_text())
+    (broken / "model.json").write_text(json.dumps(dict(doc, format="something else")))
+    with pytest.raises(JewelError) as e:
+        load_reconstruction(broken)
+    assert e.value.field == "model.json.format"
+    video, anchors = make_clip(tmp_path, n=2)
+    out = tmp_path / "p.mp4"
+    assert main(["preview", str(broken), video, anchors, "--out", str(out)]) == 2
+    assert "model.json.format" in capsys.readouterr().err and not out.exists()
+
+
+def test_image_based_jewel_in_the_preview_follows_the_anchors_turn(bpy_empty, reconstruction,
+                                                                   tmp_path):
+    """A reconstruction beside a modelled jewel: its capture object under its anchor, drawn by
+    its own colour layer, the brooch's environment kept; the angle its material blends at (the
+    camera's direction in the object's frame, nodes/ibr.py) is 0 at the anchor's rest pose and
+    turns with the anchor; rendered, both jewels show; remove_preview leaves nothing of it."""
+    import math
+
+    import mathutils
+
+    bpy = bpy_empty
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, render, setup
+    from jewel_mirror.turntable.export import load_reconstruction
+
+    video, a1 = make_clip(tmp_path, n=2)
+    a2 = second_anchors(a1, (14.0, -6.0), "right")
+    anchors, frames = media.load_anchor_set(video, [a1, a2])
+    gem = load_reconstruction(reconstruction)
+    scene, state = setup.build_preview([(gem, "clip"), (config.load(BROOCH), "right")], anchors,
+                                       engine="cycles", frames=frames, scene=bpy.context.scene)
+    obj = bpy.data.objects["gem:capture"]
+    empty = obj.parent.parent
+    assert obj.parent.name == "gem" and empty["jewel_mirror_anchor"] == "clip"
+    assert obj.active_material.node_tree.nodes.get("JM Image-Based") is not None
+    assert "JM colour:gem/capture" in [vl.name for vl in scene.view_layers]
+    assert state.plan.environment == "live"  # the brooch reflects: its cube map is kept
+    assert [c.name for c in obj.users_collection] == ["JM gem/capture"]
+    depth = -empty.location.z
+    assert scene.camera.data.clip_start < 0.5 * depth  # a small jewel near the camera is drawn
+
+    def angle():
+        bpy.context.view_layer.update()
+        p = obj.matrix_world.inverted() @ scene.camera.matrix_world.translation
+        return math.degrees(math.atan2(-p.x, -p.y))
+
+    scene.frame_set(scene.frame_start)
+    empty.animation_data_clear()  # turn the anchor by hand (its tracked rotation is ~0)
+    empty.rotation_quaternion = (1, 0, 0, 0)
+    rest = angle()
+    assert abs(rest) < 6.0  # only the parallax of an anchor off the optical axis
+    empty.rotation_quaternion = mathutils.Quaternion((0, 1, 0), math.radians(30.0))
+    assert abs(abs(angle() - rest) - 30.0) < 1.0
+    empty.rotation_quaternion = (1, 0, 0, 0)
+    setup._set_engine(scene, "cycles", 2)
+    img = render.render_frame(scene, scene.frame_start, str(tmp_path / "f.png")).astype(int)
+    video_img = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(H, W, 4)[::-1, :, :3]
+    changed = np.abs(img - video_img * 255).max(-1) > 40
+    for name, e in (("clip", empty), ("right", bpy.data.objects["Anchor crystal_brooch"])):
+        x, y = np.round(_pixel_of(scene, e, anchors[name])).astype(int)
+        assert changed[max(0, y - 3):y + 4, max(0, x - 3):x + 4].any(), name
+    bpy.data.scenes.new("designer's scene")  # Blender keeps at least one scene
+    setup.remove_preview(scene)
+    assert not [d for coll in (bpy.data.materials, bpy.data.node_groups, bpy.data.images)
+                for d in coll if setup.PREVIEW_OF in d]

@@ -131,7 +131,7 @@ def test_tilted_views_have_the_pose_of_calibration(blender_capture):
         assert (true & seen).sum() / (true | seen).sum() > 0.8
 
 
-def test_capture_reconstruct_and_import(blender_capture, tmp_path):
+def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     out = tmp_path / "rec"
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(blender_capture), "--out",
                         str(out), "--resolution", "32", "--atlas", "64"], capture_output=True, text=True, timeout=300)
@@ -154,17 +154,19 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path):
     p = graph.pass_by_id(node["pass_id"])
     assert p.kind == "image_based" and p.draws == ("jewel",) and p.params["capture_angles"] == node["capture_angles"]
     _khronos_valid(out / "jewel.glb")
-    from jewel_mirror.operators import turntable as ops
-
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    for cls in ops.CLASSES:
-        if not getattr(cls, "is_registered", False):
-            bpy.utils.register_class(cls)
     assert bpy.ops.jewel.import_capture(directory=str(out), blend="linear", steepness=2.0) == {"FINISHED"}
     obj = bpy.context.view_layer.objects.active
     node = obj.data.materials[0].node_tree.nodes["JM Image-Based"]
     assert node.inputs["Blend Mode"].default_value == 1.0 and node.inputs["Steepness"].default_value == 2.0
     assert len(obj.data.polygons) > 0
+    # the Mirror Preview takes the imported jewel: its folder, with the material's blend
+    from jewel_mirror.operators.preview import _jewel_object, _jewel_of
+
+    node.inputs["Steepness"].default_value = 3.0
+    assert _jewel_object(obj) is obj
+    jewel = _jewel_of(obj)
+    assert jewel.folder == out.resolve() and jewel.name == obj.name.replace(".", "_")
+    assert (jewel.node["blend"], jewel.node["steepness"]) == ("linear", 3.0)
 
 
 def _khronos_valid(glb):

@@ -11,6 +11,9 @@ import numpy as np
 
 from ..domain.errors import JewelError
 
+CAPTURE_FOLDER = "jewel_mirror_capture"
+"""Custom property of an imported image-based jewel: its reconstruction folder."""
+
 
 def read_obj(path: Path):
     v, vt, faces, fuv = [], [], [], []
@@ -61,6 +64,7 @@ def import_model(folder, name: str | None = None, blend: str | None = None, stee
                                    m.get("steepness", 4.0) if steepness is None else steepness)
     me.materials.append(mat)
     obj["jm_image_based"] = json.dumps(m["pass_node"])
+    obj[CAPTURE_FOLDER] = str(folder.resolve())  # what the Mirror Preview re-imports
     return obj
 
 

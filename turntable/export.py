@@ -18,6 +18,66 @@ the tile nearest to 0 degrees; the same node dict rides along in the object's ``
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..domain.errors import JewelError
+
+MODEL_FORMAT = "jewel_mirror.turntable_model"
+"""``format`` of a reconstruction folder's ``model.json`` (:func:`~.pipeline.model_json`)."""
+
+
+@dataclass(frozen=True)
+class ImageBasedJewel:
+    """A jewel reconstructed from turntable photographs, as ``python -m jewel_mirror turntable``
+    writes it: ``folder`` holds ``model.json``, the hull mesh and the view strip. ``name``:
+    the jewel's name in a scene (its pass-graph node is ``NAME/capture``); ``node``: the
+    ``image_based`` pass node (:func:`pass_node`) of ``model.json``."""
+
+    folder: Path
+    name: str
+    node: dict
+
+
+def is_reconstruction(path) -> bool:
+    """True for a reconstruction folder (one with ``model.json``) or that ``model.json``."""
+    p = Path(path)
+    return (p.is_dir() and (p / "model.json").is_file()) or (p.name == "model.json" and p.is_file())
+
+
+def load_reconstruction(path, name: str | None = None) -> ImageBasedJewel:
+    """The :class:`ImageBasedJewel` of a reconstruction folder (or its ``model.json``), checked:
+    a readable ``model.json`` of this format with capture angles, a strip layout and the
+    mesh and strip files it names. ``name`` (default: the folder's) keeps letters, digits,
+    ``_`` and ``-``. A :class:`JewelError` names the field and the file."""
+    p = Path(path)
+    folder = p.parent if p.name == "model.json" else p
+    mpath = folder / "model.json"
+    try:
+        m = json.loads(mpath.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise JewelError("jewel", str(path), "a jewel file or a turntable reconstruction folder "
+                         f"with model.json ({e.strerror})", str(mpath)) from None
+    except ValueError as e:
+        raise JewelError("model.json", str(mpath), f"JSON ({e})", str(mpath)) from None
+    if not isinstance(m, dict) or m.get("format") != MODEL_FORMAT:
+        raise JewelError("model.json.format", m.get("format") if isinstance(m, dict) else m,
+                         MODEL_FORMAT, str(mpath))
+    node = m.get("pass_node")
+    if not isinstance(node, dict) or not node.get("capture_angles"):
+        raise JewelError("model.json.pass_node", node, "the image_based pass node with its "
+                         "capture angles", str(mpath))
+    if not isinstance(m.get("layout"), dict):
+        raise JewelError("model.json.layout", m.get("layout"), "the view strip's layout (a "
+                         "reconstruction with textures)", str(mpath))
+    for key in ("mesh", "strip"):
+        f = folder / str(m.get(key, ""))
+        if not m.get(key) or not f.is_file():
+            raise JewelError(f"model.json.{key}", m.get(key), "a file in the folder", str(f))
+    name = folder.resolve().name if name is None else name
+    name = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") or "jewel"  # a pass-graph id
+    return ImageBasedJewel(folder.resolve(), name, node)
 
 
 def pass_node(model, textures: dict | None = None, node_id: str = "image_based") -> dict:
