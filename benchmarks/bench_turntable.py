@@ -76,6 +76,42 @@ def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> Non
     print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
 
 
+def _where_the_iou_goes(cap, tilted, truth) -> None:
+    """The tilted hull at 64 voxels step by step towards the bound: the pipeline's segmented
+    silhouettes; the true mesh's silhouettes (pixel centres) at the capture's pixels and at
+    twice as many; then the exact visual hull of the same rig (4x the pixels, 160 voxels)."""
+    from jewel_mirror.turntable import calibration, hull, raster, silhouettes
+
+    v, f = truth["vertices"], truth["faces"]
+    K = calibration.intrinsics(cap)[0]
+    angles = list(cap.angles) + [t[0] for t in tilted]
+    tilts = [0.0] * len(cap.angles) + [t[1] for t in tilted]
+    w, h = cap.size
+    seg = silhouettes.segment_all(list(cap.images) + [t[2] for t in tilted], cap.background,
+                                  pipeline.Options().segment)
+    volume = hull.auto_volume(seg[:len(cap.angles)], K, cap.camera, cap.angles)
+    print("\nwhere the tilted hull's IoU goes (46 + tilted views, 64 voxels, the true rig)")
+
+    def rig_at(scale):  # the projections of every view with ``scale`` times the pixels
+        Ks = K.copy()
+        Ks[:2] *= scale
+        Ks[:2, 2] += (scale - 1) / 2
+        return calibration.projections(Ks, cap.camera, angles, tilts)
+
+    steps = [("segmented silhouettes (the pipeline's)", seg, rig_at(1))]
+    for scale in (1, 2):
+        Ps = rig_at(scale)
+        steps.append((f"true silhouettes, {scale}x the pixels",
+                      [raster.mesh_mask(v, f, P, (h * scale, w * scale)) for P in Ps], Ps))
+    for label, sils, Ps in steps:
+        r = hull.reconstruct(sils, Ps, volume, 64)
+        print(f"  {label:<44} IoU {evaluate.iou(r.vertices, r.faces, v, f):.3f}")
+    rig = [(cap.camera, cap.angles)] + [
+        (cap.camera, [t[0] for t in tilted if t[1] == tilt], tilt) for tilt in sorted({t[1] for t in tilted})]
+    vb = evaluate.exact_visual_hull_of_rigs(cap.K, rig, cap.size, v, f)
+    print(f"  {'exact visual hull of this rig (the bound)':<44} IoU {evaluate.iou(*vb, v, f):.3f}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--jewel", default="crystal_brooch")
@@ -190,6 +226,7 @@ def main(argv=None):
         i = evaluate.iou(model.vertices, model.faces, truth["vertices"], truth["faces"])
         c = evaluate.chamfer(model.vertices, model.faces, truth["vertices"], truth["faces"])
         print(f"{res:>4} subpixel IoU {i:.3f} Chamfer {c:.3f} mm {dt:6.2f} s cover {model.coverage.min():.3f}")
+    _where_the_iou_goes(cap, tilted, truth)
     try:
         import matplotlib
 
