@@ -37,9 +37,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .errors import JewelError, require_range
 
@@ -492,6 +489,8 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
     the *neighbour* pairs are returned, and ``deferred[group]`` gets a function that returns
     the group's other candidate pairs, should they be needed.
     """
+    from scipy.spatial import cKDTree
+
     if len(members) < 2:
         return np.zeros((0, 2), dtype=np.int64)
     tx = math.tan(math.radians(view.yaw_deg))
@@ -706,6 +705,8 @@ def _contained(proj: _Projected, inner: int, outer: int, pad: float) -> bool:
 
 
 def _hull_2d(proj: _Projected, part: int, j: int) -> np.ndarray | None:
+    from scipy.spatial import ConvexHull, QhullError
+
     cache = proj.__dict__.setdefault("hulls", {})
     key = (part, j)
     if key not in cache:
@@ -758,6 +759,9 @@ def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.
     candidate pairs are searched and tested too.
     Pairs with a part outside the group are always tested on every direction. Returns the
     tested pairs and :func:`_order_pairs`' arrays for them (canonical order)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     n = len(parts)
     if not deferred:
         return pairs, _order_pairs(proj, pairs, d, alpha)
@@ -816,6 +820,8 @@ def outer_points(points: np.ndarray, count: int = 32) -> np.ndarray | None:
     point sampling, scaled about its centroid just enough), or None when ``points`` has no more
     than ``count`` points or is degenerate: a cheaper, slightly larger stand-in for the 8-DOP
     extents of a many-faceted stone (:attr:`Geometry.outer`)."""
+    from scipy.spatial import ConvexHull, QhullError
+
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) <= count:
         return None
@@ -864,6 +870,9 @@ def decompose(scene: Scene) -> Decomposition:
       against each other. Each jewel is its own branch; jewels that depend on each other
       (close, overlapping, one seen through the other) share a branch, which is logged.
     """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     _check_scene(scene)
     opts = scene.options
     log: list[LogEntry] = []
@@ -1046,6 +1055,8 @@ def decompose(scene: Scene) -> Decomposition:
 def _components(graph) -> tuple[int, np.ndarray]:
     """Connected components of an undirected graph on jewels (scipy's; one jewel, the usual
     export, is its own: scipy spends 0.2 ms checking a 1x1 graph)."""
+    from scipy.sparse.csgraph import connected_components
+
     if graph.shape[0] == 1:
         return 1, np.zeros(1, dtype=np.int32)
     return connected_components(graph, directed=False)
@@ -1075,6 +1086,9 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
     ordered per pixel by the composition. Ties: farther first, then by id (with ``batch``:
     lower level first, so that units that can share a pass are consecutive).
     """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     keys = sorted(units_by_idx)
     pos = {u: i for i, u in enumerate(keys)}
     m = len(keys)
@@ -1201,6 +1215,8 @@ def _batch(units: list[Unit], log) -> list[Unit]:
 def hull_points(points: np.ndarray) -> np.ndarray:
     """The vertices of the convex hull of ``points`` (all of them if degenerate): the only
     points the geometry tests need."""
+    from scipy.spatial import ConvexHull, QhullError
+
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) <= 8:
         return points

@@ -25,6 +25,8 @@ TYPES = ("JEWEL_PT_jewel", "JEWEL_PT_part", "JEWEL_PT_report", "JEWEL_OT_new_jew
          "JEWEL_OT_add_part", "JEWEL_OT_remove_part", "JEWEL_OT_regenerate",
          "JEWEL_OT_update_report", "JEWEL_OT_write_report", "JEWEL_OT_import_config",
          "JEWEL_OT_export_config", "JEWEL_MT_add_part")
+HEAVY = {"scipy", "cv2", "trimesh", "manifold3d", "pymeshlab", "xatlas", "skimage", "matplotlib"}
+"""Imported on first use, never by enabling the extension (Blender's start)."""
 POINTERS = ((bpy.types.Object, "jewel_part"), (bpy.types.Object, "jewel"),
             (bpy.types.Material, "jewel_material"))
 
@@ -60,6 +62,8 @@ def main(zip_path: str) -> None:
           f"all {len(TYPES)} key classes registered (missing: {sorted(set(TYPES) - set(state['types']))})")
     check(len(state["pointers"]) == len(POINTERS), "Object and Material properties attached")
     check(len(state["handlers"]) == 3, "undo/redo/load handlers installed")
+    heavy = sorted({m.split(".")[0] for m in sys.modules} & HEAVY)
+    check(not heavy, f"enabling imports none of the heavy dependencies (imported: {heavy})")
     site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib"
     wheels = {p.name.split("-")[0].lower() for p in site.glob("python*/site-packages/*.dist-info")}
     check({"scipy", "manifold3d", "trimesh"} <= wheels, f"wheels installed: {sorted(wheels)}")
