@@ -197,9 +197,11 @@ def _warm_quietly() -> None:
     os.dup2(2, 1)
     try:
         _session()
-        # what every first job would import or load (the exporter, the catalogues): done while
-        # the parent still reads the inputs
+        # what every first job would import or load (the exporter, scipy for the
+        # decomposition, the catalogues): done while the parent still reads the inputs
         import io_scene_gltf2.blender.exp.export  # noqa: F401
+        import scipy.sparse.csgraph  # noqa: F401
+        import scipy.spatial  # noqa: F401
 
         from ..addon import scene  # noqa: F401
         from ..domain import catalogue, report, weights  # noqa: F401

@@ -17,6 +17,10 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
 fi
 site=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
 ln -sfn "$(pwd)" "$site/jewel_mirror"
+# byte-compile the package: with PYTHONDONTWRITEBYTECODE set (as on these machines) Python
+# never writes its .pyc, and every headless process (each batch worker, each CLI call)
+# compiled the package again, ~0.1 s (they are git-ignored and left out of the extension zip)
+.venv/bin/python -m compileall -q -j 0 -x '/(\.venv|node_modules|\.git|out|build|dist)/' . >/dev/null
 if [ -f package.json ] && command -v npm >/dev/null; then
   if [ ! -d node_modules ] || [ package.json -nt node_modules ]; then
     echo "setup: installing npm tools (package.json)"
