@@ -148,14 +148,17 @@ def _demo_args(p):
 
 DEMO_VIDEO = {"size": (240, 180), "frames": 12, "fps": 12.0, "samples": 8}
 """The demo's generated mirror recording: small, so that the whole demo takes about a minute."""
+DEMO_CAPTURE = {"step": 8, "half_range": 88, "size": 96, "samples": 8}
+"""The demo's turntable capture: 23 Cycles views at 8 degrees, 96 px (a few seconds)."""
 
 
-def _demo_subcommand(*argv) -> None:
-    """Run one of our subcommands as a child process (its own Blender session), its progress
-    lines passed through; a failure stops the demo with its exit code."""
+def _demo_subcommand(*argv, module: str = "jewel_mirror") -> None:
+    """Run one of our subcommands (``python -m module ...``) as a child process (its own
+    Blender session), its progress lines passed through; a failure stops the demo with its
+    exit code."""
     import subprocess
 
-    proc = subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, argv)],
+    proc = subprocess.run([sys.executable, "-m", module, *map(str, argv)],
                           stdin=subprocess.DEVNULL)
     if proc.returncode != 0:
         raise SystemExit(proc.returncode)
@@ -163,9 +166,10 @@ def _demo_subcommand(*argv) -> None:
 
 def run_demo(args) -> int:
     """The whole product on bundled samples: the example's report and picture; then, unless
-    ``--no-mirror``, the glTF + pass-graph export of both examples, a generated mirror recording
-    (a person's cloth moving, nothing downloaded), its anchors tracked, and the mirror preview
-    of the brooch worn on it (Cycles, a few samples)."""
+    ``--no-mirror``, the glTF + pass-graph export of both examples, a turntable capture of the
+    example (Cycles) reconstructed as an image-based jewel, a generated mirror recording (a
+    person's cloth moving, nothing downloaded) with two anchors tracked, and the mirror
+    preview of the brooch and the image-based jewel worn on it (Cycles, a few samples)."""
     from .domain import config
 
     path = EXAMPLES / f"{args.example}.json"
@@ -181,6 +185,15 @@ def run_demo(args) -> int:
     step("demo: export (glTF + pass graph + report)")
     _demo_subcommand("export", path, *([mirror] if mirror != path else []),
                      "--out", out / "export", "--jobs", "1")
+    cap = DEMO_CAPTURE
+    views = len(range(-cap["half_range"], cap["half_range"] + 1, cap["step"]))
+    step(f"demo: a turntable capture of {cfg.name} ({views} views, {cap['size']} px, Cycles) "
+         f"-> {out / 'capture'}")
+    _demo_subcommand(path, out / "capture", "--step", cap["step"], "--half-range", cap["half_range"],
+                     "--size", cap["size"], "--samples", cap["samples"],
+                     module="jewel_mirror.turntable.render_capture")
+    step("demo: the image-based jewel (visual hull, atlas, view strip, glTF + pass graph)")
+    _demo_subcommand("turntable", out / "capture", "--out", out / "image_based")
     from .tracking import synthetic
 
     w, h = DEMO_VIDEO["size"]
@@ -192,11 +205,14 @@ def run_demo(args) -> int:
                                   fps=DEMO_VIDEO["fps"], region=region, anchor=anchor)
     synthetic.write_video(seq.frames, str(video), DEMO_VIDEO["fps"])
     anchors = out / "mirror.ANCHORS.json"
-    step("demo: tracking the anchor")
-    _demo_subcommand("track", video, "--region", ",".join(map(str, region)),
-                     "--anchor", ",".join(map(str, anchor)), "--out", anchors)
+    beside = out / "beside.ANCHORS.json"  # a second anchor on the cloth, for the image-based jewel
+    step("demo: tracking two anchors")
+    for where, at in ((anchors, anchor), (beside, (region[0] + (region[2] - region[0]) // 8, anchor[1]))):
+        _demo_subcommand("track", video, "--region", ",".join(map(str, region)),
+                         "--anchor", ",".join(map(str, at)), "--out", where)
     step("demo: mirror preview")
-    _demo_subcommand("preview", mirror, video, anchors, "--out", out / "preview.mp4",
+    _demo_subcommand("preview", f"{mirror}@mirror", video, anchors, beside,
+                     "--jewel", f"{out / 'image_based'}@beside", "--out", out / "preview.mp4",
                      "--engine", "cycles", "--samples", DEMO_VIDEO["samples"],
                      "--log", out / "preview.log")
     step(f"demo: done, see {out}")

@@ -57,15 +57,22 @@ def test_schema_command_prints_the_published_schema():
 
 @pytest.mark.slow
 def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
-    """The README's demo: report + picture, export, a generated mirror video tracked, and the
-    mirror preview of the brooch on it (tiny Cycles renders)."""
+    """The README's demo: report + picture, export, a turntable capture reconstructed, a
+    generated mirror video tracked at two anchors, and the mirror preview of the brooch and the
+    image-based ring on it (tiny Cycles renders)."""
     # a relative --out, as `make demo` gives it: every step writes under the caller's folder
     proc = cli("demo", "--out", "demo", cwd=tmp_path, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
-    assert names == ["export", "mirror.ANCHORS.json", "mirror.avi", "preview.log", "preview.mp4",
-                     "solitaire_ring.png", "solitaire_ring.report.csv", "solitaire_ring.report.html",
+    assert names == ["beside.ANCHORS.json", "capture", "export", "image_based", "mirror.ANCHORS.json",
+                     "mirror.avi", "preview.log", "preview.mp4", "solitaire_ring.png",
+                     "solitaire_ring.report.csv", "solitaire_ring.report.html",
                      "solitaire_ring.report.json"]
+    # the ring's turntable capture, reconstructed and worn beside the brooch
+    rec = tmp_path / "demo" / "image_based"
+    assert (rec / "jewel.glb").read_bytes()[:4] == b"glTF" and (rec / "model.json").is_file()
+    log = (tmp_path / "demo" / "preview.log").read_text()
+    assert "view layer JM colour:image_based/capture" in log and "crystal_brooch/crystal" in log
     _check_demo_mirror(tmp_path / "demo", proc.stderr)
     png = (tmp_path / "demo" / "solitaire_ring.png").read_bytes()
     assert png.startswith(b"\x89PNG")
