@@ -76,6 +76,22 @@ def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> Non
     print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
 
 
+def _noise_floor(a, folder: str, full) -> None:
+    """The reference's own noise: every held-out view rendered again with other seeds (a second
+    capture of two views and the held-out ones, cached beside the first), PSNR of the two
+    renders per set. A noise-free prediction would score about 3 dB above it (half the error
+    power), a perfect prediction with its own noise exactly it."""
+    again = folder + "_again"
+    _cached_capture(a, again, 180.0, 90.0, heldout=HELDOUT, seed=100_000)
+    second = {ang: img for ang, img, _ in capture.load(again).heldout}
+    cells = []
+    for name in ("odd", "between"):
+        values = [evaluate.psnr(img, second[ang]) for ang, img, _ in full.heldout if ang in SETS[name]]
+        cells.append(f"{name} {np.mean(values):.2f} dB ({min(values):.2f}-{max(values):.2f})")
+    print("\nnoise floor: each held-out view against a render of it with other seeds, full frame: "
+          + ", ".join(cells) + " (a noise-free prediction would score about 3 dB more)")
+
+
 def _where_the_iou_goes(cap, tilted, truth) -> None:
     """The tilted hull at 64 voxels step by step towards the bound: the pipeline's segmented
     silhouettes; the true mesh's silhouettes (pixel centres) at the capture's pixels and at
@@ -120,7 +136,8 @@ def main(argv=None):
     p.add_argument("--out", default=os.path.join(HERE, "out"))
     p.add_argument("--resolutions", default="32,48,64,96,128")
     a = p.parse_args(argv)
-    folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}")
+    # "_n": every shot rendered with its own seed (independent noise, as photographs)
+    folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}_n")
     _cached_capture(a, folder, 2.0, 90.0, heldout=HELDOUT)
     full = capture.load(folder)
     truth = np.load(os.path.join(folder, "truth.npz"))
@@ -160,6 +177,7 @@ def main(argv=None):
                             and q["method"] == "naive-" + mode), r)
                 print(f"{r['views']:>5} {method:>14} {name:>7} {r['psnr']:6.2f} {r['psnr_jewel']:6.2f} "
                       f"{r['psnr_hl']:6.2f} {r['ssim']:6.3f} {r['ms']:8.1f} {r['psnr'] - ref['psnr']:+8.2f}")
+    _noise_floor(a, folder, full)
     print("\nBezier vs linear on highlights (dB per held-out view, + = Bezier better):")
     for v in (91, 46, 23, 12):
         for how in ("ours", "naive"):

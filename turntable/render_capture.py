@@ -113,7 +113,11 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     # the "true images": path-tracing noise (sparkles through the crystal) is not the jewel's,
     # and differs from view to view; OpenImageDenoise removes it
     sc.cycles.use_denoising = bool(denoise)
-    sc.cycles.seed = int(seed)  # another seed: the same views with other noise (its floor)
+    # every shot its own noise, as every photograph has its own: shot k renders with seed
+    # ``seed + k`` (one seed for all made neighbouring views' noise alike, and a blend of two
+    # captures matched a held-out view's noise it could not know; another ``seed``: the same
+    # views with other noise, the reference's own floor)
+    shots = iter(range(int(seed), int(seed) + 1_000_000))
     if denoise:
         sc.cycles.denoiser = "OPENIMAGEDENOISE"
     world = bpy.data.worlds.new("JM Capture World")
@@ -146,6 +150,7 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     def shot(name, angle=None, tilt=0.0):
         if angle is not None:  # Euler XYZ: Rz(angle) Rx(tilt), calibration.view_pose's pose
             turn.rotation_euler = (math.radians(tilt), 0, math.radians(angle))
+        sc.cycles.seed = next(shots)
         with tempfile.TemporaryDirectory() as tmp:
             p = Path(tmp) / "f.png"
             sc.render.filepath = str(p)
