@@ -16,7 +16,8 @@ geometry) and with ours (:func:`jewel_mirror.turntable.blending.render_view`: hu
 residual flow, flow only, none, selected per pixel by photo-consistency), each with the three
 blend modes (nearest, linear, Bezier), on the same views and the same masks, printing PSNR
 (full frame, jewel region = pixels differing from the background, the highlights = the
-brightest 10% of jewel pixels), SSIM and ms per view; ablations (hull warp alone, hull + flow,
+brightest 10% of jewel pixels), SSIM and ms per view; ours with the hull carved with the
+tilted capture's views too (``tilted``); ablations (hull warp alone, hull + flow,
 flow alone) in linear mode; the Bezier blend against the linear one on highlights per view, and
 for several steepness values. Then hull IoU and Chamfer (mm) to the true mesh for several
 resolutions with reconstruction times, and IoU to the *exact visual hull of the true mesh*
@@ -57,7 +58,8 @@ STEEPNESS = (0.5, 1.0, 2.0, 4.0, 8.0)
 """Bezier steepness values compared (4, the default, included)."""
 SETS = {"odd": set(HELDOUT_ODD), "between": set(HELDOUT_BETWEEN), "all": set(HELDOUT)}
 METHODS = ("naive-nearest", "naive-linear", "naive-bezier", "ours-nearest", "ours-linear", "ours-bezier",
-           "warp-linear", "hull-linear", "flow-linear")
+           "tilted-linear", "warp-linear", "hull-linear", "flow-linear")
+"""``tilted``: ours with the hull carved with the tilted views too (the ring's images blended)."""
 
 
 def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> None:
@@ -147,11 +149,17 @@ def main(argv=None):
           f"{a.size} px; PSNR of the full frame, the jewel region (jw) and its highlights (hl)")
     print(f"{'views':>5} {'method':>14} {'set':>7} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} "
           f"{'ms/view':>8} {'vs naive':>8}")
+    tilted_folder = folder + "_tilted"
+    _cached_capture(a, tilted_folder, 8.0, 88.0, heldout=[], tilted=TILTED)
+    tilted = capture.load(tilted_folder, with_heldout=False).tilted
     for every in (1, 2, 4, 8):
         keep = np.arange(0, len(full.angles), every)
         cap = capture.subset(full, keep)
         model = pipeline.reconstruct(cap, pipeline.Options(textures=False))
         models[len(keep)] = model
+        # the same warp through the hull carved with the tilted views too (a better hull)
+        model_tilted = pipeline.reconstruct(dataclasses.replace(cap, tilted=tilted),
+                                            pipeline.Options(textures=False))
         for method in METHODS:
             each = []
             for ang, img, _ in full.heldout:
@@ -159,6 +167,8 @@ def main(argv=None):
                 how, mode = method.split("-")
                 if how == "naive":
                     out = blending.naive_view(cap.images, cap.angles, ang, mode)
+                elif how == "tilted":
+                    out = blending.render_view(model_tilted, ang, mode, method="select")
                 else:
                     out = blending.render_view(model, ang, mode, method="select" if how == "ours" else how)
                 ms = 1000 * (time.perf_counter() - t)
@@ -232,9 +242,6 @@ def main(argv=None):
                 hull_rows.append((res, h, i, c, dt, ix))
             print(f"{res:>4} {carving:>9} {h:8.3f} {i:6.3f} {ix:8.3f} {c:10.3f} {dt:7.2f} {model.coverage.min():6.3f}"
                   + ("  (not covering)" if carving == "centre" else ""))
-    tilted_folder = folder + "_tilted"
-    _cached_capture(a, tilted_folder, 8.0, 88.0, heldout=[], tilted=TILTED)
-    tilted = capture.load(tilted_folder, with_heldout=False).tilted
     print(f"\nthe 46 views + {len(tilted)} tilted views (full turns at 8 deg, tilts -60 and 60 deg)")
     for res in (64, 128):
         t = time.perf_counter()

@@ -41,29 +41,11 @@ def _jewel_object(obj):
 
 def _jewel_of(obj):
     """What the preview builds for :func:`_jewel_object`'s result: the jewel's configuration,
-    or the image-based jewel of the reconstruction folder it was imported from (named after
-    the object, with its material's blend mode and steepness)."""
+    or the image-based jewel it was imported from."""
     from ..addon.scene import config_from_blender, find_root
-    from ..turntable.blender_io import CAPTURE_FOLDER
-    from ..turntable.export import load_reconstruction
+    from ..turntable.blender_io import image_based_jewel
 
-    if find_root(obj) is not None:
-        return config_from_blender(obj)
-    jewel = load_reconstruction(obj[CAPTURE_FOLDER], name=obj.name)
-    # the blend mode and steepness as the designer set them on the material
-    from dataclasses import replace
-
-    from ..nodes import ibr
-
-    mat = obj.active_material
-    group = ibr.group_node(mat) if mat is not None and mat.node_tree else None
-    if group is None:
-        return jewel
-    mode = {v: k for k, v in ibr.MODES.items()}.get(int(round(group.inputs["Blend Mode"].default_value)))
-    node = dict(jewel.node, steepness=float(group.inputs["Steepness"].default_value))
-    if mode is not None:
-        node["blend"] = mode
-    return replace(jewel, node=node)
+    return config_from_blender(obj) if find_root(obj) is not None else image_based_jewel(obj)
 
 
 class JEWEL_OT_mirror_preview(bpy.types.Operator):

@@ -68,6 +68,27 @@ def import_model(folder, name: str | None = None, blend: str | None = None, stee
     return obj
 
 
+def image_based_jewel(obj):
+    """The :class:`~.export.ImageBasedJewel` of an imported reconstruction (:func:`import_model`
+    stored its folder), named after the object, with the blend mode and steepness its
+    material has now (the designer may have changed them)."""
+    from dataclasses import replace
+
+    from ..nodes import ibr
+    from .export import load_reconstruction
+
+    jewel = load_reconstruction(obj[CAPTURE_FOLDER], name=obj.name)
+    mat = obj.active_material
+    group = ibr.group_node(mat) if mat is not None and mat.node_tree else None
+    if group is None:
+        return jewel
+    node = dict(jewel.node, steepness=float(group.inputs["Steepness"].default_value))
+    mode = {v: k for k, v in ibr.MODES.items()}.get(int(round(group.inputs["Blend Mode"].default_value)))
+    if mode is not None:
+        node["blend"] = mode
+    return replace(jewel, node=node)
+
+
 def write_preview(folder, glb_path, blend_path):
     """jewel.glb and jewel.blend of the reconstruction in ``folder`` (a fresh Blender session)."""
     import bpy
