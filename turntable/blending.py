@@ -20,10 +20,9 @@
   hull is an outer bound) is measured by dense optical flow (OpenCV DIS) and each frame moved
   its share along it; with the flow interpolation of the raw captures and the raw captures
   themselves these are three hypotheses, blended per pixel by their photo-consistency.
-  Measured (Cycles brooch, 128 px, 9 held-out views): the hull warp alone beats the identity
-  by 1.6 dB at 2 degrees and 2.6 dB at 8 degrees from one capture, but at the middle between
-  two captures a plain average is second-order accurate, so the gain over the naive peer
-  grows with the spacing (see ``benchmarks/bench_turntable.py`` and the report of issue 6).
+  At the middle between two captures a plain average is already second-order accurate, so
+  the gain over the naive peer grows with the spacing (measured by
+  ``benchmarks/bench_turntable.py``, numbers in the README).
 * :func:`naive_view`: the peer without geometry: blends the two nearest images directly.
 * The Bezier blend equals the linear one at ``t = 0.5`` (``B(1/2) = 1/2`` for every ``k``), so
   held-out views half way between captures cannot tell them apart.
