@@ -101,6 +101,10 @@ class PreviewPlan:
     """unit -> part (glTF node) ids it draws."""
 
 
+COLOUR_KINDS = ("colour", "image_based")
+"""Pass kinds that draw a unit into its colour target: each is a colour view layer."""
+
+
 def unit_of(pass_id: str) -> str:
     return pass_id.split(":", 1)[1]
 
@@ -137,7 +141,7 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
     skipped = []
     colour_of = {}
     for p in graph.passes:
-        if p.kind not in ("colour", "image_based"):
+        if p.kind not in COLOUR_KINDS:
             continue
         u = unit_of(p.id)
         units[u] = tuple(p.draws)

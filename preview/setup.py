@@ -12,7 +12,7 @@
   named, see :func:`.media.load_anchor_set`; a jewel names its anchor, default the first).
   A jewel may also be image-based (:class:`~jewel_mirror.turntable.export.ImageBasedJewel`,
   a turntable reconstruction): its hull with the "JM Image-Based" material, whose blend of
-  the two nearest captures follows the anchor's turn, drawn by its ``image_based`` pass,
+  the two nearest captures follows the anchor's turn, drawn by its ``image_based`` pass.
   Lost frames hold the last pose and hide the Empty and the jewel's objects (Blender does not
   pass hiding on to children, so every mesh is keyed, see :mod:`.media`),
 * the world: the environment cube map of Fig. 3 as an equirectangular image
@@ -114,6 +114,7 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     the capture of that angle."""
     import mathutils
 
+    from ..nodes import ibr
     from ..turntable.blender_io import import_model
 
     root = bpy.data.objects.new(jewel.name, None)
@@ -128,14 +129,12 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     collection.objects.link(obj)
     obj.parent = root
     obj.matrix_basis = mathutils.Matrix.Rotation(math.radians(-90.0), 4, "X")
-    for mat in obj.data.materials:  # made for the preview: removed with it (remove_preview)
-        mat[PREVIEW_OF] = str(jewel.folder)
-        for n in mat.node_tree.nodes:
-            if n.type == "GROUP" and n.node_tree is not None:
-                n.node_tree[PREVIEW_OF] = str(jewel.folder)
-                for m in n.node_tree.nodes:
-                    if m.type == "TEX_IMAGE" and m.image is not None:
-                        m.image[PREVIEW_OF] = str(jewel.folder)
+    # its material, node group and view strip are the preview's own: removed with it
+    mat = obj.active_material
+    group = ibr.group_node(mat).node_tree
+    images = [n.image for n in group.nodes if n.type == "TEX_IMAGE" and n.image is not None]
+    for made in (mat, group, *images):
+        made[PREVIEW_OF] = str(jewel.folder)
     return root
 
 
@@ -520,7 +519,7 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     import mathutils
 
     for p in g.passes:
-        if p.kind not in ("colour", "image_based"):
+        if p.kind not in passmod.COLOUR_KINDS:
             continue
         u = passmod.unit_of(p.id)
         coll = bpy.data.collections.new(f"JM {u}")
