@@ -348,11 +348,11 @@ def _check_seat(seat) -> _Outline:
     pts = pts[keep]
     if len(pts) < 3:
         raise JewelError("seat.outline", "degenerate", "at least 3 distinct points")
-    area = _signed_area(pts)
+    half = np.abs(pts).max(axis=0)
+    area = _signed_area(pts) if 2 * half.max() <= 100.0 else 0.0  # (no overflow on 1e300 mm)
     if area < 0:
         pts = pts[::-1]
         area = -area
-    half = np.abs(pts).max(axis=0)
     if not (0.3 <= 2 * half.min() and 2 * half.max() <= 100.0) or area < 0.05:
         raise JewelError("seat.outline", f"extent {2 * half[0]:.3g} x {2 * half[1]:.3g} mm",
                          "a girdle between 0.3 and 100 mm across")
@@ -386,7 +386,11 @@ def _check_seat(seat) -> _Outline:
     length = np.linalg.norm(normals, axis=1)
     bad = length < 1e-6  # a hairpin: fall back to the radial direction
     normals[bad] = pts[bad]
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    if (length < 1e-9).any():  # a hairpin at the stone's axis: no outward direction there
+        raise JewelError("seat.outline", "folds back on the stone's axis",
+                         "an outline around the stone's axis (z)")
+    normals /= length
     cos_half = np.einsum("ij,ij->i", normals, n_next)
     miter = 1.0 / np.clip(cos_half, 0.4, 1.0)
     # the origin must be inside: every point seen counter-clockwise
