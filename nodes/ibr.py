@@ -21,7 +21,9 @@ layout) at the atlas UV moved into tiles ``f`` and ``f + 1``.
 nearest, 1 linear, 2 Bezier; ``Steepness``: ``s = clamp(Steepness * |g_f - g_c|)`` on the grey
 levels (Rec. 709 weights, on the linear colours Blender samples), weight
 ``w = 3k t(1-t)^2 + 3(1-k) t^2(1-t) + t^3``, ``k = (1 - s) / 3`` - the same formula as
-:func:`jewel_mirror.turntable.blending.bezier_weight`. Outputs: ``Color``, ``Weight``, ``Angle``.
+:func:`jewel_mirror.turntable.blending.bezier_weight`. Outputs: ``Color``, ``Weight``, ``Angle``,
+``Alpha`` (the two views' silhouettes from the strip's alpha, blended with the same weight: the
+material is transparent where the conservative hull reaches beyond what the captures saw).
 
 The per-view texture coordinates are the hull warp of
 :func:`jewel_mirror.turntable.blending.warped_pair` (each tile is its capture projected onto
@@ -71,6 +73,7 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     iface.new_socket(name="Color", in_out="OUTPUT", socket_type="NodeSocketColor")
     iface.new_socket(name="Weight", in_out="OUTPUT", socket_type="NodeSocketFloat")
     iface.new_socket(name="Angle", in_out="OUTPUT", socket_type="NodeSocketFloat")
+    iface.new_socket(name="Alpha", in_out="OUTPUT", socket_type="NodeSocketFloat")
     nodes, links = g.nodes, g.links
     gin = nodes.new("NodeGroupInput")
     gout = nodes.new("NodeGroupOutput")
@@ -102,7 +105,7 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     usep = nodes.new("ShaderNodeSeparateXYZ")
     links.new(uvn.outputs[0], usep.inputs[0])
     cols, rows = float(layout["cols"]), float(layout["rows"])
-    samples = []
+    samples, alphas = [], []
     for k in (f, kc):
         col = _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols))
         row = _math(nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols))
@@ -118,6 +121,7 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
         tex.extension = "EXTEND"
         links.new(comb.outputs[0], tex.inputs[0])
         samples.append(tex.outputs["Color"])
+        alphas.append(tex.outputs["Alpha"])
     dv = nodes.new("ShaderNodeVectorMath")
     dv.operation = "SUBTRACT"
     links.new(samples[0], dv.inputs[0])
@@ -153,11 +157,16 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     links.new(mix.outputs[2], gout.inputs["Color"])
     links.new(w, gout.inputs["Weight"])
     links.new(c, gout.inputs["Angle"])
+    # the two views' silhouettes (the strip's alpha; 1 without one), blended with the same weight
+    alpha = _math(nodes, links, "MULTIPLY_ADD", w, _math(nodes, links, "SUBTRACT", alphas[1], alphas[0]),
+                  alphas[0], clamp=True)
+    links.new(alpha, gout.inputs["Alpha"])
     return g
 
 
 def image_based_material(name, angles, layout, image, blend="bezier", steepness=4.0):
-    """A material: the group's colour as emission (the captures already hold the lighting);
+    """A material: the group's colour as emission (the captures already hold the lighting),
+    transparent by the group's alpha (the views' silhouettes, where the strip has them);
     ``Blend Mode`` and ``Steepness`` are the group node's inputs on the material."""
     group = build_group(angles, layout, image)
     mat = bpy.data.materials.new(name)
@@ -170,9 +179,16 @@ def image_based_material(name, angles, layout, image, blend="bezier", steepness=
     gn.inputs["Blend Mode"].default_value = float(MODES[blend])
     gn.inputs["Steepness"].default_value = float(steepness)
     em = nodes.new("ShaderNodeEmission")
+    clear = nodes.new("ShaderNodeBsdfTransparent")
+    cut = nodes.new("ShaderNodeMixShader")  # transparent where neither view saw the jewel
     out = nodes.new("ShaderNodeOutputMaterial")
     links.new(gn.outputs["Color"], em.inputs["Color"])
-    links.new(em.outputs[0], out.inputs["Surface"])
+    links.new(gn.outputs["Alpha"], cut.inputs["Fac"])
+    links.new(clear.outputs[0], cut.inputs[1])
+    links.new(em.outputs[0], cut.inputs[2])
+    links.new(cut.outputs[0], out.inputs["Surface"])
+    if hasattr(mat, "surface_render_method"):  # EEVEE (4.2+): blended, not cut at 0.5
+        mat.surface_render_method = "BLENDED"
     mat["jm_capture_angles"] = [float(a) for a in angles]
     return mat
 

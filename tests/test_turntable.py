@@ -64,6 +64,12 @@ def test_reconstruction_covers_and_beats_naive(gem_capture, gem_model):
     assert len(m.faces) > 0 and np.isfinite(m.vertices).all()
     assert m.coverage.min() >= 0.98
     assert m.strip.image.shape[0] == m.strip.rows * 128
+    # the strip's alpha is the views' silhouettes: opaque on the jewel, clear where the
+    # conservative hull reaches beyond it (the backdrop there is not the jewel's colour)
+    assert m.strip.image.shape[2] == 4
+    alpha = m.strip.image[:128, :128, 3]
+    covered = alpha[alpha > 0]
+    assert np.mean(covered == 255) > 0.5 and (alpha < 128).any()  # measured 0.69
     cap = capture.load(gem_capture)
     # at a capture angle the renderer gives that view exactly
     for k in (0, 5, len(cap.angles) - 1):

@@ -236,11 +236,13 @@ def write_manifest(folder: Path, manifest: dict) -> Path:
 
 
 def write_image(path: Path, rgb: np.ndarray) -> None:
+    """An RGB (or RGBA) uint8 image as PNG, atomically."""
     import cv2
 
     from ..domain.config import write_atomic
 
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[:, :, ::-1]))
+    bgr = rgb[:, :, [2, 1, 0, 3][:rgb.shape[2]]]  # OpenCV's channel order; alpha stays last
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(bgr))
     assert ok
     write_atomic(path, buf.tobytes())
 

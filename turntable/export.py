@@ -103,7 +103,7 @@ def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
     from ..domain.decomposition import LogEntry
 
     screen = (int(screen[0]), int(screen[1]))
-    strip = pg.Resource(f"tex.strip:{name}", "texture", "RGB8", _strip_size(node), "static",
+    strip = pg.Resource(f"tex.strip:{name}", "texture", "RGBA8", _strip_size(node), "static",
                         uri=node["textures"]["strip"])
     video = pg.Resource("video.mirror", "video", "RGB8", screen, "live")
     colour = pg.Resource(f"rt.colour:{name}", "target", "RGBA16F", screen, "rendered")

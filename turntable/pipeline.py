@@ -146,7 +146,9 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         progress("atlas", f"xatlas: {len(v)} vertices, {o.atlas_size}x{o.atlas_size} texels per view")
         timings["atlas"] = time.perf_counter() - t
         t = time.perf_counter()
-        strip = jtex.project_views(v, f, uv, cap.images, Ps, o.atlas_size)
+        # the silhouettes as the strip's alpha (a view left out of the carving stays opaque)
+        alpha = [np.ones_like(s) if i in bad else s for i, s in enumerate(sils)]
+        strip = jtex.project_views(v, f, uv, cap.images, Ps, o.atlas_size, alpha)
         progress("textures", f"strip {strip.cols}x{strip.rows} tiles of {strip.tile} px")
         timings["textures"] = time.perf_counter() - t
     return Model(cap.angles, K, camera, Ps, cap.images, cap.background, v, f, uv, strip, sils,

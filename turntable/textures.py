@@ -26,7 +26,7 @@ from .raster import barycentric, triangle_ids
 
 @dataclass
 class Strip:
-    image: np.ndarray       # (rows*S, cols*S, 3) uint8
+    image: np.ndarray       # (rows*S, cols*S, 3) uint8, or 4 with the silhouettes as alpha
     tile: int
     cols: int
     rows: int
@@ -88,23 +88,30 @@ def fill_empty(tile: np.ndarray, mask: np.ndarray, iterations: int = 8) -> np.nd
     return img
 
 
-def project_views(vertices, faces, uv, images, Ps, size=256) -> Strip:
+def project_views(vertices, faces, uv, images, Ps, size=256, silhouettes=None) -> Strip:
+    """Every view projected into the atlas, a tile per view. ``silhouettes`` (one boolean
+    mask per view): the strip gets them as alpha (sampled like the colour, so soft at the
+    outline): the conservative hull reaches a little beyond the jewel, and there a tile would
+    otherwise show the capture's backdrop."""
     n = len(images)
     cols = int(math.ceil(math.sqrt(n)))
     rows = int(math.ceil(n / cols))
     rr, cc, X = texel_points(vertices, faces, uv, size)
-    strip = np.zeros((rows * size, cols * size, 3), np.uint8)
+    channels = 3 if silhouettes is None else 4
+    strip = np.zeros((rows * size, cols * size, channels), np.uint8)
     visible = np.zeros(n)
     mask = np.zeros((size, size), bool)
     mask[rr, cc] = True
     for k, (img, P) in enumerate(zip(images, Ps)):
+        if silhouettes is not None:
+            img = np.concatenate([img, 255 * silhouettes[k][:, :, None].astype(np.uint8)], axis=2)
         pix, z = project(P, X)
         zb = zbuffer(vertices, faces, P, img.shape[:2])
         col = np.clip(np.round(pix[:, 0]).astype(int), 0, img.shape[1] - 1)
         row = np.clip(np.round(pix[:, 1]).astype(int), 0, img.shape[0] - 1)
         vis = z <= zb[row, col] + 0.02 * max(float(np.ptp(vertices)), 1e-6)
         visible[k] = vis.mean() if len(vis) else 0.0
-        tile = np.zeros((size, size, 3), np.float32)
+        tile = np.zeros((size, size, channels), np.float32)
         tile[rr, cc] = sample(img, pix)
         tile = fill_empty(tile, mask)
         r0, c0 = (k // cols) * size, (k % cols) * size
