@@ -19,8 +19,10 @@ pytestmark = pytest.mark.blender
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _render_plane(angle, mode, steepness, colours, layout):
-    """Emission plane facing the camera; tiles of flat colours; returns the centre pixel (linear)."""
+def _render_plane(angle, mode, steepness, colours, layout, alphas=None):
+    """Emission plane facing the camera; tiles of flat colours (and ``alphas``: the strip's
+    alpha per tile, default opaque); returns the centre pixel (linear RGB, or RGBA with
+    ``alphas``: the film is transparent)."""
     from jewel_mirror.nodes import ibr
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -34,6 +36,8 @@ def _render_plane(angle, mode, steepness, colours, layout):
     for k in range(n):
         r, c = k // layout["cols"], k % layout["cols"]
         px[(layout["rows"] - 1 - r) * S:(layout["rows"] - r) * S, c * S:(c + 1) * S, :3] = colours[k]
+        if alphas is not None:
+            px[(layout["rows"] - 1 - r) * S:(layout["rows"] - r) * S, c * S:(c + 1) * S, 3] = alphas[k]
     img.pixels.foreach_set(px.ravel())
     angles = [-20.0, 0.0, 10.0, 40.0]
     mat = ibr.image_based_material("m", angles, layout, img, mode, steepness)
@@ -58,6 +62,7 @@ def _render_plane(angle, mode, steepness, colours, layout):
     sc.cycles.filter_width = 0.01
     sc.cycles.device = "CPU"
     sc.render.resolution_x = sc.render.resolution_y = 4
+    sc.render.film_transparent = alphas is not None
     sc.view_settings.view_transform = "Standard"
     sc.render.dither_intensity = 0.0
     sc.render.filter_size = 0.01
@@ -69,7 +74,7 @@ def _render_plane(angle, mode, steepness, colours, layout):
         bpy.ops.render.render(write_still=True)
         out = bpy.data.images.load(sc.render.filepath)
         a = np.array(out.pixels[:]).reshape(4, 4, 4)
-    return a[2, 2, :3]
+    return a[2, 2] if alphas is not None else a[2, 2, :3]
 
 
 def test_ibr_group_capture_angle_and_between():
@@ -99,6 +104,17 @@ def test_ibr_group_capture_angle_and_between():
     w = bezier_weight(0.25, 4.0 * 0.7)
     assert close(bez, 0.2 + w * 0.7) and (bez < 0.9 * lin).all()
     assert close(grey(7.0, "nearest"), 0.9)
+
+
+def test_ibr_material_is_clear_where_the_views_saw_no_jewel():
+    """The strip's alpha (each view's silhouette) makes the material transparent: a view whose
+    tile is clear gives a clear pixel, half way to an opaque one half of it."""
+    layout = {"cols": 2, "rows": 2, "count": 4, "tile": 4}
+    colours = [(0.5, 0.5, 0.5)] * 4
+    alphas = [1.0, 1.0, 0.0, 1.0]  # the capture at 10 deg saw none of the jewel here
+    for angle, want in ((0.0, 1.0), (10.0, 0.0), (5.0, 0.5), (25.0, 0.5)):
+        rgba = _render_plane(angle, "linear", 4.0, colours, layout, alphas)
+        assert abs(rgba[3] - want) < 0.03, (angle, rgba)
 
 
 @pytest.fixture(scope="module")
