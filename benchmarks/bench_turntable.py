@@ -111,10 +111,8 @@ def _where_the_iou_goes(cap, tilted, truth) -> None:
     print("\nwhere the tilted hull's IoU goes (46 + tilted views, 64 voxels, the true rig)")
 
     def rig_at(scale):  # the projections of every view with ``scale`` times the pixels
-        Ks = K.copy()
-        Ks[:2] *= scale
-        Ks[:2, 2] += (scale - 1) / 2
-        return calibration.projections(Ks, cap.camera, angles, tilts)
+        return calibration.projections(calibration.scaled_intrinsics(K, scale), cap.camera,
+                                       angles, tilts)
 
     steps = [("segmented silhouettes (the pipeline's)", seg, rig_at(1))]
     for scale in (1, 2):

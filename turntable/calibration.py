@@ -74,6 +74,15 @@ def view_pose(camera: dict, angle: float, tilt: float = 0.0) -> np.ndarray:
     return rig_pose(camera) @ T
 
 
+def scaled_intrinsics(K: np.ndarray, scale: float) -> np.ndarray:
+    """``K`` of the same camera with ``scale`` times the pixels along each side (pixel centres
+    at integers: the principal point moves by ``(scale - 1) / 2``)."""
+    K = np.array(K, float)
+    K[:2] *= scale
+    K[:2, 2] += (scale - 1) / 2
+    return K
+
+
 def projections(K: np.ndarray, camera: dict, angles, tilts=None) -> np.ndarray:
     """(N, 3, 4) projection matrices (``tilts``: one per angle, see :func:`view_pose`)."""
     tilts = np.zeros(len(angles)) if tilts is None else tilts

@@ -83,12 +83,10 @@ def exact_visual_hull_of_rigs(K, rigs, size, vertices, faces, scale=4, resolutio
     """:func:`exact_visual_hull` from several rigs at once, ``rigs`` = [(camera, angles)] or
     [(camera, angles, tilt)]: e.g. the rings of a second rotation axis (the jewel tilted)."""
     from . import hull
-    from .calibration import projections
+    from .calibration import projections, scaled_intrinsics
     from .raster import mesh_mask
 
-    K = np.array(K, float).copy()
-    K[:2] *= scale
-    K[:2, 2] += (scale - 1) / 2
+    K = scaled_intrinsics(K, scale)
     w, h = size
     Ps = [P for camera, angles, *tilt in rigs
           for P in projections(K, camera, angles, [tilt[0] if tilt else 0.0] * len(angles))]

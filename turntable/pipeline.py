@@ -167,7 +167,9 @@ def obj_text(vertices, faces, uv=None) -> str:
 
 
 def model_json(m: Model) -> dict:
-    return {"format": "jewel_mirror.turntable_model", "version": 1, "units": "mm",
+    from .export import MODEL_FORMAT
+
+    return {"format": MODEL_FORMAT, "version": 1, "units": "mm",
             "angles": [float(a) for a in m.angles],
             "intrinsics": {"fx": m.K[0, 0], "fy": m.K[1, 1], "cx": m.K[0, 2], "cy": m.K[1, 2]},
             "image_size": [int(m.background.shape[1]), int(m.background.shape[0])],
