@@ -96,11 +96,53 @@ def union_volume(solids: list, subtract: list | None = None) -> float:
     return float(body.volume())
 
 
+def instance_solids(mesh: Mesh, matrices: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
+    """One manifold3d solid per instance of ``mesh`` (the mesh is converted once and
+    transformed), with each instance's bounding sphere: centres (N, 3) and radii (N,)."""
+    base = to_manifold(mesh)
+    mats = np.asarray(matrices, dtype=np.float64)
+    solids = [base.transform(m[:3, :4]) for m in mats]
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    radius = float(np.linalg.norm(mesh.vertices - centre, axis=1).max())
+    scale = np.linalg.norm(mats[:, :3, :3], axis=1).max(axis=1)  # the largest column norm
+    return solids, mats[:, :3, :3] @ centre + mats[:, :3, 3], radius * scale
+
+
+def union_of(solids: list, centres: np.ndarray, radii: np.ndarray):
+    """The union of manifold3d ``solids`` inside the spheres (``centres``, ``radii``): solids
+    whose spheres touch are joined by a boolean union, group by group (connected components of
+    the touching spheres, found with a k-d tree); the groups are then composed as they are,
+    which is exact for solids that cannot overlap and costs no boolean (a pave's stones, a gap
+    apart, are mostly alone)."""
+    import manifold3d
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    if len(solids) < 2:
+        return manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
+    c, r = np.asarray(centres, dtype=np.float64), np.asarray(radii, dtype=np.float64)
+    pairs = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if len(pairs):
+        gap = np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
+        pairs = pairs[gap <= r[pairs[:, 0]] + r[pairs[:, 1]]]
+    n = len(solids)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    count, label = connected_components(graph, directed=False)
+    groups: list[list] = [[] for _ in range(count)]
+    for solid, k in zip(solids, label):
+        groups[k].append(solid)
+    parts = [g[0] if len(g) == 1 else manifold3d.Manifold.batch_boolean(g, manifold3d.OpType.Add)
+             for g in groups]
+    return manifold3d.Manifold.compose(parts)
+
+
 def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
     """Weights and warnings of a :class:`~.build.BuiltJewel`."""
     from . import catalogue
 
-    stone_solids = []
+    stone_solids, centres, radii = [], [], []
     groups: list[StoneGroup] = []
     for part in jewel.parts:
         if part.role != "stone":
@@ -108,10 +150,15 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
         gem = catalogue.stone(part.material)
         stone = part.stone
         mats = part.world_matrices()
-        stone_solids.extend(to_manifold(part.mesh, m) for m in mats)
+        solids, c, r = instance_solids(part.mesh, mats)
+        stone_solids.extend(solids)
+        centres.append(c)
+        radii.append(r)
         groups.append(StoneGroup(part.id, stone.cut, part.material, stone.width, stone.length,
                                  stone.depth, len(mats), carats(stone.volume(), gem.density),
                                  part.setting))
+    stones = [union_of(stone_solids, np.concatenate(centres), np.concatenate(radii))] \
+        if stone_solids else []
     # Alloys in order of decreasing volume; each subtracts the stones and the alloys before it,
     # so where two alloys overlap (a platinum head sunk into a gold band) the overlap is
     # counted once, for the larger piece, and the total is the volume of the union of all metal.
@@ -125,8 +172,9 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
     for key in sorted(by_metal, key=lambda k: (-summed[k], k)):
         metal = catalogue.metal(key)
         parts = by_metal[key]
-        solids = [to_manifold(p.mesh, m) for p in parts for m in p.world_matrices() if len(p.mesh.faces)]
-        volume = union_volume(solids, stone_solids + counted)
+        solids = [s for p in parts if len(p.mesh.faces)
+                  for s in instance_solids(p.mesh, p.world_matrices())[0]]
+        volume = union_volume(solids, stones + counted)
         counted.extend(solids)
         metals.append(MetalWeight(key, metal.name, metal.density, volume, summed[key],
                                   grams(volume, metal.density), [p.id for p in parts]))
@@ -156,34 +204,66 @@ def stone_discs(jewel):
     return np.concatenate(centres), np.concatenate(radii), owners, np.concatenate(outlines)
 
 
-def _clearance(a: np.ndarray, b: np.ndarray) -> float:
-    """Girdle-to-girdle distance of two world outlines (k, 3); negative if they overlap."""
-    d = float(np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)).min())
-    for inner, outer in ((a, b), (b, a)):  # a girdle reaching into the other's disc: overlap
-        origin = outer.mean(axis=0)
-        u, v = outer[0] - origin, outer[len(outer) // 4] - origin
-        normal = np.cross(u, v)
-        normal /= np.linalg.norm(normal)
-        e1 = u / np.linalg.norm(u)
-        e2 = np.cross(normal, e1)
-        rel = inner - origin
-        near = np.abs(rel @ normal) < max(0.5 * d, 1e-6)
-        if near.any():
-            poly = np.column_stack([(outer - origin) @ e1, (outer - origin) @ e2])
-            pts = np.column_stack([rel[near] @ e1, rel[near] @ e2])
-            if _inside(poly, pts).any():
-                return -d
-    return d
+_PAIRS_PER_CHUNK = 256
+"""Candidate stone pairs measured at once by :func:`_clearances` (memory: pairs x k x k x 3)."""
+
+
+def _clearances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Girdle-to-girdle distances of pairs of world outlines ``a[p]``, ``b[p]`` (P, k, 3);
+    negative where the two overlap (a girdle point near the other's plane inside its outline).
+    All pairs at once, in chunks of :data:`_PAIRS_PER_CHUNK`."""
+    out = np.empty(len(a))
+    for lo in range(0, len(a), _PAIRS_PER_CHUNK):
+        sl = slice(lo, lo + _PAIRS_PER_CHUNK)
+        d = _nearest_distance(a[sl], b[sl])
+        overlap = _reaches_into(a[sl], b[sl], d) | _reaches_into(b[sl], a[sl], d)
+        out[sl] = np.where(overlap, -d, d)
+    return out
+
+
+def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(P,): the least distance between a point of ``a[p]`` and one of ``b[p]`` (P, k, 3). The
+    nearest pair is found from |a|^2 + |b|^2 - 2 a.b (one matrix product per pair), and its
+    distance is then measured directly (no cancellation)."""
+    sq = (np.einsum("pkj,pkj->pk", a, a)[:, :, None] + np.einsum("pkj,pkj->pk", b, b)[:, None, :]
+          - 2.0 * a @ b.transpose(0, 2, 1))
+    flat = sq.reshape(len(a), -1).argmin(axis=1)
+    i, j = np.divmod(flat, b.shape[1])
+    rows = np.arange(len(a))
+    return np.linalg.norm(a[rows, i] - b[rows, j], axis=1)
+
+
+def _reaches_into(inner: np.ndarray, outer: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(P,): whether a point of ``inner[p]`` within ``d[p] / 2`` of the plane of ``outer[p]``
+    lies inside that outline (the girdle reaches into the other's disc)."""
+    origin = outer.mean(axis=1, keepdims=True)
+    u = outer[:, 0] - origin[:, 0]
+    v = outer[:, outer.shape[1] // 4] - origin[:, 0]
+    normal = np.cross(u, v)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    e1 = u / np.linalg.norm(u, axis=1, keepdims=True)
+    e2 = np.cross(normal, e1)
+    rel = inner - origin
+    near = np.abs(np.einsum("pkj,pj->pk", rel, normal)) < np.maximum(0.5 * d, 1e-6)[:, None]
+    rim = outer - origin
+    poly = np.stack([np.einsum("pkj,pj->pk", rim, e1), np.einsum("pkj,pj->pk", rim, e2)], -1)
+    pts = np.stack([np.einsum("pkj,pj->pk", rel, e1), np.einsum("pkj,pj->pk", rel, e2)], -1)
+    # only points within the outline's circumradius can lie inside it: side by side, a few
+    pair, k = np.nonzero(near & ((pts ** 2).sum(-1) <= (poly ** 2).sum(-1).max(axis=1)[:, None]))
+    hit = np.zeros(len(inner), dtype=bool)
+    hit[pair[_inside(poly[pair], pts[pair, k][:, None, :])[:, 0]]] = True
+    return hit
 
 
 def _inside(poly: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Which of ``points`` (n, 2) lie inside the polygon ``poly`` (k, 2) (even-odd rule)."""
-    x, y = poly[:, 0][None, :], poly[:, 1][None, :]
-    x2, y2 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
-    px, py = points[:, :1], points[:, 1:2]
+    """Which of ``points`` (..., n, 2) lie inside the polygon ``poly`` (..., k, 2) (even-odd
+    rule); leading axes are batches."""
+    x, y = poly[..., None, :, 0], poly[..., None, :, 1]
+    x2, y2 = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
+    px, py = points[..., :, None, 0], points[..., :, None, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         crosses = ((y > py) != (y2 > py)) & (px < (x2 - x) * (py - y) / (y2 - y) + x)
-    return crosses.sum(axis=1) % 2 == 1
+    return crosses.sum(axis=-1) % 2 == 1
 
 
 def spacing_warnings(jewel, gap: float) -> list[Warning]:
@@ -194,9 +274,10 @@ def spacing_warnings(jewel, gap: float) -> list[Warning]:
     from .scatter import spacing_violations
 
     centres, radii, owners, outlines = stone_discs(jewel)
+    pairs = spacing_violations(centres, radii, gap)
     out = []
-    for a, b in spacing_violations(centres, radii, gap):
-        clearance = _clearance(outlines[a], outlines[b])
+    for (a, b), clearance in zip(pairs, _clearances(outlines[pairs[:, 0]], outlines[pairs[:, 1]])):
+        clearance = float(clearance)
         if clearance < 0 or clearance < 1e-9:
             out.append(Warning("overlap", [owners[a], owners[b]],
                                f"stones {owners[a]} and {owners[b]} overlap", clearance))

@@ -58,6 +58,50 @@ def test_two_alloys_overlapping_share_no_volume():
     assert {m.metal for m in w.metals} == {"gold_18k_yellow", "platinum_950"}
 
 
+def _cube(size=1.0):
+    from jewel_mirror.domain.mesh import Mesh
+    v = np.array([[x, y, z] for x in (0, size) for y in (0, size) for z in (0, size)], float)
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return Mesh(v, f)
+
+
+def test_union_of_joins_overlapping_solids_and_composes_the_rest():
+    # cubes at x = 0 and 0.5 overlap (union 1.5), one at x = 5 is alone, one is scaled by 2 at
+    # x = 9.5 and reaches into a unit cube at x = 11 by 0.5 (union 8 + 0.5)
+    moves = [np.eye(4) for _ in range(5)]
+    for m, x in zip(moves, (0.0, 0.5, 5.0, 9.5, 11.0)):
+        m[0, 3] = x
+    moves[3][:3, :3] *= 2.0
+    solids, centres, radii = weights.instance_solids(_cube(), np.array(moves))
+    corners = np.array([(m[:3, :3] @ c + m[:3, 3]) for m in moves for c in _cube().vertices])
+    assert (np.linalg.norm(corners.reshape(5, 8, 3) - centres[:, None], axis=2)
+            <= radii[:, None] + 1e-12).all()  # every corner inside its instance's sphere
+    union = weights.union_of(solids, centres, radii)
+    assert union.volume() == pytest.approx(1.5 + 1.0 + 8.5, rel=1e-12)
+    assert weights.union_volume(solids) == pytest.approx(union.volume(), rel=1e-12)
+    assert weights.union_volume([weights.to_manifold(_cube(20.0), np.eye(4))], [union]) == \
+        pytest.approx(8000.0 - 11.0, rel=1e-12)
+
+
+def test_clearances_of_many_pairs_agree_with_one_pair_at_a_time(monkeypatch):
+    rng = np.random.default_rng(7)
+    t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    disc = np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
+    a = np.repeat(disc[None], 10, axis=0)
+    x = np.concatenate([rng.uniform(1.5, 1.95, 5), rng.uniform(2.05, 2.4, 5)])
+    shift = np.column_stack([x, rng.uniform(-0.3, 0.3, 10), np.zeros(10)])
+    b = disc[None] + shift[:, None]
+    distance = np.sqrt(((a[:, :, None] - b[:, None]) ** 2).sum(-1)).min(axis=(1, 2))
+    together = weights._clearances(a, b)
+    # a disc moved by less than its diameter (in its plane) reaches into the other: negative
+    assert np.allclose(np.abs(together), distance, rtol=0, atol=1e-12)
+    assert ((together < 0) == (np.hypot(x, shift[:, 1]) < 2.0)).all()
+    monkeypatch.setattr(weights, "_PAIRS_PER_CHUNK", 3)
+    assert (weights._clearances(a, b) == together).all()
+    assert np.array_equal(weights._clearances(a[:0], b[:0]), np.zeros(0))
+
+
 def test_carat_of_every_stone_is_volume_times_density():
     j = build.build(config.load(ROOT / "examples" / "halo_pendant.json"))
     w = weights.jewel_weights(j)
