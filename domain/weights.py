@@ -84,16 +84,26 @@ def to_manifold(mesh: Mesh, matrix: np.ndarray | None = None):
 
 
 def union_volume(solids: list, subtract: list | None = None) -> float:
-    """Volume of the union of ``solids`` minus the union of ``subtract`` (manifold3d solids)."""
+    """Volume of the union of ``solids`` minus the union of ``subtract`` (manifold3d solids).
+    Solids of ``subtract`` whose bounding boxes miss the union's are left out (they cannot cut
+    it), so each alloy pays only for the stones and metal it touches."""
     import manifold3d
 
     if not solids:
         return 0.0
     body = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
-    if subtract:
-        cutter = manifold3d.Manifold.batch_boolean(subtract, manifold3d.OpType.Add)
+    box = np.array(body.bounding_box())
+    cutters = [c for c in subtract or () if _boxes_touch(box, np.array(c.bounding_box()))]
+    if cutters:
+        cutter = manifold3d.Manifold.batch_boolean(cutters, manifold3d.OpType.Add)
         body = manifold3d.Manifold.batch_boolean([body, cutter], manifold3d.OpType.Subtract)
     return float(body.volume())
+
+
+def _boxes_touch(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two (min xyz, max xyz) boxes overlap or touch (an empty solid's box is NaN or
+    inverted and touches nothing)."""
+    return bool(np.all(a[:3] <= b[3:]) and np.all(b[:3] <= a[3:]))
 
 
 def instance_solids(mesh: Mesh, matrices: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
@@ -109,19 +119,18 @@ def instance_solids(mesh: Mesh, matrices: np.ndarray) -> tuple[list, np.ndarray,
     return solids, mats[:, :3, :3] @ centre + mats[:, :3, 3], radius * scale
 
 
-def union_of(solids: list, centres: np.ndarray, radii: np.ndarray):
-    """The union of manifold3d ``solids`` inside the spheres (``centres``, ``radii``): solids
-    whose spheres touch are joined by a boolean union, group by group (connected components of
-    the touching spheres, found with a k-d tree); the groups are then composed as they are,
-    which is exact for solids that cannot overlap and costs no boolean (a pave's stones, a gap
-    apart, are mostly alone)."""
+def disjoint_groups(solids: list, centres: np.ndarray, radii: np.ndarray) -> list:
+    """``solids`` inside the spheres (``centres``, ``radii``) joined into groups that cannot
+    overlap one another: solids whose spheres touch are joined by a boolean union, group by
+    group (connected components of the touching spheres, found with a k-d tree). A pave's
+    stones, a gap apart, are mostly groups of one, and cost no boolean."""
     import manifold3d
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     if len(solids) < 2:
-        return manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
+        return list(solids)
     c, r = np.asarray(centres, dtype=np.float64), np.asarray(radii, dtype=np.float64)
     pairs = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
     if len(pairs):
@@ -133,9 +142,16 @@ def union_of(solids: list, centres: np.ndarray, radii: np.ndarray):
     groups: list[list] = [[] for _ in range(count)]
     for solid, k in zip(solids, label):
         groups[k].append(solid)
-    parts = [g[0] if len(g) == 1 else manifold3d.Manifold.batch_boolean(g, manifold3d.OpType.Add)
-             for g in groups]
-    return manifold3d.Manifold.compose(parts)
+    return [g[0] if len(g) == 1 else manifold3d.Manifold.batch_boolean(g, manifold3d.OpType.Add)
+            for g in groups]
+
+
+def union_of(solids: list, centres: np.ndarray, radii: np.ndarray):
+    """The union of ``solids`` (see :func:`disjoint_groups`): the groups composed as they are,
+    which is exact for solids that cannot overlap."""
+    import manifold3d
+
+    return manifold3d.Manifold.compose(disjoint_groups(solids, centres, radii))
 
 
 def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
@@ -157,8 +173,9 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
         groups.append(StoneGroup(part.id, stone.cut, part.material, stone.width, stone.length,
                                  stone.depth, len(mats), carats(stone.volume(), gem.density),
                                  part.setting))
-    stones = [union_of(stone_solids, np.concatenate(centres), np.concatenate(radii))] \
+    stones = disjoint_groups(stone_solids, np.concatenate(centres), np.concatenate(radii)) \
         if stone_solids else []
+    stone_boxes = np.array([g.bounding_box() for g in stones]).reshape(-1, 6)
     # Alloys in order of decreasing volume; each subtracts the stones and the alloys before it,
     # so where two alloys overlap (a platinum head sunk into a gold band) the overlap is
     # counted once, for the larger piece, and the total is the volume of the union of all metal.
@@ -174,12 +191,25 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
         parts = by_metal[key]
         solids = [s for p in parts if len(p.mesh.faces)
                   for s in instance_solids(p.mesh, p.world_matrices())[0]]
-        volume = union_volume(solids, stones + counted)
+        volume = union_volume(solids, _composed_near(stones, stone_boxes, solids) + counted)
         counted.extend(solids)
         metals.append(MetalWeight(key, metal.name, metal.density, volume, summed[key],
                                   grams(volume, metal.density), [p.id for p in parts]))
     gap = jewel.min_gap if min_gap is None else min_gap
     return Weights(metals, groups, spacing_warnings(jewel, gap))
+
+
+def _composed_near(groups: list, boxes: np.ndarray, solids: list) -> list:
+    """The stone groups whose boxes touch the box of ``solids``, composed into one solid (they
+    cannot overlap one another), or nothing."""
+    import manifold3d
+
+    if not groups or not solids:
+        return []
+    own = np.array([s.bounding_box() for s in solids])
+    box = np.concatenate([own[:, :3].min(axis=0), own[:, 3:].max(axis=0)])
+    near = [g for g, b in zip(groups, boxes) if _boxes_touch(box, b)]
+    return [manifold3d.Manifold.compose(near)] if near else []
 
 
 def stone_discs(jewel):

@@ -56,6 +56,26 @@ def test_two_alloys_overlapping_share_no_volume():
     total = weights.union_volume(solids, stones)
     assert sum(m.volume_mm3 for m in w.metals) == pytest.approx(total, rel=1e-9)
     assert {m.metal for m in w.metals} == {"gold_18k_yellow", "platinum_950"}
+    # the same with manifold3d alone, no cutter left out: leaving out the cutters whose boxes
+    # miss a body changes nothing
+    import manifold3d
+    add, sub = manifold3d.OpType.Add, manifold3d.OpType.Subtract
+    body = manifold3d.Manifold.batch_boolean(solids, add)
+    plain = manifold3d.Manifold.batch_boolean(
+        [body, manifold3d.Manifold.batch_boolean(stones, add)], sub).volume()
+    assert total == pytest.approx(plain, rel=1e-12)
+
+
+def test_an_alloy_far_from_the_stones_keeps_its_whole_volume():
+    # a gold band holding a stone sunk 0.5 mm into its top, and a platinum band 20 mm away
+    far = dict(FLAT_BAND, id="far", location=[40.0, 0.0, 0.0], metal="platinum_950")
+    stone = {"id": "s", "kind": "stone", "stone": {"cut": "round", "gem": "diamond", "width": 3.0},
+             "location": [0.0, 0.0, 11.0]}
+    w = weights.jewel_weights(jewel([FLAT_BAND, far, stone]))
+    annulus = math.pi * (11.0 ** 2 - 9.0 ** 2) * 3.0
+    by = {m.metal: m.volume_mm3 for m in w.metals}
+    assert by["platinum_950"] == pytest.approx(annulus, rel=1e-3)
+    assert annulus * 0.9 < by["gold_18k_yellow"] < by["platinum_950"] - 0.1  # its seat is cut
 
 
 def _cube(size=1.0):
