@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """File-driven stiff and extreme cases: any value, in range or beyond, through the whole path
-(parse -> build): healthy solids, or one JewelError naming the field. Never NaN, never another
-exception, never a silently clamped value."""
+(parse -> build -> weights and spacing report): healthy solids and finite weights, or one
+JewelError naming the field. Never NaN, never another exception, never a silently clamped
+value."""
 
 import copy
 import json
@@ -12,7 +13,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from jewel_mirror.domain import build, config, mesh
+from jewel_mirror.domain import build, config, mesh, weights
 from jewel_mirror.domain.errors import JewelError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,3 +86,9 @@ def test_any_single_value_is_built_healthy_or_refused_by_name(index, u, beyond, 
         report = mesh.check(bp.mesh)
         assert report.finite and report.closed and report.volume > 0, (bp.id, report.problems())
         assert np.isfinite(bp.world_matrices()).all()
+    w = weights.jewel_weights(jewel)
+    for m in w.metals:
+        assert math.isfinite(m.grams) and 0 < m.volume_mm3 <= m.summed_volume_mm3 * (1 + 1e-9), m
+    for g in w.stones:
+        assert math.isfinite(g.carat_each) and g.carat_each > 0, g
+    assert all(x.distance_mm is None or math.isfinite(x.distance_mm) for x in w.warnings)
