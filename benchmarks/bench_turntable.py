@@ -3,7 +3,7 @@
 and run time; visual hull IoU / Chamfer against voxel resolution and reconstruction time.
 
     .venv/bin/python benchmarks/bench_turntable.py [--jewel crystal_brooch] [--size 128]
-        [--samples 64] [--out benchmarks/out]
+        [--samples 64] [--out benchmarks/out] [--views-only]
 
 A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.render_capture`: 91 views,
 2 degrees, +-90, camera raised 20 degrees, denoised, in a child process) plus held-out views at
@@ -25,7 +25,9 @@ from the same views (silhouettes rasterised from truth.npz at 4x the pixels, car
 :func:`jewel_mirror.turntable.evaluate.exact_visual_hull`):
 what no silhouette method can exceed. Plot: OUT/bench_turntable.png (another ``--jewel``:
 OUT/bench_turntable_JEWEL.png). The capture is cached
-in OUT/turntable_capture_* (rebuilt if absent).
+in OUT/turntable_capture_* (rebuilt if absent). ``--views-only``: the held-out view tables and
+the noise floor only (no tilted capture, no hull tables, no plot), e.g. for a capture with less
+noise (``--samples 1024``).
 """
 
 from __future__ import annotations
@@ -135,7 +137,10 @@ def main(argv=None):
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--out", default=os.path.join(HERE, "out"))
     p.add_argument("--resolutions", default="32,48,64,96,128")
+    p.add_argument("--views-only", action="store_true",
+                   help="held-out views and noise floor only (no tilted capture, hull or plot)")
     a = p.parse_args(argv)
+    methods = [m for m in METHODS if not (a.views_only and m.startswith("tilted"))]
     # "_n": every shot rendered with its own seed (independent noise, as photographs)
     folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}_n")
     _cached_capture(a, folder, 2.0, 90.0, heldout=HELDOUT)
@@ -147,18 +152,20 @@ def main(argv=None):
           f"{a.size} px; PSNR of the full frame, the jewel region (jw) and its highlights (hl)")
     print(f"{'views':>5} {'method':>14} {'set':>7} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} "
           f"{'ms/view':>8} {'vs naive':>8}")
-    tilted_folder = folder + "_tilted"
-    _cached_capture(a, tilted_folder, 8.0, 88.0, heldout=[], tilted=TILTED)
-    tilted = capture.load(tilted_folder, with_heldout=False).tilted
+    tilted = None
+    if not a.views_only:
+        tilted_folder = folder + "_tilted"
+        _cached_capture(a, tilted_folder, 8.0, 88.0, heldout=[], tilted=TILTED)
+        tilted = capture.load(tilted_folder, with_heldout=False).tilted
     for every in (1, 2, 4, 8):
         keep = np.arange(0, len(full.angles), every)
         cap = capture.subset(full, keep)
         model = pipeline.reconstruct(cap, pipeline.Options(textures=False))
         models[len(keep)] = model
         # the same warp through the hull carved with the tilted views too (a better hull)
-        model_tilted = pipeline.reconstruct(dataclasses.replace(cap, tilted=tilted),
-                                            pipeline.Options(textures=False))
-        for method in METHODS:
+        model_tilted = None if tilted is None else pipeline.reconstruct(
+            dataclasses.replace(cap, tilted=tilted), pipeline.Options(textures=False))
+        for method in methods:
             each = []
             for ang, img, _ in full.heldout:
                 t = time.perf_counter()
@@ -211,6 +218,8 @@ def main(argv=None):
                  for (ang, img, _), hl, ref in zip(full.heldout, highlights, lin)]
             cells.append(f"{np.mean(d):+7.3f} / {np.min(d):+6.3f}")
         print(f"{steep:>9g} " + " ".join(f"{c:>16}" for c in cells))
+    if a.views_only:
+        return 0
     cap = capture.subset(full, np.arange(0, len(full.angles), 2))
     exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, truth["vertices"],
                                        truth["faces"])
