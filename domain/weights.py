@@ -115,7 +115,7 @@ def instance_solids(mesh: Mesh, matrices: np.ndarray) -> tuple[list, np.ndarray,
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     centre = 0.5 * (lo + hi)
     radius = float(np.linalg.norm(mesh.vertices - centre, axis=1).max())
-    scale = np.linalg.norm(mats[:, :3, :3], axis=1).max(axis=1)  # the largest column norm
+    scale = np.linalg.norm(mats[:, :3, :3], ord=2, axis=(1, 2))  # the most any map stretches
     return solids, mats[:, :3, :3] @ centre + mats[:, :3, 3], radius * scale
 
 

@@ -97,6 +97,11 @@ def test_union_of_joins_overlapping_solids_and_composes_the_rest():
     corners = np.array([(m[:3, :3] @ c + m[:3, 3]) for m in moves for c in _cube().vertices])
     assert (np.linalg.norm(corners.reshape(5, 8, 3) - centres[:, None], axis=2)
             <= radii[:, None] + 1e-12).all()  # every corner inside its instance's sphere
+    shear = np.eye(4)
+    shear[0, 1] = shear[1, 2] = 1.5  # stretches more than any of its columns' lengths
+    _, c, r = weights.instance_solids(_cube(), shear[None])
+    sheared = _cube().vertices @ shear[:3, :3].T
+    assert (np.linalg.norm(sheared - c[0], axis=1) <= r[0] + 1e-12).all()
     union = weights.union_of(solids, centres, radii)
     assert union.volume() == pytest.approx(1.5 + 1.0 + 8.5, rel=1e-12)
     assert weights.union_volume(solids) == pytest.approx(union.volume(), rel=1e-12)
