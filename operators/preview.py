@@ -12,7 +12,9 @@ Several anchors: ``anchors`` may list several ANCHORS.json of the video, separat
 (each ``NAME=PATH`` or a path named after its file, see
 :func:`jewel_mirror.preview.media.anchor_name`); the active jewel goes on ``anchor`` (default:
 the first), and ``others`` puts more jewels of the file on anchors: ``JEWEL@ANCHOR; ...``
-(jewel root names). Unknown jewels or anchors are reported and cancel. An image-based jewel
+(jewel root names). Unknown jewels or anchors are reported and cancel. The optional cloth
+passes (recolour, texture overlay) follow the tracked region of ``cloth_anchor`` (default: the
+first anchor). An image-based jewel
 imported from a turntable capture (Import Turntable Capture) previews the same
 way: the preview imports its reconstruction folder again.
 """
@@ -20,7 +22,7 @@ way: the preview imports its reconstruction folder again.
 from __future__ import annotations
 
 import bpy
-from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..domain.errors import JewelError
 
@@ -66,6 +68,17 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
     engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")],
                          default="eevee")
     samples: IntProperty(name="Samples", default=16, min=1, max=4096)
+    recolour: BoolProperty(name="Recolour Cloth", default=False,
+                           description="Optional pass: shift the hue of the tracked cloth")
+    hue_shift: FloatProperty(name="Hue Shift", default=0.25, min=0.0, max=1.0,
+                             description="Hue shift of the recoloured cloth (a full turn is 1)")
+    overlay: BoolProperty(name="Texture Overlay", default=False,
+                          description="Optional pass: a texture laid on the tracked cloth")
+    overlay_texture: StringProperty(name="Overlay Image", subtype="FILE_PATH",
+                                    description="The overlay's image (empty: a lattice)")
+    cloth_anchor: StringProperty(name="Cloth Anchor",
+                                 description="The anchor whose tracked region the cloth passes "
+                                             "follow (default: the first)")
 
     @classmethod
     def poll(cls, context):
@@ -94,8 +107,18 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
                 name, path = media.split_named(item)
                 paths.append(f"{name}={bpy.path.abspath(path)}")
             anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), paths)
+            cloth = self.cloth_anchor.strip() or None
+            extras = []
+            if self.recolour:
+                extras.append({"kind": "cloth_recolour", "hue_shift": self.hue_shift,
+                               "anchor": cloth})
+            if self.overlay:
+                extras.append({"kind": "texture_overlay", "anchor": cloth,
+                               "texture": bpy.path.abspath(self.overlay_texture)
+                               if self.overlay_texture else None})
             scene, _state = setup.build_preview(jewels, anchor_set, engine=self.engine,
-                                                samples=self.samples, frames=frames)
+                                                samples=self.samples, frames=frames,
+                                                extras=extras)
             inputs = next(iter(anchor_set.values()))
         except JewelError as e:
             self.report({"ERROR"}, str(e))

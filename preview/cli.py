@@ -7,6 +7,7 @@ video, the jewel on the tracked anchor) with a progress line per frame on stderr
     python -m jewel_mirror preview examples/crystal_brooch.json clip.mp4 ANCHORS.json \\
         --out preview.mp4 [--frames A:B] [--engine eevee|cycles] [--samples N]
         [--passgraph GRAPH.json] [--no-shadows] [--blur PX] [--recolour] [--overlay [PNG]]
+        [--cloth-anchor ANCHOR]
         [--env-shots DIR] [--no-raytrace] [--mode passgraph|direct]
 
 Several jewels on several anchors of one video: give one ANCHORS.json per anchor (named by
@@ -58,6 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="optional pass: recolour the tracked cloth (hue shift, default 0.25)")
     p.add_argument("--overlay", nargs="?", const="", metavar="PNG",
                    help="optional pass: texture overlay on the tracked cloth")
+    p.add_argument("--cloth-anchor", metavar="ANCHOR",
+                   help="the anchor whose tracked region --recolour and --overlay follow "
+                        "(default: the first)")
     p.add_argument("--env-shots", help="folder of fixed environment shots (xp/xm/yp/zp/zm.png)")
     p.add_argument("--log", help="also write the preview's log (what it built, what it left out)")
     p.add_argument("--dispersion", type=float, nargs="?", const=0.02, metavar="MIN_BG",
@@ -137,12 +141,19 @@ def run(args) -> int:
     for name, inp in anchors.items():
         for note in inp.notes:
             step(f"note: {name}: {note}" if len(anchors) > 1 else f"note: {note}")
+    if args.cloth_anchor is not None and args.cloth_anchor not in anchors:
+        raise JewelError("--cloth-anchor", args.cloth_anchor,
+                         f"one of the anchors given: {', '.join(anchors)}")
+    if args.overlay and not os.path.isfile(args.overlay):
+        raise JewelError("--overlay", args.overlay, "an existing image file")
     options = _options(args)
     extras = []
     if args.recolour is not None:
-        extras.append({"kind": "cloth_recolour", "hue_shift": args.recolour})
+        extras.append({"kind": "cloth_recolour", "hue_shift": args.recolour,
+                       "anchor": args.cloth_anchor})
     if args.overlay is not None:
-        extras.append({"kind": "texture_overlay", "texture": args.overlay or None})
+        extras.append({"kind": "texture_overlay", "texture": args.overlay or None,
+                       "anchor": args.cloth_anchor})
     step("starting Blender")
     bpy = blender_session()
     from . import render, setup

@@ -252,5 +252,6 @@ def describe(p: PreviewPlan) -> list[str]:
         lines.append(f"shadow of {s['unit']}: strength {s['strength']:g}, scale {s['scale']:g}, "
                      f"offset {s['offset']}")
     for e in p.extras:
-        lines.append(f"extra pass {e['id']}")
+        lines.append(f"extra pass {e['id']}"
+                     + (f" on anchor {e['anchor']}" if e.get("anchor") else " on the first anchor"))
     return lines + p.log

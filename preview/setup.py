@@ -34,6 +34,7 @@ the world and the cloth passes of any preview scene at the new frame.
 from __future__ import annotations
 
 import math
+import os
 from types import SimpleNamespace
 
 import bpy
@@ -436,7 +437,9 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     execute instead of the one decomposed from the jewels (how a changed graph changes the
     preview). ``frames``: the video frames to be rendered (pruning
     looks at these; default all). ``extras``: optional preview passes (``cloth_recolour``,
-    ``texture_overlay``, see :mod:`.passes`). ``scene``: build into this (empty) scene instead
+    ``texture_overlay``, see :mod:`.passes`), each on the tracked region of its ``anchor``
+    (default: the first; an unknown name is a :class:`JewelError`). ``scene``: build into this
+    (empty) scene instead
     of a new one (headless: the context scene, so that ``frame_set`` evaluates it).
     ``dispersion``: a B-G threshold: stones more dispersive are rendered per channel at their
     R/G/B IORs and combined (:func:`.reference.render_channels`, 3 renders a frame; each colour
@@ -449,6 +452,13 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
         raise JewelError("mode", mode, "passgraph or direct")
     anchors, pairs = _anchor_pairs(jewels, inputs)
     inputs = next(iter(anchors.values()))
+    for e in extras:
+        if e.get("anchor") is not None and e["anchor"] not in anchors:
+            raise JewelError(f"{e.get('kind')}.anchor", e["anchor"],
+                             f"one of the anchors given: {', '.join(anchors)}")
+        if e.get("kind") == "texture_overlay" and e.get("texture") and \
+                not os.path.isfile(e["texture"]):
+            raise JewelError("texture_overlay.texture", e["texture"], "an existing image file")
     jewels = [cfg for cfg, _a in pairs]
     frames = range(inputs.video_frames) if frames is None else frames
     if scene is None:
@@ -721,7 +731,6 @@ def update_frame(scene, frame: int | None = None) -> None:
         env_img = bpy.data.images.get(ENV_IMAGE)
         if env_img is not None:
             _set_pixels(env_img, st.env.compose(mirrored))
-    rec = st.inputs.records[i] if i < len(st.inputs.records) else None
     at = {}
     for unit in {s["unit"] for s in st.plan.shadows}:
         track = st.anchors.get(st.anchor_of.get(unit.split("/", 1)[0]), st.inputs) \
@@ -733,7 +742,9 @@ def update_frame(scene, frame: int | None = None) -> None:
     if at:
         comp.set_shadow_anchor(scene, at, W, H)
     for e in st.extras:
-        _update_cloth(st, e, rec, W, H)
+        track = getattr(st, "anchors", {}).get(e.get("anchor")) or st.inputs
+        rec = track.records[i] if i < len(track.records) else None
+        _update_cloth(st, e, track.doc, rec, W, H)
     st.last_frame = frame
 
 
@@ -746,10 +757,11 @@ def _region_homography(doc, rec, W):
     return M @ Hm
 
 
-def _update_cloth(st, e, rec, W, H):
+def _update_cloth(st, e, doc, rec, W, H):
+    """One optional cloth pass at a frame: the tracked region of ``doc`` (its anchors file)
+    moved by that frame's record ``rec``."""
     import cv2
 
-    doc = st.inputs.doc
     Hm = _region_homography(doc, rec, W)
     x0, y0, x1, y1 = doc["region"]
     if e["kind"] == "cloth_recolour":
@@ -764,26 +776,43 @@ def _update_cloth(st, e, rec, W, H):
             _set_pixels(img, np.repeat(mask[::-1, :, None], 3, -1))
     elif e["kind"] == "texture_overlay":
         if st.overlay_texture is None:
-            path = e.get("texture")
-            tex = cv2.imread(path, cv2.IMREAD_UNCHANGED) if path else None
-            if tex is None:  # default: a small lattice pattern
-                s = 64
-                yy, xx = np.mgrid[0:s, 0:s]
-                on = ((xx // 8 + yy // 8) % 2 == 0)
-                tex = np.zeros((s, s, 4), np.uint8)
-                tex[on] = (40, 40, 200, 255)
-            elif tex.shape[2] == 3:
-                tex = np.dstack([tex, np.full(tex.shape[:2], 255, np.uint8)])
-            st.overlay_texture = np.ascontiguousarray(tex[..., [2, 1, 0, 3]])
+            st.overlay_texture = _overlay_texture(e.get("texture"))
         tex = st.overlay_texture
         out = np.zeros((H, W, 4), np.float32)
         if Hm is not None:
             th, tw = tex.shape[:2]
             S = np.array([[(x1 - x0) / tw, 0, x0], [0, (y1 - y0) / th, y0], [0, 0, 1]])
-            out = cv2.warpPerspective(tex.astype(np.float32) / 255.0, Hm @ S, (W, H))
+            out = cv2.warpPerspective(tex, Hm @ S, (W, H))
         img = bpy.data.images.get(comp.OVERLAY_IMAGE)
         if img is not None:
             _set_pixels(img, out[::-1, :, :3], out[::-1, :, 3])
+
+
+def _overlay_texture(path: str | None) -> np.ndarray:
+    """The overlay's RGBA texture in [0, 1] (float32) from an image file OpenCV reads (grey,
+    grey + alpha, BGR or BGRA; 8 or 16 bits), or a small lattice when no file is given."""
+    import cv2
+
+    if not path:
+        s = 64
+        yy, xx = np.mgrid[0:s, 0:s]
+        tex = np.zeros((s, s, 4), np.float32)
+        tex[(xx // 8 + yy // 8) % 2 == 0] = (200 / 255, 40 / 255, 40 / 255, 1.0)
+        return tex
+    raw = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.size == 0:
+        raise JewelError("texture_overlay.texture", path, "an image file OpenCV reads")
+    scale = float(np.iinfo(raw.dtype).max) if raw.dtype.kind in "ui" else 1.0
+    img = raw.astype(np.float32) / scale
+    if img.ndim == 2:
+        img = img[..., None]
+    channels = img.shape[2]
+    if channels in (1, 2):  # grey (+ alpha)
+        rgb = np.repeat(img[..., :1], 3, axis=2)
+    else:
+        rgb = img[..., 2::-1]  # BGR -> RGB
+    alpha = img[..., -1:] if channels in (2, 4) else np.ones_like(img[..., :1])
+    return np.ascontiguousarray(np.concatenate([rgb, alpha], axis=2), dtype=np.float32)
 
 
 @bpy.app.handlers.persistent

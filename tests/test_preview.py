@@ -350,7 +350,11 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     bpy.context.window.scene = orig
     bpy.context.view_layer.objects.active = root
     assert bpy.ops.jewel.mirror_preview(video=video, anchors=f"{anchors};{a2}",
-                                        anchor="right", engine="cycles") == {"FINISHED"}
+                                        anchor="right", engine="cycles", recolour=True,
+                                        cloth_anchor="right") == {"FINISHED"}
+    recoloured = [s for s in bpy.data.scenes if s.get("jewel_mirror_preview")][-1]
+    assert any(n.get("jm_pass") == "cloth_recolour" for n in recoloured.node_tree.nodes)
+    assert "extra pass cloth_recolour on anchor right" in list(recoloured["jm_log"])
     bpy.context.window.scene = orig
     bpy.context.view_layer.objects.active = root
     with pytest.raises(RuntimeError, match="one of the anchors given: clip, right"):
@@ -456,6 +460,64 @@ def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
     assert _main(["preview", str(BROOCH), video, a1, "--jewel", f"{BROOCH}@left",
                   "--out", str(out)]) == 2
     assert "one of the anchors given: clip" in capsys.readouterr().err
+
+
+def test_cloth_passes_follow_the_named_anchor(bpy_empty, tmp_path, capsys):
+    bpy = bpy_empty
+    import cv2
+
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, setup
+    from jewel_mirror.tracking.anchors import read_anchors, write_anchors
+
+    video, a1 = make_clip(tmp_path, n=2)
+    a2 = second_anchors(a1, (14.0, 0.0), "right")
+    doc = read_anchors(a2)
+    doc["region"] = [doc["region"][0] + 14, doc["region"][1], doc["region"][2] + 14, doc["region"][3]]
+    write_anchors(a2, doc)
+    anchors, frames = media.load_anchor_set(video, [a1, a2])
+    cfg = config.load(BROOCH)
+
+    def mask_centre(anchor):
+        scene, _ = setup.build_preview(cfg, anchors, engine="cycles", frames=frames,
+                                       extras=[{"kind": "cloth_recolour", "anchor": anchor}])
+        mask = np.array(bpy.data.images["JM Cloth Mask"].pixels[:]).reshape(H, W, 4)[::-1, :, 0]
+        log = list(scene["jm_log"])
+        setup.remove_preview(scene)
+        ys, xs = np.nonzero(mask > 0.5)
+        return xs.mean(), log
+
+    x_first, log_first = mask_centre(None)
+    x_right, log_right = mask_centre("right")
+    assert x_right == pytest.approx(x_first - 14.0, abs=1.0)  # mirrored: 14 px to the left
+    assert "extra pass cloth_recolour on the first anchor" in log_first
+    assert "extra pass cloth_recolour on anchor right" in log_right
+    with pytest.raises(JewelError, match="cloth_recolour.anchor.*one of the anchors given: clip, right"):
+        setup.build_preview(cfg, anchors, extras=[{"kind": "cloth_recolour", "anchor": "left"}])
+    # the overlay: a grey 16-bit image is laid on as grey; a missing or unreadable one is refused
+    grey = tmp_path / "grey.png"
+    cv2.imwrite(str(grey), np.full((8, 8), 30000, np.uint16))
+    scene, _ = setup.build_preview(cfg, anchors, engine="cycles", frames=frames,
+                                   extras=[{"kind": "texture_overlay", "texture": str(grey)}])
+    over = np.array(bpy.data.images["JM Cloth Overlay"].pixels[:]).reshape(H, W, 4)
+    inside = over[..., 3] > 0.99
+    assert inside.any() and np.allclose(over[inside, :3], 30000 / 65535, atol=0.01)
+    setup.remove_preview(scene)
+    (tmp_path / "bad.png").write_text("not an image")
+    for path, expected in ((tmp_path / "none.png", "an existing image file"),
+                           (tmp_path / "bad.png", "an image file OpenCV reads")):
+        with pytest.raises(JewelError, match=f"texture_overlay.texture.*{expected}"):
+            setup.build_preview(cfg, anchors, frames=frames,
+                                extras=[{"kind": "texture_overlay", "texture": str(path)}])
+    # CLI: an unknown cloth anchor or a missing overlay is refused before Blender, exit 2
+    out = tmp_path / "p.mp4"
+    assert _main(["preview", str(BROOCH), video, a1, a2, "--recolour", "--cloth-anchor", "left",
+                  "--out", str(out)]) == 2
+    assert "--cloth-anchor: got 'left', expected one of the anchors given: clip, right" in \
+        capsys.readouterr().err
+    assert _main(["preview", str(BROOCH), video, a1, "--overlay", str(tmp_path / "none.png"),
+                  "--out", str(out)]) == 2
+    assert "--overlay" in capsys.readouterr().err and not out.exists()
 
 
 def test_scrubbing_moves_jewel_rebuilds_environment_hides_lost(bpy_empty, tmp_path):
