@@ -146,14 +146,6 @@ def disjoint_groups(solids: list, centres: np.ndarray, radii: np.ndarray) -> lis
             for g in groups]
 
 
-def union_of(solids: list, centres: np.ndarray, radii: np.ndarray):
-    """The union of ``solids`` (see :func:`disjoint_groups`): the groups composed as they are,
-    which is exact for solids that cannot overlap."""
-    import manifold3d
-
-    return manifold3d.Manifold.compose(disjoint_groups(solids, centres, radii))
-
-
 def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
     """Weights and warnings of a :class:`~.build.BuiltJewel`."""
     from . import catalogue

@@ -133,17 +133,15 @@ def run(args) -> int:
     step(f"reading {args.video} and {', '.join(args.anchors)}")
     anchors, frames = media.load_anchor_set(args.video, args.anchors, args.frames)
     for cfg, anchor in jewels:
-        if anchor is not None and anchor not in anchors:
-            raise JewelError(f"anchor of {cfg.name}", anchor,
-                             f"one of the anchors given: {', '.join(anchors)}")
+        if anchor is not None:
+            media.check_anchor(f"anchor of {cfg.name}", anchor, anchors)
     if args.dispersion is not None and not (0 <= args.dispersion <= 1):
         raise JewelError("--dispersion", args.dispersion, "a B-G dispersion in [0, 1]")
     for name, inp in anchors.items():
         for note in inp.notes:
             step(f"note: {name}: {note}" if len(anchors) > 1 else f"note: {note}")
-    if args.cloth_anchor is not None and args.cloth_anchor not in anchors:
-        raise JewelError("--cloth-anchor", args.cloth_anchor,
-                         f"one of the anchors given: {', '.join(anchors)}")
+    if args.cloth_anchor is not None:
+        media.check_anchor("--cloth-anchor", args.cloth_anchor, anchors)
     if args.overlay and not os.path.isfile(args.overlay):
         raise JewelError("--overlay", args.overlay, "an existing image file")
     options = _options(args)

@@ -126,6 +126,13 @@ def split_named(text: str) -> tuple[str, str]:
     return anchor_name(text), text
 
 
+def check_anchor(field_name: str, name, anchors) -> None:
+    """A :class:`JewelError` naming ``field_name`` unless ``name`` is one of ``anchors`` (the
+    names of an anchor set, :func:`load_anchor_set`)."""
+    if name not in anchors:
+        raise JewelError(field_name, name, f"one of the anchors given: {', '.join(anchors)}")
+
+
 def load_anchor_set(video, anchors, frames: str | None = None) -> tuple[dict, range]:
     """Several anchors tracked in one video (one ANCHORS.json each, ``NAME=PATH`` or a path
     named by :func:`anchor_name`): ``({name: Inputs}, frames)``, in the order given (the first

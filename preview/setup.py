@@ -45,6 +45,7 @@ from ..nodes import preview_compositor as comp
 from ..turntable.export import ImageBasedJewel
 from ..turntable.export import passgraph_of as image_based_passgraph
 from . import environment as envmod
+from . import media
 from . import passes as passmod
 from .media import Inputs, read_frame_rgb
 
@@ -453,9 +454,8 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     anchors, pairs = _anchor_pairs(jewels, inputs)
     inputs = next(iter(anchors.values()))
     for e in extras:
-        if e.get("anchor") is not None and e["anchor"] not in anchors:
-            raise JewelError(f"{e.get('kind')}.anchor", e["anchor"],
-                             f"one of the anchors given: {', '.join(anchors)}")
+        if e.get("anchor") is not None:
+            media.check_anchor(f"{e.get('kind')}.anchor", e["anchor"], anchors)
         if e.get("kind") == "texture_overlay" and e.get("texture") and \
                 not os.path.isfile(e["texture"]):
             raise JewelError("texture_overlay.texture", e["texture"], "an existing image file")
@@ -643,9 +643,7 @@ def _anchor_pairs(jewels, inputs):
     for item in items:
         cfg, name = item if isinstance(item, tuple) else (item, None)
         name = default if name in (None, "") else name
-        if name not in anchors:
-            raise JewelError(f"anchor of jewel {cfg.name}", name,
-                             f"one of the anchors given: {', '.join(anchors)}")
+        media.check_anchor(f"anchor of jewel {cfg.name}", name, anchors)
         pairs.append((cfg, name))
     counts: dict = {}
     for cfg, _a in pairs:

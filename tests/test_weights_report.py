@@ -86,7 +86,7 @@ def _cube(size=1.0):
     return Mesh(v, f)
 
 
-def test_union_of_joins_overlapping_solids_and_composes_the_rest():
+def test_disjoint_groups_join_overlapping_solids_and_leave_the_rest():
     # cubes at x = 0 and 0.5 overlap (union 1.5), one at x = 5 is alone, one is scaled by 2 at
     # x = 9.5 and reaches into a unit cube at x = 11 by 0.5 (union 8 + 0.5)
     moves = [np.eye(4) for _ in range(5)]
@@ -102,7 +102,10 @@ def test_union_of_joins_overlapping_solids_and_composes_the_rest():
     _, c, r = weights.instance_solids(_cube(), shear[None])
     sheared = _cube().vertices @ shear[:3, :3].T
     assert (np.linalg.norm(sheared - c[0], axis=1) <= r[0] + 1e-12).all()
-    union = weights.union_of(solids, centres, radii)
+    import manifold3d
+    groups = weights.disjoint_groups(solids, centres, radii)
+    assert len(groups) == 3  # the two touching pairs joined, the lone cube as it is
+    union = manifold3d.Manifold.compose(groups)
     assert union.volume() == pytest.approx(1.5 + 1.0 + 8.5, rel=1e-12)
     assert weights.union_volume(solids) == pytest.approx(union.volume(), rel=1e-12)
     assert weights.union_volume([weights.to_manifold(_cube(20.0), np.eye(4))], [union]) == \
