@@ -67,7 +67,7 @@ def test_two_alloys_overlapping_share_no_volume():
 
 
 def test_an_alloy_far_from_the_stones_keeps_its_whole_volume():
-    # a gold band holding a stone sunk 0.5 mm into its top, and a platinum band 20 mm away
+    # a gold band holding a stone sunk into its top, and a platinum band 18 mm beside it
     far = dict(FLAT_BAND, id="far", location=[40.0, 0.0, 0.0], metal="platinum_950")
     stone = {"id": "s", "kind": "stone", "stone": {"cut": "round", "gem": "diamond", "width": 3.0},
              "location": [0.0, 0.0, 11.0]}
