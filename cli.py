@@ -255,6 +255,10 @@ def _subcommands():
     if preview_cli is not None:
         commands["preview"] = (preview_cli.add_arguments, preview_cli.run,
                                "render the mirror preview of a jewel over a tracked video")
+    from .mirror import cli as mirror_cli
+
+    commands["mirror"] = (mirror_cli.add_arguments, mirror_cli.run,
+                          "the runtime mirror in a real browser: frames rendered headless, or --serve")
     return commands
 
 

@@ -212,6 +212,7 @@ class JEWEL_PT_mirror(_Sidebar, bpy.types.Panel):
         for idname, text, icon in (("jewel.track_clip", "Track Movie Clip", "TRACKER"),
                                    ("jewel.import_anchors", "Import Anchors", "EMPTY_AXIS"),
                                    ("jewel.mirror_preview", "Mirror Preview", "CAMERA_DATA"),
+                                   ("jewel.open_in_mirror", "Open in Mirror", "URL"),
                                    ("jewel.import_capture", "Import Turntable Capture", "IMAGE_DATA")):
             if hasattr(bpy.types, "JEWEL_OT_" + idname.split(".")[1]):
                 col.operator(idname, text=text, icon=icon)

@@ -22,7 +22,9 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
 * ``gather_material_hook``: ``KHR_materials_dispersion`` (glTF: ``dispersion = 20 / V_d``, the
   Abbe number) from the catalogue; ``KHR_materials_specular`` stated explicitly for stones (the
   exporter drops it when it has default values, the runtime should not have to guess);
-  ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}``; ``KHR_materials_volume`` of a gem
+  ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}`` (a gem's ``ior``, ``abbe``,
+  ``dispersion_bg`` and per-channel ``iors``, a metal's conductor ``n``, ``k`` and colours, each
+  at ``wavelengths_nm``: R, G, B); ``KHR_materials_volume`` of a gem
   in its glTF form, as the exporter would write it from nodes (:func:`gem_volume`). A gem
   material exported *without*
   its glTF form (see :mod:`.gltf`: someone else's export of our group-node material) gets
@@ -269,7 +271,7 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
         if gltf2_material.extensions is None:
             gltf2_material.extensions = {}
         ext = gltf2_material.extensions
-        from ..domain import catalogue
+        from ..domain import catalogue, optics
 
         if props.kind == "gem":
             stone = catalogue.stone(props.key)
@@ -289,7 +291,9 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
                 ext["KHR_materials_dispersion"] = _extension(
                     "KHR_materials_dispersion", {"dispersion": round(dispersion, 6)})
             info.update(ior=round(stone.ior, 6), abbe=round(stone.abbe, 4),
-                        dispersion_bg=round(stone.dispersion_bg, 6))
+                        dispersion_bg=round(stone.dispersion_bg, 6),
+                        iors=[round(n, 6) for n in optics.channel_iors(stone)],
+                        wavelengths_nm=list(optics.RGB_WAVELENGTHS_NM))
         else:
             metal = catalogue.metal(props.key)
             pbr = gltf2_material.pbr_metallic_roughness
@@ -298,7 +302,8 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             info.update(base_colour=[round(float(c), 6) for c in metal.base_colour],
                         edge_tint=[round(float(c), 6) for c in metal.edge_tint],
                         n=[round(float(c), 6) for c in metal.n],
-                        k=[round(float(c), 6) for c in metal.k])
+                        k=[round(float(c), 6) for c in metal.k],
+                        wavelengths_nm=[float(w) for w in metal.wavelengths_nm])
         if self.context is not None and name in self.context.material_passes:
             info["passes"] = list(self.context.material_passes[name])
         _extras(gltf2_material)[EXTRAS_KEY] = info

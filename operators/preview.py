@@ -50,12 +50,10 @@ def _jewel_of(obj):
     return config_from_blender(obj) if find_root(obj) is not None else image_based_jewel(obj)
 
 
-class JEWEL_OT_mirror_preview(bpy.types.Operator):
-    """Build a Mirror Preview scene: the active jewel on tracked anchors over the mirror video"""
-
-    bl_idname = "jewel.mirror_preview"
-    bl_label = "Mirror Preview"
-    bl_options = {"REGISTER", "UNDO"}
+class MirrorInputs:
+    """What both mirrors are given (Mirror Preview in Blender, Open in Mirror in the browser):
+    the video, its anchors, the active jewel's anchor, more jewels on anchors, and the optional
+    cloth passes."""
 
     video: StringProperty(name="Video", subtype="FILE_PATH", description="The mirror video")
     anchors: StringProperty(name="ANCHORS.json", subtype="FILE_PATH",
@@ -65,9 +63,6 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
                                                        "first anchors file)")
     others: StringProperty(name="Other jewels",
                            description="More jewels on anchors: JEWEL@ANCHOR; ... (root names)")
-    engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")],
-                         default="eevee")
-    samples: IntProperty(name="Samples", default=16, min=1, max=4096)
     recolour: BoolProperty(name="Recolour Cloth", default=False,
                            description="Optional pass: shift the hue of the tracked cloth")
     hue_shift: FloatProperty(name="Hue Shift", default=0.25, min=0.0, max=1.0,
@@ -87,38 +82,63 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self, width=400)
 
+    def jewel_objects(self, context) -> list:
+        """``[(jewel object, anchor name or None)]``: the active jewel, then the others."""
+        obj = _jewel_object(context.active_object)
+        if obj is None:
+            raise JewelError("active object", None, "a jewel (or one of its parts) or an "
+                             "imported image-based jewel")
+        out = [(obj, self.anchor.strip() or None)]
+        for item in filter(None, (t.strip() for t in self.others.split(";"))):
+            name, _, anchor = item.rpartition("@") if "@" in item else (item, "", "")
+            other = bpy.data.objects.get(name)
+            if other is None or _jewel_object(other) is not other:
+                raise JewelError("others", item, "JEWEL@ANCHOR with the name of a jewel")
+            out.append((other, anchor or None))
+        return out
+
+    def anchor_paths(self) -> list[str]:
+        """The anchors files, ``NAME=absolute path`` each."""
+        from ..preview import media
+
+        paths = []
+        for item in filter(None, (t.strip() for t in self.anchors.split(";"))):
+            name, path = media.split_named(item)
+            paths.append(f"{name}={bpy.path.abspath(path)}")
+        return paths
+
+    def extras(self) -> list[dict]:
+        cloth = self.cloth_anchor.strip() or None
+        extras = []
+        if self.recolour:
+            extras.append({"kind": "cloth_recolour", "hue_shift": self.hue_shift, "anchor": cloth})
+        if self.overlay:
+            extras.append({"kind": "texture_overlay", "anchor": cloth,
+                           "texture": bpy.path.abspath(self.overlay_texture)
+                           if self.overlay_texture else None})
+        return extras
+
+
+class JEWEL_OT_mirror_preview(MirrorInputs, bpy.types.Operator):
+    """Build a Mirror Preview scene: the active jewel on tracked anchors over the mirror video"""
+
+    bl_idname = "jewel.mirror_preview"
+    bl_label = "Mirror Preview"
+    bl_options = {"REGISTER", "UNDO"}
+
+    engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")],
+                         default="eevee")
+    samples: IntProperty(name="Samples", default=16, min=1, max=4096)
+
     def execute(self, context):
         from ..preview import media, setup
 
         try:
-            obj = _jewel_object(context.active_object)
-            if obj is None:
-                raise JewelError("active object", None, "a jewel (or one of its parts) or an "
-                                 "imported image-based jewel")
-            jewels = [(_jewel_of(obj), self.anchor.strip() or None)]
-            for item in filter(None, (t.strip() for t in self.others.split(";"))):
-                name, _, anchor = item.rpartition("@") if "@" in item else (item, "", "")
-                other = bpy.data.objects.get(name)
-                if other is None or _jewel_object(other) is not other:
-                    raise JewelError("others", item, "JEWEL@ANCHOR with the name of a jewel")
-                jewels.append((_jewel_of(other), anchor or None))
-            paths = []
-            for item in filter(None, (t.strip() for t in self.anchors.split(";"))):
-                name, path = media.split_named(item)
-                paths.append(f"{name}={bpy.path.abspath(path)}")
-            anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), paths)
-            cloth = self.cloth_anchor.strip() or None
-            extras = []
-            if self.recolour:
-                extras.append({"kind": "cloth_recolour", "hue_shift": self.hue_shift,
-                               "anchor": cloth})
-            if self.overlay:
-                extras.append({"kind": "texture_overlay", "anchor": cloth,
-                               "texture": bpy.path.abspath(self.overlay_texture)
-                               if self.overlay_texture else None})
+            jewels = [(_jewel_of(obj), anchor) for obj, anchor in self.jewel_objects(context)]
+            anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), self.anchor_paths())
             scene, _state = setup.build_preview(jewels, anchor_set, engine=self.engine,
                                                 samples=self.samples, frames=frames,
-                                                extras=extras)
+                                                extras=self.extras())
             inputs = next(iter(anchor_set.values()))
         except JewelError as e:
             self.report({"ERROR"}, str(e))
@@ -147,4 +167,48 @@ class JEWEL_OT_mirror_preview(bpy.types.Operator):
         setup.unregister_handler()
 
 
-CLASSES = (JEWEL_OT_mirror_preview,)
+class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
+    """Export the active jewel and open it in the runtime mirror (the web page) in the system's
+    browser, over the video and its anchors, served from this computer (127.0.0.1)"""
+
+    bl_idname = "jewel.open_in_mirror"
+    bl_label = "Open in Mirror"
+    bl_options = {"REGISTER"}
+
+    open_browser: BoolProperty(name="Open Browser", default=True, options={"SKIP_SAVE"},
+                               description="Open the page in the system's browser (off: only "
+                                           "report its address)")
+
+    def execute(self, context):
+        import os
+        import webbrowser
+
+        from ..mirror import host
+        from ..preview import media
+
+        try:
+            video = bpy.path.abspath(self.video)
+            if not os.path.isfile(video):
+                raise JewelError("video", self.video, "an existing video file")
+            anchors = self.anchor_paths()
+            # checked here, as Mirror Preview checks them: a mistake is reported in Blender
+            media.load_anchor_set(video, anchors)
+            jewels = [(host.export_for_mirror(obj), anchor) for obj, anchor in self.jewel_objects(context)]
+            url = host.serve(jewels, video, anchors, self.extras())
+        except JewelError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        context.window_manager["jewel_mirror_url"] = url
+        if self.open_browser and not webbrowser.open(url):
+            self.report({"WARNING"}, f"no browser could be started; open {url}")
+        self.report({"INFO"}, f"Mirror: {url}")
+        return {"FINISHED"}
+
+    @classmethod
+    def unregister(cls):
+        from ..mirror import host
+
+        host.stop()
+
+
+CLASSES = (JEWEL_OT_mirror_preview, JEWEL_OT_open_in_mirror)

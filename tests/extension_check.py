@@ -24,7 +24,7 @@ MODULE = "bl_ext.user_default.jewel_mirror"
 TYPES = ("JEWEL_PT_jewel", "JEWEL_PT_part", "JEWEL_PT_report", "JEWEL_OT_new_jewel",
          "JEWEL_OT_add_part", "JEWEL_OT_remove_part", "JEWEL_OT_regenerate",
          "JEWEL_OT_update_report", "JEWEL_OT_write_report", "JEWEL_OT_import_config",
-         "JEWEL_OT_export_config", "JEWEL_MT_add_part")
+         "JEWEL_OT_export_config", "JEWEL_MT_add_part", "JEWEL_OT_open_in_mirror")
 HEAVY = {"scipy", "cv2", "trimesh", "manifold3d", "pymeshlab", "xatlas", "skimage", "matplotlib"}
 """Imported on first use, never by enabling the extension (Blender's start)."""
 POINTERS = ((bpy.types.Object, "jewel_part"), (bpy.types.Object, "jewel"),
@@ -79,6 +79,20 @@ def main(zip_path: str) -> None:
                  "JEWEL_MT_new_jewel"):
         drawn = ui_check.draw(getattr(bpy.types, name), bpy.context)
         check(len(drawn) > 0, f"{name} draws ({len(drawn)} items)")
+    # Open in Mirror's page comes from the installed extension itself, three.js included: no
+    # network, no npm
+    import importlib
+    import urllib.request
+
+    server = importlib.import_module(f"{MODULE}.mirror.server").MirrorServer().start()
+    try:
+        for path in ("runtime/index.html", "runtime/src/page.js", "runtime/vendor/three/three.module.js",
+                     "runtime/vendor/three/addons/loaders/GLTFLoader.js", "data/preview_env/xp.png"):
+            with urllib.request.urlopen(f"{server.origin}/{path}", timeout=10) as r:
+                check(r.status == 200 and len(r.read()) > 0, f"the installed extension serves {path}")
+    finally:
+        server.close()
+
     part = next(o for o in root.children if o.jewel_part.is_part)
     bpy.context.view_layer.objects.active = part
     drawn = ui_check.draw(bpy.types.JEWEL_PT_part, bpy.context)

@@ -21,7 +21,9 @@ def test_manifest_declares_what_blender_requires():
     assert manifest["id"] == "jewel_mirror"
     assert manifest["blender_version_min"] == "4.2.0"
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
-    assert set(manifest["permissions"]) == {"files"}
+    assert set(manifest["permissions"]) == {"files", "network"}
+    assert "127.0.0.1" in manifest["permissions"]["network"]  # a local server, no internet
+    assert all(len(v) <= 64 for v in manifest["permissions"].values())  # Blender's limit
     import fetch_wheels
 
     platforms = {fetch_wheels.wheel_platform(w) for w in fetch_wheels.manifest_wheels()}
@@ -41,6 +43,8 @@ def test_zip_installs_registers_draws_and_unregisters(tmp_path):
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert not any(n.startswith(("tests/", "benchmarks/", "tools/")) for n in names)
     assert any(n.startswith("wheels/scipy-") for n in names)
+    # the runtime mirror's page and the three.js it imports travel with the extension
+    assert {"runtime/index.html", "runtime/vendor/three/three.module.js", "mirror/server.py"} <= set(names)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
     proc = subprocess.run([sys.executable, str(ROOT / "tests" / "extension_check.py"), str(zips[0])],
                           env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)

@@ -49,6 +49,10 @@ def manifest_for_platform(text: str, platform: str) -> str:
 
 
 def build(out: Path, platform: str) -> list[Path]:
+    three = ROOT / "runtime" / "vendor" / "three" / "three.module.js"
+    if not three.is_file():  # the page would load nothing: refuse rather than ship it broken
+        raise SystemExit(f"error: {three.relative_to(ROOT)} is missing (tools/setup.sh copies it from "
+                         "the pinned npm package three)")
     out.mkdir(parents=True, exist_ok=True)
     if fetch_wheels.main(["--platform", platform]) != 0:
         raise SystemExit("error: fetching wheels failed")

@@ -1,0 +1,409 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``python -m jewel_mirror mirror``: the runtime mirror rendered in a real browser.
+
+::
+
+    python -m jewel_mirror mirror JEWEL[@ANCHOR]... --video VIDEO --anchors [NAME=]ANCHORS.json... \\
+        --out OUT.mp4|DIR [--frames A:B] [--size WxH] [--msaa N] [--recolour [HUE]] \\
+        [--overlay [PNG]] [--cloth-anchor NAME] [--gl swiftshader|hardware] [--serve]
+
+A JEWEL is an export's ``NAME.glb`` (its pass graph beside it), a turntable reconstruction
+folder (its ``jewel.glb``), or a jewel file (``.json``/``.toml``), exported first into a
+temporary folder through Blender's exporter. Anchors are named as ``preview`` names them
+(``left.ANCHORS.json`` -> ``left``, or ``NAME=PATH``); a jewel without ``@ANCHOR`` goes on the
+first.
+
+The command serves ``runtime/`` on 127.0.0.1 (a free port, stopped at the end) with a frame
+server for the video (OpenCV decodes it, frame-exact), drives headless Chromium (Debian's
+``chromium``; WebGL 2 on SwiftShader, the CPU, unless ``--gl hardware``), renders every frame
+in the page, reads it back and writes PNGs (``DIR/frame_00000.png``...) or a video (``.mp4``,
+``.mkv``, ``.mov``, ``.avi``), atomically: a failed run leaves no output that looks complete. A
+progress line per frame gives the page's own milliseconds and passes. Bad input gets the page's
+own message and exit code 2. ``--serve`` prints the page's URL for a person instead (and opens
+it in the system's browser when there is one), until interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..domain.errors import JewelError
+
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
+CONFIG_SUFFIXES = (".json", ".toml")
+
+
+class PageError(Exception):
+    """The page stopped: ``input`` True for a mistake in what it was given (its message names
+    the file and the field), False for a failure of the page itself."""
+
+    def __init__(self, message: str, input: bool):
+        super().__init__(message)
+        self.input = input
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("jewels", nargs="+", metavar="JEWEL[@ANCHOR]",
+                   help="NAME.glb of an export (pass graph beside it), a turntable reconstruction "
+                        "folder, or a jewel file (exported first)")
+    p.add_argument("--video", required=True, help="the recorded mirror video")
+    p.add_argument("--anchors", required=True, action="append", metavar="[NAME=]ANCHORS.json",
+                   help="ANCHORS.json of the video, one per anchor (repeatable)")
+    p.add_argument("--out", help="output video (.mp4, .mkv, .mov, .avi) or folder of PNGs "
+                                 "(required unless --serve)")
+    p.add_argument("--frames", metavar="A:B", help="video frames A (inclusive) to B (exclusive)")
+    p.add_argument("--size", metavar="WxH", help="picture size (default: the video's)")
+    p.add_argument("--msaa", default="auto", metavar="N|auto",
+                   help="samples of the multisampled colour passes (default auto: 4 on a GPU, "
+                        "none on SwiftShader)")
+    p.add_argument("--recolour", type=float, nargs="?", const=0.25, metavar="HUE_SHIFT",
+                   help="optional pass: recolour the tracked cloth (hue shift, default 0.25)")
+    p.add_argument("--overlay", nargs="?", const="", metavar="PNG",
+                   help="optional pass: a texture on the tracked cloth (default: a lattice)")
+    p.add_argument("--cloth-anchor", metavar="NAME", help="the anchor the cloth passes follow")
+    p.add_argument("--env-shots", metavar="DIR", help="the mirror's fixed environment shots "
+                   "(xp/xm/yp/zp/zm.png; default: the bundled room)")
+    p.add_argument("--gl", choices=["swiftshader", "hardware"], default="swiftshader",
+                   help="WebGL on SwiftShader (CPU, default) or the machine's GPU")
+    p.add_argument("--serve", action="store_true", help="serve the page for a person instead")
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs
+# ---------------------------------------------------------------------------------------------
+def split_jewel(text: str) -> tuple[Path, str | None]:
+    from ..preview.cli import split_jewel as split
+
+    return split(text)
+
+
+def resolve_jewels(texts, workdir: Path, step=lambda m: None) -> list[tuple[Path, str | None]]:
+    """``[(NAME.glb, anchor)]`` for the JEWEL arguments; jewel files are exported into
+    ``workdir`` first (one Blender session for all)."""
+    from ..turntable.export import is_reconstruction
+
+    out, configs = [], []
+    for text in texts:
+        path, anchor = split_jewel(text)
+        if is_reconstruction(path):
+            folder = path.parent if path.name == "model.json" else path
+            glb = folder / "jewel.glb"
+            if not glb.is_file():
+                raise JewelError("jewel", str(path), "a turntable reconstruction with its jewel.glb "
+                                 "(python -m jewel_mirror turntable without --no-blender)")
+            out.append([glb, anchor])
+        elif path.suffix.lower() in CONFIG_SUFFIXES:
+            out.append([None, anchor])
+            configs.append((len(out) - 1, path))
+        elif path.suffix.lower() == ".glb":
+            if not path.is_file():
+                raise JewelError("jewel", str(path), "an existing NAME.glb")
+            out.append([path, anchor])
+        else:
+            raise JewelError("jewel", str(path), "NAME.glb of an export, a turntable reconstruction "
+                             "folder, or a jewel file (.json, .toml)")
+    if configs:
+        from ..domain import config
+        from ..export.batch import export_all
+
+        for _k, path in configs:
+            config.load(path)  # a bad file fails here, before Blender starts
+        step(f"exporting {', '.join(str(p) for _k, p in configs)} (Blender's glTF exporter)")
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(2, 1)  # Blender prints on descriptor 1: keep stdout for results
+        try:
+            outcomes = export_all([str(p) for _k, p in configs], workdir, "glb", 1, None)
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+        for (k, path), o in zip(configs, outcomes):
+            if not o.ok:
+                if o.user_error:
+                    raise JewelError("jewel", str(path), f"a jewel that exports ({o.error})")
+                raise RuntimeError(f"export of {path} failed: {o.error}")
+            out[k][0] = next(Path(p) for p in o.paths if p.endswith(".glb"))
+    return [(p, a) for p, a in out]
+
+
+def _anchor_files(texts) -> list[tuple[str, Path]]:
+    from ..preview.media import split_named
+
+    out = []
+    for text in texts:
+        name, path = split_named(text)
+        if not os.path.isfile(path):
+            raise JewelError("--anchors", path, "an existing ANCHORS.json file")
+        out.append((name, Path(path)))
+    return out
+
+
+def parse_msaa(text) -> str | int:
+    if str(text) == "auto":
+        return "auto"
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 16:
+        raise JewelError("--msaa", text, "auto or a number of samples in [0, 16]")
+    return n
+
+
+def parse_size(text: str | None):
+    if not text:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise JewelError("--size", text, "WxH in pixels, e.g. 1280x720") from None
+    if not (1 <= w <= 8192 and 1 <= h <= 8192):
+        raise JewelError("--size", text, "WxH with each side in [1, 8192] pixels")
+    return w, h
+
+
+# ---------------------------------------------------------------------------------------------
+# A session: the server, the browser and the page
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class Session:
+    """The page opened in headless Chromium on the inputs; :meth:`render` gives frames."""
+
+    jewels: list
+    video: str
+    anchors: list
+    frames: str | None = None
+    size: tuple | None = None
+    extras: tuple = ()
+    msaa: int | str = "auto"
+    gl: str = "swiftshader"
+    env_shots: str | None = None
+    log: list = field(default_factory=list)
+
+    def __enter__(self):
+        from .chromium import Browser
+        from .page import page_config
+        from .server import MirrorServer, runtime_ready
+
+        if not runtime_ready():
+            raise JewelError("runtime", "runtime/vendor/three", "three.js for the page (make setup copies "
+                             "it from the pinned npm package)")
+        self.server = MirrorServer().start()
+        try:
+            self.browser = Browser(gl=self.gl).__enter__()
+        except BaseException:
+            self.server.close()
+            raise
+        self.page = self.browser.page
+        try:
+            self.page.goto(self.server.page_url({"headless": "1"}))
+            self.page.wait_for_function("() => window.jewelMirror !== undefined", timeout=60_000)
+            cfg = page_config(self.server, self.jewels, self.video, self.anchors, frames=self.frames,
+                              size=self.size, extras=self.extras, msaa=self.msaa, env_shots=self.env_shots)
+            self.log = self.call("open", cfg)
+            self.info = self.page.evaluate("() => window.jewelMirror.info()")
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def call(self, name: str, *args):
+        """``window.jewelMirror[name](...args)`` in the page; a failure is a :class:`PageError`."""
+        res = self.page.evaluate(
+            """async ([name, args]) => {
+                try { return {value: await window.jewelMirror[name](...args)}; }
+                catch (e) {
+                  const input = !!e && e.name === 'MirrorInputError';
+                  return {error: String(e && e.message || e) + (input || !e?.stack ? '' : `\n${e.stack}`), input};
+                }
+            }""", [name, list(args)])
+        if "error" in res:
+            raise PageError(res["error"], res["input"])
+        return res.get("value")
+
+    def render(self, index: int) -> tuple[np.ndarray, dict]:
+        """Frame ``index``: its picture (H, W, 3 uint8, RGB) and the page's stats."""
+        stats = self.call("renderFrame", index)
+        self.call("postPixels", self.server.sink_url(index))
+        _k, body = self.server.take()
+        W, H = self.info["size"]
+        return np.frombuffer(body, np.uint8).reshape(H, W, 4)[..., :3].copy(), stats
+
+    def set_size(self, w: int, h: int) -> None:
+        self.call("setSize", w, h)
+        self.info = self.page.evaluate("() => window.jewelMirror.info()")
+
+    @property
+    def range(self) -> range:
+        a, b = self.info["range"]
+        return range(a, b)
+
+    def console_errors(self) -> list[str]:
+        return self.browser.console_errors()
+
+    def __exit__(self, *exc):
+        try:
+            self.browser.__exit__(None, None, None)
+        finally:
+            self.server.close()
+        return False
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+# ---------------------------------------------------------------------------------------------
+class FrameWriter:
+    """PNGs into a folder or a video file, published only when every frame is written."""
+
+    def __init__(self, out: str, width: int, height: int, fps: float):
+        self.out = out
+        self.video = Path(out).suffix.lower() in VIDEO_SUFFIXES
+        if self.video:
+            from ..preview.render import VideoOut
+
+            self._v = VideoOut(out, width, height, fps)
+        else:
+            folder = Path(out)
+            if folder.exists() and not folder.is_dir():
+                raise JewelError("--out", out, "a folder for the PNG frames, or a video file "
+                                 f"({', '.join(VIDEO_SUFFIXES)})")
+            if not folder.parent.is_dir():
+                raise JewelError("--out", out, "a folder in an existing folder")
+            folder.mkdir(exist_ok=True)
+            self._tmp = Path(tempfile.mkdtemp(prefix=".frames.", suffix=".partial", dir=folder))
+            self.names = []
+
+    def write(self, index: int, rgb: np.ndarray) -> None:
+        if self.video:
+            self._v.write(rgb)
+            return
+        import cv2
+
+        name = f"frame_{index:05d}.png"
+        if not cv2.imwrite(str(self._tmp / name), np.ascontiguousarray(rgb[..., ::-1])):
+            raise JewelError("--out", self.out, "a writable folder")
+        self.names.append(name)
+
+    def close(self) -> str:
+        if self.video:
+            return self._v.close()
+        if not self.names:
+            self.abort()
+            raise JewelError("--out", self.out, "at least one rendered frame")
+        for name in self.names:
+            os.replace(self._tmp / name, Path(self.out) / name)
+        shutil.rmtree(self._tmp, ignore_errors=True)
+        return self.out
+
+    def abort(self) -> None:
+        if self.video:
+            self._v.abort()
+        else:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+
+
+def _extras(args) -> list[dict]:
+    extras = []
+    if args.recolour is not None:
+        extras.append({"kind": "cloth_recolour", "hue_shift": args.recolour, "anchor": args.cloth_anchor})
+    if args.overlay is not None:
+        if args.overlay and not os.path.isfile(args.overlay):
+            raise JewelError("--overlay", args.overlay, "an existing image file")
+        extras.append({"kind": "texture_overlay", "texture": args.overlay or None, "anchor": args.cloth_anchor})
+    return extras
+
+
+def run(args) -> int:
+    from ..cli import step
+
+    if args.out is None and not args.serve:
+        raise JewelError("--out", None, "an output video or folder (or --serve)")
+    if args.out is not None and not args.serve:
+        parent = Path(args.out).resolve().parent
+        if not parent.is_dir():
+            raise JewelError("--out", args.out, "a file or folder in an existing folder")
+    args.msaa = parse_msaa(args.msaa)
+    size = parse_size(args.size)
+    if not os.path.isfile(args.video):
+        raise JewelError("--video", args.video, "an existing video file")
+    anchors = _anchor_files(args.anchors)
+    extras = _extras(args)
+    if args.env_shots and not os.path.isdir(args.env_shots):
+        raise JewelError("--env-shots", args.env_shots,
+                         "a folder of fixed shots (xp.png, xm.png, yp.png, zp.png, zm.png)")
+    with tempfile.TemporaryDirectory(prefix="jewel-mirror-") as work:
+        jewels = resolve_jewels(args.jewels, Path(work), step)
+        if args.serve:
+            return _serve(jewels, args.video, anchors, args.frames, size, extras, args.msaa, args.env_shots, step)
+        try:
+            return _render(jewels, args, anchors, size, extras, step)
+        except PageError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2 if e.input else 1
+
+
+def _render(jewels, args, anchors, size, extras, step) -> int:
+    step("starting headless Chromium (WebGL 2 on "
+         + ("SwiftShader, Chromium's CPU renderer: timings are the CPU's" if args.gl == "swiftshader"
+            else "this machine's GPU") + ")")
+    t0 = time.perf_counter()
+    with Session(jewels, args.video, anchors, frames=args.frames, size=size, extras=extras,
+                 msaa=args.msaa, gl=args.gl, env_shots=args.env_shots) as s:
+        for line in s.log:
+            step(f"  {line}")
+        frames = s.range
+        W, H = s.info["size"]
+        writer = FrameWriter(args.out, W, H, s.info["fps"])
+        ms = []
+        try:
+            for k, i in enumerate(frames):
+                rgb, stats = s.render(i)
+                writer.write(i, rgb)
+                ms.append(stats["ms"])
+                hidden = f", hidden: {', '.join(stats['hidden'])}" if stats["hidden"] else ""
+                step(f"frame {i} ({k + 1}/{len(frames)}): {stats['ms']:.1f} ms in the page, "
+                     f"{stats['executed']} of {stats['total']} passes{hidden}")
+            errors = s.console_errors()
+            if errors:
+                raise PageError("the page reported errors: " + "; ".join(errors[:5]), False)
+            path = writer.close()
+        except BaseException:
+            writer.abort()
+            raise
+    step(f"wrote {path}: {len(ms)} frames at {W}x{H} in {time.perf_counter() - t0:.1f} s; "
+         f"median {statistics.median(ms):.1f} ms per frame in the page ({args.gl})")
+    print(path)
+    return 0
+
+
+def _serve(jewels, video, anchors, frames, size, extras, msaa, env_shots, step) -> int:
+    import webbrowser
+
+    from .page import page_config, page_url
+    from .server import MirrorServer
+
+    with MirrorServer() as server:
+        cfg = page_config(server, jewels, video, anchors, frames=frames, size=size, extras=extras, msaa=msaa,
+                          env_shots=env_shots)
+        url = page_url(server, cfg)
+        step("serving the mirror on 127.0.0.1 (Ctrl-C stops it):")
+        print(url, flush=True)
+        if os.environ.get("DISPLAY") or sys.platform in ("darwin", "win32"):
+            webbrowser.open(url)
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            step("stopped")
+    return 0

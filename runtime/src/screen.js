@@ -1,0 +1,409 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// The screen-space shaders of the pass graph (docs/passgraph.md, "Executing a pass graph"):
+// the environment cube map's faces (jm_cubemap_compose), masks (jm_mask_from_alpha), blurs
+// (jm_blur_gaussian), and the stages of the composition over the mirrored video
+// (jm_composite_back_to_front): the video (with the optional cloth passes), the shadows, the
+// layers back to front (per pixel by depth inside a z-scope), the output encoded to sRGB.
+//
+// Screen passes draw one fullscreen triangle; gl_FragCoord gives the pixel (GL: y up, targets
+// are stored bottom-up). Pictures handed to the runtime (video frames, shots, the strip) are
+// stored top row first (flipY false), so an image pixel (x, y) is at texture (x + 0.5, y + 0.5) / size.
+import * as THREE from 'three';
+import { COLOUR, SCREEN_VERTEX } from './glsl.js';
+
+function screenMaterial(name, fragmentShader, uniforms, extra = {}) {
+  return new THREE.ShaderMaterial({
+    name,
+    glslVersion: THREE.GLSL3,
+    vertexShader: SCREEN_VERTEX,
+    fragmentShader: `precision highp float;\nprecision highp sampler2D;\nout vec4 outColor;\n${fragmentShader}`,
+    uniforms,
+    depthTest: false,
+    depthWrite: false,
+    ...extra,
+  });
+}
+
+/** Blending that mixes the picture towards the shader's colour by its alpha: mix(dst, src, a). */
+const MIX = { blending: THREE.CustomBlending, blendEquation: THREE.AddEquation, blendSrc: THREE.SrcAlphaFactor, blendDst: THREE.OneMinusSrcAlphaFactor, blendSrcAlpha: THREE.ZeroFactor, blendDstAlpha: THREE.OneFactor };
+
+/**
+ * One face of the environment cube map (paper, Fig. 3), for the direction of each of its
+ * texels (the GL cube-face table, in the camera's frame: x+ right, y- behind the jewel = -Z,
+ * y+ behind the camera = +Z, z+ ceiling = +Y, z- floor = -Y): the fixed shot of that face, or
+ * the mirrored live video looked up through the camera matrix (y- whole; the centred fraction of
+ * y+ that the graph gives: the user seen from the jewel), the frame's border extended.
+ */
+export function cubeFaceMaterial() {
+  const uniforms = {
+    face: { value: 0 },
+    faceSize: { value: 256 },
+    shots: { value: [null, null, null, null, null, null] },
+    hasShot: { value: [0, 0, 0, 0, 0, 0] },
+    video: { value: null },
+    videoSize: { value: new THREE.Vector2(1, 1) },
+    K: { value: new THREE.Matrix3() },
+    liveBack: { value: 0 },
+    liveFront: { value: 0 },
+  };
+  // shots[]: 0 x+, 1 x-, 2 y+, 3 y-, 4 z+, 5 z- (the pass graph's face order)
+  const fragment = /* glsl */ `
+uniform int face;
+uniform float faceSize;
+uniform sampler2D shots[6];
+uniform int hasShot[6];
+uniform sampler2D video;
+uniform vec2 videoSize;
+uniform mat3 K;
+uniform float liveBack;
+uniform float liveFront;
+vec3 shot(int i, vec2 uvs) {
+  if (i == 0) return hasShot[0] == 1 ? texture(shots[0], uvs).rgb : vec3(0.0);
+  if (i == 1) return hasShot[1] == 1 ? texture(shots[1], uvs).rgb : vec3(0.0);
+  if (i == 2) return hasShot[2] == 1 ? texture(shots[2], uvs).rgb : vec3(0.0);
+  if (i == 3) return hasShot[3] == 1 ? texture(shots[3], uvs).rgb : vec3(0.0);
+  if (i == 4) return hasShot[4] == 1 ? texture(shots[4], uvs).rgb : vec3(0.0);
+  return hasShot[5] == 1 ? texture(shots[5], uvs).rgb : vec3(0.0);
+}
+vec2 st(float a, float b, float m) { return vec2(0.5 * (a / (m + 1e-9) + 1.0), 0.5 * (1.0 - b / (m + 1e-9))); }
+// the mirrored frame's pixel (px, py) -> the stored frame's texture coordinate
+vec3 live(float px, float py) {
+  px = clamp(px, 0.0, videoSize.x - 1.0);
+  py = clamp(py, 0.0, videoSize.y - 1.0);
+  return texture(video, vec2((videoSize.x - 1.0 - px + 0.5) / videoSize.x, (py + 0.5) / videoSize.y)).rgb;
+}
+void main() {
+  vec2 s = gl_FragCoord.xy / faceSize;
+  float sc = 2.0 * s.x - 1.0;
+  float tc = 2.0 * s.y - 1.0;
+  vec3 d;
+  if (face == 0) d = vec3(1.0, -tc, -sc);
+  else if (face == 1) d = vec3(-1.0, -tc, sc);
+  else if (face == 2) d = vec3(sc, 1.0, tc);
+  else if (face == 3) d = vec3(sc, -1.0, -tc);
+  else if (face == 4) d = vec3(sc, -tc, 1.0);
+  else d = vec3(-sc, -tc, -1.0);
+  d = normalize(d);
+  float x = d.x, y = d.y, z = d.z;
+  vec3 c;
+  if (face == 0) c = shot(0, st(-z, y, abs(x)));
+  else if (face == 1) c = shot(1, st(z, y, abs(x)));
+  else if (face == 2) c = shot(4, st(x, z, abs(y)));
+  else if (face == 3) c = shot(5, st(x, -z, abs(y)));
+  else if (face == 4) {
+    vec2 q = st(-x, y, abs(z));
+    c = shot(2, q);
+    float half_ = sqrt(min(liveFront, 1.0));
+    if (liveFront > 0.0 && abs(q.x - 0.5) <= half_ / 2.0 && abs(q.y - 0.5) <= half_ / 2.0) {
+      c = live(K[0][0] * (-x / z) + K[1][0] * (-y / z) + K[2][0], K[1][1] * (-y / z) + K[2][1]);
+    }
+  } else {
+    float zz = min(z, -1e-9);
+    c = liveBack > 0.0 ? live(K[0][0] * (x / -zz) + K[1][0] * (-y / -zz) + K[2][0], K[1][1] * (-y / -zz) + K[2][1])
+                       : shot(3, st(x, y, abs(z)));
+  }
+  outColor = vec4(clamp(c, 0.0, 1.0), 1.0);
+}
+`;
+  return screenMaterial('jm_cubemap_compose', fragment, uniforms);
+}
+
+/** jm_mask_from_alpha: the colour target's coverage, where it exceeds the threshold. */
+export function maskMaterial() {
+  const uniforms = { colour: { value: null }, threshold: { value: 0 } };
+  const fragment = /* glsl */ `
+uniform sampler2D colour;
+uniform float threshold;
+void main() {
+  float a = clamp(texelFetch(colour, ivec2(gl_FragCoord.xy), 0).a, 0.0, 1.0);
+  outColor = vec4(a > threshold ? a : 0.0, 0.0, 0.0, 1.0);
+}
+`;
+  return screenMaterial('jm_mask_from_alpha', fragment, uniforms);
+}
+
+/**
+ * jm_blur_gaussian, one direction of the separable blur: a Gaussian of standard deviation
+ * radius / 3 truncated at the radius (Blender's Gaussian filter of that size), border extended.
+ */
+export function blurMaterial() {
+  const uniforms = { source: { value: null }, radius: { value: 3 }, direction: { value: new THREE.Vector2(1, 0) }, size: { value: new THREE.Vector2(1, 1) } };
+  const fragment = /* glsl */ `
+uniform sampler2D source;
+uniform float radius;
+uniform vec2 direction;
+uniform vec2 size;
+void main() {
+  int R = int(ceil(radius));
+  float sigma = max(radius / 3.0, 1e-3);
+  float sum = 0.0;
+  float acc = 0.0;
+  ivec2 p = ivec2(gl_FragCoord.xy);
+  ivec2 hi = ivec2(size) - 1;
+  for (int i = -R; i <= R; i++) {
+    float x = float(i);
+    float w = exp(-0.5 * x * x / (sigma * sigma));
+    ivec2 q = clamp(p + ivec2(direction) * i, ivec2(0), hi);
+    acc += w * texelFetch(source, q, 0).r;
+    sum += w;
+  }
+  outColor = vec4(acc / sum, 0.0, 0.0, 1.0);
+}
+`;
+  return screenMaterial('jm_blur_gaussian', fragment, uniforms);
+}
+
+/**
+ * The composition's first stage: the mirrored video, in linear light, with the optional cloth
+ * passes on the tracked region (its first-frame rectangle moved by the anchor's homography):
+ * recolouring (hue turned, saturation raised, on the region) and a texture overlay (alpha over).
+ */
+export function backgroundMaterial() {
+  const uniforms = {
+    video: { value: null },
+    size: { value: new THREE.Vector2(1, 1) },
+    videoSize: { value: new THREE.Vector2(1, 1) },
+    recolour: { value: 0 },
+    hueShift: { value: 0.25 },
+    saturation: { value: 1.2 },
+    overlay: { value: 0 },
+    overlayOpacity: { value: 0.8 },
+    overlayTexture: { value: null },
+    recolourToRegion: { value: new THREE.Matrix3() },
+    recolourRegion: { value: new THREE.Vector4(0, 0, 1, 1) },
+    overlayToRegion: { value: new THREE.Matrix3() },
+    overlayRegion: { value: new THREE.Vector4(0, 0, 1, 1) },
+    overlaySize: { value: new THREE.Vector2(1, 1) },
+  };
+  const fragment = /* glsl */ `
+uniform sampler2D video;
+uniform vec2 size;
+uniform vec2 videoSize;
+uniform int recolour;
+uniform float hueShift;
+uniform float saturation;
+uniform int overlay;
+uniform float overlayOpacity;
+uniform sampler2D overlayTexture;
+uniform mat3 recolourToRegion;
+uniform vec4 recolourRegion;
+uniform mat3 overlayToRegion;
+uniform vec4 overlayRegion;
+uniform vec2 overlaySize;
+${COLOUR}
+vec3 rgb2hsv(vec3 c) {
+  float mx = max(c.r, max(c.g, c.b));
+  float mn = min(c.r, min(c.g, c.b));
+  float d = mx - mn;
+  float h = 0.0;
+  if (d > 0.0) {
+    if (mx == c.r) h = mod((c.g - c.b) / d, 6.0);
+    else if (mx == c.g) h = (c.b - c.r) / d + 2.0;
+    else h = (c.r - c.g) / d + 4.0;
+    h /= 6.0;
+  }
+  return vec3(fract(h), mx > 0.0 ? d / mx : 0.0, mx);
+}
+vec3 hsv2rgb(vec3 c) {
+  vec3 p = abs(fract(c.xxx + vec3(0.0, 2.0 / 3.0, 1.0 / 3.0)) * 6.0 - 3.0);
+  return c.z * mix(vec3(1.0), clamp(p - 1.0, 0.0, 1.0), c.y);
+}
+// first-frame (stored) pixel of a video pixel of the mirrored picture
+vec2 regionPoint(mat3 toRegion, vec2 pv) {
+  vec3 q = toRegion * vec3(pv, 1.0);
+  return q.xy / q.z;
+}
+bool inRegion(vec4 region, vec2 q) { return q.x >= region.x && q.x <= region.z && q.y >= region.y && q.y <= region.w; }
+// the fraction of the pixel inside the tracked region (2 x 2 samples: its edge)
+float cover(mat3 toRegion, vec4 region, vec2 pv) {
+  float c = 0.0;
+  for (int i = 0; i < 4; i++) {
+    vec2 o = vec2(float(i % 2) - 0.5, float(i / 2) - 0.5) * 0.5 * videoSize / size;
+    c += inRegion(region, regionPoint(toRegion, pv + o)) ? 0.25 : 0.0;
+  }
+  return c;
+}
+void main() {
+  vec2 pix = vec2(gl_FragCoord.x, size.y - gl_FragCoord.y);          // picture pixel + 0.5, y down
+  vec2 pv = pix * videoSize / size - 0.5;                             // the video's pixel (mirrored)
+  vec2 uv = vec2((videoSize.x - pv.x - 0.5) / videoSize.x, (pv.y + 0.5) / videoSize.y);
+  vec3 c = texture(video, uv).rgb;
+  if (recolour == 1) {
+    float k = cover(recolourToRegion, recolourRegion, pv);
+    if (k > 0.0) {
+      vec3 hsv = rgb2hsv(c);
+      vec3 shifted = hsv2rgb(vec3(fract(hsv.x + hueShift), clamp(hsv.y * saturation, 0.0, 1.0), hsv.z));
+      c = mix(c, shifted, k);
+    }
+  }
+  if (overlay == 1) {
+    float k = cover(overlayToRegion, overlayRegion, pv);
+    if (k > 0.0) {
+      vec2 q = regionPoint(overlayToRegion, pv);
+      vec2 tuv = (q - overlayRegion.xy) / (overlayRegion.zw - overlayRegion.xy) + 0.5 / overlaySize;
+      vec4 t = texture(overlayTexture, clamp(tuv, 0.0, 1.0));
+      c = mix(c, t.rgb, overlayOpacity * t.a * k);
+    }
+  }
+  outColor = vec4(c, 1.0);
+}
+`;
+  return screenMaterial('jm_composite_back_to_front:video', fragment, uniforms);
+}
+
+/**
+ * A shadow layer of the composition: the unit's blurred mask scaled by `scale` about the
+ * jewel's anchor and moved by `offset` (fractions of the picture, y up), darkening the picture
+ * by `strength`: picture = mix(picture, black, strength * mask).
+ */
+export function shadowMaterial() {
+  const uniforms = { mask: { value: null }, size: { value: new THREE.Vector2(1, 1) }, translate: { value: new THREE.Vector2() }, scale: { value: 1 }, strength: { value: 0.5 } };
+  const fragment = /* glsl */ `
+uniform sampler2D mask;
+uniform vec2 size;
+uniform vec2 translate;
+uniform float scale;
+uniform float strength;
+void main() {
+  vec2 p = gl_FragCoord.xy - 0.5 * size;           // about the centre, y up
+  vec2 q = (p - translate) / scale + 0.5 * size;
+  float m = (q.x < 0.0 || q.y < 0.0 || q.x > size.x || q.y > size.y) ? 0.0 : texture(mask, q / size).r;
+  outColor = vec4(0.0, 0.0, 0.0, clamp(strength * m, 0.0, 1.0));
+}
+`;
+  return screenMaterial('jm_composite_back_to_front:shadow', fragment, uniforms, MIX);
+}
+
+/**
+ * A layer of the composition: the unit's colour made straight (un-premultiplied) mixed into the
+ * picture through its blurred mask (or its own alpha). In a z-scope the weight is
+ * m * (front ? 1 : 1 - C_o), C_o and Z_o the coverage and nearest depth of the scope's layers
+ * of other z-keys drawn so far (their accumulators), front = this layer's depth < Z_o.
+ */
+export function layerMaterial(others) {
+  const uniforms = {
+    colour: { value: null },
+    mask: { value: null },
+    depth: { value: null },
+    useMask: { value: 0 },
+    clipRange: { value: new THREE.Vector2(0.01, 100) },
+    accumulators: { value: new Array(Math.max(others, 1)).fill(null) },
+  };
+  const unrolled = Array.from({ length: others }, (_, i) =>
+    `    { vec4 o = texelFetch(accumulators[${i}], p, 0); cover = 1.0 - (1.0 - cover) * (1.0 - o.r); zo = min(zo, o.a); }`).join('\n');
+  const fragment = /* glsl */ `
+uniform sampler2D colour;
+uniform sampler2D mask;
+uniform sampler2D depth;
+uniform int useMask;
+uniform vec2 clipRange;
+#if OTHERS > 0
+uniform sampler2D accumulators[OTHERS];
+#endif
+float viewDepth(float d) {
+  float n = clipRange.x, f = clipRange.y;
+  return 2.0 * n * f / (f + n - (2.0 * d - 1.0) * (f - n));
+}
+void main() {
+  ivec2 p = ivec2(gl_FragCoord.xy);
+  vec4 c = texelFetch(colour, p, 0);
+  vec3 straight = c.a > 0.0 ? c.rgb / c.a : vec3(0.0);
+  float m = useMask == 1 ? texelFetch(mask, p, 0).r : c.a;
+#if OTHERS > 0
+  {
+    float cover = 0.0;
+    float zo = 3.0e38;
+${unrolled}
+    float z = viewDepth(texelFetch(depth, p, 0).r);
+    bool front = z < zo;
+    m *= front ? 1.0 : 1.0 - cover;
+  }
+#endif
+  outColor = vec4(straight, clamp(m, 0.0, 1.0));
+}
+`;
+  return screenMaterial(`jm_composite_back_to_front:layer${others}`, fragment, uniforms, { ...MIX, defines: { OTHERS: others } });
+}
+
+/** A z-key's accumulator: coverage union (r) and nearest view depth (a) of its layers so far. */
+export function accumulateMaterial() {
+  const uniforms = { colour: { value: null }, mask: { value: null }, depth: { value: null }, useMask: { value: 0 }, clipRange: { value: new THREE.Vector2(0.01, 100) } };
+  const fragment = /* glsl */ `
+uniform sampler2D colour;
+uniform sampler2D mask;
+uniform sampler2D depth;
+uniform int useMask;
+uniform vec2 clipRange;
+float viewDepth(float d) {
+  float n = clipRange.x, f = clipRange.y;
+  return 2.0 * n * f / (f + n - (2.0 * d - 1.0) * (f - n));
+}
+void main() {
+  ivec2 p = ivec2(gl_FragCoord.xy);
+  float m = useMask == 1 ? texelFetch(mask, p, 0).r : texelFetch(colour, p, 0).a;
+  outColor = vec4(m, m, m, viewDepth(texelFetch(depth, p, 0).r));
+}
+`;
+  return screenMaterial('jm_composite_back_to_front:accumulate', fragment, uniforms, {
+    blending: THREE.CustomBlending,
+    blendEquation: THREE.AddEquation,
+    blendSrc: THREE.OneFactor,
+    blendDst: THREE.OneMinusSrcColorFactor,
+    blendEquationAlpha: THREE.MinEquation,
+    blendSrcAlpha: THREE.OneFactor,
+    blendDstAlpha: THREE.OneFactor,
+  });
+}
+
+/** The picture (an sRGB target, read in linear light) on the canvas, sRGB-encoded. */
+export function outputMaterial() {
+  const uniforms = { picture: { value: null } };
+  const fragment = /* glsl */ `
+uniform sampler2D picture;
+${COLOUR}
+void main() {
+  vec3 c = texelFetch(picture, ivec2(gl_FragCoord.xy), 0).rgb;
+  outColor = vec4(linearToSrgb(c), 1.0);
+}
+`;
+  return screenMaterial('jm_output', fragment, uniforms);
+}
+
+/** A fullscreen pass: one triangle, drawn with any of the materials above. */
+export class ScreenPass {
+  constructor() {
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', new THREE.Float32BufferAttribute([-1, -1, 0, 3, -1, 0, -1, 3, 0], 3));
+    this.mesh = new THREE.Mesh(geometry, null);
+    this.mesh.frustumCulled = false;
+    this.camera = new THREE.OrthographicCamera(-1, 1, 1, -1, 0, 1);
+  }
+
+  draw(renderer, material, target, box = null) {
+    this.mesh.material = material;
+    scissor(renderer, target, box);
+    renderer.render(this.mesh, this.camera);
+  }
+}
+
+/**
+ * Restrict drawing (and clearing) to a pixel box [x0, y0, x1, y1] of the picture (y down), or
+ * lift the restriction (box null). Targets are stored bottom-up.
+ */
+export function scissor(renderer, target, box) {
+  const H = target ? target.height : renderer.getDrawingBufferSize(new THREE.Vector2()).y;
+  const W = target ? target.width : renderer.getDrawingBufferSize(new THREE.Vector2()).x;
+  const b = box || [0, 0, W, H];
+  const rect = [b[0], H - b[3], b[2] - b[0], b[3] - b[1]];
+  if (target) {
+    target.scissor.set(...rect);
+    target.scissorTest = Boolean(box);
+    target.viewport.set(0, 0, W, H);
+    renderer.setRenderTarget(target);
+  } else {
+    renderer.setRenderTarget(null);
+    renderer.setScissor(...rect);
+    renderer.setScissorTest(Boolean(box));
+    renderer.setViewport(0, 0, W, H);
+  }
+}
