@@ -9,6 +9,7 @@ page's own message for bad input, no console error."""
 
 from __future__ import annotations
 
+import base64
 import json
 import shutil
 import subprocess
@@ -576,3 +577,86 @@ def test_open_in_mirror_serves_the_active_jewel_to_a_browser(bpy_empty, clip):
         assert stats["boxes"]["signet_ring"] is not None and shown.startswith("frame ")
     finally:
         host.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# The page for a person
+# ---------------------------------------------------------------------------------------------
+def _h264(video, out):
+    """The clip as MP4/H.264, a video the browser plays itself."""
+    import imageio.v3 as iio
+
+    frames = [np.ascontiguousarray(g[:, ::-1]) for g in mirrored_frames(video)]  # as recorded, RGB
+    # BT.709, limited range, said in the stream: what a browser assumes of an untagged one too
+    iio.imwrite(out, np.stack(frames), fps=30, codec="libx264", macro_block_size=1,
+                output_params=["-vf", "scale=out_color_matrix=bt709:out_range=tv", "-pix_fmt", "yuv420p",
+                               "-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709",
+                               "-color_range", "tv", "-crf", "12"])
+    return out
+
+
+def test_picked_files_play_in_the_page(exports, clip, tmp_path):
+    """A person picks the export, an MP4 and the anchors: the page plays them with the video the
+    browser decodes (no frame server), shows the frame counter, speed and passes, and the same
+    jewel as the frame server's pictures."""
+    from jewel_mirror.mirror.chromium import Browser
+    from jewel_mirror.mirror.server import MirrorServer
+
+    video, anchors = clip
+    mp4 = _h264(video, tmp_path / "clip.mp4")
+    files = [exports / "halo_pendant.glb", exports / "halo_pendant.passgraph.json", mp4, Path(anchors)]
+    with MirrorServer() as server, Browser() as b:
+        b.page.goto(server.page_url())
+        assert b.page.is_visible("#intro")
+        b.page.set_input_files("#files", [str(f) for f in files])
+        b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3",
+                                 timeout=60_000)
+        b.page.click("#play")  # pause
+        texts = {k: b.page.text_content(f"#{k}") for k in ("counter", "speed", "passes", "log")}
+        b.page.fill("#scrub", "2")
+        b.page.dispatch_event("#scrub", "input")
+        b.page.wait_for_function("() => window.jewelMirror.stats.frame === 2")
+        stats = b.page.evaluate("() => window.jewelMirror.stats")
+        raw = base64.b64decode(b.page.evaluate("() => window.jewelMirror.pixelsBase64()"))
+        picture = np.frombuffer(raw, np.uint8).reshape(H, W, 4)[..., :3]
+        errors = b.console_errors()
+    assert not errors, errors
+    assert texts["counter"].startswith("frame ") and "/ 12" in texts["counter"]
+    assert "ms/frame" in texts["speed"] and texts["passes"].startswith("passes: ")
+    assert "halo_pendant on anchor clip" in texts["log"]
+    with Session([(exports / "halo_pendant.glb", None)], video, one_anchor(anchors)) as s:
+        served, st = s.render(2)
+    box = st["boxes"]["halo_pendant"]
+    assert stats["boxes"]["halo_pendant"] == box
+    # the same picture but for the video codec's loss (H.264, 4:2:0)
+    loss = np.abs(picture.astype(np.int16) - served).mean()
+    print(f"picked files against the frame server: {loss:.2f} grey levels")
+    assert loss < 3.0
+
+
+def test_serve_prints_the_page_for_a_person(exports, clip):
+    """--serve: the URL it prints opens the page, which plays by itself."""
+    import select
+    import time
+
+    from jewel_mirror.mirror.chromium import Browser
+
+    video, anchors = clip
+    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "mirror", str(exports / "solitaire_ring.glb"),
+                             "--video", str(video), "--anchors", str(anchors), "--serve"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.time()
+        url = ""
+        while not url.startswith("http") and time.time() - t0 < 60:
+            if select.select([proc.stdout], [], [], 1.0)[0]:
+                url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:"), url
+        with Browser() as b:
+            b.page.goto(url)
+            b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 1",
+                                     timeout=60_000)
+            assert not b.console_errors()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)

@@ -165,6 +165,7 @@ export class Executor {
       u.hasShot.value[i] = env.textures[f] ? 1 : 0;
     });
     u.video.value = videoTexture;
+    u.videoEncoded.value = videoTexture?.isVideoTexture ? 1 : 0;
     u.videoSize.value.set(this.videoSize[0], this.videoSize[1]);
     const K = mirroredK(this.cameraDoc);
     u.K.value.set(K[0][0], K[0][1], K[0][2], K[1][0], K[1][1], K[1][2], K[2][0], K[2][1], K[2][2]);
@@ -542,6 +543,7 @@ export class Executor {
     const bg = this.materials.background;
     const bu = bg.uniforms;
     bu.video.value = video;
+    bu.videoEncoded.value = video.isVideoTexture ? 1 : 0;
     bu.size.value.set(W, H);
     bu.videoSize.value.set(this.videoSize[0], this.videoSize[1]);
     bu.recolour.value = 0;
@@ -642,10 +644,12 @@ export class Executor {
     const gl = r.getContext();
     const [W, H] = this.size;
     const [Wv, Hv] = this.videoSize;
-    const img = video.image;
-    if ((img?.videoWidth ?? img?.width) !== W || (img?.videoHeight ?? img?.height) !== H || W !== Wv || H !== Hv) {
+    // a frame server's frame (a data texture of the picture's size) is copied; a browser-played
+    // video, or another size, is drawn by the shader
+    if (!video.isDataTexture || video.image.width !== W || video.image.height !== H || W !== Wv || H !== Hv) {
       const bg = this.materials.background;
       bg.uniforms.video.value = video;
+      bg.uniforms.videoEncoded.value = video.isVideoTexture ? 1 : 0;
       bg.uniforms.size.value.set(W, H);
       bg.uniforms.videoSize.value.set(Wv, Hv);
       bg.uniforms.recolour.value = 0;

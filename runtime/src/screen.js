@@ -41,6 +41,7 @@ export function cubeFaceMaterial() {
     shots: { value: [null, null, null, null, null, null] },
     hasShot: { value: [0, 0, 0, 0, 0, 0] },
     video: { value: null },
+    videoEncoded: { value: 0 },
     videoSize: { value: new THREE.Vector2(1, 1) },
     K: { value: new THREE.Matrix3() },
     liveBack: { value: 0 },
@@ -53,8 +54,10 @@ uniform float faceSize;
 uniform sampler2D shots[6];
 uniform int hasShot[6];
 uniform sampler2D video;
+uniform int videoEncoded;
 uniform vec2 videoSize;
 uniform mat3 K;
+${COLOUR}
 uniform float liveBack;
 uniform float liveFront;
 vec3 shot(int i, vec2 uvs) {
@@ -70,7 +73,8 @@ vec2 st(float a, float b, float m) { return vec2(0.5 * (a / (m + 1e-9) + 1.0), 0
 vec3 live(float px, float py) {
   px = clamp(px, 0.0, videoSize.x - 1.0);
   py = clamp(py, 0.0, videoSize.y - 1.0);
-  return texture(video, vec2((videoSize.x - 1.0 - px + 0.5) / videoSize.x, (py + 0.5) / videoSize.y)).rgb;
+  vec3 c = texture(video, vec2((videoSize.x - 1.0 - px + 0.5) / videoSize.x, (py + 0.5) / videoSize.y)).rgb;
+  return videoEncoded == 1 ? srgbToLinear(c) : c;
 }
 void main() {
   vec2 s = gl_FragCoord.xy / faceSize;
@@ -161,6 +165,7 @@ void main() {
 export function backgroundMaterial() {
   const uniforms = {
     video: { value: null },
+    videoEncoded: { value: 0 },
     size: { value: new THREE.Vector2(1, 1) },
     videoSize: { value: new THREE.Vector2(1, 1) },
     recolour: { value: 0 },
@@ -177,6 +182,7 @@ export function backgroundMaterial() {
   };
   const fragment = /* glsl */ `
 uniform sampler2D video;
+uniform int videoEncoded;
 uniform vec2 size;
 uniform vec2 videoSize;
 uniform int recolour;
@@ -228,6 +234,7 @@ void main() {
   vec2 pv = pix * videoSize / size - 0.5;                             // the video's pixel (mirrored)
   vec2 uv = vec2((videoSize.x - pv.x - 0.5) / videoSize.x, (pv.y + 0.5) / videoSize.y);
   vec3 c = texture(video, uv).rgb;
+  if (videoEncoded == 1) c = srgbToLinear(c);
   if (recolour == 1) {
     float k = cover(recolourToRegion, recolourRegion, pv);
     if (k > 0.0) {

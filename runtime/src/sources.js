@@ -74,17 +74,27 @@ export class VideoElementSource {
   constructor(video, name, fps) {
     Object.assign(this, { video, name, width: video.videoWidth, height: video.videoHeight, fps });
     this.frames = Math.max(1, Math.floor(video.duration * fps + 1e-6));
-    this.texture = new THREE.Texture(video);
+    // a VideoTexture: three.js uploads it at the video's own size (a plain texture of a video
+    // element would be sized from its width attribute, 0)
+    this.texture = new THREE.VideoTexture(video);
     Object.assign(this.texture, { flipY: false, colorSpace: THREE.SRGBColorSpace, minFilter: THREE.LinearFilter, magFilter: THREE.LinearFilter, generateMipmaps: false });
   }
 
   async frame(i) {
     const t = (i + 0.5) / this.fps;
-    if (Math.abs(this.video.currentTime - t) > 1e-4) {
-      await new Promise((ok) => {
-        this.video.addEventListener('seeked', ok, { once: true });
-        this.video.currentTime = t;
+    const v = this.video;
+    if (Math.abs(v.currentTime - t) > 1e-4 || !this.shown) {
+      // seeked, and that frame handed to the compositor (only then can WebGL read it)
+      const presented = new Promise((ok) => {
+        if (v.requestVideoFrameCallback) v.requestVideoFrameCallback(() => ok());
+        setTimeout(ok, 500);
       });
+      await new Promise((ok) => {
+        v.addEventListener('seeked', ok, { once: true });
+        v.currentTime = t;
+      });
+      await presented;
+      this.shown = true;
     }
     this.texture.needsUpdate = true;
     return this.texture;

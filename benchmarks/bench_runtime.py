@@ -1,0 +1,286 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The runtime mirror against the Blender preview: milliseconds per frame and error.
+
+Every jewel is exported (Blender's exporter), worn on a generated mirror recording (a textured
+cloth moving, ground-truth anchors) at 640x360 and 1280x720 and rendered
+
+* by the runtime mirror in headless Chromium (WebGL 2 on SwiftShader, this machine's CPU
+  cores): the page's own milliseconds per frame (the frame's work waited for, not the
+  read-back), with its colour passes single- and 4x multisampled, and the passes it executed;
+* by the Blender preview of the same jewel, video and anchors (the pass graph executed by
+  Blender: EEVEE 16 samples and Cycles 16 samples), seconds per frame, measured in the same run;
+
+and one frame of each at 640x360 is compared on the jewel's region (the box where the
+reference differs from the video, grown by 3 px) with the preview at Cycles ``--ref-samples``
+(the reference: the same pass graph, path traced): PSNR and SSIM, error against run time.
+
+Jewels: the solitaire, the crystal brooch, a ring with about 100 pave stones and a band with 1034
+(the export benchmark's), and, held out (no choice of the runtime was tried on them), the halo
+pendant and the stud earrings. Prints the table, writes ``benchmarks/out/bench_runtime.png``
+and its section of ``benchmarks/README.md``.
+
+    .venv/bin/python benchmarks/bench_runtime.py [--quick] [--frames 16] [--ref-samples 128]
+        [--gl swiftshader|hardware]
+
+``--quick``: 640x360 only, one Blender frame per mode, reference at 32 samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "out"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_export  # noqa: E402 - the export benchmark's 100- and 1034-stone jewels
+from readme import machine, write_section  # noqa: E402
+
+EXAMPLES = ROOT / "examples"
+SIZES = ((640, 360), (1280, 720))
+
+
+def jewels() -> list[tuple[str, dict, bool]]:
+    """(label, jewel file data, held out)."""
+    cfg = bench_export.configs()
+    load = lambda name: json.loads((EXAMPLES / f"{name}.json").read_text())  # noqa: E731
+    return [("solitaire", cfg["solitaire"], False), ("brooch", load("crystal_brooch"), False),
+            ("ring, 100 pave", cfg["ring_100"], False), ("band, 1034 pave", cfg["band_1000"], False),
+            ("halo pendant", load("halo_pendant"), True), ("stud earrings", load("stud_earrings"), True)]
+
+
+def make_clip(folder: Path, w: int, h: int, n: int):
+    """A generated mirror recording and its ANCHORS.json from the ground truth."""
+    from jewel_mirror.tracking import synthetic
+    from jewel_mirror.tracking.anchors import build_document, write_anchors
+    from jewel_mirror.tracking.cloth import FrameResult
+
+    seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5,
+                                  region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
+    video = folder / f"clip_{w}x{h}.avi"
+    synthetic.write_video(seq.frames, str(video), seq.fps)
+    res = [FrameResult(i, i / seq.fps, False, 0.9, seq.anchors[i], seq.homographies[i], seq.rotations[i])
+           for i in range(n)]
+    doc = build_document(res, tracker="cloth", video=video.name, frame_size=(w, h), fps=seq.fps,
+                         K=seq.K, region=seq.region, anchor=seq.anchor)
+    anchors = folder / f"clip_{w}x{h}.ANCHORS.json"
+    write_anchors(anchors, doc)
+    return video, anchors
+
+
+def export_all(folder: Path, items) -> dict[str, Path]:
+    files = []
+    for label, data, _held in items:
+        path = folder / f"{data['name']}.json"
+        path.write_text(json.dumps(data))
+        files.append(path)
+    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *map(str, files), "--out", str(folder),
+                        "--jobs", "1", "--quiet"], capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(r.stderr[-3000:])
+    return {label: folder / f"{data['name']}.glb" for label, data, _ in items}
+
+
+def runtime_frames(glb, video, anchors, msaa, gl, keep=None):
+    """The page's ms per frame (median, the first two frames left out), passes executed, and
+    the picture of frame ``keep``."""
+    from jewel_mirror.mirror.cli import Session
+
+    with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=msaa, gl=gl) as s:
+        ms, passes, picture = [], [], None
+        for i in s.range:
+            rgb, stats = s.render(i)
+            ms.append(stats["ms"])
+            passes.append(stats["executed"])
+            if i == keep:
+                picture = rgb
+        errors = s.console_errors()
+        gpu = next((line for line in s.log if line.startswith("WebGL 2 on")), "")
+    if errors:
+        raise SystemExit(f"the page reported errors: {errors[:3]}")
+    return statistics.median(ms[2:] or ms), statistics.median(passes), picture, gpu
+
+
+def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None):
+    """The preview's seconds per frame (median) and the picture of frame ``keep``."""
+    import bpy
+
+    from jewel_mirror.addon import scene as jscene
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, render, setup
+
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    jscene.clear_caches()
+    inputs, rng = media.load_inputs(str(video), str(anchors))
+    scn, state = setup.build_preview(config.parse(cfg_data), inputs, engine=engine, samples=samples,
+                                     scene=bpy.context.scene)
+    png = tempfile.mktemp(suffix=".png")
+    times, picture = [], None
+    for i in frames:
+        t0 = time.perf_counter()
+        rgb = render.render_frame(scn, state.frame_start + i, png)
+        times.append(time.perf_counter() - t0)
+        if i == keep:
+            picture = rgb
+    os.path.exists(png) and os.unlink(png)
+    return statistics.median(times), picture
+
+
+def metrics(img, ref, video_frame):
+    """PSNR and SSIM of ``img`` against ``ref`` on the jewel's region (where the reference
+    differs from the video, its box grown by 3 px)."""
+    from skimage.metrics import structural_similarity
+
+    changed = np.abs(ref.astype(np.int16) - video_frame).max(axis=2) > 8
+    ys, xs = np.nonzero(changed)
+    y0, y1 = max(ys.min() - 3, 0), min(ys.max() + 4, ref.shape[0])
+    x0, x1 = max(xs.min() - 3, 0), min(xs.max() + 4, ref.shape[1])
+    a = img[y0:y1, x0:x1].astype(np.float64) / 255
+    b = ref[y0:y1, x0:x1].astype(np.float64) / 255
+    mse = float(np.mean((a - b) ** 2))
+    psnr = 99.0 if mse == 0 else 10 * np.log10(1 / mse)
+    win = min(7, (min(a.shape[:2]) // 2) * 2 - 1)
+    return psnr, float(structural_similarity(a, b, channel_axis=2, data_range=1.0, win_size=win))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="640x360 only, 1 Blender frame, reference 32 spp")
+    ap.add_argument("--frames", type=int, default=16, help="frames rendered by the runtime (default 16)")
+    ap.add_argument("--blender-frames", type=int, default=2, help="frames rendered per Blender mode (default 2)")
+    ap.add_argument("--ref-samples", type=int, default=128)
+    ap.add_argument("--gl", default="swiftshader", choices=["swiftshader", "hardware"])
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.blender_frames, args.ref_samples = 1, 32
+    sizes = SIZES[:1] if args.quick else SIZES
+    from jewel_mirror.cli import blender_session
+
+    items = jewels()
+    keep = 4  # the frame compared with the reference
+    tmp = Path(tempfile.mkdtemp(prefix="jm-bench-runtime-"))
+    print(f"exporting {len(items)} jewels", file=sys.stderr, flush=True)
+    glbs = export_all(tmp, items)
+    blender_session()
+    rows, gpu = [], ""
+    for w, h in sizes:
+        video, anchors = make_clip(tmp, w, h, args.frames)
+        import cv2
+
+        cap = cv2.VideoCapture(str(video))
+        video_frames = []
+        while True:
+            ok, f = cap.read()
+            if not ok:
+                break
+            video_frames.append(np.ascontiguousarray(f[:, ::-1, ::-1]))
+        for label, data, held in items:
+            row = {"jewel": label, "held_out": held, "size": f"{w}x{h}"}
+            compare = (w, h) == SIZES[0]
+            for msaa in (0, 4):
+                ms, passes, pic, gpu = runtime_frames(glbs[label], video, anchors, msaa, args.gl, keep if compare else None)
+                row[f"runtime{msaa}_ms"], row["passes"], row[f"runtime{msaa}_pic"] = ms, passes, pic
+            bframes = range(keep - args.blender_frames + 1, keep + 1)
+            for engine in ("eevee", "cycles"):
+                s, pic = blender_frames(data, video, anchors, engine, 16, bframes, keep if compare else None)
+                row[f"{engine}_s"], row[f"{engine}_pic"] = s, pic
+            if compare:
+                _s, ref = blender_frames(data, video, anchors, "cycles", args.ref_samples, [keep], keep)
+                for mode in ("runtime0", "runtime4", "eevee", "cycles"):
+                    row[f"{mode}_psnr"], row[f"{mode}_ssim"] = metrics(row[f"{mode}_pic"], ref, video_frames[keep])
+            fastest = min(row["eevee_s"], row["cycles_s"])
+            row["speedup"] = fastest * 1000 / row["runtime0_ms"]
+            for k in [k for k in row if k.endswith("_pic")]:
+                del row[k]
+            rows.append(row)
+            print(f"{label} {w}x{h}: runtime {row['runtime0_ms']:.1f} / {row['runtime4_ms']:.1f} ms "
+                  f"(msaa 0 / 4), {row['passes']:g} passes; EEVEE 16 {row['eevee_s']:.2f} s, Cycles 16 "
+                  f"{row['cycles_s']:.2f} s; {row['speedup']:.0f}x", file=sys.stderr, flush=True)
+    text = report(rows, args, gpu)
+    print(text)
+    OUT.mkdir(exist_ok=True)
+    (OUT / "bench_runtime.json").write_text(json.dumps({"rows": rows, "args": vars(args), "gpu": gpu}, indent=1))
+    plot(rows)
+    write_section("bench_runtime", text + "\n\n![runtime against the preview](out/bench_runtime.png)")
+    return 0
+
+
+def report(rows, args, gpu) -> str:
+    lines = [
+        "## Runtime mirror against the Blender preview",
+        "",
+        f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}` on {machine()}; "
+        f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms: the page's own, per frame "
+        f"(median of {args.frames - 2} frames), the frame's GPU work waited for; Blender: seconds per "
+        f"frame (median of {args.blender_frames}), the preview's pass graph (view layers and compositor).",
+        "",
+        "| jewel | set | size | runtime ms (msaa 0 / 4) | passes | EEVEE 16 s | Cycles 16 s | "
+        "fastest Blender / runtime |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {r['size']} | "
+                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {r['passes']:g} | {r['eevee_s']:.2f} | "
+                     f"{r['cycles_s']:.2f} | {r['speedup']:.0f}x |")
+    lines += [
+        "",
+        f"Error on the jewel's region of frame 4 at 640x360 against the preview at Cycles {args.ref_samples} "
+        "samples (the same pass graph, path traced), PSNR dB / SSIM:",
+        "",
+        "| jewel | set | runtime | runtime, msaa 4 | EEVEE 16 | Cycles 16 |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        if "runtime0_psnr" not in r:
+            continue
+        cells = " | ".join(f"{r[f'{m}_psnr']:.2f} / {r[f'{m}_ssim']:.3f}" for m in ("runtime0", "runtime4", "eevee", "cycles"))
+        lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {cells} |")
+    return "\n".join(lines)
+
+
+def plot(rows):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5))
+    labels = [f"{r['jewel']}\n{r['size']}" for r in rows]
+    x = np.arange(len(rows))
+    for k, (key, name, scale) in enumerate((("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1),
+                                            ("eevee_s", "Blender EEVEE 16", 1000), ("cycles_s", "Blender Cycles 16", 1000))):
+        a.bar(x + (k - 1.5) * 0.2, [r[key] * scale for r in rows], 0.2, label=name)
+    a.set_yscale("log")
+    a.set_ylabel("ms per frame (log)")
+    a.set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
+    a.axhline(100, color="grey", lw=0.8, ls="--")
+    a.legend(fontsize=8)
+    a.set_title("time per frame (SwiftShader on the CPU / Blender on the CPU)")
+    for mode, key_t, scale, marker in (("runtime", "runtime0_ms", 1e-3, "o"), ("runtime, msaa 4", "runtime4_ms", 1e-3, "s"),
+                                       ("EEVEE 16", "eevee_s", 1, "^"), ("Cycles 16", "cycles_s", 1, "v")):
+        pm = {"runtime": "runtime0", "runtime, msaa 4": "runtime4", "EEVEE 16": "eevee", "Cycles 16": "cycles"}[mode]
+        pts = [(r[key_t] * scale, r[f"{pm}_psnr"]) for r in rows if f"{pm}_psnr" in r]
+        if pts:
+            b.scatter(*zip(*pts), marker=marker, label=mode)
+    b.set_xscale("log")
+    b.set_xlabel("seconds per frame (log)")
+    b.set_ylabel("PSNR on the jewel's region, dB")
+    b.set_title("error against run time (640x360, vs Cycles reference)")
+    b.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / "bench_runtime.png", dpi=110)
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    os._exit(code)  # bpy's exit handlers can hang (see jewel_mirror.cli.exit_process)
