@@ -72,6 +72,13 @@ class TrackerOptions:
     min_ncc: float = 0.6
     redetect_every: int = 1
     """While lost, attempt ORB re-detection every this many frames."""
+    patch_radius: float = 12.0
+    """Smallest half side in pixels of the anchor's local refinement patch (:mod:`.local`);
+    0 = off (the anchor is the mesh vertex)."""
+    patch_radius_max: float = 48.0
+    """Largest half side: the patch grows up to it until its texture is rich enough."""
+    max_fold: float = 0.05
+    """Fraction of flipped triangles above which the mesh is rebuilt from its homography."""
 
 
 @dataclass
@@ -254,6 +261,13 @@ class ClothTracker:
         self.index = 0
         self.since_lost = 0
         self._orb = None
+        self.patch = None
+        if self.opt.patch_radius > 0:
+            from .local import AnchorPatch, choose_radius
+
+            r = choose_radius(g, anchor, region, self.opt.patch_radius,
+                              max(self.opt.patch_radius, self.opt.patch_radius_max))
+            self.patch = AnchorPatch(g, anchor, r, region, self.mesh)
         self.first = self._result(0, 1.0, note="first frame")
 
     # ------------------------------------------------------------------ per frame
@@ -275,12 +289,36 @@ class ClothTracker:
             V, inl, ncc = self._refine(g, V)
         else:
             inl, ncc = self._score(g, V)
-        ok = inl >= self.opt.min_inliers and ncc >= self.opt.min_ncc and self.mesh.folded(V) < 0.05
-        if not ok:
+        if self.mesh.folded(V) >= self.opt.max_fold and np.all(np.isfinite(V)):
+            # a fold of the mesh is not a loss of the cloth: the mesh is rebuilt from its own
+            # homography (which cannot fold) and refined again; only the image decides
+            V, inl, ncc = self._unfold(g, V)
+            note = (note + "; " if note else "") + "mesh unfolded"
+        agrees = inl >= self.opt.min_inliers and ncc >= self.opt.min_ncc
+        local = self.patch is not None and np.all(np.isfinite(V)) and self.patch.refine(
+            g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
+        if not agrees and not (local and self.patch.inliers >= 0.7 and self.patch.ncc >= 0.9):
             return self._lose(g, f"lost (inliers {inl:.2f}, ncc {ncc:.2f})")
         self.V_prev, self.V = self.V, V
         self.prev_gray = g
+        if local:
+            inl, ncc = max(inl, self.patch.inliers), max(ncc, self.patch.ncc)
         return self._result(self.index, float(np.clip(inl * ncc, 0, 1)), note)
+
+    def _unfold(self, g, V):
+        try:
+            H = fit_homography(self.mesh.V0, V, threshold=2.0, ransac=True).H
+        except DegenerateHomography:
+            return V, 0.0, 0.0
+        Vh = apply_homography(H, self.mesh.V0)
+        if not np.all(np.isfinite(Vh)):
+            return V, 0.0, 0.0
+        V2, inl, ncc = self._refine(g, Vh) if self.opt.analysis_by_synthesis else (
+            Vh, *self._score(g, Vh))
+        if self.mesh.folded(V2) >= self.opt.max_fold or not np.all(np.isfinite(V2)):
+            V2 = Vh
+            inl, ncc = self._score(g, Vh)
+        return V2, inl, ncc
 
     def _lose(self, g, note) -> FrameResult:
         self.lost = True
@@ -300,9 +338,12 @@ class ClothTracker:
                 continue
             self.gain, self.bias = 1.0, 0.0
             V2, inl, ncc = self._refine(g, V)
-            if (inl >= max(self.opt.min_inliers, 0.5) and ncc >= max(self.opt.min_ncc, 0.7)
-                    and self.mesh.folded(V2) < 0.05):
+            if self.mesh.folded(V2) >= self.opt.max_fold:
+                V2, inl, ncc = self._unfold(g, V2)
+            if inl >= max(self.opt.min_inliers, 0.5) and ncc >= max(self.opt.min_ncc, 0.7):
                 self.V, self.V_prev, self.lost = V2, None, False
+                if self.patch is not None:
+                    self.patch.refine(g, V2, reset=True)
                 self.prev_gray = g
                 return self._result(self.index, float(np.clip(inl * ncc, 0, 1)),
                                     (note + "; " if note else "") + "recovered")
@@ -564,7 +605,7 @@ class ClothTracker:
     # ------------------------------------------------------------------ output
     def _result(self, index, confidence, note="") -> FrameResult:
         V = self.V
-        anchor = V[self.mesh.anchor_index].copy()
+        anchor = V[self.mesh.anchor_index].copy() if self.patch is None else self.patch.anchor(V)
         H = R = cond = None
         try:
             sup = getattr(self, "_support", None)
@@ -573,6 +614,8 @@ class ClothTracker:
                 wts = HOMOGRAPHY_FLOOR + np.clip((sup - 0.5) / 0.4, 0.0, 1.0) ** 2
             fit = fit_homography(self.mesh.V0, V, weights=wts, threshold=1.0)
             H, cond = fit.H, fit.condition
+            if self.patch is not None:
+                H = local_homography(H, *self.patch.local_points(V))
             R = rotation_from_homography(H, self.K)
         except DegenerateHomography as e:
             note = (note + "; " if note else "") + f"no orientation: {e}"
@@ -581,6 +624,22 @@ class ClothTracker:
             return FrameResult(index, index / self.fps, True, 0.0, note="non-finite anchor")
         return FrameResult(index, index / self.fps, False, confidence, anchor, H, R, cond,
                            V.copy(), note)
+
+
+def local_homography(H, P, X) -> np.ndarray:
+    """``A H`` with ``A`` the affine map that takes ``H``'s image of the first-frame points
+    ``P`` onto their local positions ``X``: the perspective of the whole cloth, the in-plane
+    motion (rotation, shear, scale) of the neighbourhood of the anchor."""
+    Y = apply_homography(H, P)
+    c = Y.mean(0)
+    M, *_ = np.linalg.lstsq(np.c_[Y - c, np.ones(len(Y))], X, rcond=None)
+    A = np.eye(3)
+    A[:2, :2] = M[:2].T
+    A[:2, 2] = M[2] - M[:2].T @ c
+    out = A @ H
+    if not np.all(np.isfinite(out)) or abs(out[2, 2]) < 1e-12:
+        raise DegenerateHomography("local motion is degenerate")
+    return out / out[2, 2]
 
 
 def _sample(img, P) -> np.ndarray:

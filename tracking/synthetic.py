@@ -12,8 +12,14 @@ plane by ``R_t`` about the 3D point ``C`` under the region centre (plane at dept
 translating it by ``T_t``; ``B_t^-1(u) = u - d_t(u)`` is a travelling sine bend plus a
 non-uniform stretch. Frames are rendered backwards (``cv2.remap`` at ``B_t^-1(H_t^-1 x)``) and
 ground truth forwards (fixed-point inverse of ``B_t``), so both are exact to float precision.
-Nuisances on top: camera noise, an exposure (gain/offset) drift, motion blur (average of
-sub-frame renders), a passing occluder, black frames.
+The bend's wavelength is a parameter (a fraction of the region's width), and local wrinkles
+(:class:`Wrinkle`: material pushed across a line, with the shading of the slope) add
+deformations far shorter than the region. Textures (:func:`texture`): scikit-image
+photographs, fine natural textures (``brick``, ``grass``, ``gravel``), a procedural fine weave
+over a faint photograph (``weave:NAME``), a low-contrast photograph (``low:NAME``) and a flat
+grey (``flat``, nothing to track). Nuisances on top: camera noise, an exposure (gain/offset)
+drift, motion blur (average of sub-frame renders), a passing occluder, black frames and a cut
+to another scene.
 """
 
 from __future__ import annotations
@@ -33,6 +39,25 @@ def rot(ax: float, ay: float, az: float) -> np.ndarray:
     Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
     return Rz @ Ry @ Rx
+
+
+@dataclass(frozen=True)
+class Wrinkle:
+    """A local fold: material displaced across a line through ``centre`` (a fraction of the
+    region, (0, 0) = its centre, (1, 1) = its bottom-right corner) along the unit normal at
+    ``angle`` degrees, by a Gaussian-derivative profile of ``width`` pixels across and
+    ``length`` pixels along the line; the amplitude ``amplitude * sin^2(pi t / period)``
+    pixels grows and relaxes (``period`` frames). ``amplitude / width`` below 0.6 keeps the
+    map one-to-one."""
+
+    centre: tuple = (0.0, 0.0)
+    angle: float = 0.0
+    width: float = 10.0
+    length: float = 40.0
+    amplitude: float = 3.0
+    period: float = 90.0
+    shading: float = 0.15
+    """Relative brightness change per unit slope of the fold (light from one side)."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +83,39 @@ def smooth_motion(strength: float = 1.0, bend: float = 3.0, stretch: float = 0.0
         T = np.array([0.04 * a * np.sin(0.8 * w), 0.03 * a * np.sin(0.6 * w),
                       0.08 * a * np.sin(0.4 * w)])
         return Pose(R, T, bend * np.sin(0.9 * w) ** 2, 0.3 * t, stretch * np.sin(1.1 * w))
+
+    return motion
+
+
+def wave_motion(amplitude: float = 6.0, sway: float = 1.0, speed: float = 0.12,
+                period: float = 300.0, amplitude_period: float = 150.0) -> Callable[[float], Pose]:
+    """Cloth swaying (roll up to ~6 deg, scale +-8 %, tilts up to ~6 deg) while a travelling
+    wave runs along it: phase ``speed`` rad per frame, amplitude ``amplitude * sin^2`` (0 when
+    the cloth is flat, ``amplitude`` pixels at the crest)."""
+
+    def motion(t: float) -> Pose:
+        w = 2 * np.pi * t / period
+        a = sway
+        R = rot(np.radians(6 * a) * np.sin(w), np.radians(5 * a) * np.sin(0.7 * w),
+                np.radians(6 * a) * np.sin(1.3 * w))
+        T = np.array([0.03 * a * np.sin(1.1 * w), 0.02 * a * np.sin(0.9 * w),
+                      0.08 * a * np.sin(0.6 * w)])
+        return Pose(R, T, amplitude * np.sin(np.pi * t / amplitude_period) ** 2, speed * t, 0.0)
+
+    return motion
+
+
+def fast_motion(pixels_per_frame: float = 12.0, width: int = 640,
+                period: float = 40.0) -> Callable[[float], Pose]:
+    """Fast sway: translation oscillating with a peak speed of ``pixels_per_frame`` (at a frame
+    ``width`` wide), with roll and a mild bend."""
+
+    def motion(t: float) -> Pose:
+        w = 2 * np.pi * t / period
+        amp = pixels_per_frame * period / (2 * np.pi) / (1.2 * width)  # plane units at depth 1
+        R = rot(np.radians(4) * np.sin(0.5 * w), 0.0, np.radians(10) * np.sin(0.5 * w))
+        T = np.array([amp * np.sin(w), 0.5 * amp * (np.sin(0.5 * w + 1.0) - np.sin(1.0)), 0.0])
+        return Pose(R, T, 2.0 * np.sin(0.25 * w) ** 2, 0.2 * t, 0.03 * np.sin(0.3 * w))
 
     return motion
 
@@ -112,21 +170,46 @@ class Sequence:
 
 
 def texture(name: str, width: int, height: int, margin: float) -> np.ndarray:
-    """The scikit-image photograph ``name`` as a grey-preserving BGR texture covering the frame
-    plus ``margin`` (fraction) on every side."""
+    """A BGR uint8 texture covering the frame plus ``margin`` (fraction) on every side.
+
+    ``name``: a scikit-image photograph or texture (``astronaut``, ``coffee``, ``brick``,
+    ``gravel``...); ``weave:NAME`` a fine plain weave (threads 4 px apart, uneven) over the
+    photograph at 25 % contrast, seen through a lens blur of 0.7 px; ``low:NAME`` the photograph at 10 % contrast, softened
+    (sigma 1.5 px); ``flat`` a uniform grey."""
     import cv2
     from skimage import data
 
-    img = getattr(data, name)()
+    W, H = int(width * (1 + 2 * margin)), int(height * (1 + 2 * margin))
+    if name == "flat":
+        return np.full((H, W, 3), 128, np.uint8)
+    kind, _, base = name.partition(":") if ":" in name else ("photo", "", name)
+    img = getattr(data, base)()
     if img.ndim == 2:
         img = np.dstack([img] * 3)
     img = img[..., :3][..., ::-1]
-    W, H = int(width * (1 + 2 * margin)), int(height * (1 + 2 * margin))
     s = max(W / img.shape[1], H / img.shape[0])
     img = cv2.resize(img, (int(np.ceil(img.shape[1] * s)), int(np.ceil(img.shape[0] * s))),
                      interpolation=cv2.INTER_CUBIC if s > 1 else cv2.INTER_AREA)
     y0, x0 = (img.shape[0] - H) // 2, (img.shape[1] - W) // 2
-    return np.ascontiguousarray(img[y0:y0 + H, x0:x0 + W])
+    img = np.ascontiguousarray(img[y0:y0 + H, x0:x0 + W]).astype(np.float32)
+    if kind == "weave":
+        rng = np.random.default_rng(7)
+        ys, xs = np.mgrid[0:H, 0:W].astype(np.float32)
+        jx = np.cumsum(rng.normal(0, 0.05, W)).astype(np.float32)  # uneven threads
+        jy = np.cumsum(rng.normal(0, 0.05, H)).astype(np.float32)
+        u = 2 * np.pi * (xs + jx[None, :]) / 4.0
+        v = 2 * np.pi * (ys + jy[:, None]) / 4.0
+        over = np.sign(np.sin(0.5 * u) * np.sin(0.5 * v))  # plain weave: warp over, weft under
+        thread = np.where(over > 0, np.cos(v / 2) ** 2, np.cos(u / 2) ** 2)
+        m = img.mean()
+        img = m + 0.25 * (img - m) + 40.0 * (thread[..., None] - 0.5)
+        img = cv2.GaussianBlur(img, (0, 0), 0.7)
+    elif kind == "low":
+        m = img.mean()
+        img = cv2.GaussianBlur(m + 0.1 * (img - m), (0, 0), 1.5)
+    elif kind != "photo":
+        raise ValueError(f"unknown texture kind {kind!r}")
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
 
 
 def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
@@ -134,9 +217,14 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
                   region: tuple | None = None, anchor: tuple | None = None,
                   noise: float = 1.0, exposure: float = 0.0, blur: float = 0.0,
                   occluder: tuple | None = None, black_frames: tuple = (),
-                  seed: int = 0, fps: float = 30.0) -> Sequence:
+                  seed: int = 0, fps: float = 30.0, wavelength: float = 0.8,
+                  wrinkles: tuple = (), cut: tuple | None = None,
+                  cut_image: str = "rocket") -> Sequence:
     """Render a sequence with exact ground truth.
 
+    ``wavelength``: of the travelling bend, as a fraction of the region's width;
+    ``wrinkles``: :class:`Wrinkle` folds added to the bend; ``cut``: ``(first, last)`` frames
+    showing another scene (``cut_image``, panning) instead of the cloth.
     ``exposure``: amplitude of the relative gain drift (0.3 -> gain in [0.7, 1.3]) plus a
     proportional offset; ``blur``: exposure time in frames for motion blur (0 = none);
     ``occluder``: ``(first, last, full)`` frames during which a textureless hand-like disc
@@ -161,23 +249,47 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
     cx_r, cy_r = (region[0] + region[2]) / 2.0, (region[1] + region[3]) / 2.0
     Kinv = np.linalg.inv(K)
     C = Kinv @ np.array([cx_r, cy_r, 1.0])
-    lam = max(region[2] - region[0], 8) * 0.8  # bend wavelength, pixels
+    lam = max(region[2] - region[0], 8) * 0.8  # width of the stretch, pixels
+    lam_b = max(region[2] - region[0], 8) * wavelength  # bend wavelength, pixels
+    rw_, rh_ = (region[2] - region[0]) / 2.0, (region[3] - region[1]) / 2.0
+    folds = [(np.array([cx_r + wr.centre[0] * rw_, cy_r + wr.centre[1] * rh_]),
+              np.array([np.cos(np.radians(wr.angle)), np.sin(np.radians(wr.angle))]), wr)
+             for wr in wrinkles]
 
     def hom(pose: Pose) -> np.ndarray:
         H = K @ (pose.R @ Kinv + np.outer(C + pose.T - pose.R @ C, [0, 0, 1]))
         return H / H[2, 2]
 
-    def disp(u: np.ndarray, pose: Pose) -> np.ndarray:
+    def fold_terms(u: np.ndarray, t: float):
+        """Displacement (..., 2) of the wrinkles at ``u`` and their slope (for shading)."""
+        d = np.zeros(u.shape, u.dtype)
+        slope = np.zeros(u.shape[:-1], u.dtype)
+        for c, n, wr in folds:
+            a = wr.amplitude * np.sin(np.pi * t / wr.period) ** 2
+            z = (u[..., 0] - c[0]) * n[0] + (u[..., 1] - c[1]) * n[1]
+            along = -(u[..., 0] - c[0]) * n[1] + (u[..., 1] - c[1]) * n[0]
+            q = z / wr.width
+            env = np.exp(-0.5 * (along / wr.length) ** 2)
+            g = np.exp(0.5 * (1 - q * q))
+            d[..., 0] += (a * q * g * env * n[0]).astype(u.dtype)
+            d[..., 1] += (a * q * g * env * n[1]).astype(u.dtype)
+            slope += (wr.shading * a / wr.width * (1 - q * q) * g * env).astype(u.dtype)
+        return d, slope
+
+    def disp(u: np.ndarray, pose: Pose, t: float) -> np.ndarray:
         dx = pose.stretch * (u[..., 0] - cx_r) * np.exp(-((u[..., 1] - cy_r) / lam) ** 2)
-        dy = pose.bend * np.sin(2 * np.pi * (u[..., 0] - cx_r) / lam + pose.phase)
-        return np.stack([dx, dy], axis=-1)
+        dy = pose.bend * np.sin(2 * np.pi * (u[..., 0] - cx_r) / lam_b + pose.phase)
+        d = np.stack([dx, dy], axis=-1).astype(u.dtype)
+        if folds:
+            d = d + fold_terms(u, t)[0]
+        return d
 
     def forward(points, t: float) -> np.ndarray:
         pose = motion(t)
         p = np.asarray(points, float).reshape(-1, 2)
         u = p.copy()
         for _ in range(60):
-            u = p + disp(u, pose)
+            u = p + disp(u, pose, t)
         uh = np.c_[u, np.ones(len(u))] @ hom(pose).T
         return uh[:, :2] / uh[:, 2:3]
 
@@ -200,9 +312,16 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         Hi = np.linalg.inv(hom(pose)).astype(np.float32)
         uh = pix @ Hi.T
         u = (uh[:, :2] / uh[:, 2:3]).reshape(height, width, 2)
-        p = u - disp(u, pose).astype(np.float32) + off
-        return cv2.remap(src, p[..., 0], p[..., 1], cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REFLECT)
+        p = u - disp(u, pose, t).astype(np.float32) + off
+        img = cv2.remap(src, p[..., 0], p[..., 1], cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REFLECT)
+        if folds:
+            img = img * (1.0 + fold_terms(u, t)[1])[..., None]
+        return img
+
+    other = None
+    if cut:
+        other = texture(cut_image, width, height, margin).astype(np.float32)
 
     frames, anchors, Hs, Rs, vis = [], [], [], [], []
     for i in range(n_frames):
@@ -212,6 +331,11 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
             img = render(float(i))
         a = forward([anchor], float(i))[0]
         visible = True
+        if cut and cut[0] <= i <= cut[1]:  # another scene, panning
+            sx = off[0] * (0.3 + 0.02 * (i - cut[0]))
+            M = np.float32([[1, 0, sx], [0, 1, off[1] * 0.5]])
+            img = cv2.warpAffine(other, M, (width, height), flags=cv2.WARP_INVERSE_MAP)
+            visible = False
         if occluder and occluder[0] <= i <= occluder[1]:
             s = (i - occluder[0]) / max(occluder[1] - occluder[0], 1)
             if occluder[2]:

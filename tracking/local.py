@@ -1,0 +1,314 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Local refinement of the anchor: the first frame's texture around the anchor, warped by the
+cloth mesh, matched again to the current frame with a warp of its own.
+
+The mesh (:mod:`.cloth`) follows the cloth as a whole; its smoothness prior and its cell size
+keep it from following a bend or a fold shorter than a few cells, so on its own the anchor
+would follow the sway and not the bend. Here a square patch of the first frame around the
+anchor (``2 * radius + 1`` pixels a side, every pixel, a Gaussian window) is mapped by
+
+    x(p) = M(p) + sum_k c_k b_k((p - a0) / radius),   b = [1, u, v, u^2, u v, v^2]
+
+where ``M`` is the current mesh warp and the 12 coefficients ``c`` (a quadratic displacement
+field per axis) are estimated by robust Gauss-Newton (Tukey weights from the MAD of the
+residuals) against the first frame, with a gain and an offset of the patch's own (local
+shading). Because the basis holds no prior towards the mesh, nothing pulls the anchor back to
+the global motion; because the reference is the first frame, nothing accumulates. The
+coefficients carry over from frame to frame (a travelling bend moves little between frames).
+The anchor is ``x(a0) = M(a0) + c_0``; the local affine part gives the orientation its local
+in-plane motion (:meth:`AnchorPatch.local_points`).
+
+The refinement is refused (the mesh's anchor plus the last correction is used) when the patch
+is mostly occluded, when the patch's match is poor, or when the cloth's scale has changed so
+much that a fixed-size patch no longer fits it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BASIS = 6
+MAX_SMEAR = 24
+"""Longest motion blur (pixels) a template is smeared by."""
+MIN_SCALE, MAX_SCALE = 0.6, 1.7
+"""Local scale range (current / first frame) inside which the patch refines the anchor."""
+
+
+PRECISION = 0.08
+"""Target standard deviation (pixels) of the anchor's refinement at a noise of ``NOISE`` grey
+levels, from the Gauss-Newton normal matrix of the first frame's patch (Cramer-Rao bound):
+the patch grows until its texture reaches it."""
+NOISE = 2.0
+
+
+def _gradients(img: np.ndarray, sigma: float):
+    import cv2
+
+    f = img.astype(np.float32)
+    if sigma > 0:
+        f = cv2.GaussianBlur(f, (0, 0), sigma)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return f, gx, gy
+
+
+def _patch_pixels(shape, anchor, radius, region):
+    h, w = shape
+    ax, ay = float(anchor[0]), float(anchor[1])
+    x0, y0, x1, y1 = region
+    xs = np.arange(np.ceil(max(ax - radius, x0, 0)), np.floor(min(ax + radius, x1, w - 1)) + 1)
+    ys = np.arange(np.ceil(max(ay - radius, y0, 0)), np.floor(min(ay + radius, y1, h - 1)) + 1)
+    px, py = np.meshgrid(xs, ys)
+    return np.c_[px.ravel(), py.ravel()]
+
+
+def anchor_precision(template: np.ndarray, anchor, radius: float, region,
+                     sigma: float = 0.8) -> float:
+    """Predicted standard deviation (pixels) of the refined anchor for a patch of ``radius``."""
+    f, gx, gy = _gradients(template, sigma)
+    P = _patch_pixels(template.shape, anchor, radius, region)
+    if len(P) < 25:
+        return float("inf")
+    yi, xi = P[:, 1].astype(int), P[:, 0].astype(int)
+    d = (P - np.asarray(anchor, float)) / radius
+    B = _basis(d)
+    w = np.exp(-0.5 * (d ** 2).sum(1) / 0.6 ** 2)
+    Ix, Iy, T = gx[yi, xi].astype(float), gy[yi, xi].astype(float), f[yi, xi].astype(float)
+    J = np.c_[Ix[:, None] * B, Iy[:, None] * B, -T, -np.ones_like(T)]
+    Hm = (J * w[:, None]).T @ J
+    Hm[np.diag_indices_from(Hm)] += 1e-6 * max(np.trace(Hm) / len(Hm), 1e-9)
+    try:
+        Hi = np.linalg.inv(Hm)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    v = Hi[0, 0] + Hi[BASIS, BASIS]
+    return float(NOISE * np.sqrt(v)) if np.isfinite(v) and v > 0 else float("inf")
+
+
+def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
+                  largest: float = 48.0) -> float:
+    """The smallest patch radius (pixels, ``smallest`` .. ``largest``, at most half the
+    region's longer side) whose predicted precision reaches :data:`PRECISION`."""
+    x0, y0, x1, y1 = region
+    cap = max(min(largest, 0.5 * max(x1 - x0, y1 - y0)), 4.0)
+    r = min(smallest, cap)
+    while r < cap and anchor_precision(template, anchor, r, region) > PRECISION:
+        r = min(r * 1.25, cap)
+    return float(r)
+
+
+def _basis(d: np.ndarray) -> np.ndarray:
+    u, v = d[:, 0], d[:, 1]
+    return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
+
+
+class AnchorPatch:
+    """Patch of the first frame around ``anchor``; :meth:`refine` once per tracked frame."""
+
+    def __init__(self, template: np.ndarray, anchor, radius: float, region, mesh,
+                 sigmas=(2.0, 0.8), iterations=(6, 4), quadratic: float = 0.05):
+        import cv2
+
+        r = float(radius)
+        self.P0 = _patch_pixels(template.shape, anchor, r, region)
+        self.a0 = np.array([float(anchor[0]), float(anchor[1])])
+        self.radius = r
+        d = (self.P0 - self.a0) / r
+        self.B = _basis(d)
+        self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / 0.6 ** 2)
+        self.idx, self.wts = mesh.barycentric(self.P0)
+        self.mesh = mesh
+        self.sigmas, self.iterations = tuple(sigmas), tuple(iterations)
+        t = template.astype(np.float32)
+        # the first frame around the patch, kept for templates blurred along the motion
+        m = int(np.ceil(r)) + 2 * MAX_SMEAR + 8
+        h, w = t.shape
+        cx0, cy0 = int(max(self.P0[:, 0].min() - m + r, 0)), int(max(self.P0[:, 1].min() - m + r, 0))
+        cx1 = int(min(self.P0[:, 0].max() + m - r + 1, w))
+        cy1 = int(min(self.P0[:, 1].max() + m - r + 1, h))
+        self._crop = np.ascontiguousarray(t[cy0:cy1, cx0:cx1])
+        self._crop_at = (cx0, cy0)
+        self.T = self._templates(0.0, (1.0, 0.0))
+        self.quadratic = quadratic
+        self.coef = np.zeros((BASIS, 2))
+        self.gain, self.bias = 1.0, 0.0
+        self.inliers = 0.0
+        self.ncc = 0.0
+        self.accepted = False
+        self._smear = 0.0
+        self._cost = np.inf
+
+    def _templates(self, length: float, direction) -> list:
+        """Template samples per level, smeared by a motion of ``length`` pixels along
+        ``direction`` (first-frame axes) during the exposure."""
+        import cv2
+
+        img = self._crop
+        if length >= 1.0:
+            n = int(np.ceil(length)) | 1
+            k = np.zeros((n, n), np.float32)
+            c = n // 2
+            dx, dy = direction
+            for s in np.linspace(-0.5, 0.5, 4 * n):
+                k[int(round(c + s * length * dy)), int(round(c + s * length * dx))] += 1.0
+            img = cv2.filter2D(img, -1, k / k.sum(), borderType=cv2.BORDER_REFLECT)
+        yi = (self.P0[:, 1] - self._crop_at[1]).astype(int)
+        xi = (self.P0[:, 0] - self._crop_at[0]).astype(int)
+        return [(cv2.GaussianBlur(img, (0, 0), s) if s > 0 else img)[yi, xi].astype(np.float64)
+                for s in self.sigmas]
+
+    def base(self, V) -> np.ndarray:
+        """Positions of the patch pixels under the mesh warp ``V`` (N, 2)."""
+        return self.mesh.warp(V, self.idx, self.wts)
+
+    def positions(self, V, coef=None) -> np.ndarray:
+        return self.base(V) + self.B @ (self.coef if coef is None else coef)
+
+    def local_scale(self, V) -> float:
+        det = abs(np.linalg.det(self.local_jacobian(V)))
+        return float(np.sqrt(det)) if np.isfinite(det) else 0.0
+
+    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None) -> bool:
+        """Refine the correction against ``gray`` (uint8 or float grey frame) for the mesh
+        ``V``; True when accepted (then :attr:`coef` holds it), False to keep the last one.
+        A failed start from the last correction is retried from the mesh alone. ``motion``:
+        the anchor's image motion since the previous frame; above 2 pixels the template is
+        also tried smeared along it by half and by all of it (motion blur), and the best
+        agreement wins."""
+        smears = [0.0]
+        if motion is not None and np.all(np.isfinite(motion)):
+            speed = float(np.hypot(*motion))
+            if speed > 2.0:
+                smears += [min(0.5 * speed, MAX_SMEAR), min(speed, MAX_SMEAR)]
+        if len(smears) == 1:
+            self.T = self._templates(0.0, (1.0, 0.0)) if self._smear else self.T
+            self._smear = 0.0
+            self.accepted = self._refine(gray, V, reset) or (
+                not reset and self._refine(gray, V, True))
+            return self.accepted
+        J = self.local_jacobian(V)
+        try:
+            d = np.linalg.solve(J, np.asarray(motion, float))
+        except np.linalg.LinAlgError:
+            d = np.asarray(motion, float)
+        d = d / max(np.hypot(*d), 1e-9)
+        saved = (self.coef.copy(), self.gain, self.bias)
+        best = None
+        for L in smears:
+            self.coef, self.gain, self.bias = saved
+            self.T = self._templates(L / max(np.sqrt(abs(np.linalg.det(J))), 1e-3), d)
+            ok = self._refine(gray, V, reset) or (not reset and self._refine(gray, V, True))
+            if ok and (best is None or self._cost < best[0]):
+                best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.inliers,
+                        self.ncc, self.T)
+        self.accepted = best is not None
+        if best is None:
+            self.coef, self.gain, self.bias = saved
+            return False
+        _, self._smear, self.coef, self.gain, self.bias, self.inliers, self.ncc, self.T = best
+        return True
+
+    def local_jacobian(self, V) -> np.ndarray:
+        """2x2 derivative of the mesh warp over the patch (least squares)."""
+        X = self.base(V)
+        A, *_ = np.linalg.lstsq(np.c_[self.P0 - self.a0, np.ones(len(X))], X, rcond=None)
+        return A[:2].T
+
+    def _refine(self, gray: np.ndarray, V, reset: bool) -> bool:
+        import cv2
+
+        from .cloth import _ncc, _sample
+
+        if len(self.P0) < 25:
+            return False
+        s = self.local_scale(V)
+        if not (MIN_SCALE <= s <= MAX_SCALE):
+            return False
+        base = self.base(V)
+        coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
+        a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
+        h, w = gray.shape
+        n = len(base)
+        for sig, T, iters in zip(self.sigmas, self.T, self.iterations):
+            X = base + self.B @ coef
+            m = int(3 * sig + 6)
+            x0 = int(max(np.floor(X[:, 0].min()) - m, 0))
+            y0 = int(max(np.floor(X[:, 1].min()) - m, 0))
+            x1 = int(min(np.ceil(X[:, 0].max()) + m + 1, w))
+            y1 = int(min(np.ceil(X[:, 1].max()) + m + 1, h))
+            if x1 - x0 < 8 or y1 - y0 < 8:
+                return False
+            roi = gray[y0:y1, x0:x1].astype(np.float32)
+            if sig > 0:
+                roi = cv2.GaussianBlur(roi, (0, 0), sig)
+            gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+            gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+            stack = cv2.merge([roi, gx, gy])
+            rh, rw = roi.shape
+            for _ in range(iters):
+                X = base + self.B @ coef - [x0, y0]
+                valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
+                if valid.mean() < 0.5:
+                    return False
+                smp = _sample(stack, X).astype(np.float64)
+                Iw, Ix, Iy = smp[:, 0], smp[:, 1], smp[:, 2]
+                r = Iw - (a * T + b)
+                rv = r[valid]
+                sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
+                c = 4.685 * sc
+                rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
+                J = np.empty((n, 2 * BASIS + 2))
+                J[:, :BASIS] = Ix[:, None] * self.B
+                J[:, BASIS:2 * BASIS] = Iy[:, None] * self.B
+                J[:, 2 * BASIS] = -T
+                J[:, 2 * BASIS + 1] = -1.0
+                Jw = J * rho[:, None]
+                Hm = J.T @ Jw
+                g = Jw.T @ r
+                dmean = max(np.trace(Hm[:2 * BASIS, :2 * BASIS]) / (2 * BASIS), 1e-6)
+                reg = np.full(2 * BASIS + 2, 1e-4 * dmean)
+                for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
+                    reg[k] = reg[BASIS + k] = self.quadratic * dmean
+                Hm[np.diag_indices_from(Hm)] += reg + 1e-9
+                g[:2 * BASIS] += reg[:2 * BASIS] * np.r_[coef[:, 0], coef[:, 1]] * (
+                    np.r_[[0, 0, 0, 1, 1, 1], [0, 0, 0, 1, 1, 1]])
+                try:
+                    delta = -np.linalg.solve(Hm, g)
+                except np.linalg.LinAlgError:
+                    return False
+                if not np.all(np.isfinite(delta)):
+                    return False
+                step = np.abs(delta[:2 * BASIS]).max()
+                if step > 0.5 * self.radius:
+                    delta *= 0.5 * self.radius / step
+                coef = coef + np.c_[delta[:BASIS], delta[BASIS:2 * BASIS]]
+                a, b = a + delta[2 * BASIS], b + delta[2 * BASIS + 1]
+                if not (0.2 < a < 5):
+                    return False
+                if step < 0.005:
+                    break
+        wsum = (self.window * valid).sum()
+        self.inliers = float((rho > 0.25 * self.window).sum() / max(valid.sum(), 1))
+        mk = rho > 0.25 * self.window
+        self.ncc = _ncc(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
+        self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
+                           + 30.0 * (1.0 - self.inliers))
+        if wsum <= 0 or self.inliers < 0.5 or self.ncc < 0.8:
+            return False
+        if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
+            return False
+        self.coef, self.gain, self.bias = coef, a, b
+        return True
+
+    def anchor(self, V) -> np.ndarray:
+        return V[self.mesh.anchor_index] + self.coef[0]
+
+    def local_points(self, V, k: int = 5):
+        """A ``k x k`` grid over the patch: first-frame points and their current positions
+        under the mesh plus the local correction (for the orientation's local motion)."""
+        lin = np.linspace(-1, 1, k)
+        gx, gy = np.meshgrid(lin, lin)
+        d = np.c_[gx.ravel(), gy.ravel()] * 0.7
+        P = self.a0 + d * self.radius
+        idx, wts = self.mesh.barycentric(P)
+        return P, self.mesh.warp(V, idx, wts) + _basis(d) @ self.coef
