@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..domain.errors import JewelError
 from .features import match_reference
 from .homography import (
     DegenerateHomography,
@@ -44,6 +45,11 @@ from .homography import (
 )
 
 MIN_REGION = 8
+MIN_TEXTURE = 0.1
+"""Smallest trackable texture: root mean square image gradient (grey levels per pixel) in the
+region's weakest direction at a 3-pixel scale. Sensor noise alone gives under 0.05 up to a
+noise of 3 grey levels; a printed photograph at 10 % contrast 0.3; a plain weave 1 and more."""
+TEXTURE_SCALE = 3.0
 HOMOGRAPHY_FLOOR = 0.05
 """Smallest weight of a mesh vertex in the orientation homography (occluded vertices follow
 the smoothness prior and still carry some information)."""
@@ -93,6 +99,34 @@ class FrameResult:
     condition: float | None = None
     mesh: np.ndarray | None = field(default=None, repr=False)
     note: str = ""
+
+
+class NotEnoughTexture(JewelError):
+    """The marked region is too plain to be tracked (the tracker refuses it at the start)."""
+
+    def __str__(self) -> str:
+        return (f"{self.field}: cannot track: not enough texture in {self.value} "
+                f"({self.expected})")
+
+
+def region_texture(gray: np.ndarray, region) -> float:
+    """Root mean square gradient (grey levels per pixel, at :data:`TEXTURE_SCALE`) of the
+    region in its weakest direction: the smallest eigenvalue of the structure tensor."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(round(v)) for v in region)
+    h, w = gray.shape
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return 0.0
+    m = int(3 * TEXTURE_SCALE) + 2
+    X0, Y0, X1, Y1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
+    f = cv2.GaussianBlur(gray[Y0:Y1, X0:X1].astype(np.float32), (0, 0), TEXTURE_SCALE)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0]
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0]
+    gx, gy = gx.astype(np.float64), gy.astype(np.float64)
+    S = np.array([[np.mean(gx * gx), np.mean(gx * gy)], [np.mean(gx * gy), np.mean(gy * gy)]])
+    return float(np.sqrt(max(np.linalg.eigvalsh(S)[0], 0.0)))
 
 
 def to_gray8(frame) -> np.ndarray:
@@ -243,6 +277,12 @@ class ClothTracker:
         h, w = g.shape
         self.K = default_intrinsics(w, h) if K is None else np.asarray(K, float)
         x0, y0, x1, y1 = region
+        tex = region_texture(g, region)
+        if not tex >= MIN_TEXTURE:
+            raise NotEnoughTexture(
+                "--region", ",".join(f"{v:g}" for v in region),
+                f"gradient {tex:.3f} grey levels/px in its weakest direction, need "
+                f"{MIN_TEXTURE}: mark a region with a visible pattern, print or weave")
         side = max(x1 - x0, y1 - y0)
         spacing = self.opt.spacing or max(side / max(self.opt.cells, 1), 2.0)
         self.mesh = Mesh(region, anchor, spacing, g.shape)

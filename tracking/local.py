@@ -9,13 +9,14 @@ anchor (``2 * radius + 1`` pixels a side, every pixel, a Gaussian window) is map
 
     x(p) = M(p) + sum_k c_k b_k((p - a0) / radius),   b = [1, u, v, u^2, u v, v^2]
 
-where ``M`` is the current mesh warp and the 12 coefficients ``c`` (a quadratic displacement
+where ``M`` is the current mesh warp (itself smoothed over the patch into the same quadratic
+basis, so that its kinks between triangles do not bias the patch) and the 12 coefficients ``c`` (a quadratic displacement
 field per axis) are estimated by robust Gauss-Newton (Tukey weights from the MAD of the
-residuals) against the first frame, with a gain and an offset of the patch's own (local
-shading). Because the basis holds no prior towards the mesh, nothing pulls the anchor back to
+residuals) against the first frame, with a gain, a gain gradient across the patch and an
+offset of the patch's own (the local shading of a fold). Because the basis holds no prior towards the mesh, nothing pulls the anchor back to
 the global motion; because the reference is the first frame, nothing accumulates. The
 coefficients carry over from frame to frame (a travelling bend moves little between frames).
-The anchor is ``x(a0) = M(a0) + c_0``; the local affine part gives the orientation its local
+The anchor is ``x(a0)``; the local affine part gives the orientation its local
 in-plane motion (:meth:`AnchorPatch.local_points`).
 
 The refinement is refused (the mesh's anchor plus the last correction is used) when the patch
@@ -117,6 +118,8 @@ class AnchorPatch:
         self.B = _basis(d)
         self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / 0.6 ** 2)
         self.idx, self.wts = mesh.barycentric(self.P0)
+        sw = np.sqrt(self.window)[:, None]
+        self._fit = np.linalg.pinv(self.B * sw) * sw.T  # (BASIS, N)
         self.mesh = mesh
         self.sigmas, self.iterations = tuple(sigmas), tuple(iterations)
         t = template.astype(np.float32)
@@ -132,6 +135,7 @@ class AnchorPatch:
         self.quadratic = quadratic
         self.coef = np.zeros((BASIS, 2))
         self.gain, self.bias = 1.0, 0.0
+        self.shade = np.zeros(2)
         self.inliers = 0.0
         self.ncc = 0.0
         self.accepted = False
@@ -157,9 +161,14 @@ class AnchorPatch:
         return [(cv2.GaussianBlur(img, (0, 0), s) if s > 0 else img)[yi, xi].astype(np.float64)
                 for s in self.sigmas]
 
+    def mesh_coef(self, V) -> np.ndarray:
+        """The mesh warp over the patch as a quadratic field (window-weighted least squares):
+        the refinement starts from the mesh without its kinks between triangles."""
+        return self._fit @ self.mesh.warp(V, self.idx, self.wts)
+
     def base(self, V) -> np.ndarray:
-        """Positions of the patch pixels under the mesh warp ``V`` (N, 2)."""
-        return self.mesh.warp(V, self.idx, self.wts)
+        """Positions of the patch pixels under the (smoothed) mesh warp ``V`` (N, 2)."""
+        return self.B @ self.mesh_coef(V)
 
     def positions(self, V, coef=None) -> np.ndarray:
         return self.base(V) + self.B @ (self.coef if coef is None else coef)
@@ -192,20 +201,21 @@ class AnchorPatch:
         except np.linalg.LinAlgError:
             d = np.asarray(motion, float)
         d = d / max(np.hypot(*d), 1e-9)
-        saved = (self.coef.copy(), self.gain, self.bias)
+        saved = (self.coef.copy(), self.gain, self.bias, self.shade.copy())
         best = None
         for L in smears:
-            self.coef, self.gain, self.bias = saved
+            self.coef, self.gain, self.bias, self.shade = saved
             self.T = self._templates(L / max(np.sqrt(abs(np.linalg.det(J))), 1e-3), d)
             ok = self._refine(gray, V, reset) or (not reset and self._refine(gray, V, True))
             if ok and (best is None or self._cost < best[0]):
-                best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.inliers,
-                        self.ncc, self.T)
+                best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.shade,
+                        self.inliers, self.ncc, self.T)
         self.accepted = best is not None
         if best is None:
-            self.coef, self.gain, self.bias = saved
+            self.coef, self.gain, self.bias, self.shade = saved
             return False
-        _, self._smear, self.coef, self.gain, self.bias, self.inliers, self.ncc, self.T = best
+        (_, self._smear, self.coef, self.gain, self.bias, self.shade, self.inliers, self.ncc,
+         self.T) = best
         return True
 
     def local_jacobian(self, V) -> np.ndarray:
@@ -227,6 +237,8 @@ class AnchorPatch:
         base = self.base(V)
         coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
         a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
+        shade = np.zeros(2) if reset else self.shade.copy()
+        uv = self.B[:, 1:3]
         h, w = gray.shape
         n = len(base)
         for sig, T, iters in zip(self.sigmas, self.T, self.iterations):
@@ -252,21 +264,22 @@ class AnchorPatch:
                     return False
                 smp = _sample(stack, X).astype(np.float64)
                 Iw, Ix, Iy = smp[:, 0], smp[:, 1], smp[:, 2]
-                r = Iw - (a * T + b)
+                r = Iw - ((a + uv @ shade) * T + b)
                 rv = r[valid]
                 sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
-                J = np.empty((n, 2 * BASIS + 2))
+                J = np.empty((n, 2 * BASIS + 4))
                 J[:, :BASIS] = Ix[:, None] * self.B
                 J[:, BASIS:2 * BASIS] = Iy[:, None] * self.B
                 J[:, 2 * BASIS] = -T
                 J[:, 2 * BASIS + 1] = -1.0
+                J[:, 2 * BASIS + 2:] = -T[:, None] * uv  # shading across the patch
                 Jw = J * rho[:, None]
                 Hm = J.T @ Jw
                 g = Jw.T @ r
                 dmean = max(np.trace(Hm[:2 * BASIS, :2 * BASIS]) / (2 * BASIS), 1e-6)
-                reg = np.full(2 * BASIS + 2, 1e-4 * dmean)
+                reg = np.full(2 * BASIS + 4, 1e-4 * dmean)
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
@@ -283,6 +296,7 @@ class AnchorPatch:
                     delta *= 0.5 * self.radius / step
                 coef = coef + np.c_[delta[:BASIS], delta[BASIS:2 * BASIS]]
                 a, b = a + delta[2 * BASIS], b + delta[2 * BASIS + 1]
+                shade = np.clip(shade + delta[2 * BASIS + 2:], -0.5 * a, 0.5 * a)
                 if not (0.2 < a < 5):
                     return False
                 if step < 0.005:
@@ -297,11 +311,11 @@ class AnchorPatch:
             return False
         if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
             return False
-        self.coef, self.gain, self.bias = coef, a, b
+        self.coef, self.gain, self.bias, self.shade = coef, a, b, shade
         return True
 
     def anchor(self, V) -> np.ndarray:
-        return V[self.mesh.anchor_index] + self.coef[0]
+        return self.mesh_coef(V)[0] + self.coef[0]
 
     def local_points(self, V, k: int = 5):
         """A ``k x k`` grid over the patch: first-frame points and their current positions
@@ -310,5 +324,4 @@ class AnchorPatch:
         gx, gy = np.meshgrid(lin, lin)
         d = np.c_[gx.ravel(), gy.ravel()] * 0.7
         P = self.a0 + d * self.radius
-        idx, wts = self.mesh.barycentric(P)
-        return P, self.mesh.warp(V, idx, wts) + _basis(d) @ self.coef
+        return P, _basis(d) @ (self.mesh_coef(V) + self.coef)
