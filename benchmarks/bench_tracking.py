@@ -1,19 +1,29 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark of the cloth tracker: error against run time, and drift; rigid wrist rows.
+"""Benchmark of the cloth tracker against two strong simple peers, on sequences it was and was
+not tuned on, on real clips (forward-backward), end to end at 1280x720; rigid wrist rows.
 
-    .venv/bin/python benchmarks/bench_tracking.py [--quick] [--out benchmarks/out]
+    .venv/bin/python benchmarks/bench_tracking.py [--split tuning|held-out|all] [--quick]
+        [--out benchmarks/out] [--no-readme]
 
-Sequences come from :mod:`jewel_mirror.tracking.synthetic` (astronaut photograph, smooth
-perspective tilt + roll + zoom + travelling bend + stretch, camera noise sigma 1 grey level =
-the "clean" sequence). For several mesh resolutions (cells along the region's long side),
-pyramid levels, finest pixel strides and prediction flow methods (pyramidal LK on the mesh
-vertices, DIS dense flow, Farneback dense flow, constant velocity) at 640x480 and 1280x720 it
-prints mean/max anchor error (px), mean/max orientation error (deg) and milliseconds per frame
-(tracking only; the decode time of the video file is measured separately), and plots error
-against ms/frame to ``OUT/bench_tracking.png``. Drift: anchor error at frame 300 vs frame 30
-(mean over a +-5 frame window) with and without analysis by synthesis. Rigid wrist
-(``--rigid-only`` for just these rows): the cylinder tracker with points only and with the
-silhouette term, at 320x240 and 640x480.
+Every sequence has exact ground truth (see ``SEQUENCES``): photographs and textures warped by
+known perspective sway, travelling bends of several wavelengths and amplitudes, local
+wrinkles, stretching, fast motion with motion blur, exposure drift, occluders
+(:mod:`jewel_mirror.tracking.synthetic`), and cloths simulated and rendered by Blender
+(:func:`jewel_mirror.tracking.blender_sequence.render_cloth_simulation`). Sequences marked
+``held-out`` were never run while the tracker's parameters were chosen; they are reported in
+their own rows. On every sequence, in the same run: the cloth tracker, the first-frame ECC
+patch (affine, 33 px) and pyramidal LK on the anchor alone (:mod:`jewel_mirror.tracking.peers`).
+
+Per tracker: anchor error mean / max (px) over the frames where the anchor is visible (not
+under an occluder, not a black frame or another scene), frames reported lost while the anchor
+is visible, drift (mean error of the last 20 frames over that of frames 20-40), the local
+orientation error (deg; the rotation of the homography of the anchor's neighbourhood against
+the same construction from exact positions) and the median milliseconds per frame (tracking
+alone, this run). Real clips (no ground truth; shipped inside scikit-image): forward-backward
+consistency (track forward, then backward from the last frame's estimate; mean distance
+between the two passes over the clip, and at its first frame). The table goes to stdout and,
+between its markers, into ``benchmarks/README.md``; the plot (error against ms/frame, and the
+error along the 1280x720 travelling-wave sequence) to ``OUT/bench_tracking.png``.
 """
 
 from __future__ import annotations
@@ -31,209 +41,410 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))  # the folder holding jewel_mirror
 
-from jewel_mirror.tracking.cloth import ClothTracker, TrackerOptions  # noqa: E402
+from jewel_mirror.tracking.cloth import ClothTracker, local_homography  # noqa: E402
 from jewel_mirror.tracking.homography import (  # noqa: E402
-    fit_homography,
-    rotation_angle_deg,  # noqa: E402
+    DegenerateHomography,
+    rotation_angle_deg,
     rotation_from_homography,
 )
-from jewel_mirror.tracking.synthetic import make_sequence, smooth_motion, write_video  # noqa: E402
+from jewel_mirror.tracking.peers import EccPatchTracker, LkPointTracker  # noqa: E402
+from jewel_mirror.tracking.synthetic import (  # noqa: E402
+    Wrinkle,
+    fast_motion,
+    make_sequence,
+    smooth_motion,
+    wave_motion,
+    write_video,
+)
+
+TRACKERS = [("cloth", ClothTracker), ("ECC patch", EccPatchTracker), ("LK point", LkPointTracker)]
+GOAL_MEAN, GOAL_MAX, GOAL_DRIFT = 0.3, 1.5, 1.5
+DRIFT_FLOOR = 0.1
+"""Below this mean error (px) in the last 20 frames drift is not judged (noise floor)."""
+README = os.path.join(HERE, "README.md")
+START, END = "<!-- bench_tracking:start -->", "<!-- bench_tracking:end -->"
 
 
-def run(seq, opt):
-    tr = ClothTracker(seq.frames[0], seq.region, seq.anchor, seq.K, opt)
-    res = [tr.first]
-    t0, c0 = time.perf_counter(), time.process_time()
-    for f in seq.frames[1:]:
+def _blender(seed, image, push, wind):
+    def build():
+        from jewel_mirror.tracking.blender_sequence import render_cloth_simulation
+
+        d = tempfile.mkdtemp(prefix="jm-cloth-sim-")
+        return render_cloth_simulation(d, 480, 360, 90, samples=4, image=image, seed=seed,
+                                       push=push, wind=wind, progress=_progress("render"))
+    return build
+
+
+W1 = (Wrinkle((0.25, 0.0), 20, 16, 40, 4, 80), Wrinkle((-0.3, 0.3), 100, 14, 30, 3, 50))
+W2 = (Wrinkle((0.3, -0.2), 60, 14, 50, 3.5, 70), Wrinkle((0.1, 0.35), 150, 12, 35, 3, 45))
+# (name, split, what, builder): held-out rows were never run while parameters were chosen
+SEQUENCES = [
+    ("sway+bend", "tuning", "astronaut 640x480, tilt/roll/zoom, bend 0.8 region, stretch",
+     lambda n: make_sequence(640, 480, n, noise=1.0)),
+    ("wave 1/2 720p", "tuning", "coffee 1280x720, travelling wave 0.5 region 0-6 px, "
+     "exposure, noise 2, occluder",
+     lambda n: make_sequence(1280, 720, 2 * n, image="coffee", motion=wave_motion(6),
+                             wavelength=0.5, noise=2, exposure=0.2,
+                             occluder=(2 * n // 3, 2 * n // 3 + 40, False), seed=2)),
+    ("wave 1", "tuning", "chelsea 640x480, wave 1.0 region 0-4 px",
+     lambda n: make_sequence(640, 480, n, image="chelsea", motion=wave_motion(4),
+                             wavelength=1.0, seed=3)),
+    ("wrinkles", "tuning", "astronaut 640x480, two shaded folds, mild bend",
+     lambda n: make_sequence(640, 480, n, motion=smooth_motion(bend=1.0), wrinkles=W1, seed=4)),
+    ("fast+blur", "tuning", "gravel 640x480, up to 15 px/frame, 1-frame motion blur",
+     lambda n: make_sequence(640, 480, n, image="gravel", motion=fast_motion(15), blur=1.0,
+                             seed=6)),
+    ("weave", "tuning", "fine weave over coffee 640x480, wave 0.5 region 0-4 px",
+     lambda n: make_sequence(640, 480, n, image="weave:coffee", motion=wave_motion(4),
+                             wavelength=0.5, seed=7)),
+    ("low texture", "tuning", "astronaut at 10 % contrast 640x480, sway+bend",
+     lambda n: make_sequence(640, 480, n, image="low:astronaut", seed=5)),
+    ("exposure+noise", "tuning", "retina 640x480, gain +-40 %, noise 3",
+     lambda n: make_sequence(640, 480, n, image="retina", noise=3.0, exposure=0.4, seed=8)),
+    ("Blender cloth A", "tuning", "simulated cloth 480x360 (sphere push, wind), astronaut, lit",
+     lambda n: _blender(0, "astronaut", 0.5, 60.0)()),
+    ("wave 0.35+occl.", "held-out", "rocket 640x480, wave 0.35 region 0-5 px, exposure, "
+     "occluder",
+     lambda n: make_sequence(640, 480, n, image="rocket", motion=wave_motion(5, speed=0.15),
+                             wavelength=0.35, exposure=0.25, noise=1.5,
+                             occluder=(n // 2, n // 2 + 30, False), seed=11)),
+    ("weave wrinkles", "held-out", "fine weave over astronaut 640x480, folds + wave 0.6",
+     lambda n: make_sequence(640, 480, n, image="weave:astronaut", motion=wave_motion(3),
+                             wavelength=0.6, wrinkles=W2, seed=12)),
+    ("fast brick", "held-out", "brick 640x480, up to 12 px/frame, blur, exposure",
+     lambda n: make_sequence(640, 480, n, image="brick", motion=fast_motion(12, period=50),
+                             blur=1.0, exposure=0.2, seed=13)),
+    ("low moon wave", "held-out", "moon (low contrast) 640x480, wave 0.6 region 0-4 px",
+     lambda n: make_sequence(640, 480, n, image="moon", motion=wave_motion(4), wavelength=0.6,
+                             noise=1.5, seed=14)),
+    ("stretch", "held-out", "camera 640x480, 10 % stretch, strong tilts",
+     lambda n: make_sequence(640, 480, n, image="camera",
+                             motion=smooth_motion(1.3, bend=2.0, stretch=0.1), seed=15)),
+    ("Blender cloth B", "held-out", "simulated cloth 480x360, coffee, harder push and wind",
+     lambda n: _blender(3, "coffee", 0.7, 90.0)()),
+]
+
+
+def _progress(what):
+    t0 = time.perf_counter()
+
+    def report(i, n):
+        if i % 30 == 0 or i == n:
+            print(f"  {what}: {i}/{n} frames, {time.perf_counter() - t0:.0f} s", file=sys.stderr,
+                  flush=True)
+    return report
+
+
+def track(cls, frames, region, anchor, K):
+    tr = cls(frames[0], region, anchor, K)
+    res, times = [tr.first], []
+    for f in frames[1:]:
+        t0 = time.perf_counter()
         res.append(tr.step(f))
-    ms = 1000 * (time.perf_counter() - t0) / max(len(seq.frames) - 1, 1)
-    run.cpu_ms = 1000 * (time.process_time() - c0) / max(len(seq.frames) - 1, 1)
-    err = np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan
-                    for r, a in zip(res, seq.anchors)])
-    ang = np.array([rotation_angle_deg(r.rotation, R) if r.rotation is not None else np.nan
-                    for r, R in zip(res, seq.rotations)])
-    return err, ang, ms, sum(r.lost for r in res)
+        times.append(time.perf_counter() - t0)
+    return tr, res, 1000 * float(np.median(times)) if times else 0.0
 
 
-def rigid(n):
-    """The rigid wrist tracker (cylinder) on the synthetic wrist: points only against points +
-    silhouette (occluding contours)."""
+def local_truth(seq, t, radius=16.0, k=5):
+    """Rotation of the anchor's neighbourhood from exact positions (plane homography composed
+    with the affine motion of a k x k grid around the anchor)."""
+    lin = np.linspace(-0.7, 0.7, k) * radius
+    gx, gy = np.meshgrid(lin, lin)
+    P = np.asarray(seq.anchor) + np.c_[gx.ravel(), gy.ravel()]
+    H = local_homography(seq.homographies[t], P, seq.forward(P, float(t)))
+    return rotation_from_homography(H, seq.K)
+
+
+def score(seq, res):
+    vis = np.asarray(seq.visible if seq.visible is not None else np.ones(len(res), bool))
+    e = np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan
+                  for r, a in zip(res, seq.anchors)])
+    ev = e[vis]
+    n = len(e)
+    late, early = np.nanmean(e[max(n - 20, 0):]), np.nanmean(e[20:40]) if n > 40 else np.nan
+    return dict(mean=float(np.nanmean(ev)) if np.any(np.isfinite(ev)) else np.nan,
+                max=float(np.nanmax(ev)) if np.any(np.isfinite(ev)) else np.nan,
+                lost_visible=int(sum(r.lost for r, v in zip(res, vis) if v)),
+                lost=int(sum(r.lost for r in res)), drift=float(late / max(early, 1e-9)),
+                late=float(late), err=e)
+
+
+def run_sequence(name, split, what, build, n):
+    t0 = time.perf_counter()
+    print(f"{name} ({split}): rendering", file=sys.stderr, flush=True)
+    seq = build(n)
+    print(f"{name}: {len(seq.frames)} frames in {time.perf_counter() - t0:.0f} s; tracking",
+          file=sys.stderr, flush=True)
+    row = dict(name=name, split=split, what=what, frames=len(seq.frames),
+               size=f"{seq.frames[0].shape[1]}x{seq.frames[0].shape[0]}")
+    for label, cls in TRACKERS:
+        tr, res, ms = track(cls, seq.frames, seq.region, seq.anchor, seq.K)
+        sc = score(seq, res)
+        sc["ms"] = ms
+        if label == "cloth" and getattr(seq, "forward", None) is not None:
+            ang = []
+            for t, r in enumerate(res):
+                if r.lost or r.rotation is None:
+                    continue
+                try:
+                    ang.append(rotation_angle_deg(r.rotation, local_truth(seq, t)))
+                except DegenerateHomography:
+                    pass
+            sc["deg"] = (float(np.mean(ang)), float(np.max(ang))) if ang else (np.nan, np.nan)
+            sc["radius"] = tr.patch.radius if tr.patch is not None else 0.0
+        row[label] = sc
+    return row, seq
+
+
+def real_clips():
+    """(name, frames, region, anchor): real footage that ships with installed packages."""
+    import cv2
+    import imageio.v3 as iio
+    import skimage
+    from skimage import data
+
+    clips = []
+    gif = os.path.join(os.path.dirname(skimage.__file__), "data", "no_time_for_that_tiny.gif")
+    if os.path.isfile(gif):
+        fr = iio.imread(gif, index=None)[..., :3][..., ::-1]
+        up = [cv2.resize(np.ascontiguousarray(f), (f.shape[1] * 8, f.shape[0] * 8),
+                         interpolation=cv2.INTER_CUBIC) for f in fr]
+        clips.append(("person (GIF, 14x25 x8)", up, (16, 80, 96, 160), (56.0, 120.0)))
+    left, right, _ = data.stereo_motorcycle()
+    pair = [np.ascontiguousarray(left[..., ::-1]), np.ascontiguousarray(right[..., ::-1])]
+    clips.append(("motorcycle stereo pair", pair, (360, 170, 520, 330), (440.0, 250.0)))
+    return clips
+
+
+def forward_backward(cls, frames, region, anchor):
+    from jewel_mirror.tracking.homography import default_intrinsics
+
+    h, w = frames[0].shape[:2]
+    K = default_intrinsics(w, h)
+    _, fwd, ms = track(cls, frames, region, anchor, K)
+    last = fwd[-1]
+    lost = sum(r.lost for r in fwd)
+    if last.lost:
+        return dict(fb=np.nan, fb0=np.nan, lost=lost, ms=ms)
+    dx, dy = last.anchor - np.asarray(anchor)
+    x0, y0, x1, y1 = region
+    reg = (max(x0 + dx, 0), max(y0 + dy, 0), min(x1 + dx, w), min(y1 + dy, h))
+    try:
+        _, bwd, _ = track(cls, frames[::-1], reg, tuple(last.anchor), K)
+    except Exception as e:  # noqa: BLE001 - reported in the table
+        return dict(fb=np.nan, fb0=np.nan, lost=lost, ms=ms, note=str(e))
+    bwd = bwd[::-1]
+    lost += sum(r.lost for r in bwd)
+    d = [np.linalg.norm(f.anchor - b.anchor) for f, b in zip(fwd, bwd)
+         if not f.lost and not b.lost]
+    fb0 = np.linalg.norm(bwd[0].anchor - np.asarray(anchor)) if not bwd[0].lost else np.nan
+    return dict(fb=float(np.mean(d)) if d else np.nan, fb0=float(fb0), lost=lost, ms=ms)
+
+
+def end_to_end(seq):
+    """The command line on an mp4 file: decode (prefetch thread) + track + write, frames/s."""
+    from jewel_mirror.tracking import cli
+
+    d = tempfile.mkdtemp()
+    vid = write_video(seq.frames, os.path.join(d, "clip.mp4"))
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    reg = ",".join(str(int(v)) for v in seq.region)
+    args = p.parse_args([vid, "--region", reg, "--anchor", f"{seq.anchor[0]},{seq.anchor[1]}",
+                         "--out", os.path.join(d, "A.json"), "--quiet"])
+    t0 = time.perf_counter()
+    rc = cli.run(args)
+    el = time.perf_counter() - t0
+    return len(seq.frames) / el, rc
+
+
+def rigid_rows(n):
+    """The rigid wrist tracker (cylinder): points + silhouette, on the tuned synthetic wrist and
+    on a held-out wrist (other radius, twist, tilt, noise and texture phase)."""
     from jewel_mirror.tracking.rigid import CylinderTracker
     from jewel_mirror.tracking.synthetic import make_cylinder_sequence
 
-    print(f"\nrigid wrist (textured cylinder r 30 mm, twist +-25 deg, tilt +-8 deg), {n} frames")
-    print(f"{'size':>9} {'model':>18} | {'mean px':>7} {'max px':>7} {'mean deg':>8} "
-          f"{'max deg':>7} | {'ms/frame':>8} {'cpu ms':>6} {'lost':>4} {'sil':>4}")
-    for (w, h) in [(320, 240), (640, 480)]:
-        s = make_cylinder_sequence(w, h, n)
+    rows = []
+    cases = [("wrist 320x240", "tuning", dict(width=320, height=240)),
+             ("wrist 640x480", "tuning", dict(width=640, height=480)),
+             ("wrist 640x480 r35 twist 35", "held-out",
+              dict(width=640, height=480, radius=35.0, twist=35.0, tilt=12.0, noise=2.0,
+                   seed=9, depth=450.0))]
+    for name, split, kw in cases:
+        s = make_cylinder_sequence(n_frames=n, **kw)
         for sil in (False, True):
             tr = CylinderTracker(s.frames[0], s.region, s.anchor, s.K, s.radius, silhouette=sil)
-            res = [tr.first]
-            t0, c0 = time.perf_counter(), time.process_time()
+            res, times = [tr.first], []
             for f in s.frames[1:]:
+                t0 = time.perf_counter()
                 res.append(tr.step(f))
-            ms = 1000 * (time.perf_counter() - t0) / max(n - 1, 1)
-            cpu = 1000 * (time.process_time() - c0) / max(n - 1, 1)
+                times.append(time.perf_counter() - t0)
             err = np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan
                             for r, a in zip(res, s.anchors)])
             ang = np.array([rotation_angle_deg(r.rotation, R) if not r.lost else np.nan
                             for r, R in zip(res, s.rotations)])
-            used = sum(r.note.endswith("points+silhouette") for r in res)
-            print(f"{w:>4}x{h:<4} {'points+silhouette' if sil else 'points only':>18} | "
-                  f"{np.nanmean(err):7.3f} {np.nanmax(err):7.3f} {np.nanmean(ang):8.3f} "
-                  f"{np.nanmax(ang):7.3f} | {ms:8.1f} {cpu:6.1f} {sum(r.lost for r in res):>4} "
-                  f"{used:>4}", flush=True)
+            rows.append((name, split, "points+silhouette" if sil else "points only",
+                         np.nanmean(err), np.nanmax(err), np.nanmean(ang), np.nanmax(ang),
+                         1000 * np.median(times), sum(r.lost for r in res)))
+            print(f"rigid {name} {rows[-1][2]}: {rows[-1][3]:.3f}/{rows[-1][4]:.3f} px, "
+                  f"{rows[-1][5]:.2f}/{rows[-1][6]:.2f} deg", file=sys.stderr, flush=True)
+    return rows
 
 
-def decode_ms(seq, fourcc_ext):
-    import cv2
-
-    d = tempfile.mkdtemp()
-    p = write_video(seq.frames[:60], os.path.join(d, "v" + fourcc_ext))
-    cap = cv2.VideoCapture(p)
-    t0, n = time.perf_counter(), 0
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
-        n += 1
-    return 1000 * (time.perf_counter() - t0) / max(n, 1)
+def _f(v, nd=2):
+    return "-" if v is None or not np.isfinite(v) else f"{v:.{nd}f}"
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="fewer frames and configurations")
-    ap.add_argument("--out", default=os.path.join(HERE, "out"))
-    ap.add_argument("--frames", type=int, default=0)
-    ap.add_argument("--rigid-only", action="store_true", help="only the rigid wrist rows")
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    n = a.frames or (30 if a.quick else 90)
-    if a.rigid_only:
-        rigid(n)
-        return
-    # (flow, cells, levels, finest stride, smoothness, analysis by synthesis)
-    configs = [("lk", 8, 3, 2, 0.05, True), ("lk", 4, 3, 2, 0.05, True),
-               ("lk", 12, 3, 2, 0.05, True), ("lk", 12, 3, 2, 0.01, True),
-               ("lk", 8, 3, 2, 0.01, True), ("lk", 8, 2, 2, 0.05, True),
-               ("lk", 8, 4, 2, 0.05, True), ("lk", 8, 3, 1, 0.05, True),
-               ("lk", 8, 3, 4, 0.05, True), ("dis", 8, 3, 2, 0.05, True),
-               ("farneback", 8, 3, 2, 0.05, True), ("none", 8, 3, 2, 0.05, True),
-               ("lk", 8, 3, 2, 0.05, False), ("dis", 8, 3, 2, 0.05, False),
-               ("farneback", 8, 3, 2, 0.05, False)]
-    if a.quick:
-        configs = configs[:2] + configs[9:11] + configs[12:13]
-    rows = []
-    warm = make_sequence(320, 240, 5)
-    run(warm, TrackerOptions())  # imports, OpenCV initialisation
-    for flow in ("dis", "farneback"):
-        run(warm, TrackerOptions(flow=flow))
-    print(f"{'size':>9} {'flow':>9} {'cells':>5} {'lev':>3} {'strd':>4} {'smooth':>6} {'AbS':>3} | "
-          f"{'mean px':>7} "
-          f"{'max px':>7} {'mean deg':>8} {'max deg':>7} | {'ms/frame':>8} {'cpu ms':>6} "
-          f"{'lost':>4}")
-    for (w, h) in [(640, 480), (1280, 720)]:
-        seq = make_sequence(w, h, n, noise=1.0)
-        for flow, cells, lev, stride, sm, abs_ in configs:
-            opt = TrackerOptions(flow=flow, cells=cells, levels=lev, finest_stride=stride,
-                                 smoothness=sm, analysis_by_synthesis=abs_)
-            err, ang, ms, lost = run(seq, opt)
-            rows.append((w, h, flow, cells, lev, stride, np.nanmean(err), np.nanmax(err),
-                         np.nanmean(ang), np.nanmax(ang), run.cpu_ms, lost, sm, abs_))
-            print(f"{w:>4}x{h:<4} {flow:>9} {cells:>5} {lev:>3} {stride:>4} {sm:>6} "
-                  f"{'on' if abs_ else 'off':>3} | {rows[-1][6]:7.3f} "
-                  f"{rows[-1][7]:7.3f} {rows[-1][8]:8.3f} {rows[-1][9]:7.3f} | {ms:8.1f} "
-                  f"{run.cpu_ms:6.1f} {lost:>4}", flush=True)
-        # orientation: how much of the error is the bending itself (exact mesh positions give a
-        # homography that is not the plane's), and the same motion without bending/stretching
-        opt = TrackerOptions()
-        tr = ClothTracker(seq.frames[0], seq.region, seq.anchor, seq.K, opt)
-        floor = [rotation_angle_deg(rotation_from_homography(
-            fit_homography(tr.mesh.V0, seq.forward(tr.mesh.V0, t)).H, seq.K), seq.rotations[t])
-            for t in range(n)]
-        flat = make_sequence(w, h, n, noise=1.0, motion=smooth_motion(bend=0.0, stretch=0.0))
-        err, ang, ms, lost = run(flat, opt)
-        print(f"{w}x{h} orientation floor (homography of the exact bent mesh): mean "
-              f"{np.mean(floor):.3f} max {np.max(floor):.3f} deg; same motion without bending: "
-              f"anchor mean {np.nanmean(err):.3f} max {np.nanmax(err):.3f} px, orientation mean "
-              f"{np.nanmean(ang):.3f} max {np.nanmax(ang):.3f} deg")
-        del flat
-        hard = make_sequence(w, h, n, noise=3.0, exposure=0.3, blur=1.0,
-                             occluder=(n // 4, n // 2, False), seed=5)
-        err, ang, ms, lost = run(hard, TrackerOptions())
-        v = hard.visible
-        print(f"{w}x{h} hard (noise 3, exposure +-30 %, motion blur, passing occluder), default: "
-              f"anchor visible mean {np.nanmean(err[v]):.3f} max {np.nanmax(err[v]):.3f} px, "
-              f"anchor under the occluder mean {np.nanmean(err[~v]):.3f} px, orientation mean "
-              f"{np.nanmean(ang):.3f} deg, {ms:.1f} ms/frame, lost {lost}")
-        del hard
-        # end to end: the command line on a video file (decode in a prefetch thread)
-        from jewel_mirror.tracking import cli
+def table(rows, real, e2e, rigid):
+    out = ["Anchor error in pixels over the frames where the anchor is visible (mean / max); "
+           "*lost* = frames reported lost while the anchor is visible; *drift* = mean error of "
+           "the last 20 frames / frames 20-40 (not judged below "
+           f"{DRIFT_FLOOR} px); *deg* = local orientation error mean / max; ms = median per "
+           "frame, tracking alone, this run. Goals (cloth): mean <= "
+           f"{GOAL_MEAN}, max <= {GOAL_MAX}, drift <= {GOAL_DRIFT}, no lost visible frame; "
+           "*beats* = lower mean and lower max than both peers.", "",
+           "| sequence | split | frames | cloth mean / max | lost | drift | deg | ECC patch "
+           "mean / max | LK point mean / max | ms cloth / ECC / LK | goals | beats peers |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        c, e, k = r["cloth"], r["ECC patch"], r["LK point"]
+        drift_ok = c["drift"] <= GOAL_DRIFT or c["late"] <= DRIFT_FLOOR
+        goals = [c["mean"] <= GOAL_MEAN, c["max"] <= GOAL_MAX, drift_ok,
+                 c["lost_visible"] == 0]
+        beats = all(c[m] < p[m] for p in (e, k) for m in ("mean", "max"))
+        miss = [w for w, ok in zip(("mean", "max", "drift", "lost"), goals) if not ok]
+        deg = c.get("deg", (np.nan, np.nan))
+        out.append(
+            f"| {r['name']} ({r['size']}) | {r['split']} | {r['frames']} | "
+            f"{_f(c['mean'], 3)} / {_f(c['max'])} | {c['lost_visible']} | "
+            f"{_f(c['drift'])} | {_f(deg[0], 1)} / {_f(deg[1], 1)} | "
+            f"{_f(e['mean'], 3)} / {_f(e['max'])} ({e['lost_visible']} lost) | "
+            f"{_f(k['mean'], 3)} / {_f(k['max'])} ({k['lost_visible']} lost) | "
+            f"{_f(c['ms'], 1)} / {_f(e['ms'], 1)} / {_f(k['ms'], 1)} | "
+            f"{'met' if not miss else 'missed: ' + ', '.join(miss)} | "
+            f"{'yes' if beats else 'no'} |")
+    out += ["", "Real clips (shipped inside scikit-image; no ground truth): forward-backward "
+            "distance in pixels of the clip as tracked (mean over the clip / at its first "
+            "frame), and lost frames over both passes. Goal (cloth): mean <= 0.5, no lost "
+            "frame.", "",
+            "| clip | frames | cloth FB mean / first | lost | ECC patch FB mean / first | lost "
+            "| LK point FB mean / first | lost |", "|---|---|---|---|---|---|---|---|"]
+    for name, nf, res in real:
+        cells = " | ".join(f"{_f(res[lb]['fb'], 3)} / {_f(res[lb]['fb0'], 3)} | {res[lb]['lost']}"
+                           for lb, _ in TRACKERS)
+        out.append(f"| {name} | {nf} | {cells} |")
+    if e2e:
+        out += ["", f"End to end at 1280x720 (the command line on an mp4 file: decode in a "
+                f"prefetch thread, track, write ANCHORS.json), 2 cores: **{e2e[0]:.1f} "
+                f"frames/s** (goal >= 30; exit code {e2e[1]})."]
+    if rigid:
+        out += ["", "Rigid wrist (cylinder tracker), anchor px and rotation deg, mean / max:",
+                "", "| wrist | split | model | anchor mean / max | rotation mean / max | ms "
+                "| lost |", "|---|---|---|---|---|---|---|"]
+        for r in rigid:
+            out.append(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.3f} / {r[4]:.3f} | "
+                       f"{r[5]:.2f} / {r[6]:.2f} | {r[7]:.1f} | {r[8]} |")
+    return "\n".join(out)
 
-        d = tempfile.mkdtemp()
-        vid = write_video(seq.frames, os.path.join(d, "clip.mp4"))
-        p = argparse.ArgumentParser()
-        cli.add_arguments(p)
-        reg = ",".join(str(int(v)) for v in seq.region)
-        args = p.parse_args([vid, "--region", reg, "--anchor", f"{seq.anchor[0]},{seq.anchor[1]}",
-                             "--out", os.path.join(d, "A.json"), "--quiet"])
-        t0 = time.perf_counter()
-        cli.run(args)
-        el = time.perf_counter() - t0
-        print(f"{w}x{h} command line end to end (mp4v decode + track + write): "
-              f"{len(seq.frames) / el:.1f} fps ({1000 * el / len(seq.frames):.1f} ms/frame wall)")
-        for ext in (".avi", ".mp4"):
-            print(f"{w}x{h} decode+grey {('MJPG' if ext == '.avi' else 'mp4v')}: "
-                  f"{decode_ms(seq, ext):.1f} ms/frame")
-        del seq
-    rigid(n)
-    # drift
-    nd = 120 if a.quick else 310
-    seq = make_sequence(640, 480, nd, noise=1.0)
-    print(f"\ndrift over {nd} frames at 640x480 (anchor error, mean over +-5 frames)")
-    drift = {}
-    for abs_ in (True, False):
-        err, ang, ms, lost = run(seq, TrackerOptions(analysis_by_synthesis=abs_))
-        e30 = np.nanmean(err[25:36])
-        end = min(300, nd - 6)
-        e300 = np.nanmean(err[end - 5:end + 6])
-        drift[abs_] = err
-        print(f"analysis by synthesis {'on ' if abs_ else 'off'}: err@30 {e30:.3f} px, "
-              f"err@{end} {e300:.3f} px, ratio {e300 / max(e30, 1e-9):.2f}, "
-              f"mean {np.nanmean(err):.3f}, orientation mean {np.nanmean(ang):.3f} deg, "
-              f"lost {lost}")
+
+def write_readme(text):
+    block = f"{START}\n{text}\n{END}"
+    body = open(README).read() if os.path.isfile(README) else "# Benchmarks\n"
+    if START in body and END in body:
+        body = body[:body.index(START)] + block + body[body.index(END) + len(END):]
+    else:
+        if "## Tracking" not in body:
+            body = body.rstrip("\n") + "\n\n## Tracking\n\nWritten by "
+            body += "`benchmarks/bench_tracking.py` (do not edit between the markers).\n"
+        body = body.rstrip("\n") + "\n\n" + block + "\n"
+    with open(README, "w") as fh:
+        fh.write(body)
+
+
+def plot(rows, path, wave):
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(1, 2, figsize=(12, 5))
-        marks = {"lk": "o", "dis": "s", "farneback": "^", "none": "x"}
-        for r in rows:
-            c = "tab:blue" if r[0] == 640 else "tab:red"
-            ax[0].scatter(r[10], r[6], marker=marks[r[2]], color=c,
-                          facecolors=c if r[13] else "none")
-            ax[0].annotate(f"{r[2]} c{r[3]} L{r[4]} s{r[5]} k{r[12]}{'' if r[13] else ' noAbS'}",
-                           (r[10], r[6]), fontsize=5)
-        ax[0].set_yscale("log")
-        ax[0].set_xlabel("CPU ms / frame (tracking)")
-        ax[0].set_ylabel("mean anchor error (px)")
-        ax[0].set_title("error vs time (blue 640x480, red 1280x720)")
-        ax[0].axvline(1000 / 30, color="grey", ls="--")
-        for k, v in drift.items():
-            ax[1].plot(v, label=f"analysis by synthesis {'on' if k else 'off'}")
+    except ImportError:
+        print("matplotlib missing: no plot")
+        return
+    fig, ax = plt.subplots(1, 2, figsize=(13, 5))
+    colours = {"cloth": "tab:red", "ECC patch": "tab:blue", "LK point": "tab:green"}
+    for r in rows:
+        for lb, _ in TRACKERS:
+            c = r[lb]
+            ax[0].scatter(c["ms"], max(c["mean"], 1e-3), color=colours[lb],
+                          marker="o" if r["split"] == "tuning" else "*", s=30)
+        ax[0].annotate(r["name"], (r["cloth"]["ms"], max(r["cloth"]["mean"], 1e-3)), fontsize=6)
+    for lb, c in colours.items():
+        ax[0].scatter([], [], color=c, label=lb)
+    ax[0].scatter([], [], color="k", marker="*", label="held-out")
+    ax[0].axhline(GOAL_MEAN, color="grey", ls="--")
+    ax[0].set_xscale("log")
+    ax[0].set_yscale("log")
+    ax[0].set_xlabel("ms / frame (median, tracking alone)")
+    ax[0].set_ylabel("mean anchor error (px, visible frames)")
+    ax[0].set_title("error against time, every sequence")
+    ax[0].legend(fontsize=7)
+    if wave is not None:
+        for lb, _ in TRACKERS:
+            ax[1].plot(wave[lb], color=colours[lb], label=lb, lw=0.8)
         ax[1].set_yscale("log")
         ax[1].set_xlabel("frame")
         ax[1].set_ylabel("anchor error (px)")
-        ax[1].legend()
-        fig.tight_layout()
-        p = os.path.join(a.out, "bench_tracking.png")
-        fig.savefig(p, dpi=110)
-        print("plot:", p)
-    except ImportError:
-        print("matplotlib missing: no plot")
+        ax[1].set_title("1280x720 travelling wave (0.5 region, 0-6 px)")
+        ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print("plot:", path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--split", choices=["tuning", "held-out", "all"], default="all")
+    ap.add_argument("--quick", action="store_true", help="fewer frames (no README update)")
+    ap.add_argument("--only", default="", help="comma-separated sequence names")
+    ap.add_argument("--out", default=os.path.join(HERE, "out"))
+    ap.add_argument("--no-readme", action="store_true")
+    a = ap.parse_args(argv)
+    os.makedirs(a.out, exist_ok=True)
+    n = 60 if a.quick else 150
+    rows, wave = [], None
+    e2e = None
+    only = {s.strip() for s in a.only.split(",") if s.strip()}
+    for name, split, what, build in SEQUENCES:
+        if (a.split != "all" and split != a.split) or (only and name not in only):
+            continue
+        row, seq = run_sequence(name, split, what, build, n)
+        rows.append(row)
+        c = row["cloth"]
+        print(f"{name:18} {split:8} cloth {c['mean']:.3f}/{c['max']:.2f} "
+              f"lost {c['lost_visible']} drift {c['drift']:.2f} | ECC "
+              f"{row['ECC patch']['mean']:.3f}/{row['ECC patch']['max']:.2f} | LK "
+              f"{row['LK point']['mean']:.3f}/{row['LK point']['max']:.2f} | ms "
+              f"{c['ms']:.1f}", flush=True)
+        if name == "wave 1/2 720p":
+            wave = {lb: row[lb]["err"] for lb, _ in TRACKERS}
+            print("end to end at 1280x720", file=sys.stderr, flush=True)
+            e2e = end_to_end(seq)
+        del seq
+    real = []
+    if a.split in ("all", "held-out") and not only:
+        for name, frames, region, anchor in real_clips():
+            res = {lb: forward_backward(cls, frames, region, anchor) for lb, cls in TRACKERS}
+            real.append((name, len(frames), res))
+            print(f"real {name}: " + ", ".join(f"{lb} FB {_f(r['fb'], 3)}/{_f(r['fb0'], 3)} "
+                                                f"lost {r['lost']}" for lb, r in res.items()),
+                  flush=True)
+    rigid = rigid_rows(30 if a.quick else 90) if a.split == "all" and not only else []
+    text = table(rows, real, e2e, rigid)
+    print("\n" + text)
+    plot(rows, os.path.join(a.out, "bench_tracking.png"), wave)
+    if a.split == "all" and not a.quick and not only and not a.no_readme:
+        write_readme(text)
+        print("table written to", README)
 
 
 if __name__ == "__main__":
