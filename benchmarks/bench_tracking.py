@@ -70,8 +70,15 @@ def _blender(seed, image, push, wind):
         from jewel_mirror.tracking.blender_sequence import render_cloth_simulation
 
         d = tempfile.mkdtemp(prefix="jm-cloth-sim-")
-        return render_cloth_simulation(d, 480, 360, 90, samples=4, image=image, seed=seed,
-                                       push=push, wind=wind, progress=_progress("render"))
+        sys.stdout.flush()
+        saved = os.dup(1)  # Blender's render log would bury the table
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+        try:
+            return render_cloth_simulation(d, 480, 360, 90, samples=4, image=image, seed=seed,
+                                           push=push, wind=wind, progress=_progress("render"))
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
     return build
 
 

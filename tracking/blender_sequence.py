@@ -197,7 +197,8 @@ def render_cloth_simulation(out_dir: str, width: int = 320, height: int = 240,
     pinned top edge in front of the camera (gravity along the image's down), the top edge
     swaying by ``sway`` metres, a sphere pushing ``push`` metres into it from behind and a
     turbulent wind of strength ``wind`` (``seed`` varies the sphere's path and the wind's
-    noise); ``push`` and ``sway`` are fractions of the sheet's half side. Ground truth: the anchor vertex's image position from the simulated mesh
+    noise); ``push`` and ``sway`` are fractions of the sheet's half side. Ground truth: the
+    anchor vertex's image position from the simulated mesh
     (evaluated per frame), and whether the camera sees it (a ray cast: a fold in front of it
     hides it). The first frame is the sheet at rest, fronto-parallel. Rotations are the
     identity (the sheet's own motion has no single rotation)."""

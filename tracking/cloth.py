@@ -81,7 +81,7 @@ class TrackerOptions:
     patch_radius: float = 12.0
     """Smallest half side in pixels of the anchor's local refinement patch (:mod:`.local`);
     0 = off (the anchor is the mesh vertex)."""
-    patch_radius_max: float = 48.0
+    patch_radius_max: float = 32.0
     """Largest half side: the patch grows up to it until its texture is rich enough."""
     max_fold: float = 0.05
     """Fraction of flipped triangles above which the mesh is rebuilt from its homography."""
@@ -307,7 +307,8 @@ class ClothTracker:
 
             r = choose_radius(g, anchor, region, self.opt.patch_radius,
                               max(self.opt.patch_radius, self.opt.patch_radius_max))
-            self.patch = AnchorPatch(g, anchor, r, region, self.mesh)
+            if r > 0:
+                self.patch = AnchorPatch(g, anchor, r, region, self.mesh)
         self.first = self._result(0, 1.0, note="first frame")
 
     # ------------------------------------------------------------------ per frame
@@ -329,12 +330,16 @@ class ClothTracker:
             V, inl, ncc = self._refine(g, V)
         else:
             inl, ncc = self._score(g, V)
+        min_inl, min_ncc = self.opt.min_inliers, self.opt.min_ncc
         if self.mesh.folded(V) >= self.opt.max_fold and np.all(np.isfinite(V)):
             # a fold of the mesh is not a loss of the cloth: the mesh is rebuilt from its own
-            # homography (which cannot fold) and refined again; only the image decides
+            # homography (which cannot fold) and refined again; only the image decides, with
+            # the stricter agreement of a re-detection
             V, inl, ncc = self._unfold(g, V)
             note = (note + "; " if note else "") + "mesh unfolded"
-        agrees = inl >= self.opt.min_inliers and ncc >= self.opt.min_ncc
+            min_inl, min_ncc = max(min_inl, 0.5), max(min_ncc, 0.7)
+        s = self._scale(V)
+        agrees = inl >= min_inl and ncc >= min_ncc and 0.2 < s < 5.0
         local = self.patch is not None and np.all(np.isfinite(V)) and self.patch.refine(
             g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
         if not agrees and not (local and self.patch.inliers >= 0.7 and self.patch.ncc >= 0.9):

@@ -10,14 +10,14 @@ anchor (``2 * radius + 1`` pixels a side, every pixel, a Gaussian window) is map
     x(p) = M(p) + sum_k c_k b_k((p - a0) / radius),   b = [1, u, v, u^2, u v, v^2]
 
 where ``M`` is the current mesh warp (itself smoothed over the patch into the same quadratic
-basis, so that its kinks between triangles do not bias the patch) and the 12 coefficients ``c`` (a quadratic displacement
-field per axis) are estimated by robust Gauss-Newton (Tukey weights from the MAD of the
-residuals) against the first frame, with a gain, a gain gradient across the patch and an
-offset of the patch's own (the local shading of a fold). Because the basis holds no prior towards the mesh, nothing pulls the anchor back to
-the global motion; because the reference is the first frame, nothing accumulates. The
-coefficients carry over from frame to frame (a travelling bend moves little between frames).
-The anchor is ``x(a0)``; the local affine part gives the orientation its local
-in-plane motion (:meth:`AnchorPatch.local_points`).
+basis, so that its kinks between triangles do not bias the patch) and the 12 coefficients
+``c`` (a quadratic displacement field per axis) are estimated by robust Gauss-Newton (Tukey
+weights from the MAD of the residuals) against the first frame, with a gain, a gain gradient
+across the patch and an offset of the patch's own (the local shading of a fold). Because the
+basis holds no prior towards the mesh, nothing pulls the anchor back to the global motion;
+because the reference is the first frame, nothing accumulates. The coefficients carry over
+from frame to frame (a travelling bend moves little between frames). The anchor is
+``x(a0)``; the local affine part gives the orientation its local in-plane motion (:meth:`AnchorPatch.local_points`).
 
 The refinement is refused (the mesh's anchor plus the last correction is used) when the patch
 is mostly occluded, when the patch's match is poor, or when the cloth's scale has changed so
@@ -54,11 +54,14 @@ def _gradients(img: np.ndarray, sigma: float):
 
 
 def _patch_pixels(shape, anchor, radius, region):
+    """Integer pixels of the patch inside the frame and the region; every pixel up to a
+    radius of 16, then every second, third... (about 33 x 33 samples at most)."""
     h, w = shape
     ax, ay = float(anchor[0]), float(anchor[1])
     x0, y0, x1, y1 = region
-    xs = np.arange(np.ceil(max(ax - radius, x0, 0)), np.floor(min(ax + radius, x1, w - 1)) + 1)
-    ys = np.arange(np.ceil(max(ay - radius, y0, 0)), np.floor(min(ay + radius, y1, h - 1)) + 1)
+    st = max(1, int(radius // 16))
+    xs = np.arange(np.ceil(max(ax - radius, x0, 0)), np.floor(min(ax + radius, x1, w - 1)) + 1, st)
+    ys = np.arange(np.ceil(max(ay - radius, y0, 0)), np.floor(min(ay + radius, y1, h - 1)) + 1, st)
     px, py = np.meshgrid(xs, ys)
     return np.c_[px.ravel(), py.ravel()]
 
@@ -75,7 +78,7 @@ def anchor_precision(template: np.ndarray, anchor, radius: float, region,
     B = _basis(d)
     w = np.exp(-0.5 * (d ** 2).sum(1) / 0.6 ** 2)
     Ix, Iy, T = gx[yi, xi].astype(float), gy[yi, xi].astype(float), f[yi, xi].astype(float)
-    J = np.c_[Ix[:, None] * B, Iy[:, None] * B, -T, -np.ones_like(T)]
+    J = np.c_[Ix[:, None] * B, Iy[:, None] * B, -T, -np.ones_like(T), -T[:, None] * B[:, 1:3]]
     Hm = (J * w[:, None]).T @ J
     Hm[np.diag_indices_from(Hm)] += 1e-6 * max(np.trace(Hm) / len(Hm), 1e-9)
     try:
@@ -89,13 +92,18 @@ def anchor_precision(template: np.ndarray, anchor, radius: float, region,
 def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
                   largest: float = 48.0) -> float:
     """The smallest patch radius (pixels, ``smallest`` .. ``largest``, at most half the
-    region's longer side) whose predicted precision reaches :data:`PRECISION`."""
+    region's longer side) whose predicted precision reaches :data:`PRECISION`; 0 when even
+    the best one is over twice as imprecise (the anchor's surroundings are too plain: a
+    larger patch would span the very bends it is meant to follow, so the mesh alone
+    places the anchor)."""
     x0, y0, x1, y1 = region
     cap = max(min(largest, 0.5 * max(x1 - x0, y1 - y0)), 4.0)
     r = min(smallest, cap)
-    while r < cap and anchor_precision(template, anchor, r, region) > PRECISION:
+    best = (anchor_precision(template, anchor, r, region), r)
+    while r < cap and best[0] > PRECISION:
         r = min(r * 1.25, cap)
-    return float(r)
+        best = min(best, (anchor_precision(template, anchor, r, region), r))
+    return float(best[1]) if best[0] <= 2 * PRECISION else 0.0
 
 
 def _basis(d: np.ndarray) -> np.ndarray:
@@ -108,7 +116,6 @@ class AnchorPatch:
 
     def __init__(self, template: np.ndarray, anchor, radius: float, region, mesh,
                  sigmas=(2.0, 0.8), iterations=(6, 4), quadratic: float = 0.05):
-        import cv2
 
         r = float(radius)
         self.P0 = _patch_pixels(template.shape, anchor, r, region)
@@ -282,9 +289,12 @@ class AnchorPatch:
                 reg = np.full(2 * BASIS + 4, 1e-4 * dmean)
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
+                # shading across the patch: held near zero unless the data insist
+                reg[2 * BASIS + 2:] = np.diag(Hm)[2 * BASIS + 2:] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
                 g[:2 * BASIS] += reg[:2 * BASIS] * np.r_[coef[:, 0], coef[:, 1]] * (
                     np.r_[[0, 0, 0, 1, 1, 1], [0, 0, 0, 1, 1, 1]])
+                g[2 * BASIS + 2:] += reg[2 * BASIS + 2:] * shade
                 try:
                     delta = -np.linalg.solve(Hm, g)
                 except np.linalg.LinAlgError:

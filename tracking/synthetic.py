@@ -174,8 +174,8 @@ def texture(name: str, width: int, height: int, margin: float) -> np.ndarray:
 
     ``name``: a scikit-image photograph or texture (``astronaut``, ``coffee``, ``brick``,
     ``gravel``...); ``weave:NAME`` a fine plain weave (threads 4 px apart, uneven) over the
-    photograph at 25 % contrast, seen through a lens blur of 0.7 px; ``low:NAME`` the photograph at 10 % contrast, softened
-    (sigma 1.5 px); ``flat`` a uniform grey."""
+    photograph at 25 % contrast, seen through a lens blur of 0.7 px; ``low:NAME`` the
+    photograph at 10 % contrast, softened (sigma 1.5 px); ``flat`` a uniform grey."""
     import cv2
     from skimage import data
 
