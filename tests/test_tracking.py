@@ -61,7 +61,16 @@ def test_clean_sequence_subpixel_and_orientation(clean):
     e = errors(res, clean)
     assert not np.isnan(e).any()
     assert e.mean() < 0.5 and e.max() < 1.0
-    ang = [rotation_angle_deg(r.rotation, R) for r, R in zip(res, clean.rotations)]
+    # the orientation follows the anchor's neighbourhood (bent with the cloth): its truth is
+    # the plane's perspective with the neighbourhood's exact in-plane motion
+    from jewel_mirror.tracking.cloth import local_homography
+
+    lin = np.linspace(-8.4, 8.4, 5)
+    gx, gy = np.meshgrid(lin, lin)
+    P = np.asarray(clean.anchor) + np.c_[gx.ravel(), gy.ravel()]
+    ang = [rotation_angle_deg(r.rotation, rotation_from_homography(
+        local_homography(clean.homographies[t], P, clean.forward(P, float(t))), clean.K))
+        for t, r in enumerate(res)]
     assert np.mean(ang) < 1.5
 
 

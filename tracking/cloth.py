@@ -331,6 +331,7 @@ class ClothTracker:
         else:
             inl, ncc = self._score(g, V)
         min_inl, min_ncc = self.opt.min_inliers, self.opt.min_ncc
+        scale_ok = True
         if self.mesh.folded(V) >= self.opt.max_fold and np.all(np.isfinite(V)):
             # a fold of the mesh is not a loss of the cloth: the mesh is rebuilt from its own
             # homography (which cannot fold) and refined again; only the image decides, with
@@ -338,8 +339,9 @@ class ClothTracker:
             V, inl, ncc = self._unfold(g, V)
             note = (note + "; " if note else "") + "mesh unfolded"
             min_inl, min_ncc = max(min_inl, 0.5), max(min_ncc, 0.7)
-        s = self._scale(V)
-        agrees = inl >= min_inl and ncc >= min_ncc and 0.2 < s < 5.0
+            # a homography fitted to a broken mesh can collapse it onto a plain patch
+            scale_ok = 0.5 < self._scale(V) / max(self._scale(self.V), 1e-9) < 2.0
+        agrees = inl >= min_inl and ncc >= min_ncc and scale_ok
         local = self.patch is not None and np.all(np.isfinite(V)) and self.patch.refine(
             g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
         if not agrees and not (local and self.patch.inliers >= 0.7 and self.patch.ncc >= 0.9):
