@@ -71,6 +71,13 @@ class Pose:
     """Relative non-uniform horizontal stretch (0.05 = 5 %)."""
 
 
+def _sway(w: float, degrees, turns, shifts, rates):
+    """Rotation ``Rz Ry Rx`` by ``degrees[k] * sin(turns[k] * w)`` about x, y, z and the
+    translation ``shifts[k] * sin(rates[k] * w)`` (plane units at depth 1)."""
+    R = rot(*(np.radians(d) * np.sin(f * w) for d, f in zip(degrees, turns)))
+    return R, np.array([a * np.sin(f * w) for a, f in zip(shifts, rates)])
+
+
 def smooth_motion(strength: float = 1.0, bend: float = 3.0, stretch: float = 0.04,
                   period: float = 150.0) -> Callable[[float], Pose]:
     """Slow periodic out-of-plane tilts (up to ~14 deg), in-plane roll, sway, zoom, bending."""
@@ -78,10 +85,8 @@ def smooth_motion(strength: float = 1.0, bend: float = 3.0, stretch: float = 0.0
     def motion(t: float) -> Pose:
         w = 2 * np.pi * t / period
         a = strength
-        R = rot(np.radians(14 * a) * np.sin(w), np.radians(12 * a) * np.sin(0.7 * w),
-                np.radians(8 * a) * np.sin(0.5 * w))
-        T = np.array([0.04 * a * np.sin(0.8 * w), 0.03 * a * np.sin(0.6 * w),
-                      0.08 * a * np.sin(0.4 * w)])
+        R, T = _sway(w, (14 * a, 12 * a, 8 * a), (1.0, 0.7, 0.5), (0.04 * a, 0.03 * a, 0.08 * a),
+                     (0.8, 0.6, 0.4))
         return Pose(R, T, bend * np.sin(0.9 * w) ** 2, 0.3 * t, stretch * np.sin(1.1 * w))
 
     return motion
@@ -96,10 +101,8 @@ def wave_motion(amplitude: float = 6.0, sway: float = 1.0, speed: float = 0.12,
     def motion(t: float) -> Pose:
         w = 2 * np.pi * t / period
         a = sway
-        R = rot(np.radians(6 * a) * np.sin(w), np.radians(5 * a) * np.sin(0.7 * w),
-                np.radians(6 * a) * np.sin(1.3 * w))
-        T = np.array([0.03 * a * np.sin(1.1 * w), 0.02 * a * np.sin(0.9 * w),
-                      0.08 * a * np.sin(0.6 * w)])
+        R, T = _sway(w, (6 * a, 5 * a, 6 * a), (1.0, 0.7, 1.3), (0.03 * a, 0.02 * a, 0.08 * a),
+                     (1.1, 0.9, 0.6))
         return Pose(R, T, amplitude * np.sin(np.pi * t / amplitude_period) ** 2, speed * t, 0.0)
 
     return motion
