@@ -169,7 +169,8 @@ def run_demo(args) -> int:
     ``--no-mirror``, the glTF + pass-graph export of both examples, a turntable capture of the
     example (Cycles) reconstructed as an image-based jewel, a generated mirror recording (a
     person's cloth moving, nothing downloaded) with two anchors tracked, and the mirror
-    preview of the brooch and the image-based jewel worn on it (Cycles, a few samples)."""
+    preview of the brooch and the image-based jewel worn on it (Cycles, a few samples), and the
+    same in the runtime mirror (the web page, in headless Chromium)."""
     from .domain import config
 
     path = EXAMPLES / f"{args.example}.json"
@@ -215,6 +216,10 @@ def run_demo(args) -> int:
                      "--jewel", f"{out / 'image_based'}@beside", "--out", out / "preview.mp4",
                      "--engine", "cycles", "--samples", DEMO_VIDEO["samples"],
                      "--log", out / "preview.log")
+    step("demo: the runtime mirror (the same export, video and anchors in headless Chromium)")
+    _demo_subcommand("mirror", f"{out / 'export' / mirror.stem}.glb@mirror", f"{out / 'image_based'}@beside",
+                     "--video", video, "--anchors", anchors, "--anchors", beside,
+                     "--out", out / "runtime.mp4")
     step(f"demo: done, see {out}")
     return 0
 

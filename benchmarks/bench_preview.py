@@ -67,20 +67,12 @@ OUT = ROOT / "benchmarks" / "out"
 
 def make_clip(folder, w, h, n=3):
     from jewel_mirror.tracking import synthetic
-    from jewel_mirror.tracking.anchors import build_document, write_anchors
-    from jewel_mirror.tracking.cloth import FrameResult
 
     seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5,
                                   region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
     video = os.path.join(folder, "clip.avi")
     seq.save(video)
-    res = [FrameResult(i, i / seq.fps, False, 0.9, seq.anchors[i], seq.homographies[i],
-                       seq.rotations[i]) for i in range(n)]
-    doc = build_document(res, tracker="cloth", video="clip.avi", frame_size=(w, h), fps=seq.fps,
-                         K=seq.K, region=seq.region, anchor=seq.anchor)
-    anchors = os.path.join(folder, "ANCHORS.json")
-    write_anchors(anchors, doc)
-    return video, anchors
+    return video, seq.write_anchors(os.path.join(folder, "ANCHORS.json"), video)
 
 
 def metrics(img, ref, box):

@@ -22,7 +22,7 @@ and its section of ``benchmarks/README.md``.
     .venv/bin/python benchmarks/bench_runtime.py [--quick] [--frames 16] [--ref-samples 128]
         [--gl swiftshader|hardware]
 
-``--quick``: 640x360 only, one Blender frame per mode, reference at 32 samples.
+``--quick``: 640x360 only, the reference at 32 samples.
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ from readme import machine, write_section  # noqa: E402
 
 EXAMPLES = ROOT / "examples"
 SIZES = ((640, 360), (1280, 720))
+SHOWN = ("solitaire", "brooch")
+"""The jewels whose compared frames are shown side by side (benchmarks/out/runtime_vs_preview.png)."""
 
 
 def jewels() -> list[tuple[str, dict, bool]]:
@@ -61,25 +63,17 @@ def jewels() -> list[tuple[str, dict, bool]]:
 def make_clip(folder: Path, w: int, h: int, n: int):
     """A generated mirror recording and its ANCHORS.json from the ground truth."""
     from jewel_mirror.tracking import synthetic
-    from jewel_mirror.tracking.anchors import build_document, write_anchors
-    from jewel_mirror.tracking.cloth import FrameResult
 
     seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5,
                                   region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
     video = folder / f"clip_{w}x{h}.avi"
     synthetic.write_video(seq.frames, str(video), seq.fps)
-    res = [FrameResult(i, i / seq.fps, False, 0.9, seq.anchors[i], seq.homographies[i], seq.rotations[i])
-           for i in range(n)]
-    doc = build_document(res, tracker="cloth", video=video.name, frame_size=(w, h), fps=seq.fps,
-                         K=seq.K, region=seq.region, anchor=seq.anchor)
-    anchors = folder / f"clip_{w}x{h}.ANCHORS.json"
-    write_anchors(anchors, doc)
-    return video, anchors
+    return video, Path(seq.write_anchors(str(folder / f"clip_{w}x{h}.ANCHORS.json"), str(video)))
 
 
 def export_all(folder: Path, items) -> dict[str, Path]:
     files = []
-    for label, data, _held in items:
+    for _label, data, _held in items:
         path = folder / f"{data['name']}.json"
         path.write_text(json.dumps(data))
         files.append(path)
@@ -104,14 +98,15 @@ def runtime_frames(glb, video, anchors, msaa, gl, keep=None):
             if i == keep:
                 picture = rgb
         errors = s.console_errors()
-        gpu = next((line for line in s.log if line.startswith("WebGL 2 on")), "")
+        gpu = next((line.split(";")[0] for line in s.log if line.startswith("WebGL 2 on")), "")
     if errors:
         raise SystemExit(f"the page reported errors: {errors[:3]}")
     return statistics.median(ms[2:] or ms), statistics.median(passes), picture, gpu
 
 
 def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None):
-    """The preview's seconds per frame (median) and the picture of frame ``keep``."""
+    """The preview's seconds per frame (median of the frames after the first) and the picture
+    of frame ``keep``."""
     import bpy
 
     from jewel_mirror.addon import scene as jscene
@@ -123,7 +118,8 @@ def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None)
     inputs, rng = media.load_inputs(str(video), str(anchors))
     scn, state = setup.build_preview(config.parse(cfg_data), inputs, engine=engine, samples=samples,
                                      scene=bpy.context.scene)
-    png = tempfile.mktemp(suffix=".png")
+    fd, png = tempfile.mkstemp(suffix=".png")
+    os.close(fd)
     times, picture = [], None
     for i in frames:
         t0 = time.perf_counter()
@@ -131,8 +127,9 @@ def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None)
         times.append(time.perf_counter() - t0)
         if i == keep:
             picture = rgb
-    os.path.exists(png) and os.unlink(png)
-    return statistics.median(times), picture
+    os.unlink(png)
+    # the first frame also compiles shaders and syncs the scene: the later ones are the cost
+    return statistics.median(times[1:] or times), picture
 
 
 def metrics(img, ref, video_frame):
@@ -154,14 +151,15 @@ def metrics(img, ref, video_frame):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="640x360 only, 1 Blender frame, reference 32 spp")
+    ap.add_argument("--quick", action="store_true", help="640x360 only, reference at 32 samples")
     ap.add_argument("--frames", type=int, default=16, help="frames rendered by the runtime (default 16)")
-    ap.add_argument("--blender-frames", type=int, default=2, help="frames rendered per Blender mode (default 2)")
+    ap.add_argument("--blender-frames", type=int, default=2,
+                    help="frames rendered per Blender mode, the first left out of its time (default 2)")
     ap.add_argument("--ref-samples", type=int, default=128)
     ap.add_argument("--gl", default="swiftshader", choices=["swiftshader", "hardware"])
     args = ap.parse_args(argv)
     if args.quick:
-        args.blender_frames, args.ref_samples = 1, 32
+        args.ref_samples = 32
     sizes = SIZES[:1] if args.quick else SIZES
     from jewel_mirror.cli import blender_session
 
@@ -171,7 +169,7 @@ def main(argv=None) -> int:
     print(f"exporting {len(items)} jewels", file=sys.stderr, flush=True)
     glbs = export_all(tmp, items)
     blender_session()
-    rows, gpu = [], ""
+    rows, gpu, shown = [], "", []
     for w, h in sizes:
         video, anchors = make_clip(tmp, w, h, args.frames)
         import cv2
@@ -187,7 +185,8 @@ def main(argv=None) -> int:
             row = {"jewel": label, "held_out": held, "size": f"{w}x{h}"}
             compare = (w, h) == SIZES[0]
             for msaa in (0, 4):
-                ms, passes, pic, gpu = runtime_frames(glbs[label], video, anchors, msaa, args.gl, keep if compare else None)
+                ms, passes, pic, gpu = runtime_frames(glbs[label], video, anchors, msaa, args.gl,
+                                                      keep if compare else None)
                 row[f"runtime{msaa}_ms"], row["passes"], row[f"runtime{msaa}_pic"] = ms, passes, pic
             bframes = range(keep - args.blender_frames + 1, keep + 1)
             for engine in ("eevee", "cycles"):
@@ -197,6 +196,9 @@ def main(argv=None) -> int:
                 _s, ref = blender_frames(data, video, anchors, "cycles", args.ref_samples, [keep], keep)
                 for mode in ("runtime0", "runtime4", "eevee", "cycles"):
                     row[f"{mode}_psnr"], row[f"{mode}_ssim"] = metrics(row[f"{mode}_pic"], ref, video_frames[keep])
+                if label in SHOWN:
+                    shown.append((label, [row["runtime0_pic"], row["eevee_pic"], row["cycles_pic"], ref],
+                                  video_frames[keep]))
             fastest = min(row["eevee_s"], row["cycles_s"])
             row["speedup"] = fastest * 1000 / row["runtime0_ms"]
             for k in [k for k in row if k.endswith("_pic")]:
@@ -210,7 +212,10 @@ def main(argv=None) -> int:
     OUT.mkdir(exist_ok=True)
     (OUT / "bench_runtime.json").write_text(json.dumps({"rows": rows, "args": vars(args), "gpu": gpu}, indent=1))
     plot(rows)
-    write_section("bench_runtime", text + "\n\n![runtime against the preview](out/bench_runtime.png)")
+    if shown:
+        side_by_side(shown, args.ref_samples)
+    write_section("bench_runtime", text + "\n\n![runtime against the preview](out/bench_runtime.png)\n\n"
+                  "![the jewels in each](out/runtime_vs_preview.png)")
     return 0
 
 
@@ -242,9 +247,34 @@ def report(rows, args, gpu) -> str:
     for r in rows:
         if "runtime0_psnr" not in r:
             continue
-        cells = " | ".join(f"{r[f'{m}_psnr']:.2f} / {r[f'{m}_ssim']:.3f}" for m in ("runtime0", "runtime4", "eevee", "cycles"))
+        cells = " | ".join(f"{r[f'{m}_psnr']:.2f} / {r[f'{m}_ssim']:.3f}"
+                           for m in ("runtime0", "runtime4", "eevee", "cycles"))
         lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {cells} |")
     return "\n".join(lines)
+
+
+def side_by_side(shown, ref_samples):
+    """The jewel's region of the compared frame in each renderer, three times its size."""
+    import cv2
+
+    titles = ["runtime (browser)", "Blender EEVEE 16", "Blender Cycles 16", f"Cycles {ref_samples} (reference)"]
+    strips = []
+    for label, pics, frame in shown:
+        changed = np.abs(pics[-1].astype(np.int16) - frame).max(axis=2) > 8
+        ys, xs = np.nonzero(changed)
+        y0, y1 = max(ys.min() - 12, 0), min(ys.max() + 12, frame.shape[0])
+        x0, x1 = max(xs.min() - 12, 0), min(xs.max() + 12, frame.shape[1])
+        tiles = []
+        for title, pic in zip(titles, pics):
+            tile = cv2.resize(np.ascontiguousarray(pic[y0:y1, x0:x1, ::-1]), None, fx=3, fy=3,
+                              interpolation=cv2.INTER_NEAREST)
+            cv2.putText(tile, f"{label}: {title}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+            tiles.append(tile)
+        strips.append(np.concatenate(tiles, axis=1))
+    width = max(s.shape[1] for s in strips)
+    strips = [np.pad(s, ((0, 4), (0, width - s.shape[1]), (0, 0))) for s in strips]
+    cv2.imwrite(str(OUT / "runtime_vs_preview.png"), np.concatenate(strips, axis=0))
 
 
 def plot(rows):
@@ -256,8 +286,9 @@ def plot(rows):
     fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5))
     labels = [f"{r['jewel']}\n{r['size']}" for r in rows]
     x = np.arange(len(rows))
-    for k, (key, name, scale) in enumerate((("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1),
-                                            ("eevee_s", "Blender EEVEE 16", 1000), ("cycles_s", "Blender Cycles 16", 1000))):
+    modes = (("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1),
+             ("eevee_s", "Blender EEVEE 16", 1000), ("cycles_s", "Blender Cycles 16", 1000))
+    for k, (key, name, scale) in enumerate(modes):
         a.bar(x + (k - 1.5) * 0.2, [r[key] * scale for r in rows], 0.2, label=name)
     a.set_yscale("log")
     a.set_ylabel("ms per frame (log)")
@@ -265,9 +296,10 @@ def plot(rows):
     a.axhline(100, color="grey", lw=0.8, ls="--")
     a.legend(fontsize=8)
     a.set_title("time per frame (SwiftShader on the CPU / Blender on the CPU)")
-    for mode, key_t, scale, marker in (("runtime", "runtime0_ms", 1e-3, "o"), ("runtime, msaa 4", "runtime4_ms", 1e-3, "s"),
-                                       ("EEVEE 16", "eevee_s", 1, "^"), ("Cycles 16", "cycles_s", 1, "v")):
-        pm = {"runtime": "runtime0", "runtime, msaa 4": "runtime4", "EEVEE 16": "eevee", "Cycles 16": "cycles"}[mode]
+    marks = (("runtime", "runtime0", "runtime0_ms", 1e-3, "o"),
+             ("runtime, msaa 4", "runtime4", "runtime4_ms", 1e-3, "s"),
+             ("EEVEE 16", "eevee", "eevee_s", 1, "^"), ("Cycles 16", "cycles", "cycles_s", 1, "v"))
+    for mode, pm, key_t, scale, marker in marks:
         pts = [(r[key_t] * scale, r[f"{pm}_psnr"]) for r in rows if f"{pm}_psnr" in r]
         if pts:
             b.scatter(*zip(*pts), marker=marker, label=mode)

@@ -61,8 +61,6 @@ TRACKERS = [("cloth", ClothTracker), ("ECC patch", EccPatchTracker), ("LK point"
 GOAL_MEAN, GOAL_MAX, GOAL_DRIFT = 0.3, 1.5, 1.5
 DRIFT_FLOOR = 0.1
 """Below this mean error (px) in the last 20 frames drift is not judged (noise floor)."""
-README = os.path.join(HERE, "README.md")
-START, END = "<!-- bench_tracking:start -->", "<!-- bench_tracking:end -->"
 
 
 def _blender(seed, image, push, wind):
@@ -354,20 +352,6 @@ def table(rows, real, e2e, rigid):
     return "\n".join(out)
 
 
-def write_readme(text):
-    block = f"{START}\n{text}\n{END}"
-    body = open(README).read() if os.path.isfile(README) else "# Benchmarks\n"
-    if START in body and END in body:
-        body = body[:body.index(START)] + block + body[body.index(END) + len(END):]
-    else:
-        if "## Tracking" not in body:
-            body = body.rstrip("\n") + "\n\n## Tracking\n\nWritten by "
-            body += "`benchmarks/bench_tracking.py` (do not edit between the markers).\n"
-        body = body.rstrip("\n") + "\n\n" + block + "\n"
-    with open(README, "w") as fh:
-        fh.write(body)
-
-
 def plot(rows, path, wave):
     try:
         import matplotlib
@@ -450,8 +434,9 @@ def main(argv=None):
     print("\n" + text)
     plot(rows, os.path.join(a.out, "bench_tracking.png"), wave)
     if a.split == "all" and not a.quick and not only and not a.no_readme:
-        write_readme(text)
-        print("table written to", README)
+        from readme import write_section
+
+        print("table written to", write_section("bench_tracking", text))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ second); every job starts from an empty factory scene. A failing jewel never sto
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -50,6 +52,21 @@ class Outcome:
     paths: list[str] = field(default_factory=list)
     seconds: float = 0.0
     log: list[str] = field(default_factory=list)
+
+
+@contextlib.contextmanager
+def prints_on_stderr():
+    """Blender prints on file descriptor 1 while it exports in this process: for the duration,
+    descriptor 1 is stderr, so that stdout carries only a command's results."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _cost(cfg) -> float:

@@ -21,7 +21,6 @@ good jewels are written either way.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -47,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from .batch import export_all
+    from .batch import export_all, prints_on_stderr
 
     if args.jobs < 0:
         print(f"error: --jobs: got {args.jobs}, expected 0 or more", file=sys.stderr)
@@ -61,18 +60,9 @@ def run(args) -> int:
         elif not o.ok:
             print(f"[{done}/{total}] FAILED {o.source}: {o.error}", file=sys.stderr, flush=True)
 
-    # Blender prints on file descriptor 1 (in this process with --jobs 1): keep it on stderr
-    # while exporting, so stdout carries only the result lines.
-    sys.stdout.flush()
-    saved = os.dup(1)
-    os.dup2(2, 1)
-    try:
+    with prints_on_stderr():  # Blender's prints (in this process with --jobs 1)
         outcomes = export_all(args.inputs, args.out, args.format, args.jobs, progress,
                               args.collection, getattr(args, "xml", False))
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
     good = [o for o in outcomes if o.ok]
     bad = [o for o in outcomes if not o.ok]
     seconds = time.perf_counter() - t0

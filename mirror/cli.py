@@ -114,20 +114,13 @@ def resolve_jewels(texts, workdir: Path, step=lambda m: None) -> list[tuple[Path
                              "folder, or a jewel file (.json, .toml)")
     if configs:
         from ..domain import config
-        from ..export.batch import export_all
+        from ..export.batch import export_all, prints_on_stderr
 
         for _k, path in configs:
             config.load(path)  # a bad file fails here, before Blender starts
         step(f"exporting {', '.join(str(p) for _k, p in configs)} (Blender's glTF exporter)")
-        sys.stdout.flush()
-        saved = os.dup(1)
-        os.dup2(2, 1)  # Blender prints on descriptor 1: keep stdout for results
-        try:
+        with prints_on_stderr():
             outcomes = export_all([str(p) for _k, p in configs], workdir, "glb", 1, None)
-        finally:
-            sys.stdout.flush()
-            os.dup2(saved, 1)
-            os.close(saved)
         for (k, path), o in zip(configs, outcomes):
             if not o.ok:
                 if o.user_error:

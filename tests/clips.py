@@ -7,35 +7,21 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
 
 def make_clip(folder, n=4, lost=(), fps=30.0, anchor_fps=None, anchor_frames=None, w=64, h=48,
               frames_override=None, anchor_shift=(0.0, 0.0), name="clip"):
+    """(video, ANCHORS.json) of a generated clip: ``n`` frames of ``w`` x ``h`` at ``fps``; the
+    anchors at ``anchor_fps`` for ``anchor_frames`` records, ``lost`` ones lost."""
     from jewel_mirror.tracking import synthetic
-    from jewel_mirror.tracking.anchors import build_document, write_anchors
-    from jewel_mirror.tracking.cloth import FrameResult
 
     seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5, fps=fps,
                                   region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
     frames = seq.frames if frames_override is None else frames_override(seq.frames)
     video = os.path.join(folder, f"{name}.avi")
     synthetic.write_video(frames, video, fps)
-    afps = anchor_fps or fps
-    m = anchor_frames or n
-    res = []
-    for i in range(m):
-        k = min(int(round(i * fps / afps)), n - 1)
-        gone = i in lost
-        a = None if gone else seq.anchors[k] + np.asarray(anchor_shift)
-        res.append(FrameResult(i, i / afps, gone, 0.9, a, None if gone else seq.homographies[k],
-                               None if gone else seq.rotations[k]))
-    doc = build_document(res, tracker="cloth", video=os.path.basename(video), frame_size=(w, h),
-                         fps=afps, K=seq.K, region=seq.region, anchor=seq.anchor)
-    anchors = os.path.join(folder, f"{name}.ANCHORS.json")
-    write_anchors(anchors, doc)
+    anchors = seq.write_anchors(os.path.join(folder, f"{name}.ANCHORS.json"), video, lost=lost,
+                                fps=anchor_fps, records=anchor_frames, shift=anchor_shift)
     return video, anchors
-
 
 
 def second_anchors(anchors, shift, name):

@@ -65,7 +65,7 @@ def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
     assert names == ["beside.ANCHORS.json", "capture", "export", "image_based", "mirror.ANCHORS.json",
-                     "mirror.avi", "preview.log", "preview.mp4", "solitaire_ring.png",
+                     "mirror.avi", "preview.log", "preview.mp4", "runtime.mp4", "solitaire_ring.png",
                      "solitaire_ring.report.csv", "solitaire_ring.report.html",
                      "solitaire_ring.report.json"]
     # the ring's turntable capture, reconstructed and worn beside the brooch
@@ -104,19 +104,20 @@ def _check_demo_mirror(out, stderr):
         assert graph["passes"][-1]["output"] == "screen"
     anchors = json.loads((out / "mirror.ANCHORS.json").read_text())
     assert anchors["frame_count"] == 12 and not any(f["lost"] for f in anchors["frames"])
-    video, preview = cv2.VideoCapture(str(out / "mirror.avi")), cv2.VideoCapture(str(out / "preview.mp4"))
-    frames = 0
-    while True:
-        ok_v, raw = video.read()
-        ok_p, shown = preview.read()
-        if not (ok_v and ok_p):
-            break
-        frames += 1
-        assert shown.shape == raw.shape == (180, 240, 3)
-        # the mirror shows the recording flipped, with the brooch on it: a compact part of the
-        # picture differs from the flipped recording, the rest is the recording
-        changed = np.abs(shown.astype(int) - raw[:, ::-1].astype(int)).max(axis=2) > 40
-        assert 0.005 < changed.mean() < 0.3, (frames, changed.mean())
-    assert frames == 12 and not (ok_v or ok_p)
+    for made in ("preview.mp4", "runtime.mp4"):  # Blender's preview and the web runtime
+        video, preview = cv2.VideoCapture(str(out / "mirror.avi")), cv2.VideoCapture(str(out / made))
+        frames = 0
+        while True:
+            ok_v, raw = video.read()
+            ok_p, shown = preview.read()
+            if not (ok_v and ok_p):
+                break
+            frames += 1
+            assert shown.shape == raw.shape == (180, 240, 3)
+            # the mirror shows the recording flipped, with the brooch on it: a compact part of the
+            # picture differs from the flipped recording, the rest is the recording
+            changed = np.abs(shown.astype(int) - raw[:, ::-1].astype(int)).max(axis=2) > 40
+            assert 0.005 < changed.mean() < 0.3, (made, frames, changed.mean())
+        assert frames == 12 and not (ok_v or ok_p), made
     assert "frame 11 (12/12)" in stderr and "demo: done" in stderr
 

@@ -379,6 +379,23 @@ def test_bad_input_is_named_and_writes_nothing(exports, clip, tmp_path, capsys):
     del other_video
 
 
+def test_a_jewel_file_is_exported_first(clip, tmp_path):
+    """The command takes a jewel file: exported through Blender first, then worn; stdout has only
+    the output's path, the progress goes to stderr."""
+    video, anchors = clip
+    out = tmp_path / "frames"
+    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "mirror", str(ROOT / "examples" / "signet_ring.json"),
+                        "--video", str(video), "--anchors", str(anchors), "--out", str(out), "--frames", "2:5"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.strip() == str(out)
+    assert sorted(p.name for p in out.iterdir()) == ["frame_00002.png", "frame_00003.png", "frame_00004.png"]
+    assert "exporting" in r.stderr and "frame 4 (3/3)" in r.stderr and "SwiftShader" in r.stderr
+    ref = mirrored_frames(video)[3]
+    picture = cv2.imread(str(out / "frame_00003.png"))[..., ::-1]
+    assert diff(picture, ref).max() > 40 and diff(picture, ref).mean() < 20
+
+
 def test_a_failed_run_keeps_the_good_output(exports, clip, tmp_path, capsys):
     """A failure after a good run leaves the good file as it was (atomic output)."""
     from jewel_mirror.cli import main

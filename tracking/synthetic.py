@@ -163,6 +163,31 @@ class Sequence:
     forward: Callable = field(default=None, repr=False)
     """``forward(points (M,2), t) -> (M,2)``: ground-truth position of first-frame points."""
 
+    def write_anchors(self, path: str, video: str, *, lost=(), fps: float | None = None,
+                      records: int | None = None, shift=(0.0, 0.0)) -> str:
+        """ANCHORS.json of the ground truth, what a perfect tracker would write for ``video``:
+        ``records`` records (default one per frame) at ``fps`` (default the sequence's; the
+        nearest frame's truth), those in ``lost`` lost, every anchor moved by ``shift`` px."""
+        import os
+
+        from .anchors import build_document, write_anchors
+        from .cloth import FrameResult
+
+        afps = fps or self.fps
+        n = len(self.frames)
+        res = []
+        for i in range(records or n):
+            k = min(int(round(i * self.fps / afps)), n - 1)
+            gone = i in lost
+            res.append(FrameResult(i, i / afps, gone, 0.9,
+                                   None if gone else self.anchors[k] + np.asarray(shift, float),
+                                   None if gone else self.homographies[k],
+                                   None if gone else self.rotations[k]))
+        h, w = self.frames[0].shape[:2]
+        doc = build_document(res, tracker="cloth", video=os.path.basename(str(video)), frame_size=(w, h),
+                             fps=afps, K=self.K, region=self.region, anchor=self.anchor)
+        return write_anchors(path, doc)
+
     def save(self, video_path: str, npz_path: str | None = None) -> str:
         path = write_video(self.frames, video_path, self.fps)
         if npz_path:

@@ -244,6 +244,10 @@ export class Executor {
         made = opaqueMaterial(mesh.material);
       }
       if (made.note && !this.notes.includes(made.note)) this.notes.push(made.note);
+      if (matrices.some(unevenScale)) {
+        made.material.defines.NONUNIFORM_SCALE = '';
+        made.material.needsUpdate = true;
+      }
       let obj;
       if (matrices.length > 1) { // one draw for every copy of a stone (instancing)
         obj = new THREE.InstancedMesh(mesh.geometry, made.material, matrices.length);
@@ -829,6 +833,13 @@ class Multisample {
     }
     this.proxy.dispose();
   }
+}
+
+/** True when a matrix scales its axes differently (normals then need the inverse transpose). */
+function unevenScale(m) {
+  const e = m.elements;
+  const n = [0, 4, 8].map((k) => Math.hypot(e[k], e[k + 1], e[k + 2]));
+  return Math.max(...n) - Math.min(...n) > 1e-5 * Math.max(...n);
 }
 
 /** The overlay's default texture: a red lattice (as the preview's). */

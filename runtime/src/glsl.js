@@ -1,22 +1,47 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // GLSL shared by the runtime's shaders (GLSL ES 3.00, WebGL 2).
 
-/** Vertex stage of every drawn part: world (= camera) position and normal, instancing aware. */
+/**
+ * Vertex stage of every drawn part: world (= camera) position and normal, instancing aware. The
+ * normal is transformed by the inverse transpose only where a part is scaled unevenly
+ * (NONUNIFORM_SCALE): a rotation with an even scale keeps normals normal.
+ */
 export const PART_VERTEX = /* glsl */ `
 out vec3 vWorldPos;
 out vec3 vWorldNormal;
 out vec2 vUv;
 void main() {
-  mat4 m = modelMatrix;
+  // matrix times vector throughout (a matrix product per vertex costs a software renderer)
 #ifdef USE_INSTANCING
-  m = m * instanceMatrix;
+  vec4 wp = modelMatrix * (instanceMatrix * vec4(position, 1.0));
+#ifdef NONUNIFORM_SCALE
+  vWorldNormal = normalize(transpose(inverse(mat3(modelMatrix) * mat3(instanceMatrix))) * normal);
+#else
+  vWorldNormal = normalize(mat3(modelMatrix) * (mat3(instanceMatrix) * normal));
 #endif
-  vec4 wp = m * vec4(position, 1.0);
+#else
+  vec4 wp = modelMatrix * vec4(position, 1.0);
+#ifdef NONUNIFORM_SCALE
+  vWorldNormal = normalize(transpose(inverse(mat3(modelMatrix))) * normal);
+#else
+  vWorldNormal = normalize(mat3(modelMatrix) * normal);
+#endif
+#endif
   vWorldPos = wp.xyz;
-  vWorldNormal = normalize(transpose(inverse(mat3(m))) * normal);
   vUv = uv;
-  gl_Position = projectionMatrix * viewMatrix * wp;
+  gl_Position = projectionMatrix * (viewMatrix * wp);
 }
+`;
+
+/** What the fragment stage of a drawn part receives and writes; its view geometry. */
+export const PART_FRAGMENT = /* glsl */ `
+precision highp float;
+in vec3 vWorldPos;
+in vec3 vWorldNormal;
+in vec2 vUv;
+out vec4 outColor;
+vec3 toCamera() { return normalize(-vWorldPos); }  // the camera sits at the origin
+vec3 facingNormal() { vec3 N = normalize(vWorldNormal); return gl_FrontFacing ? N : -N; }
 `;
 
 /** Colour helpers: exact sRGB transfer, Rec. 709 luminance. */

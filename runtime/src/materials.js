@@ -6,7 +6,7 @@
 // Every part is shaded in the camera's frame (the world: the camera sits at its origin); a
 // colour pass writes premultiplied linear colour and coverage (alpha) into its RGBA16F target.
 import * as THREE from 'three';
-import { COLOUR, FRESNEL, PART_VERTEX } from './glsl.js';
+import { COLOUR, FRESNEL, PART_FRAGMENT, PART_VERTEX } from './glsl.js';
 
 /** The catalogue's metal: conductor n, k per channel at these wavelengths (docs/export.md). */
 export const METAL_WAVELENGTHS_NM = [650, 550, 450];
@@ -47,12 +47,7 @@ export function reflectiveMaterial(gltfMaterial) {
     roughness: { value: gltfMaterial.roughness ?? 0.1 },
   };
   const fragment = /* glsl */ `
-precision highp float;
-in vec3 vWorldPos;
-in vec3 vWorldNormal;
-in vec2 vUv;
-out vec4 outColor;
-uniform samplerCube envMap;
+${PART_FRAGMENT}uniform samplerCube envMap;
 uniform float envSize;
 uniform vec3 eta;
 uniform vec3 kappa;
@@ -61,9 +56,8 @@ uniform bool useNK;
 uniform float roughness;
 ${FRESNEL}
 void main() {
-  vec3 V = normalize(-vWorldPos);
-  vec3 N = normalize(vWorldNormal);
-  if (!gl_FrontFacing) N = -N;
+  vec3 V = toCamera();
+  vec3 N = facingNormal();
   float c = clamp(dot(N, V), 0.0, 1.0);
   vec3 R = reflect(-V, N);
   vec3 F = useNK ? fresnelConductor(c, eta, kappa) : f0 + (1.0 - f0) * pow(1.0 - c, 5.0);
@@ -92,15 +86,9 @@ export function opaqueMaterial(gltfMaterial) {
   const base = gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [0.8, 0.8, 0.8];
   const uniforms = { baseColour: { value: new THREE.Vector3(...base) } };
   const fragment = /* glsl */ `
-precision highp float;
-in vec3 vWorldPos;
-in vec3 vWorldNormal;
-in vec2 vUv;
-out vec4 outColor;
-uniform vec3 baseColour;
+${PART_FRAGMENT}uniform vec3 baseColour;
 void main() {
-  vec3 N = normalize(vWorldNormal);
-  if (!gl_FrontFacing) N = -N;
+  vec3 N = facingNormal();
   float light = 0.35 + 0.45 * max(dot(N, normalize(vec3(0.3, 0.8, 0.6))), 0.0) + 0.2 * max(N.z, 0.0);
   outColor = vec4(baseColour * light, 1.0);
 }

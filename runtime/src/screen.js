@@ -281,6 +281,25 @@ void main() {
   return screenMaterial('jm_composite_back_to_front:shadow', fragment, uniforms, MIX);
 }
 
+/** What a layer of the composition reads: its colour, its mask (or its own alpha), its depth. */
+const LAYER_INPUTS = /* glsl */ `
+uniform sampler2D colour;
+uniform sampler2D mask;
+uniform sampler2D depth;
+uniform int useMask;
+uniform vec2 clipRange;
+// the view distance of a depth-buffer value (the camera's near and far planes)
+float viewDepth(float d) {
+  float n = clipRange.x, f = clipRange.y;
+  return 2.0 * n * f / (f + n - (2.0 * d - 1.0) * (f - n));
+}
+float coverage(ivec2 p, vec4 c) { return useMask == 1 ? texelFetch(mask, p, 0).r : c.a; }
+`;
+const layerUniforms = () => ({
+  colour: { value: null }, mask: { value: null }, depth: { value: null }, useMask: { value: 0 },
+  clipRange: { value: new THREE.Vector2(0.01, 100) },
+});
+
 /**
  * A layer of the composition: the unit's colour made straight (un-premultiplied) mixed into the
  * picture through its blurred mask (or its own alpha). In a z-scope the weight is
@@ -288,34 +307,19 @@ void main() {
  * of other z-keys drawn so far (their accumulators), front = this layer's depth < Z_o.
  */
 export function layerMaterial(others) {
-  const uniforms = {
-    colour: { value: null },
-    mask: { value: null },
-    depth: { value: null },
-    useMask: { value: 0 },
-    clipRange: { value: new THREE.Vector2(0.01, 100) },
-    accumulators: { value: new Array(Math.max(others, 1)).fill(null) },
-  };
+  const uniforms = { ...layerUniforms(), accumulators: { value: new Array(Math.max(others, 1)).fill(null) } };
   const unrolled = Array.from({ length: others }, (_, i) =>
     `    { vec4 o = texelFetch(accumulators[${i}], p, 0); cover = 1.0 - (1.0 - cover) * (1.0 - o.r); zo = min(zo, o.a); }`).join('\n');
   const fragment = /* glsl */ `
-uniform sampler2D colour;
-uniform sampler2D mask;
-uniform sampler2D depth;
-uniform int useMask;
-uniform vec2 clipRange;
+${LAYER_INPUTS}
 #if OTHERS > 0
 uniform sampler2D accumulators[OTHERS];
 #endif
-float viewDepth(float d) {
-  float n = clipRange.x, f = clipRange.y;
-  return 2.0 * n * f / (f + n - (2.0 * d - 1.0) * (f - n));
-}
 void main() {
   ivec2 p = ivec2(gl_FragCoord.xy);
   vec4 c = texelFetch(colour, p, 0);
   vec3 straight = c.a > 0.0 ? c.rgb / c.a : vec3(0.0);
-  float m = useMask == 1 ? texelFetch(mask, p, 0).r : c.a;
+  float m = coverage(p, c);
 #if OTHERS > 0
   {
     float cover = 0.0;
@@ -334,20 +338,12 @@ ${unrolled}
 
 /** A z-key's accumulator: coverage union (r) and nearest view depth (a) of its layers so far. */
 export function accumulateMaterial() {
-  const uniforms = { colour: { value: null }, mask: { value: null }, depth: { value: null }, useMask: { value: 0 }, clipRange: { value: new THREE.Vector2(0.01, 100) } };
+  const uniforms = layerUniforms();
   const fragment = /* glsl */ `
-uniform sampler2D colour;
-uniform sampler2D mask;
-uniform sampler2D depth;
-uniform int useMask;
-uniform vec2 clipRange;
-float viewDepth(float d) {
-  float n = clipRange.x, f = clipRange.y;
-  return 2.0 * n * f / (f + n - (2.0 * d - 1.0) * (f - n));
-}
+${LAYER_INPUTS}
 void main() {
   ivec2 p = ivec2(gl_FragCoord.xy);
-  float m = useMask == 1 ? texelFetch(mask, p, 0).r : texelFetch(colour, p, 0).a;
+  float m = coverage(p, texelFetch(colour, p, 0));
   outColor = vec4(m, m, m, viewDepth(texelFetch(depth, p, 0).r));
 }
 `;

@@ -17,7 +17,7 @@
 // There are no internal bounces: total internal reflection, which sends most light back out of
 // a brilliant's crown, is not modelled here.
 import * as THREE from 'three';
-import { FRESNEL, PART_VERTEX } from './glsl.js';
+import { FRESNEL, PART_FRAGMENT, PART_VERTEX } from './glsl.js';
 
 const FRAUNHOFER_NM = { B: 686.7, D: 589.3, G: 430.8 };
 const RGB_NM = [650, 550, 450];
@@ -62,12 +62,7 @@ export function createStoneMaterial(gltfMaterial, { dispersive, backgrounds }) {
   const unrolled = Array.from({ length: count }, (_, k) => count - 1 - k)
     .map((i) => `  acc += (1.0 - acc.a) * texture(backgrounds[${i}], uv);`).join('\n');
   const fragment = /* glsl */ `
-precision highp float;
-in vec3 vWorldPos;
-in vec3 vWorldNormal;
-in vec2 vUv;
-out vec4 outColor;
-uniform mat4 projectionMatrix;
+${PART_FRAGMENT}uniform mat4 projectionMatrix;
 uniform samplerCube envMap;
 uniform vec3 iors;
 uniform float thickness;
@@ -89,9 +84,8 @@ ${unrolled}
   return acc.rgb + (1.0 - acc.a) * env;
 }
 void main() {
-  vec3 V = normalize(-vWorldPos);
-  vec3 N = normalize(vWorldNormal);
-  if (!gl_FrontFacing) N = -N;
+  vec3 V = toCamera();
+  vec3 N = facingNormal();
   float c = clamp(dot(N, V), 0.0, 1.0);
   vec3 R = reflect(-V, N);
   vec3 envR = textureLod(envMap, R, 0.0).rgb;
