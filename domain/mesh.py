@@ -414,3 +414,42 @@ def facet_polygons(mesh: Mesh) -> list[np.ndarray]:
             continue
         polygons.append(np.array(loop))
     return polygons
+
+
+def convex_planes(vertices, polygons, tolerance: float = 1e-6) -> tuple[np.ndarray | None, str]:
+    """The planes ``n . x <= d`` (``(k, 4)``: unit outward normal and offset, one per distinct
+    plane) of a closed convex polyhedron given by its planar polygons (vertex index loops,
+    counter-clockwise seen from outside), and ``""``; or ``(None, why)`` when it is not one: a
+    polygon that is not planar or has no area, a vertex outside some facet's plane (not convex),
+    fewer than four planes (no volume). ``tolerance`` is relative to the polyhedron's size.
+
+    A cut stone is such a polyhedron (an intersection of facet half-spaces): a ray inside it
+    leaves through the nearest plane it heads towards."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    if not len(v):
+        return None, "no vertices"
+    size = float(np.ptp(v, axis=0).max())
+    if not np.isfinite(size) or size <= 0:
+        return None, "no extent"
+    tol = tolerance * size
+    planes: list[np.ndarray] = []
+    for k, loop in enumerate(polygons):
+        p = v[np.asarray(loop, dtype=np.int64)]
+        n = np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)  # Newell: the loop's area vector
+        length = float(np.linalg.norm(n))
+        if not length > tol * tol:
+            return None, f"polygon {k} has no area"
+        n = n / length
+        d = p @ n
+        if float(np.ptp(d)) > 2 * tol:
+            return None, f"polygon {k} is not planar ({float(np.ptp(d)) / size:.2g} of the size)"
+        plane = np.append(n, d.mean())
+        if not any(float(q[:3] @ n) > 1 - 1e-9 and abs(q[3] - plane[3]) <= tol for q in planes):
+            planes.append(plane)
+    if len(planes) < 4:
+        return None, f"{len(planes)} planes bound no volume"
+    table = np.array(planes)
+    outside = float((v @ table[:, :3].T - table[:, 3]).max())
+    if outside > tol:
+        return None, f"not convex (a vertex {outside / size:.2g} of the size outside a facet's plane)"
+    return table, ""

@@ -31,6 +31,8 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
   transmission, IOR and volume filled from the catalogue here, so the file is right either way.
   A designer's own material (:mod:`.selection`) gets dispersion (and the volume it needs) from
   its Abbe number, and its pass ids.
+* ``gather_mesh_hook``: a stone's mesh gets its facet planes (``extras.jewel_mirror.planes``,
+  :func:`stone_planes`), or the reason it has none.
 * ``gather_gltf_extensions_hook``: ``extras.jewel_mirror`` at the root: format, version, the
   pass graph's file name, the variants.
 
@@ -329,12 +331,63 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             info["passes"] = list(ctx.material_passes[name])
         _extras(gltf2_material)[EXTRAS_KEY] = info
 
+    # --- meshes ------------------------------------------------------------------------------
+    @_recorded
+    def gather_mesh_hook(self, gltf2_mesh, blender_mesh, blender_object, vertex_groups, modifiers,
+                         materials, export_settings):
+        """A stone's mesh (a gem or any transmissive material) carries its facet planes in
+        ``extras.jewel_mirror.planes`` (glTF axes, metres; :func:`stone_planes`), or why it has
+        none (``planes_refused``: not convex, not planar): a runtime traces light inside it."""
+        if self.context is not None and self.context.bare:
+            return
+        if not any(_refractive(m) for m in materials or () if m is not None):
+            return
+        planes, why = stone_planes(blender_mesh)
+        info = {"planes": None, "planes_refused": why} if planes is None else \
+            {"planes": [[float(f"{x:.9g}") for x in row] for row in planes]}
+        _extras(gltf2_mesh)[EXTRAS_KEY] = info
+
     # --- root --------------------------------------------------------------------------------
     @_recorded
     def gather_gltf_extensions_hook(self, gltf2_plan, export_settings):
         if self.context is None or self.context.bare or not self.context.root_extras:
             return
         _extras(gltf2_plan)[EXTRAS_KEY] = dict(self.context.root_extras)
+
+
+def _refractive(mat) -> bool:
+    """A stone's material: one of our gems, or a designer's material that transmits light."""
+    props = getattr(mat, "jewel_material", None)
+    if props is not None and props.kind == "gem":
+        return True
+    if props is not None and props.kind == "metal":
+        return False
+    from .selection import _principled
+
+    bsdf = _principled(mat)
+    return bsdf is not None and "Transmission Weight" in bsdf.inputs and \
+        float(bsdf.inputs["Transmission Weight"].default_value) > 0.0
+
+
+def stone_planes(mesh):
+    """``(planes, why)`` of a Blender mesh, in glTF axes (Blender's ``(x, y, z)`` is glTF's
+    ``(x, z, -y)``) and metres: :func:`jewel_mirror.domain.mesh.convex_planes` of its polygons
+    (a cut stone's polygons are its facets)."""
+    import numpy as np
+
+    from ..domain.mesh import convex_planes
+
+    co = np.empty(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    gltf = np.stack([co[:, 0], co[:, 2], -co[:, 1]], axis=1)
+    starts = np.empty(len(mesh.polygons), np.int64)
+    totals = np.empty(len(mesh.polygons), np.int64)
+    mesh.polygons.foreach_get("loop_start", starts)
+    mesh.polygons.foreach_get("loop_total", totals)
+    loops = np.empty(len(mesh.loops), np.int64)
+    mesh.loops.foreach_get("vertex_index", loops)
+    return convex_planes(gltf, [loops[a:a + n] for a, n in zip(starts, totals)])
 
 
 def _role_of(obj) -> str:

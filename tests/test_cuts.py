@@ -370,3 +370,46 @@ def test_heart_has_its_cleft():
     assert top - centre_top > 0.1 * stone.length  # the notch is there (default 15 % deep)
     assert cuts.facet_counts(stone)["cleft"] == 2
     assert mesh.check(stone.mesh).ok
+
+
+def test_every_cut_is_its_convex_planes():
+    """A cut stone is the intersection of its facet planes: one plane per facet, every vertex
+    inside all of them, and a point is inside the stone exactly when it is inside every plane
+    (the runtime's gem shader traces rays against these planes)."""
+    from jewel_mirror.domain.cuts import CUT_NAMES, build_stone
+    from jewel_mirror.domain.mesh import convex_planes, facet_polygons
+
+    rng = np.random.default_rng(7)
+    for cut in CUT_NAMES:
+        stone = build_stone(cut, 6.5)
+        planes, why = convex_planes(stone.mesh.vertices, facet_polygons(stone.mesh))
+        if cut == "heart":  # its cleft makes it concave: refused, said why
+            assert planes is None and "not convex" in why
+            continue
+        assert planes is not None, (cut, why)
+        assert len(planes) == stone.mesh.facet_count(), cut
+        np.testing.assert_allclose(np.linalg.norm(planes[:, :3], axis=1), 1.0)
+        lo, hi = stone.mesh.bounds()
+        pts = rng.uniform(lo - 0.5, hi + 0.5, size=(4000, 3))
+        inside_planes = np.all(pts @ planes[:, :3].T <= planes[:, 3], axis=1)
+        from scipy.spatial import Delaunay
+
+        inside_mesh = Delaunay(stone.mesh.vertices).find_simplex(pts) >= 0  # the hull: the stone
+        assert (inside_planes == inside_mesh).mean() > 0.999, cut
+
+
+def test_convex_planes_refuses_what_bounds_no_stone():
+    from jewel_mirror.domain.mesh import convex_planes
+
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    assert convex_planes(square, [[0, 1, 2, 3]])[0] is None  # one plane: no volume
+    cube = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
+    faces = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    planes, why = convex_planes(cube, faces)
+    assert planes is not None and len(planes) == 6, why
+    warped = cube.copy()
+    warped[7] += [0.0, 0.0, 0.2]  # one corner out of its three facets' planes
+    assert convex_planes(warped, faces)[1].startswith("polygon")
+    assert convex_planes(np.zeros((3, 3)), [[0, 1, 2]]) == (None, "no extent")
+    flat = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 1]], float)
+    assert "no area" in convex_planes(flat, [[0, 1, 2]])[1]

@@ -1,0 +1,240 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Gems: light traced inside the cut's convex polytope, exactly, per pixel.
+//
+// A cut stone is the intersection of its facets' half-spaces (the export gives their planes per
+// stone mesh, docs/export.md), so a ray inside it leaves through the nearest plane it heads
+// towards: no mesh, no BVH, no baked normals. Per pixel, in the stone's own frame (instances
+// carry only their transforms; rotations with an even scale):
+//
+// * the entry: the exact unpolarised dielectric Fresnel reflectance R at the facet, R of the
+//   environment reflected, 1 - R refracted in;
+// * at every internal hit, the exit plane found analytically; Beer-Lambert absorption per
+//   channel over the segment (the catalogue's coefficient, per mm); the Fresnel split from the
+//   inside: the transmitted part leaves and shows what lies that way (the cube map, and the
+//   parts behind the stone through the pass graph's background inputs where the graph says the
+//   stone refracts them), the reflected part goes on; total internal reflection where the angle
+//   passes the critical one;
+// * a bounce limit, after which what is left of the light leaves along its next direction
+//   (accounted for, not dropped: a clear stone in a uniform environment shows that
+//   environment exactly, whatever the limit);
+// * dispersion: three traces at the per-channel IORs of the export (its `iors`), each keeping its
+//   own channel; left out per stone below a B-G threshold, and for stones small on screen.
+//
+// Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
+// bounce limit is min(limit, max(1, ceil(log2(s)))) (a 4-pixel melee: 2; a 256-pixel stone: 8)
+// and dispersion only from 16 pixels up; benchmarks/bench_gems.py measures what it costs.
+import * as THREE from 'three';
+import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
+
+/** Largest plane table a stone may have (uniform vectors; the largest cut has 134). */
+export const MAX_PLANES = 200;
+export const DISPERSION_MIN_BG = 0.02;
+/** Stones below this many pixels across are traced without dispersion. */
+export const DISPERSION_MIN_PX = 16;
+
+const VERTEX = /* glsl */ `
+uniform float pxPerUnit;
+uniform float stoneRadius;
+uniform float bounceLimit;
+out vec3 vWorldPos;
+out vec3 vWorldNormal;
+out vec2 vUv;
+out vec3 vLocalPos;
+flat out vec3 vL0;
+flat out vec3 vL1;
+flat out vec3 vL2;
+flat out vec3 vOrigin;
+flat out float vBounces;
+flat out float vSize;
+void main() {
+#ifdef USE_INSTANCING
+  mat4 m = modelMatrix * instanceMatrix;
+#else
+  mat4 m = modelMatrix;
+#endif
+  vec4 wp = m * vec4(position, 1.0);
+  mat3 L = mat3(m);
+  vL0 = L[0];
+  vL1 = L[1];
+  vL2 = L[2];
+  vOrigin = m[3].xyz;
+  vWorldPos = wp.xyz;
+  vWorldNormal = normalize(L * normal);
+  vUv = uv;
+  vLocalPos = position;
+  // the stone's size on the picture: its bounding diameter at its centre's depth
+  float depth = max(-(viewMatrix * m[3]).z, 1e-6);
+  vSize = 2.0 * stoneRadius * length(L[0]) * pxPerUnit / depth;
+  vBounces = clamp(ceil(log2(max(vSize, 1.0))), 1.0, bounceLimit);
+  gl_Position = projectionMatrix * (viewMatrix * wp);
+}
+`;
+
+function fragmentShader(planes, backgrounds, maxBounces) {
+  const unrolled = Array.from({ length: backgrounds }, (_, k) => backgrounds - 1 - k)
+    .map((i) => `    acc += (1.0 - acc.a) * texture(backgrounds[${i}], uv);`).join('\n');
+  return /* glsl */ `
+${PART_FRAGMENT}
+in vec3 vLocalPos;
+flat in vec3 vL0;
+flat in vec3 vL1;
+flat in vec3 vL2;
+flat in vec3 vOrigin;
+flat in float vBounces;
+flat in float vSize;
+uniform mat4 projectionMatrix;
+uniform samplerCube envMap;
+uniform vec4 planes[${planes}];
+uniform vec3 iors;
+uniform vec3 sigma;          // absorption per metre of path, per channel
+uniform float thickness;     // metres: how far behind the stone the parts it refracts lie
+uniform float dispersiveStone;
+uniform float dispersionMinPx;
+#if BACKGROUNDS > 0
+uniform sampler2D backgrounds[BACKGROUNDS];
+#endif
+${FRESNEL}
+${COLOUR}
+const int MAX_BOUNCES = ${maxBounces};
+
+vec3 environment(vec3 d) { return textureLod(envMap, d, 0.0).rgb; }
+
+// the light arriving along -d at world point p, from what lies in direction d
+vec3 seen(vec3 d, vec3 p) {
+  vec3 env = environment(d);
+#if BACKGROUNDS > 0
+  if (dot(d, normalize(p)) > 0.0) { // away from the camera: the parts behind, through the graph
+    vec4 clip = projectionMatrix * vec4(p + d * thickness, 1.0);
+    vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
+    vec4 acc = vec4(0.0);
+${unrolled}
+    return acc.rgb + (1.0 - acc.a) * env;
+  }
+#endif
+  return env;
+}
+
+// radiance towards the camera of the ray entering at the pixel, at refractive index n
+vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, int bounces) {
+  float cosi = clamp(dot(-Dw, Nw), 0.0, 1.0);
+  float F = fresnelDielectric(cosi, n);
+  vec3 result = F * environment(reflect(Dw, Nw));
+  vec3 w = vec3(1.0 - F);
+  vec3 Tw = refract(Dw, Nw, 1.0 / n);
+  vec3 t = Linv * Tw;
+  float tl = length(t);
+  if (!(tl > 0.0)) return result + w * seen(Dw, Pw);
+  t /= tl;
+  vec3 p = vLocalPos;
+  for (int b = 0; b < MAX_BOUNCES; b++) {
+    float sMin = 3.0e38;
+    int j = -1;
+    for (int i = 0; i < ${planes}; i++) {
+      float den = dot(planes[i].xyz, t);
+      if (den > 1e-7) {
+        float s = max((planes[i].w - dot(planes[i].xyz, p)) / den, 0.0);
+        if (s < sMin) { sMin = s; j = i; }
+      }
+    }
+    if (j < 0) break; // a closed polytope always has one: numerical guard only
+    p += t * sMin;
+    w *= exp(-sigma * (sMin * scale));
+    vec3 nl = planes[j].xyz;
+    vec3 nw = normalize(L * nl);
+    vec3 tw = normalize(L * t);
+    vec3 pw = L * p + vOrigin;
+    float Fi = fresnelDielectric(clamp(dot(tw, nw), 0.0, 1.0), 1.0 / n);
+    if (Fi < 1.0) result += w * (1.0 - Fi) * seen(refract(tw, -nw, n), pw);
+    w *= Fi;
+    t = reflect(t, nl);
+    if (b + 1 >= bounces) { // what is left leaves along its next way: accounted, not dropped
+      result += w * seen(normalize(L * t), pw);
+      w = vec3(0.0);
+      break;
+    }
+  }
+  return result;
+}
+
+void main() {
+  vec3 Dw = normalize(vWorldPos);           // from the camera (at the origin) to the pixel
+  vec3 Nw = facingNormal();
+  mat3 L = mat3(vL0, vL1, vL2);
+  float s2 = dot(vL0, vL0);
+  mat3 Linv = transpose(L) / s2;            // rotations with an even scale
+  float scale = sqrt(s2);
+  int bounces = int(vBounces);
+  vec3 colour;
+  if (dispersiveStone > 0.5 && vSize >= dispersionMinPx) {
+    colour.r = trace(iors.r, vWorldPos, Dw, Nw, L, Linv, scale, bounces).r;
+    colour.g = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces).g;
+    colour.b = trace(iors.b, vWorldPos, Dw, Nw, L, Linv, scale, bounces).b;
+  } else {
+    colour = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces);
+  }
+  // never a NaN on the picture: a numerical failure shows the environment behind
+  if (any(isnan(colour)) || any(isinf(colour))) colour = environment(Dw);
+  outColor = vec4(max(colour, 0.0), 1.0);
+}
+`;
+}
+
+/**
+ * The traced material of a stone mesh with a plane table (`planes`: [[nx, ny, nz, d], ...] in
+ * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
+ * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
+ */
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 8 }) {
+  const extras = gltfMaterial.userData?.jewel_mirror ?? {};
+  if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
+  if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
+  const nD = Number(extras.ior ?? gltfMaterial.ior ?? 1.5);
+  const iors = Array.isArray(extras.iors) && extras.iors.length === 3 ? extras.iors.map(Number) : [nD, nD, nD];
+  if (!iors.every((n) => Number.isFinite(n) && n >= 1)) return { material: null, reason: `IORs ${iors} (at least 1)` };
+  const perMm = Array.isArray(extras.absorption_per_mm) ? extras.absorption_per_mm.map(Number) : null;
+  let sigma;
+  if (perMm && perMm.every((x) => Number.isFinite(x) && x >= 0)) {
+    sigma = perMm.map((x) => x * 1000);
+  } else { // KHR_materials_volume: transmittance attenuationColor^(d / attenuationDistance)
+    const att = gltfMaterial.attenuationColor ?? new THREE.Color(1, 1, 1);
+    const dist = gltfMaterial.attenuationDistance;
+    sigma = [att.r, att.g, att.b].map((c) => (Number.isFinite(dist) && dist > 0 ? -Math.log(Math.max(c, 1e-6)) / dist : 0));
+  }
+  const count = Math.min(backgrounds, 8);
+  let radius = 0;
+  for (const [nx, ny, nz, d] of planes) radius = Math.max(radius, Math.abs(d) / Math.max(Math.hypot(nx, ny, nz), 1e-12));
+  const spread = Number(extras.dispersion_bg ?? 0);
+  const uniforms = {
+    envMap: { value: null },
+    planes: { value: planes.map(([x, y, z, d]) => new THREE.Vector4(x, y, z, d)) },
+    iors: { value: new THREE.Vector3(...iors) },
+    sigma: { value: new THREE.Vector3(...sigma) },
+    thickness: { value: Math.max(Number(gltfMaterial.thickness ?? 0.001), 0) },
+    dispersiveStone: { value: dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1 ? 1 : 0 },
+    dispersionMinPx: { value: DISPERSION_MIN_PX },
+    backgrounds: { value: new Array(Math.max(count, 1)).fill(null) },
+    pxPerUnit: { value: 1000 },
+    stoneRadius: { value: radius },
+    bounceLimit: { value: bounceLimit },
+  };
+  const material = new THREE.ShaderMaterial({
+    name: `jm_gem:${gltfMaterial.name}`,
+    glslVersion: THREE.GLSL3,
+    vertexShader: VERTEX,
+    fragmentShader: fragmentShader(planes.length, count, Math.max(1, Math.ceil(bounceLimit))),
+    uniforms,
+    defines: { BACKGROUNDS: count },
+    side: THREE.FrontSide,
+  });
+  return {
+    material,
+    note: null,
+    bind({ env, backgrounds: textures, screen, pxPerUnit }) {
+      uniforms.envMap.value = env;
+      const kept = (textures || []).slice(-Math.max(count, 1));
+      for (let i = 0; i < uniforms.backgrounds.value.length; i++) uniforms.backgrounds.value[i] = kept[i] ?? null;
+      if (pxPerUnit) uniforms.pxPerUnit.value = pxPerUnit;
+      void screen;
+    },
+  };
+}
