@@ -23,8 +23,9 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
   Abbe number) from the catalogue; ``KHR_materials_specular`` stated explicitly for stones (the
   exporter drops it when it has default values, the runtime should not have to guess);
   ``extras.jewel_mirror`` = ``{"kind", "key", "passes", ...}`` (a gem's ``ior``, ``abbe``,
-  ``dispersion_bg`` and per-channel ``iors``, a metal's conductor ``n``, ``k`` and colours, each
-  at ``wavelengths_nm``: R, G, B); ``KHR_materials_volume`` of a gem
+  ``dispersion_bg``, per-channel ``iors`` and ``absorption_per_mm`` (Beer-Lambert, what Cycles'
+  Volume Absorption gives: density x (1 - colour)), a metal's conductor ``n``, ``k`` and colours,
+  each at ``wavelengths_nm``: R, G, B); ``KHR_materials_volume`` of a gem
   in its glTF form, as the exporter would write it from nodes (:func:`gem_volume`). A gem
   material exported *without*
   its glTF form (see :mod:`.gltf`: someone else's export of our group-node material) gets
@@ -295,7 +296,9 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             info.update(ior=round(stone.ior, 6), abbe=round(stone.abbe, 4),
                         dispersion_bg=round(stone.dispersion_bg, 6),
                         iors=[round(n, 6) for n in optics.channel_iors(stone)],
-                        wavelengths_nm=list(optics.RGB_WAVELENGTHS_NM))
+                        wavelengths_nm=list(optics.RGB_WAVELENGTHS_NM),
+                        absorption_per_mm=[round(stone.absorption.density_per_mm * (1.0 - float(c)), 9)
+                                           for c in stone.absorption.colour])
         else:
             metal = catalogue.metal(props.key)
             pbr = gltf2_material.pbr_metallic_roughness

@@ -56,8 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("jewels", nargs="+", metavar="JEWEL[@ANCHOR]",
                    help="NAME.glb of an export (pass graph beside it), a turntable reconstruction "
                         "folder, or a jewel file (exported first)")
-    p.add_argument("--video", required=True, help="the recorded mirror video")
-    p.add_argument("--anchors", required=True, action="append", metavar="[NAME=]ANCHORS.json",
+    p.add_argument("--video", help="the recorded mirror video")
+    p.add_argument("--anchors", action="append", metavar="[NAME=]ANCHORS.json",
                    help="ANCHORS.json of the video, one per anchor (repeatable)")
     p.add_argument("--out", help="output video (.mp4, .mkv, .mov, .avi) or folder of PNGs "
                                  "(required unless --serve)")
@@ -76,6 +76,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gl", choices=["swiftshader", "hardware"], default="swiftshader",
                    help="WebGL on SwiftShader (CPU, default) or the machine's GPU")
     p.add_argument("--serve", action="store_true", help="serve the page for a person instead")
+    studio = p.add_argument_group("studio render (the jewel alone, no video: --environment instead of "
+                                  "--video and --anchors; --out IMAGE.png)")
+    studio.add_argument("--environment", metavar="R,G,B|IMAGE",
+                        help="a constant environment (linear radiance) or an equirectangular image "
+                             "(PNG, HDR, EXR; Blender's world mapping)")
+    studio.add_argument("--view", default="0,90", metavar="YAW,PITCH[,DISTANCE_MM]",
+                        help="where the camera looks from: yaw about the jewel's up axis from its "
+                             "front, pitch above the horizon (90: from above), degrees; distance "
+                             "to its centre (default: it fills the view) (default 0,90)")
+    studio.add_argument("--fov", type=float, default=30.0, help="horizontal field of view, degrees")
+    studio.add_argument("--supersample", type=int, default=3, metavar="N",
+                        help="render N x N samples a pixel and filter them as Cycles does (default 3)")
+    p.add_argument("--stones", choices=["traced", "simple", "threejs"],
+                   help="stone shading: traced inside the facets (default), one refraction, or "
+                        "three.js's own transmission (for comparisons)")
+    p.add_argument("--bounces", type=int,
+                   help="the gems' bounce limit (default 8 in the mirror, 16 in a studio render)")
+    p.add_argument("--no-dispersion", action="store_true", help="stones traced at n_D only")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -182,11 +200,19 @@ class Session:
     msaa: int | str = "auto"
     gl: str = "swiftshader"
     env_shots: str | None = None
+    studio: dict | None = None
+    """A studio render instead: ``{"environment": [r, g, b] | image path, "view": {yaw, pitch,
+    distanceMm, fov}}`` (no video, no anchors)."""
+    stones: str | None = None
+    bounces: int | None = None
+    dispersion: bool | None = None
+    page_options: dict = field(default_factory=dict)
+    """More of the page's ``open()`` options (e.g. ``{"flagNonFinite": True}`` for tests)."""
     log: list = field(default_factory=list)
 
     def __enter__(self):
         from .chromium import Browser
-        from .page import page_config
+        from .page import page_config, studio_config
         from .server import MirrorServer, runtime_ready
 
         if not runtime_ready():
@@ -201,9 +227,19 @@ class Session:
         self.page = self.browser.page
         try:
             self.page.goto(self.server.page_url({"headless": "1"}))
-            self.page.wait_for_function("() => window.jewelMirror !== undefined", timeout=60_000)
-            cfg = page_config(self.server, self.jewels, self.video, self.anchors, frames=self.frames,
-                              size=self.size, extras=self.extras, msaa=self.msaa, env_shots=self.env_shots)
+            try:
+                self.page.wait_for_function("() => window.jewelMirror !== undefined", timeout=60_000)
+            except Exception as e:  # the page's modules did not load: say what the page said
+                raise PageError("the page did not start: " + ("; ".join(self.console_errors()[:5]) or str(e)),
+                                False) from None
+            if self.studio is not None:
+                cfg = studio_config(self.server, self.jewels[0][0], self.studio, self.size, self.msaa)
+            else:
+                cfg = page_config(self.server, self.jewels, self.video, self.anchors, frames=self.frames,
+                                  size=self.size, extras=self.extras, msaa=self.msaa, env_shots=self.env_shots)
+            cfg.update({k: v for k, v in (("stones", self.stones), ("bounces", self.bounces),
+                                          ("dispersion", self.dispersion)) if v is not None})
+            cfg.update(self.page_options)
             self.log = self.call("open", cfg)
             self.info = self.page.evaluate("() => window.jewelMirror.info()")
         except BaseException:
@@ -317,9 +353,121 @@ def _extras(args) -> list[dict]:
     return extras
 
 
+def parse_view(text: str) -> dict:
+    try:
+        values = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(np.isfinite(values)) or (len(values) == 3 and values[2] <= 0):
+        raise JewelError("--view", text, "YAW,PITCH[,DISTANCE_MM] in degrees and millimetres (> 0)")
+    view = {"yaw": values[0], "pitch": values[1]}
+    if len(values) == 3:
+        view["distanceMm"] = values[2]
+    return view
+
+
+def parse_environment(text: str):
+    """``R,G,B`` (linear radiance) -> [r, g, b]; else an existing image file."""
+    parts = str(text).split(",")
+    if len(parts) == 3:
+        try:
+            colour = [float(p) for p in parts]
+        except ValueError:
+            colour = None
+        if colour is None or not all(np.isfinite(colour)) or min(colour) < 0:
+            raise JewelError("--environment", text, "R,G,B: three finite radiances >= 0, or an image file")
+        return colour
+    if not os.path.isfile(text):
+        raise JewelError("--environment", text, "R,G,B or an existing equirectangular image (.png, .hdr, .exr)")
+    if Path(text).suffix.lower() not in (".png", ".jpg", ".jpeg", ".hdr", ".exr"):
+        raise JewelError("--environment", text, "an image the page reads: .png, .jpg, .hdr or .exr")
+    return text
+
+
+def supersampled(rgb: np.ndarray, n: int) -> np.ndarray:
+    """A picture rendered at ``n`` times the size, filtered down in linear light by a Gaussian
+    of 0.6 output pixels (about Cycles' pixel filter, a Blackman-Harris 1.5 px wide) and
+    averaged over each n x n block: RGB uint8, sRGB-encoded."""
+    import cv2
+
+    if n <= 1:
+        return rgb
+    x = rgb.astype(np.float64) / 255.0
+    lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    lin = cv2.GaussianBlur(lin, (0, 0), 0.6 * n)
+    h, w = rgb.shape[0] // n, rgb.shape[1] // n
+    small = lin[:h * n, :w * n].reshape(h, n, w, n, 3).mean(axis=(1, 3))
+    enc = np.where(small <= 0.0031308, 12.92 * small, 1.055 * np.clip(small, 0, None) ** (1 / 2.4) - 0.055)
+    return np.clip(enc * 255 + 0.5, 0, 255).astype(np.uint8)
+
+
+def studio_picture(glb, studio: dict, size, supersample: int = 3, **session):
+    """A studio render of ``glb``: ``(rgb, stats, log, console errors)``; ``studio`` as for
+    :class:`Session`, rendered at ``supersample`` times ``size`` and filtered down
+    (:func:`supersampled`)."""
+    W, H = size
+    n = max(int(supersample), 1)
+    with Session([(Path(glb), None)], "", [], size=(W * n, H * n), studio=studio, **session) as s:
+        rgb, stats = s.render(0)
+        return supersampled(rgb, n), stats, s.log, s.console_errors()
+
+
+def run_studio(args, size, step) -> int:
+    """One studio picture (``--environment``): the jewel alone, PNG, sRGB-encoded."""
+    if args.video or args.anchors:
+        raise JewelError("--environment", args.environment, "a studio render without --video and --anchors")
+    if not args.out or Path(args.out).suffix.lower() != ".png":
+        raise JewelError("--out", args.out, "IMAGE.png for a studio render")
+    if len(args.jewels) != 1:
+        raise JewelError("jewels", args.jewels, "one jewel for a studio render")
+    studio = {"environment": parse_environment(args.environment), "view": parse_view(args.view)}
+    studio["view"]["fov"] = args.fov
+    if not 1 <= args.fov <= 170:
+        raise JewelError("--fov", args.fov, "a field of view in [1, 170] degrees")
+    if not 1 <= args.supersample <= 8:
+        raise JewelError("--supersample", args.supersample, "1 to 8 samples a side")
+    with tempfile.TemporaryDirectory(prefix="jewel-mirror-") as work:
+        (glb, _anchor), = resolve_jewels(args.jewels, Path(work), step)
+        step("starting headless Chromium (WebGL 2 on SwiftShader)" if args.gl == "swiftshader"
+             else "starting headless Chromium")
+        try:
+            rgb, stats, log, errors = studio_picture(
+                glb, studio, size or (512, 512), args.supersample, msaa=args.msaa, gl=args.gl,
+                stones=args.stones, bounces=args.bounces, dispersion=False if args.no_dispersion else None)
+        except PageError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2 if e.input else 1
+    for line in log:
+        step(f"  {line}")
+    if errors:
+        print("error: the page reported errors: " + "; ".join(errors[:5]), file=sys.stderr)
+        return 1
+    import cv2
+
+    from ..domain.config import publish
+
+    fd, tmp = tempfile.mkstemp(prefix=".studio.", suffix=".png", dir=str(Path(args.out).resolve().parent))
+    os.close(fd)
+    if not cv2.imwrite(tmp, np.ascontiguousarray(rgb[..., ::-1])):
+        os.unlink(tmp)
+        raise JewelError("--out", args.out, "a writable PNG file")
+    publish(tmp, args.out)
+    step(f"wrote {args.out}: {rgb.shape[1]}x{rgb.shape[0]}, {stats['ms']:.1f} ms in the page")
+    print(args.out)
+    return 0
+
+
 def run(args) -> int:
     from ..cli import step
 
+    if args.bounces is not None and not 0 <= args.bounces <= 64:
+        raise JewelError("--bounces", args.bounces, "a bounce limit in [0, 64]")
+    if args.environment is not None:
+        args.msaa = parse_msaa(args.msaa)
+        return run_studio(args, parse_size(args.size), step)
+    if not args.video or not args.anchors:
+        raise JewelError("--video" if not args.video else "--anchors", None,
+                         "a mirror video and its ANCHORS.json (or --environment for a studio render)")
     if args.out is None and not args.serve:
         raise JewelError("--out", None, "an output video or folder (or --serve)")
     if args.out is not None and not args.serve:
@@ -352,7 +500,8 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
             else "this machine's GPU") + ")")
     t0 = time.perf_counter()
     with Session(jewels, args.video, anchors, frames=args.frames, size=size, extras=extras,
-                 msaa=args.msaa, gl=args.gl, env_shots=args.env_shots) as s:
+                 msaa=args.msaa, gl=args.gl, env_shots=args.env_shots, stones=args.stones,
+                 bounces=args.bounces, dispersion=False if args.no_dispersion else None) as s:
         for line in s.log:
             step(f"  {line}")
         frames = s.range

@@ -55,3 +55,13 @@ def page_url(server, cfg: dict, autoplay: bool = True) -> str:
     if autoplay:
         query.append(("autoplay", "1"))
     return server.page_url(query)
+
+
+def studio_config(server, glb, studio: dict, size=None, msaa="auto") -> dict:
+    """A studio render's ``open()`` config: ``studio`` is ``{"environment": [r, g, b] or an
+    image path, "view": {"yaw", "pitch", "distanceMm", "fov"}}``."""
+    env = studio.get("environment", [1.0, 1.0, 1.0])
+    environment = {"colour": [float(c) for c in env]} if isinstance(env, (list, tuple)) else \
+        {"url": server.add_file(env), "label": os.path.basename(str(env))}
+    return {"jewels": [server.add_file(glb)], "studio": {"environment": environment, "view": studio.get("view", {})},
+            "size": list(size) if size else None, "msaa": msaa}

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from glb import read_json as glb_json
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -37,15 +37,6 @@ def _loadable(path):
         return config.load(path)
     except JewelError:
         return None
-
-
-def glb_json(path: Path) -> dict:
-    data = path.read_bytes()
-    magic, version, _ = struct.unpack("<III", data[:12])
-    assert magic == 0x46546C67 and version == 2
-    length, kind = struct.unpack("<II", data[12:20])
-    assert kind == 0x4E4F534A
-    return json.loads(data[20:20 + length])
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,10 @@ fi
 if [ -d node_modules/three ]; then
   for pair in build/three.module.js:three.module.js LICENSE:LICENSE \
               examples/jsm/loaders/GLTFLoader.js:addons/loaders/GLTFLoader.js \
-              examples/jsm/utils/BufferGeometryUtils.js:addons/utils/BufferGeometryUtils.js; do
+              examples/jsm/utils/BufferGeometryUtils.js:addons/utils/BufferGeometryUtils.js \
+              examples/jsm/loaders/RGBELoader.js:addons/loaders/RGBELoader.js \
+              examples/jsm/loaders/EXRLoader.js:addons/loaders/EXRLoader.js \
+              examples/jsm/libs/fflate.module.js:addons/libs/fflate.module.js; do
     src="node_modules/three/${pair%%:*}" dst="runtime/vendor/three/${pair##*:}"
     if [ ! -f "$dst" ] || [ "$src" -nt "$dst" ]; then
       mkdir -p "$(dirname "$dst")"

@@ -22,9 +22,10 @@ import { MirrorInputError, SHARED } from './formats.js';
 import { loadImageTexture } from './jewel.js';
 import { imageBasedMaterial, opaqueMaterial, reflectiveMaterial } from './materials.js';
 import {
-  accumulateMaterial, backgroundMaterial, blurMaterial, cubeFaceMaterial, layerMaterial,
+  accumulateMaterial, backgroundMaterial, bindStudio, blurMaterial, cubeFaceMaterial, layerMaterial,
   maskMaterial, outputMaterial, ScreenPass, scissor, shadowMaterial,
 } from './screen.js';
+import { createGemMaterial } from './gems.js';
 import { createStoneMaterial } from './stones.js';
 
 const FACES = ['x+', 'x-', 'y+', 'y-', 'z+', 'z-'];
@@ -43,7 +44,10 @@ export class Executor {
    * targets (0: none); `options.shots(face)`: the URL of the mirror's fixed shot of a face
    * ('xp', 'xm', 'yp', 'ym', 'zp', 'zm');
    * `options.fetchBytes`: as for loadJewel; `options.extras`: optional cloth passes
-   * [{kind: 'cloth_recolour'|'texture_overlay', anchor, hue_shift, texture}].
+   * [{kind: 'cloth_recolour'|'texture_overlay', anchor, hue_shift, texture}]; `options.studio`:
+   * a studio render ({colour | map, camToWorld}: the jewel alone in that environment, on a track
+   * whose `pose` is fixed, no video); `options.stones`: 'traced' (default), 'simple', 'threejs';
+   * `options.bounces`: the gems' bounce limit.
    */
   constructor(renderer, options = {}) {
     this.renderer = renderer;
@@ -101,8 +105,9 @@ export class Executor {
     for (const inst of this.instances) this.setupInstance(inst);
     if (this.environment) { // mip levels only for a metal rough enough to read them
       const size = this.environment.target.width;
-      const lods = this.instances.flatMap((i) => [...i.units.values()].flatMap((u) => u.parts.map((p) => p.maxLod?.(size) ?? 0)));
-      this.environment.mipmaps = Math.max(0, ...lods) > 0.25;
+      const parts = this.instances.flatMap((i) => [...i.units.values()].flatMap((u) => u.parts));
+      const lods = parts.map((p) => p.maxLod?.(size) ?? 0);
+      this.environment.mipmaps = Math.max(0, ...lods) > 0.25 || parts.some((p) => p.needsMipmaps);
       if (!this.environment.mipmaps) this.environment.target.texture.minFilter = THREE.LinearFilter;
     }
     this.setupComposite();
@@ -114,6 +119,13 @@ export class Executor {
   // Environment: the shared cube map of Fig. 3
   // ------------------------------------------------------------------------------------------
   async setupEnvironment() {
+    if (this.options.studio) { // the studio's environment all round, in radiance
+      const target = new THREE.WebGLCubeRenderTarget(this.options.studio.cubeSize || 1024, { type: THREE.HalfFloatType, generateMipmaps: false, depthBuffer: false });
+      target.texture.minFilter = THREE.LinearMipmapLinearFilter;
+      target.texture.magFilter = THREE.LinearFilter;
+      this.environment = { pass: 'environment (studio)', target, faces: [...FACES], live: {}, textures: {}, liveFaces: [], staticDone: false, mipmaps: false };
+      return;
+    }
     const faces = new Set();
     const live = {};
     let size = 0;
@@ -171,6 +183,7 @@ export class Executor {
     u.K.value.set(K[0][0], K[0][1], K[0][2], K[1][0], K[1][1], K[1][2], K[2][0], K[2][1], K[2][2]);
     u.liveBack.value = env.live['y-'] > 0 ? 1 : 0;
     u.liveFront.value = env.live['y+'] || 0;
+    bindStudio(m, this.options.studio);
     const faces = liveOnly ? env.liveFaces : env.faces;
     for (const f of faces) {
       u.face.value = GL_FACE[f];
@@ -222,6 +235,36 @@ export class Executor {
     }
   }
 
+  /**
+   * A stone's material: light traced inside its facet planes (./gems.js), or, where the export
+   * gives no planes (a designer's concave stone) or `options.stones` asks, the single refraction
+   * of ./stones.js (`simple`), or three.js's own transmission (`threejs`), said in the log.
+   */
+  stoneMaterial(jewel, mesh, pass, backgrounds, uneven) {
+    const dispersive = pass.shader === 'jm_colour_refractive_dispersive' && this.options.dispersion !== false;
+    const mode = this.options.stones || 'traced';
+    if (mode === 'threejs') return threeTransmission(mesh.material);
+    const extras = mesh.material.userData?.jewel_mirror;
+    if (extras?.kind === 'gem') { // a catalogue stone must say its optics
+      const where = `materials[${mesh.material.name}].extras.jewel_mirror`;
+      if (!(Number(extras.ior) >= 1)) throw new MirrorInputError(jewel.file, `${where}.ior`, extras.ior, 'the stone\'s n_D (>= 1)');
+      if (extras.iors != null && !(Array.isArray(extras.iors) && extras.iors.length === 3 && extras.iors.every((x) => Number(x) >= 1))) {
+        throw new MirrorInputError(jewel.file, `${where}.iors`, extras.iors, 'three refractive indices (R, G, B), each >= 1');
+      }
+    }
+    if (mode === 'traced') {
+      const { planes, why } = uneven ? { planes: null, why: 'scaled unevenly' } : jewel.planesOf(mesh);
+      const made = planes ? createGemMaterial(mesh.material, planes, {
+        dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 16 : 8), flagNonFinite: this.options.flagNonFinite,
+      }) : { material: null, reason: why };
+      if (made.material) return made;
+      const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });
+      simple.note = [`${mesh.material.name} (${mesh.name}): ${made.reason}: one refraction, no internal bounces`, simple.note].filter(Boolean).join('; ');
+      return simple;
+    }
+    return createStoneMaterial(mesh.material, { dispersive, backgrounds });
+  }
+
   buildUnit(inst, unit, pass) {
     const jewel = inst.jewel;
     const groups = new Map();
@@ -237,7 +280,7 @@ export class Executor {
         const strip = pass.inputs.find((i) => i.role === 'views');
         made = imageBasedMaterial(pass.params, strip ? jewel.textures.get(strip.resource) : null);
       } else if (shading === 'refractive') {
-        made = createStoneMaterial(mesh.material, { dispersive: pass.shader === 'jm_colour_refractive_dispersive', backgrounds: backgrounds.length });
+        made = this.stoneMaterial(jewel, mesh, pass, backgrounds.length, matrices.some(unevenScale));
       } else if (shading === 'reflective') {
         made = reflectiveMaterial(mesh.material);
       } else {
@@ -296,6 +339,10 @@ export class Executor {
         if (l.zscope === null) l.zkey = l.inst.key;
         l.zscope = 'jewels';
       }
+    }
+    if (this.options.studio) { // the jewel alone: each part by its own coverage, no mirror shadows
+      for (const l of layers) l.mask = null;
+      shadows.length = 0;
     }
     this.layers = layers;
     this.shadows = shadows;
@@ -404,7 +451,7 @@ export class Executor {
     // poses
     for (const inst of this.instances) {
       const rec = inst.track.records[index] || null;
-      inst.pose = rec ? anchorPose(rec, inst.track.doc, inst.distance) : null;
+      inst.pose = inst.track.pose ?? (rec ? anchorPose(rec, inst.track.doc, inst.distance) : null);
       inst.shadowAnchor = null;
       for (let k = Math.min(index, inst.track.records.length - 1); k >= 0; k--) { // the last good anchor
         const good = inst.track.records[k];
@@ -486,7 +533,11 @@ export class Executor {
       const area = this.begin(target, u.box, true);
       const bgs = s.inputs.filter((i) => i.role === 'background').map((i) => this.target(inst, i.resource, i.frame).texture);
       const envTex = this.environment ? this.environment.target.texture : null;
-      for (const made of u.parts) made.bind({ env: envTex, envSize: this.environment?.target.width ?? 1, backgrounds: bgs, screen: [W, H] });
+      const bound = {
+        env: envTex, envSize: this.environment?.target.width ?? 1, envMipmaps: Boolean(this.environment?.mipmaps),
+        backgrounds: bgs, screen: [W, H], pxPerUnit: this.K[0][0],
+      };
+      for (const made of u.parts) made.bind(bound);
       this.showOnly(u);
       if (this.multisample) { // multisampled, resolved into the target inside the box only
         this.multisample.draw(this.scene, this.camera, target, u.box, u.depthRead);
@@ -543,11 +594,19 @@ export class Executor {
     const [W, H] = this.size;
     // 1. the mirrored video (and the cloth passes on their regions) into the picture: an sRGB
     //    target, so that every later layer blends with it in linear light, as the preview does
-    this.copyVideo(video);
     const bg = this.materials.background;
     const bu = bg.uniforms;
+    bindStudio(bg, this.options.studio);
+    if (this.options.studio) { // the environment behind the jewel
+      const Ki = new THREE.Matrix3().set(...this.K.flat()).invert();
+      bu.Kinv.value.copy(Ki);
+      bu.size.value.set(W, H);
+      this.screen.draw(r, bg, this.picture, null);
+    } else {
+      this.copyVideo(video);
+    }
     bu.video.value = video;
-    bu.videoEncoded.value = video.isVideoTexture ? 1 : 0;
+    bu.videoEncoded.value = video?.isVideoTexture ? 1 : 0;
     bu.size.value.set(W, H);
     bu.videoSize.value.set(this.videoSize[0], this.videoSize[1]);
     bu.recolour.value = 0;
@@ -658,6 +717,7 @@ export class Executor {
       bg.uniforms.videoSize.value.set(Wv, Hv);
       bg.uniforms.recolour.value = 0;
       bg.uniforms.overlay.value = 0;
+      bindStudio(bg, null);
       this.screen.draw(r, bg, this.picture, null);
       return;
     }
@@ -833,6 +893,26 @@ class Multisample {
     }
     this.proxy.dispose();
   }
+}
+
+/**
+ * three.js's own transmission (MeshPhysicalMaterial: one refraction through a fixed thickness,
+ * the environment as its envMap), the peer the gem benchmark measures.
+ */
+function threeTransmission(gltfMaterial) {
+  const m = gltfMaterial.clone();
+  m.transmission = 1;
+  m.side = THREE.FrontSide;
+  return {
+    material: m,
+    note: null,
+    bind({ env }) {
+      if (m.envMap !== env) {
+        m.envMap = env;
+        m.needsUpdate = true;
+      }
+    },
+  };
 }
 
 /** True when a matrix scales its axes differently (normals then need the inverse transpose). */

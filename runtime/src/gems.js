@@ -7,22 +7,25 @@
 // carry only their transforms; rotations with an even scale):
 //
 // * the entry: the exact unpolarised dielectric Fresnel reflectance R at the facet, R of the
-//   environment reflected, 1 - R refracted in;
+//   environment reflected, 1 - R refracted in, tinted by the material's base colour (as glTF's
+//   KHR_materials_transmission and Blender's Principled BSDF tint every refraction);
 // * at every internal hit, the exit plane found analytically; Beer-Lambert absorption per
 //   channel over the segment (the catalogue's coefficient, per mm); the Fresnel split from the
 //   inside: the transmitted part leaves and shows what lies that way (the cube map, and the
 //   parts behind the stone through the pass graph's background inputs where the graph says the
 //   stone refracts them), the reflected part goes on; total internal reflection where the angle
 //   passes the critical one;
-// * a bounce limit, after which what is left of the light leaves along its next direction
-//   (accounted for, not dropped: a clear stone in a uniform environment shows that
-//   environment exactly, whatever the limit);
+// * a bounce limit, after which what is left of the light shows the environment's mean (a long
+//   trapped path leaves anywhere; once under a thousandth it leaves along its next direction):
+//   accounted for, not dropped: a clear stone in a uniform environment shows that environment
+//   exactly, whatever the limit;
 // * dispersion: three traces at the per-channel IORs of the export (its `iors`), each keeping its
 //   own channel; left out per stone below a B-G threshold, and for stones small on screen.
 //
 // Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
-// bounce limit is min(limit, max(1, ceil(log2(s)))) (a 4-pixel melee: 2; a 256-pixel stone: 8)
-// and dispersion only from 16 pixels up; benchmarks/bench_gems.py measures what it costs.
+// bounce limit is min(limit, max(2, ceil(2 log2 s))) (a 4-pixel melee: 4; a 256-pixel stone:
+// 16, the default limit) and dispersion only from 16 pixels up; benchmarks/bench_gems.py
+// measures what it costs.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
 
@@ -65,7 +68,7 @@ void main() {
   // the stone's size on the picture: its bounding diameter at its centre's depth
   float depth = max(-(viewMatrix * m[3]).z, 1e-6);
   vSize = 2.0 * stoneRadius * length(L[0]) * pxPerUnit / depth;
-  vBounces = clamp(ceil(log2(max(vSize, 1.0))), 1.0, bounceLimit);
+  vBounces = min(max(ceil(2.0 * log2(max(vSize, 1.0))), 2.0), bounceLimit);
   gl_Position = projectionMatrix * (viewMatrix * wp);
 }
 `;
@@ -86,6 +89,8 @@ uniform mat4 projectionMatrix;
 uniform samplerCube envMap;
 uniform vec4 planes[${planes}];
 uniform vec3 iors;
+uniform float iorD;          // n_D: the stone traced once, without dispersion
+uniform vec3 tint;           // the material's base colour: every refraction through the surface
 uniform vec3 sigma;          // absorption per metre of path, per channel
 uniform float thickness;     // metres: how far behind the stone the parts it refracts lie
 uniform float dispersiveStone;
@@ -97,7 +102,15 @@ ${FRESNEL}
 ${COLOUR}
 const int MAX_BOUNCES = ${maxBounces};
 
+uniform float envTopLod;      // the cube map's last mip level (its mean), 0 without mip levels
 vec3 environment(vec3 d) { return textureLod(envMap, d, 0.0).rgb; }
+// what light trapped past the bounce limit shows on average: the environment's mean (the
+// cube map's last mip level, six directions)
+vec3 environmentMean() {
+  return (textureLod(envMap, vec3(1, 0, 0), envTopLod).rgb + textureLod(envMap, vec3(-1, 0, 0), envTopLod).rgb
+        + textureLod(envMap, vec3(0, 1, 0), envTopLod).rgb + textureLod(envMap, vec3(0, -1, 0), envTopLod).rgb
+        + textureLod(envMap, vec3(0, 0, 1), envTopLod).rgb + textureLod(envMap, vec3(0, 0, -1), envTopLod).rgb) / 6.0;
+}
 
 // the light arriving along -d at world point p, from what lies in direction d
 vec3 seen(vec3 d, vec3 p) {
@@ -119,8 +132,9 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
   float cosi = clamp(dot(-Dw, Nw), 0.0, 1.0);
   float F = fresnelDielectric(cosi, n);
   vec3 result = F * environment(reflect(Dw, Nw));
-  vec3 w = vec3(1.0 - F);
+  vec3 w = (1.0 - F) * tint;
   vec3 Tw = refract(Dw, Nw, 1.0 / n);
+  if (bounces <= 0) return result + w * seen(Tw, Pw); // no internal hit followed: one refraction
   vec3 t = Linv * Tw;
   float tl = length(t);
   if (!(tl > 0.0)) return result + w * seen(Dw, Pw);
@@ -144,11 +158,19 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
     vec3 tw = normalize(L * t);
     vec3 pw = L * p + vOrigin;
     float Fi = fresnelDielectric(clamp(dot(tw, nw), 0.0, 1.0), 1.0 / n);
-    if (Fi < 1.0) result += w * (1.0 - Fi) * seen(refract(tw, -nw, n), pw);
+    if (Fi < 1.0) result += w * (1.0 - Fi) * tint * seen(refract(tw, -nw, n), pw);
     w *= Fi;
     t = reflect(t, nl);
-    if (b + 1 >= bounces) { // what is left leaves along its next way: accounted, not dropped
+    // once under a thousandth, what is left leaves along its next way; after the last bounce
+    // it shows the environment's mean (where a long trapped path leaves is anyone's guess):
+    // accounted for, not dropped
+    if (max(w.r, max(w.g, w.b)) < 1e-3) {
       result += w * seen(normalize(L * t), pw);
+      w = vec3(0.0);
+      break;
+    }
+    if (b + 1 >= bounces) {
+      result += w * environmentMean();
       w = vec3(0.0);
       break;
     }
@@ -170,10 +192,17 @@ void main() {
     colour.g = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces).g;
     colour.b = trace(iors.b, vWorldPos, Dw, Nw, L, Linv, scale, bounces).b;
   } else {
-    colour = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces);
+    colour = trace(iorD, vWorldPos, Dw, Nw, L, Linv, scale, bounces);
   }
-  // never a NaN on the picture: a numerical failure shows the environment behind
-  if (any(isnan(colour)) || any(isinf(colour))) colour = environment(Dw);
+  // never a NaN on the picture: a numerical failure shows the environment behind (or, for the
+  // tests, magenta)
+  if (any(isnan(colour)) || any(isinf(colour))) {
+#ifdef FLAG_NONFINITE
+    colour = vec3(1.0, 0.0, 1.0);
+#else
+    colour = environment(Dw);
+#endif
+  }
   outColor = vec4(max(colour, 0.0), 1.0);
 }
 `;
@@ -184,7 +213,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 8 }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -208,11 +237,14 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     envMap: { value: null },
     planes: { value: planes.map(([x, y, z, d]) => new THREE.Vector4(x, y, z, d)) },
     iors: { value: new THREE.Vector3(...iors) },
+    iorD: { value: Math.max(nD, 1) },
+    tint: { value: new THREE.Vector3(...(gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [1, 1, 1])) },
     sigma: { value: new THREE.Vector3(...sigma) },
     thickness: { value: Math.max(Number(gltfMaterial.thickness ?? 0.001), 0) },
     dispersiveStone: { value: dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1 ? 1 : 0 },
     dispersionMinPx: { value: DISPERSION_MIN_PX },
     backgrounds: { value: new Array(Math.max(count, 1)).fill(null) },
+    envTopLod: { value: 0 },
     pxPerUnit: { value: 1000 },
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
@@ -223,14 +255,19 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     vertexShader: VERTEX,
     fragmentShader: fragmentShader(planes.length, count, Math.max(1, Math.ceil(bounceLimit))),
     uniforms,
-    defines: { BACKGROUNDS: count },
+    defines: flagNonFinite ? { BACKGROUNDS: count, FLAG_NONFINITE: '' } : { BACKGROUNDS: count },
     side: THREE.FrontSide,
   });
+  const disp = uniforms.dispersiveStone.value
+    ? `dispersion at n = ${iors.map((n) => n.toFixed(4)).join(', ')} (from ${DISPERSION_MIN_PX} px across)` : `at n = ${nD.toFixed(4)}`;
   return {
     material,
-    note: null,
-    bind({ env, backgrounds: textures, screen, pxPerUnit }) {
+    note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}`,
+    /** Reads the cube map's mean: its mip levels are wanted. */
+    needsMipmaps: true,
+    bind({ env, envSize, envMipmaps, backgrounds: textures, screen, pxPerUnit }) {
       uniforms.envMap.value = env;
+      uniforms.envTopLod.value = envMipmaps ? Math.log2(envSize || 1) : 0;
       const kept = (textures || []).slice(-Math.max(count, 1));
       for (let i = 0; i < uniforms.backgrounds.value.length; i++) uniforms.backgrounds.value[i] = kept[i] ?? null;
       if (pxPerUnit) uniforms.pxPerUnit.value = pxPerUnit;

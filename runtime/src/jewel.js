@@ -17,6 +17,26 @@ import { exportInfo, glbJson, MirrorInputError, parseJson, readPassGraph } from 
 /** Turn of a modelled jewel's glTF scene into its anchor frame (Blender's axes). */
 const MODELLED_FRAME = new THREE.Matrix4().makeRotationX(Math.PI / 2);
 
+/**
+ * A direction in which the half-spaces n . x <= d leave the polytope open (no plane faces it),
+ * or null: checked on 2000 directions spread over the sphere and along every plane's normal.
+ */
+export function unboundedDirection(planes) {
+  const dirs = [];
+  const n = 2000;
+  for (let i = 0; i < n; i++) { // a Fibonacci sphere
+    const z = 1 - (2 * i + 1) / n;
+    const r = Math.sqrt(1 - z * z);
+    const a = i * Math.PI * (3 - Math.sqrt(5));
+    dirs.push([r * Math.cos(a), r * Math.sin(a), z]);
+  }
+  for (const p of planes) dirs.push([-p[0], -p[1], -p[2]]);
+  for (const d of dirs) {
+    if (!planes.some((p) => p[0] * d[0] + p[1] * d[1] + p[2] * d[2] > 1e-3)) return d;
+  }
+  return null;
+}
+
 /** The folder URL of a file URL (with its trailing slash). */
 export function baseOf(url) {
   const u = String(url);
@@ -115,6 +135,62 @@ export class Jewel {
     return out;
   }
 
+  /**
+   * The facet planes of a stone mesh from its glTF mesh's extras (docs/export.md), checked
+   * against its triangles: {planes} ([[nx, ny, nz, d]], the mesh's frame), or {planes: null,
+   * why} when the export gives none (not convex, a designer's own mesh, an older export). Planes
+   * that do not bound the triangles are a mistake in the file, named.
+   */
+  planesOf(mesh) {
+    const index = this.gltf.parser.associations.get(mesh)?.meshes;
+    const def = this.gltf.parser.json.meshes?.[index];
+    const info = def?.extras?.jewel_mirror;
+    const where = `meshes[${index}] (${def?.name ?? mesh.name}).extras.jewel_mirror.planes`;
+    if (!info || !('planes' in info)) return { planes: null, why: 'the export gives no facet planes' };
+    if (info.planes === null) return { planes: null, why: info.planes_refused || 'no facet planes' };
+    const planes = info.planes;
+    if (!Array.isArray(planes) || planes.length < 4 || !planes.every((p) => Array.isArray(p) && p.length === 4 && p.every(Number.isFinite))) {
+      throw new MirrorInputError(this.file, where, Array.isArray(planes) ? `${planes.length} planes` : planes,
+        'at least four planes [nx, ny, nz, d] that bound the stone');
+    }
+    for (const [k, p] of planes.entries()) {
+      if (Math.abs(Math.hypot(p[0], p[1], p[2]) - 1) > 1e-4) {
+        throw new MirrorInputError(this.file, `${where}[${k}]`, p, 'a unit normal and an offset');
+      }
+    }
+    const pos = mesh.geometry.attributes.position;
+    const box = mesh.geometry.boundingBox ?? (mesh.geometry.computeBoundingBox(), mesh.geometry.boundingBox);
+    const tol = 1e-4 * Math.max(box.max.x - box.min.x, box.max.y - box.min.y, box.max.z - box.min.z, 1e-9);
+    let worst = 0;
+    for (let i = 0; i < pos.count; i++) {
+      const x = pos.getX(i); const y = pos.getY(i); const z = pos.getZ(i);
+      for (const p of planes) worst = Math.max(worst, p[0] * x + p[1] * y + p[2] * z - p[3]);
+    }
+    if (worst > tol) {
+      throw new MirrorInputError(this.file, where, `a vertex ${worst.toExponential(2)} m outside a plane`,
+        "planes that bound the stone's triangles (its facets)");
+    }
+    const open = unboundedDirection(planes);
+    if (open) {
+      throw new MirrorInputError(this.file, where, `open towards ${open.map((x) => x.toFixed(2)).join(', ')}`,
+        'planes that bound a volume (a ray inside leaves through one of them)');
+    }
+    // every triangle on one of the planes (its facet)
+    const order = mesh.geometry.index;
+    const tri = (k, c) => (order ? order.getX(3 * k + c) : 3 * k + c);
+    for (let k = 0; k < (order ? order.count : pos.count) / 3; k++) {
+      const on = planes.some((p) => [0, 1, 2].every((c) => {
+        const v = tri(k, c);
+        return Math.abs(p[0] * pos.getX(v) + p[1] * pos.getY(v) + p[2] * pos.getZ(v) - p[3]) <= tol;
+      }));
+      if (!on) {
+        throw new MirrorInputError(this.file, where, `triangle ${k} on none of the ${planes.length} planes`,
+          "a plane for each facet of the stone's mesh");
+      }
+    }
+    return { planes, why: '' };
+  }
+
   /** The 8 corners (anchor frame) of the box of what these node ids draw. */
   cornersOf(ids) {
     const box = new THREE.Box3();
@@ -129,6 +205,51 @@ export class Jewel {
       this.textures.set(r.id, await loadImageTexture(this.resolve(r.uri, this.base), r.uri, fetchBytes, `${this.file}: resources[${r.id}].uri`));
     }
   }
+}
+
+/**
+ * An equirectangular environment: a PNG/JPEG (sRGB, 8 bits) or a radiance HDR (.hdr) or OpenEXR
+ * (.exr) image (linear), top row first, wrapping round.
+ */
+export async function loadEnvironmentMap(url, label, fetchBytes) {
+  const kind = label.toLowerCase().split('.').pop();
+  let tex;
+  if (kind === 'hdr' || kind === 'exr') {
+    const bytes = await fetchBytes(url, label);
+    const { RGBELoader } = await import('three/addons/loaders/RGBELoader.js');
+    const { EXRLoader } = await import('three/addons/loaders/EXRLoader.js');
+    const loader = kind === 'hdr' ? new RGBELoader() : new EXRLoader();
+    loader.setDataType(THREE.HalfFloatType);
+    let data;
+    try {
+      data = loader.parse(bytes);
+    } catch (e) {
+      throw new MirrorInputError(label, '(file)', String(e.message || e), `a ${kind.toUpperCase()} image`);
+    }
+    tex = new THREE.DataTexture(data.data, data.width, data.height, THREE.RGBAFormat, data.type);
+    tex.colorSpace = THREE.LinearSRGBColorSpace;
+    tex.flipY = false;
+    // three.js's EXRLoader gives the bottom row first (its RGBELoader the file's top row): turn it
+    const row = data.width * 4;
+    const a = data.data;
+    const tmp = a.slice(0, row);
+    for (let y = 0; kind === 'exr' && y < Math.floor(data.height / 2); y++) {
+      const top = y * row;
+      const bottom = (data.height - 1 - y) * row;
+      tmp.set(a.subarray(top, top + row));
+      a.copyWithin(top, bottom, bottom + row);
+      a.set(tmp, bottom);
+    }
+  } else {
+    tex = await loadImageTexture(url, label, fetchBytes, 'environment');
+  }
+  tex.wrapS = THREE.RepeatWrapping;
+  tex.wrapT = THREE.ClampToEdgeWrapping;
+  tex.minFilter = THREE.LinearFilter;
+  tex.magFilter = THREE.LinearFilter;
+  tex.generateMipmaps = false;
+  tex.needsUpdate = true;
+  return tex;
 }
 
 /** An 8-bit image as an sRGB texture, top row first (as every picture the runtime reads). */

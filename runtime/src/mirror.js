@@ -7,7 +7,8 @@ import {
   alignAnchors, checkAnchorsForVideo, MirrorInputError, parseFrames, parseJson, readAnchors, splitJewel, splitNamed,
 } from './formats.js';
 import { Executor } from './executor.js';
-import { fileName, loadJewel } from './jewel.js';
+import { fileName, loadEnvironmentMap, loadJewel } from './jewel.js';
+import { studioCamera } from './studio.js';
 import { FrameServerSource, VideoElementSource } from './sources.js';
 
 /** fetch() of a file as an ArrayBuffer; a missing or unreadable file is a MirrorInputError. */
@@ -85,8 +86,9 @@ export class Mirror {
    * browser plays, or {frameServer: base}), `anchors` ['NAME=URL' | 'URL'], optional `frames`
    * 'A:B', `size` [W, H], `extras` (cloth passes). Everything is checked before the first frame.
    */
-  async open({ jewels, video, anchors, frames = null, size = null, extras = [] }) {
+  async open({ jewels, video, anchors, frames = null, size = null, extras = [], studio = null, stones, bounces, dispersion, flagNonFinite }) {
     if (!jewels?.length) throw new MirrorInputError(null, 'jewel', jewels, 'at least one jewel (its .glb)');
+    if (studio) return this.openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite });
     if (!anchors?.length) throw new MirrorInputError(null, 'anchors', anchors, 'at least one ANCHORS.json');
     const docs = new Map();
     for (const text of anchors) {
@@ -121,6 +123,10 @@ export class Mirror {
     }
     this.range = parseFrames(frames, this.source.frames);
     this.executor = new Executor(this.renderer, {
+      stones,
+      bounces,
+      dispersion,
+      flagNonFinite,
       msaa: this.msaa,
       shots: this.options.shots,
       display: this.options.display,
@@ -134,6 +140,43 @@ export class Mirror {
       `WebGL 2 on ${this.gpu}; colour passes ${this.msaa ? `multisampled ${this.msaa}x` : 'not multisampled'}`,
       ...this.executor.describe(),
       ...[...docs.values()].flatMap((t) => t.notes.map((n) => (docs.size > 1 ? `note: ${t.name}: ${n}` : `note: ${n}`))),
+    ];
+    return this.log;
+  }
+
+  /**
+   * A studio render (docs/runtime.md): one jewel alone in `studio.environment` ({colour: [r, g,
+   * b]} linear radiance, or {url, label} of an equirectangular PNG, HDR or EXR) seen from
+   * `studio.view` ({yaw, pitch, distanceMm, fov}); one frame, no video.
+   */
+  async openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite }) {
+    const [url] = splitJewel(jewels[0]);
+    const jewel = await loadJewel(url, { fetchBytes: this.fetchBytes, resolve: this.options.resolve });
+    const [W, H] = size || [512, 512];
+    const b = jewel.bounds;
+    const cam = studioCamera(studio.view || {}, [W, H], b.min.toArray(), b.max.toArray());
+    let map = null;
+    const env = studio.environment || {};
+    if (env.url) map = await loadEnvironmentMap(env.url, env.label || fileName(env.url), this.fetchBytes);
+    const doc = { intrinsics: cam.K, frame_size: [W, H], fps: 1, region: null };
+    const track = { name: 'studio', doc, file: 'studio', records: [null], pose: cam.pose, notes: [] };
+    this.source = { name: 'studio', width: W, height: H, fps: 1, frames: 1, frame: async () => null };
+    this.range = [0, 1];
+    this.executor = new Executor(this.renderer, {
+      msaa: this.options.msaa === 'auto' || this.options.msaa == null ? 4 : Number(this.options.msaa),
+      fetchBytes: this.fetchBytes,
+      studio: { colour: env.colour || [1, 1, 1], map, camToWorld: cam.camToWorld },
+      stones,
+      bounces,
+      dispersion,
+      flagNonFinite,
+    });
+    await this.executor.setup([{ jewel, anchor: 'studio' }], new Map([['studio', track]]), [W, H]);
+    this.setSize(W, H);
+    this.log = [
+      `studio: ${jewel.name} alone, ${W}x${H}, from yaw ${studio.view?.yaw ?? 0} deg, pitch ${studio.view?.pitch ?? 0} deg at ${(cam.distance * 1000).toFixed(1)} mm, ${env.url ? `environment ${env.label || fileName(env.url)}` : `constant environment ${(env.colour || [1, 1, 1]).join(', ')}`}`,
+      `WebGL 2 on ${this.gpu}; colour passes ${this.executor.options.msaa ? `multisampled ${this.executor.options.msaa}x` : 'not multisampled'}`,
+      ...this.executor.describe(),
     ];
     return this.log;
   }

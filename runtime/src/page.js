@@ -12,6 +12,7 @@
 //                         zm.png; default: the bundled room)
 // The headless command drives the same page through window.jewelMirror.
 import { Mirror } from './mirror.js';
+import { probeGlsl } from './probe.js';
 import { MirrorInputError, parseSize, splitJewel } from './formats.js';
 
 const $ = (id) => document.getElementById(id);
@@ -230,6 +231,8 @@ window.jewelMirror = {
   loseContext: () => { (window.jewelMirror.loser = mirror.gl.getExtension('WEBGL_lose_context')).loseContext(); },
   restoreContext: () => window.jewelMirror.loser.restoreContext(),
   isLost: () => mirror.lost || mirror.gl.isContextLost(),
+  /** The runtime's GLSL on the GPU, for tests (./probe.js). */
+  probe: (body, count) => probeGlsl(body, count),
   info: () => ({ gpu: mirror.gpu, size: mirror.size, frames: mirror.source.frames, fps: mirror.source.fps, range: mirror.range }),
   get stats() { return lastStats; },
 };

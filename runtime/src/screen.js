@@ -11,6 +11,42 @@
 import * as THREE from 'three';
 import { COLOUR, SCREEN_VERTEX } from './glsl.js';
 
+/**
+ * A studio render's environment (studio == 1): a constant radiance, or an equirectangular image
+ * in the world's axes (Blender's convention: u = 0.5 - atan2(y, x) / 2 pi, v from the bottom =
+ * 0.5 + atan2(z, |xy|) / pi; the image's top row is +Z), for a direction in the camera's axes.
+ */
+const STUDIO = /* glsl */ `
+uniform int studio;
+uniform vec3 studioColour;
+uniform sampler2D studioMap;
+uniform int studioHasMap;
+uniform mat3 camToWorld;
+vec3 studioEnvironment(vec3 dCamera) {
+  if (studioHasMap == 0) return studioColour;
+  vec3 w = camToWorld * dCamera;
+  float u = 0.5 - atan(w.y, w.x) / 6.283185307179586;
+  float v = 0.5 + atan(w.z, length(w.xy)) / 3.141592653589793;
+  return texture(studioMap, vec2(fract(u), clamp(1.0 - v, 0.0, 1.0))).rgb;
+}
+`;
+const studioUniforms = () => ({
+  studio: { value: 0 }, studioColour: { value: new THREE.Vector3(1, 1, 1) }, studioMap: { value: null },
+  studioHasMap: { value: 0 }, camToWorld: { value: new THREE.Matrix3() },
+});
+
+/** Set a material's studio uniforms (`studio`: null for the mirror). */
+export function bindStudio(material, studio) {
+  const u = material.uniforms;
+  u.studio.value = studio ? 1 : 0;
+  if (!studio) return;
+  u.studioHasMap.value = studio.map ? 1 : 0;
+  u.studioMap.value = studio.map ?? null;
+  if (studio.colour) u.studioColour.value.set(...studio.colour);
+  const M = studio.camToWorld;
+  u.camToWorld.value.set(M[0][0], M[0][1], M[0][2], M[1][0], M[1][1], M[1][2], M[2][0], M[2][1], M[2][2]);
+}
+
 function screenMaterial(name, fragmentShader, uniforms, extra = {}) {
   return new THREE.ShaderMaterial({
     name,
@@ -46,6 +82,7 @@ export function cubeFaceMaterial() {
     K: { value: new THREE.Matrix3() },
     liveBack: { value: 0 },
     liveFront: { value: 0 },
+    ...studioUniforms(),
   };
   // shots[]: 0 x+, 1 x-, 2 y+, 3 y-, 4 z+, 5 z- (the pass graph's face order)
   const fragment = /* glsl */ `
@@ -60,6 +97,7 @@ uniform mat3 K;
 ${COLOUR}
 uniform float liveBack;
 uniform float liveFront;
+${STUDIO}
 vec3 shot(int i, vec2 uvs) {
   if (i == 0) return hasShot[0] == 1 ? texture(shots[0], uvs).rgb : vec3(0.0);
   if (i == 1) return hasShot[1] == 1 ? texture(shots[1], uvs).rgb : vec3(0.0);
@@ -88,6 +126,10 @@ void main() {
   else if (face == 4) d = vec3(sc, -tc, 1.0);
   else d = vec3(-sc, -tc, -1.0);
   d = normalize(d);
+  if (studio == 1) {
+    outColor = vec4(studioEnvironment(d), 1.0);
+    return;
+  }
   float x = d.x, y = d.y, z = d.z;
   vec3 c;
   if (face == 0) c = shot(0, st(-z, y, abs(x)));
@@ -179,6 +221,8 @@ export function backgroundMaterial() {
     overlayToRegion: { value: new THREE.Matrix3() },
     overlayRegion: { value: new THREE.Vector4(0, 0, 1, 1) },
     overlaySize: { value: new THREE.Vector2(1, 1) },
+    Kinv: { value: new THREE.Matrix3() },
+    ...studioUniforms(),
   };
   const fragment = /* glsl */ `
 uniform sampler2D video;
@@ -196,7 +240,9 @@ uniform vec4 recolourRegion;
 uniform mat3 overlayToRegion;
 uniform vec4 overlayRegion;
 uniform vec2 overlaySize;
+uniform mat3 Kinv;
 ${COLOUR}
+${STUDIO}
 vec3 rgb2hsv(vec3 c) {
   float mx = max(c.r, max(c.g, c.b));
   float mn = min(c.r, min(c.g, c.b));
@@ -231,6 +277,11 @@ float cover(mat3 toRegion, vec4 region, vec2 pv) {
 }
 void main() {
   vec2 pix = vec2(gl_FragCoord.x, size.y - gl_FragCoord.y);          // picture pixel + 0.5, y down
+  if (studio == 1) { // the environment behind the jewel, along each pixel's ray
+    vec3 r = Kinv * vec3(pix - 0.5, 1.0);
+    outColor = vec4(studioEnvironment(normalize(vec3(r.x, -r.y, -1.0))), 1.0);
+    return;
+  }
   vec2 pv = pix * videoSize / size - 0.5;                             // the video's pixel (mirrored)
   vec2 uv = vec2((videoSize.x - pv.x - 0.5) / videoSize.x, (pv.y + 0.5) / videoSize.y);
   vec3 c = texture(video, uv).rgb;
