@@ -84,12 +84,12 @@ def export_all(folder: Path, items) -> dict[str, Path]:
     return {label: folder / f"{data['name']}.glb" for label, data, _ in items}
 
 
-def runtime_frames(glb, video, anchors, msaa, gl, keep=None):
+def runtime_frames(glb, video, anchors, msaa, gl, keep=None, **session):
     """The page's ms per frame (median, the first two frames left out), passes executed, and
-    the picture of frame ``keep``."""
+    the picture of frame ``keep``; ``session``: more of :class:`Session`'s fields (``stones``)."""
     from jewel_mirror.mirror.cli import Session
 
-    with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=msaa, gl=gl) as s:
+    with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=msaa, gl=gl, **session) as s:
         ms, passes, picture = [], [], None
         for i in s.range:
             rgb, stats = s.render(i)

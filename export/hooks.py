@@ -346,6 +346,8 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
         if not any(_refractive(m) for m in materials or () if m is not None):
             return
         planes, why = stone_planes(blender_mesh)
+        if planes is not None and len(planes) > MAX_PLANES:
+            planes, why = None, f"{len(planes)} facet planes (a runtime traces at most {MAX_PLANES})"
         info = {"planes": None, "planes_refused": why} if planes is None else \
             {"planes": [[float(f"{x:.9g}") for x in row] for row in planes]}
         _extras(gltf2_mesh)[EXTRAS_KEY] = info
@@ -370,6 +372,11 @@ def _refractive(mat) -> bool:
     bsdf = _principled(mat)
     return bsdf is not None and "Transmission Weight" in bsdf.inputs and \
         float(bsdf.inputs["Transmission Weight"].default_value) > 0.0
+
+
+MAX_PLANES = 200
+"""The most facet planes a stone mesh's table holds (the runtime's uniform array; the largest
+cut has 134)."""
 
 
 def stone_planes(mesh):

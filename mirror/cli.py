@@ -247,6 +247,19 @@ class Session:
             raise
         return self
 
+    def reopen(self, glb, studio: dict, size=None, **options) -> list[str]:
+        """The same page opened again for another studio render (``options``: ``stones``,
+        ``bounces``, ``dispersion``, more of the page's options): its log."""
+        from .page import studio_config
+
+        if size is not None:
+            self.size = tuple(size)
+        cfg = studio_config(self.server, Path(glb), studio, self.size, self.msaa)
+        cfg.update({k: v for k, v in options.items() if v is not None})
+        self.log = self.call("open", cfg)
+        self.info = self.page.evaluate("() => window.jewelMirror.info()")
+        return self.log
+
     def call(self, name: str, *args):
         """``window.jewelMirror[name](...args)`` in the page; a failure is a :class:`PageError`."""
         res = self.page.evaluate(
@@ -268,6 +281,16 @@ class Session:
         _k, body = self.server.take()
         W, H = self.info["size"]
         return np.frombuffer(body, np.uint8).reshape(H, W, 4)[..., :3].copy(), stats
+
+    def pass_pixels(self, resource: str, index: int) -> np.ndarray:
+        """The output of the pass writing ``resource`` on frame ``index`` (H, W, 3 uint8,
+        sRGB-encoded; a mask as grey), after the frame is rendered."""
+        self.call("renderFrame", index)
+        self.call("showPass", resource)
+        self.call("postPixels", self.server.sink_url(index))
+        _k, body = self.server.take()
+        W, H = self.info["size"]
+        return np.frombuffer(body, np.uint8).reshape(H, W, 4)[..., :3].copy()
 
     def set_size(self, w: int, h: int) -> None:
         self.call("setSize", w, h)

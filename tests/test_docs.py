@@ -24,6 +24,14 @@ def test_every_key_of_the_schema_is_specified(schema, spec):
     assert not missing, f"{spec} does not specify {missing}"
 
 
+def test_every_extra_of_the_export_is_specified():
+    s = json.loads((ROOT / "schemas" / "export.schema.json").read_text())
+    doc = (ROOT / "docs" / "export.md").read_text()
+    keys = [k for part in ("root", "node", "material", "mesh") for k in s["$defs"][part]["properties"]]
+    missing = [k for k in keys if f"`{k}`" not in doc]
+    assert not missing, f"export.md does not specify {missing}"
+
+
 def test_every_pass_kind_resource_kind_and_shader_is_specified():
     s = json.loads((ROOT / "schemas" / "passgraph.schema.json").read_text())
     doc = (ROOT / "docs" / "passgraph.md").read_text()

@@ -60,6 +60,27 @@ def exported(bpy_session, tmp_path_factory):
     return out, results
 
 
+def test_every_export_matches_the_published_extras_schema(exported):
+    """The extras a runtime reads (schemas/export.schema.json, docs/export.md): root, node ids,
+    stone and metal optics, and per stone mesh its facet planes or why it has none."""
+    import jsonschema
+
+    schema = json.loads((ROOT / "schemas" / "export.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    out, results = exported
+    stone_meshes = 0
+    for name in results:
+        doc = glb_json(out / f"{name}.glb")
+        jsonschema.validate(doc, schema)
+        stone_meshes += sum("planes" in m.get("extras", {}).get("jewel_mirror", {}) for m in doc["meshes"])
+    assert stone_meshes >= len(results)  # every example has a stone mesh
+    bad = glb_json(out / "solitaire_ring.glb")
+    mesh = next(m for m in bad["meshes"] if "planes" in m.get("extras", {}).get("jewel_mirror", {}))
+    mesh["extras"]["jewel_mirror"]["planes"] = [[0, 1, 0]]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
 def test_every_example_gives_the_three_outputs(exported):
     out, results = exported
     assert {"crystal_brooch", "solitaire_ring", "pave_band"} <= set(results)

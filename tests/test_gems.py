@@ -79,10 +79,11 @@ def _gem_extras(doc) -> dict:
     return mat["extras"]["jewel_mirror"]
 
 
-def studio(glb, environment, view, size=(64, 64), supersample=1, **kw):
-    """(rgb, log) of a studio render, non-finite pixels shown magenta; no console error."""
+def studio(glb, environment, view, size=(64, 64), supersample=1, lod=True, **kw):
+    """(rgb, log) of a studio render, non-finite pixels shown magenta; no console error;
+    ``lod=False``: every stone at the full bounce limit, with dispersion."""
     rgb, _stats, log, errors = studio_picture(glb, {"environment": environment, "view": view}, size, supersample,
-                                              msaa=0, page_options={"flagNonFinite": True}, **kw)
+                                              msaa=0, page_options={"flagNonFinite": True, "gemLod": lod}, **kw)
     assert not errors, errors
     return rgb, log
 
@@ -139,6 +140,7 @@ FURNACE = [  # (stone, view, options)
     ("round", {"yaw": 0, "pitch": 60}, {"bounces": 2}),
     ("girdle0", {"yaw": 0, "pitch": 10}, {}),
     ("melee", {"yaw": 0, "pitch": 70}, {}),
+    ("melee", {"yaw": 0, "pitch": 70, "distanceMm": 8}, {}),     # 8 px across: no bounce traced
     ("big", {"yaw": 10, "pitch": 45}, {}),
     ("princess", {"yaw": 0, "pitch": 90}, {}),                     # the centre ray meets the apex
     ("princess", {"yaw": 45, "pitch": 45}, {}),                    # along an edge
@@ -333,7 +335,7 @@ def test_total_internal_reflection_from_the_critical_ior_on(bpy_empty, tmp_path,
     prism = _solid(bpy, "prism", v, f, _glass(bpy, "Prism Glass", ior), root)
     glb = _export(bpy, [root, prism], tmp_path, "prism")
     rgb, log = studio(glb, str(_banded_environment(tmp_path / "bands.png")), {"yaw": 0, "pitch": 90, "fov": 5},
-                      size=(33, 33))
+                      size=(33, 33), lod=False)  # the light's whole way, however small the prism
     assert any("traced in 5 facet planes" in line for line in log), log
     centre = linear(rgb)[16, 16]
     top = _fresnel(1.0, ior)                      # entering the top leg face-on
@@ -441,6 +443,10 @@ def test_a_designers_stone_that_is_not_convex_falls_back_and_says_so(bpy_empty, 
     torus.name = "Glass Ring"
     torus.data.materials.append(_glass(bpy, "Ring Glass", 1.5))
     glb = _export(bpy, [torus], tmp_path, "torus")
+    import jsonschema
+
+    schema = json.loads((Path(__file__).resolve().parents[1] / "schemas" / "export.schema.json").read_text())
+    jsonschema.validate(read_json(glb), schema)
     (mesh,) = read_json(glb)["meshes"]
     info = mesh["extras"]["jewel_mirror"]
     assert info["planes"] is None and "not convex" in info["planes_refused"]
@@ -456,3 +462,22 @@ def test_page_error_for_an_unreadable_environment(stones, tmp_path):
     with pytest.raises(PageError) as e:
         studio(stones["round"], str(bad), {"yaw": 0, "pitch": 90})
     assert "env.png" in str(e.value)
+
+
+@pytest.mark.parametrize("args,field", [
+    (["--environment", "0.5,0.5"], "--environment"),
+    (["--environment", "0.5,-1,0.5"], "--environment"),
+    (["--environment", "missing.hdr"], "--environment"),
+    (["--environment", "1,1,1", "--view", "10"], "--view"),
+    (["--environment", "1,1,1", "--view", "0,90,-5"], "--view"),
+    (["--environment", "1,1,1", "--fov", "0"], "--fov"),
+    (["--environment", "1,1,1", "--supersample", "9"], "--supersample"),
+], ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample"])
+def test_studio_arguments_are_checked_first(stones, tmp_path, capsys, args, field):
+    from jewel_mirror.cli import main
+
+    out = tmp_path / "studio.png"
+    rc = main(["mirror", str(stones["round"]), *args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and field in err, err
+    assert not out.exists()

@@ -23,7 +23,7 @@ import { loadImageTexture } from './jewel.js';
 import { imageBasedMaterial, opaqueMaterial, reflectiveMaterial } from './materials.js';
 import {
   accumulateMaterial, backgroundMaterial, bindStudio, blurMaterial, cubeFaceMaterial, layerMaterial,
-  maskMaterial, outputMaterial, ScreenPass, scissor, shadowMaterial,
+  maskMaterial, outputMaterial, passViewMaterial, ScreenPass, scissor, shadowMaterial,
 } from './screen.js';
 import { createGemMaterial } from './gems.js';
 import { createStoneMaterial } from './stones.js';
@@ -255,7 +255,7 @@ export class Executor {
     if (mode === 'traced') {
       const { planes, why } = uneven ? { planes: null, why: 'scaled unevenly' } : jewel.planesOf(mesh);
       const made = planes ? createGemMaterial(mesh.material, planes, {
-        dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 16 : 8), flagNonFinite: this.options.flagNonFinite,
+        dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 16 : 8), flagNonFinite: this.options.flagNonFinite, lod: this.options.gemLod !== false,
       }) : { material: null, reason: why };
       if (made.material) return made;
       const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });
@@ -413,11 +413,44 @@ export class Executor {
     return this.accumulators[k];
   }
 
+  /** Every GPU resource of this execution given back (a page that opens other files). */
+  dispose() {
+    this.disposeTargets();
+    this.environment?.target?.dispose();
+    for (const t of Object.values(this.environment?.textures || {})) t?.dispose?.();
+    for (const inst of this.instances || []) {
+      for (const u of inst.units.values()) {
+        for (const o of u.objects) {
+          o.geometry?.dispose();
+          o.material?.dispose();
+        }
+      }
+    }
+    for (const m of Object.values(this.materials)) m?.dispose?.();
+  }
+
   disposeTargets() {
     for (const t of this.targets?.values() || []) t.dispose();
     this.picture?.dispose();
     this.multisample?.dispose();
     for (const t of this.accumulators || []) t.dispose();
+  }
+
+  /**
+   * The last frame's output of the pass writing resource `id` (a colour or mask target of the
+   * graph) drawn on the picture instead of the composite; the first jewel that has it.
+   */
+  showResource(id) {
+    const inst = this.instances.find((i) => this.target(i, id));
+    if (!inst) {
+      const ids = [...new Set([...this.targets.keys()].map((k) => k.split('|')[1]))];
+      throw new MirrorInputError('pass graph', 'resources', id, `a colour or mask target: ${ids.join(', ')}`);
+    }
+    const t = this.target(inst, id);
+    const m = (this.materials.passView ||= passViewMaterial());
+    m.uniforms.source.value = t.texture;
+    m.uniforms.isMask.value = t.texture.format === THREE.RedFormat ? 1 : 0;
+    this.screen.draw(this.renderer, m, this.picture);
   }
 
   target(inst, id, frame = 'current') {

@@ -23,9 +23,9 @@
 //   own channel; left out per stone below a B-G threshold, and for stones small on screen.
 //
 // Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
-// bounce limit is min(limit, max(2, ceil(2 log2 s))) (a 4-pixel melee: 4; a 256-pixel stone:
-// 16, the default limit) and dispersion only from 16 pixels up; benchmarks/bench_gems.py
-// measures what it costs.
+// bounce limit is min(limit, max(0, ceil(2 log2 s) - 7)) (up to 11 px: none, the environment's
+// mean inside; 16 px: 1; 64 px: 5; 181 px: 8, the mirror's limit; 512 px: 11) and dispersion
+// only from 16 pixels up; benchmarks/bench_gems.py measures what it costs in error and time.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
 
@@ -39,6 +39,7 @@ const VERTEX = /* glsl */ `
 uniform float pxPerUnit;
 uniform float stoneRadius;
 uniform float bounceLimit;
+uniform float lod;            // 0: every stone at the bounce limit, with dispersion
 out vec3 vWorldPos;
 out vec3 vWorldNormal;
 out vec2 vUv;
@@ -68,7 +69,8 @@ void main() {
   // the stone's size on the picture: its bounding diameter at its centre's depth
   float depth = max(-(viewMatrix * m[3]).z, 1e-6);
   vSize = 2.0 * stoneRadius * length(L[0]) * pxPerUnit / depth;
-  vBounces = min(max(ceil(2.0 * log2(max(vSize, 1.0))), 2.0), bounceLimit);
+  vBounces = lod > 0.5 ? clamp(ceil(2.0 * log2(max(vSize, 1.0))) - 7.0, 0.0, bounceLimit) : bounceLimit;
+  if (lod < 0.5) vSize = 1e9;
   gl_Position = projectionMatrix * (viewMatrix * wp);
 }
 `;
@@ -103,6 +105,7 @@ ${COLOUR}
 const int MAX_BOUNCES = ${maxBounces};
 
 uniform float envTopLod;      // the cube map's last mip level (its mean), 0 without mip levels
+uniform float stoneRadius;    // the farthest plane from the stone's origin (its frame's units)
 vec3 environment(vec3 d) { return textureLod(envMap, d, 0.0).rgb; }
 // what light trapped past the bounce limit shows on average: the environment's mean (the
 // cube map's last mip level, six directions)
@@ -134,7 +137,10 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
   vec3 result = F * environment(reflect(Dw, Nw));
   vec3 w = (1.0 - F) * tint;
   vec3 Tw = refract(Dw, Nw, 1.0 / n);
-  if (bounces <= 0) return result + w * seen(Tw, Pw); // no internal hit followed: one refraction
+  // no internal path traced (the level of detail of a stone a few pixels across): the light
+  // refracted in shows the environment's mean, absorbed over the stone's mean chord (4/3 of its
+  // radius) and tinted again on its way out: a clear stone in a uniform environment stays exact
+  if (bounces <= 0) return result + w * tint * exp(-sigma * (stoneRadius * scale * 4.0 / 3.0)) * environmentMean();
   vec3 t = Linv * Tw;
   float tl = length(t);
   if (!(tl > 0.0)) return result + w * seen(Dw, Pw);
@@ -213,7 +219,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -248,6 +254,7 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     pxPerUnit: { value: 1000 },
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
+    lod: { value: lod ? 1 : 0 },
   };
   const material = new THREE.ShaderMaterial({
     name: `jm_gem:${gltfMaterial.name}`,

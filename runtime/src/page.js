@@ -112,6 +112,7 @@ async function open(config) {
   setPlaying(false);
   ui.progress.hidden = false;
   const msaa = config.msaa ?? params.get('msaa') ?? 'auto';
+  mirror?.executor?.dispose(); // other files: what the last ones held on the GPU is given back
   mirror = new Mirror(ui.canvas, {
     msaa,
     display: !headless,
@@ -231,6 +232,8 @@ window.jewelMirror = {
   loseContext: () => { (window.jewelMirror.loser = mirror.gl.getExtension('WEBGL_lose_context')).loseContext(); },
   restoreContext: () => window.jewelMirror.loser.restoreContext(),
   isLost: () => mirror.lost || mirror.gl.isContextLost(),
+  /** The last frame's output of one pass (a colour or mask resource id) on the picture. */
+  showPass: (id) => mirror.executor.showResource(id),
   /** The runtime's GLSL on the GPU, for tests (./probe.js). */
   probe: (body, count) => probeGlsl(body, count),
   info: () => ({ gpu: mirror.gpu, size: mirror.size, frames: mirror.source.frames, fps: mirror.source.fps, range: mirror.range }),

@@ -423,6 +423,23 @@ void main() {
   return screenMaterial('jm_output', fragment, uniforms);
 }
 
+/**
+ * One pass's output on the picture instead of the composite (the page's pass viewer): a mask as
+ * grey, a colour target's premultiplied RGB over black, linear.
+ */
+export function passViewMaterial() {
+  const uniforms = { source: { value: null }, isMask: { value: 0 } };
+  const fragment = /* glsl */ `
+uniform sampler2D source;
+uniform float isMask;
+void main() {
+  vec4 c = texelFetch(source, ivec2(gl_FragCoord.xy), 0);
+  outColor = vec4(isMask > 0.5 ? c.rrr : c.rgb, 1.0);
+}
+`;
+  return screenMaterial('jm_pass_view', fragment, uniforms);
+}
+
 /** A fullscreen pass: one triangle, drawn with any of the materials above. */
 export class ScreenPass {
   constructor() {
