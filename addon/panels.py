@@ -63,6 +63,7 @@ class JEWEL_PT_jewel(_Sidebar, bpy.types.Panel):
         row = layout.row(align=True)
         row.menu("JEWEL_MT_new_jewel", icon="ADD")
         row.operator("jewel.import_config", text="", icon="IMPORT")
+        draw_limitations(layout)
         root = active_root(context)
         if root is None:
             layout.label(text="Select a jewel, or make a new one")
@@ -140,6 +141,20 @@ def _wrap(text: str, width: int) -> list[str]:
     import textwrap
 
     return textwrap.wrap(text, width) or [""]
+
+
+def draw_limitations(layout) -> None:
+    """What this Blender does differently (:func:`~jewel_mirror.addon.compat.limitations`), in a
+    box; nothing on a Blender that has every feature."""
+    from . import compat
+
+    lines = compat.limitations()
+    if not lines:
+        return
+    box = layout.box()
+    for line in lines:
+        for i, part in enumerate(_wrap(line, 48)):
+            box.label(text=part, icon="INFO" if i == 0 else "BLANK1")
 
 
 class JEWEL_PT_report(_Sidebar, bpy.types.Panel):

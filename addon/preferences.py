@@ -32,6 +32,10 @@ class JEWEL_AP_preferences(bpy.types.AddonPreferences):
         row = layout.row()
         row.prop(self, "report_size")
         row.prop(self, "report_samples")
+        from . import compat, panels
+
+        layout.label(text="Tested on Blender " + ", ".join(f"{a}.{b}" for a, b in compat.SUPPORTED))
+        panels.draw_limitations(layout)
 
 
 def get(context=None):

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..domain import report as jreport
 from ..domain import weights as jweights
-from . import scene
+from . import compat, scene
 
 
 class _Progress:
@@ -143,7 +143,7 @@ def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
         cycles_still(studio, size, samples, bounces=16)
         world = bpy.data.worlds.new("JM Report World")
         made.append((bpy.data.worlds, world))
-        world.use_nodes = True
+        compat.use_nodes(world)
         world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.8, 0.8, 0.82, 1.0)
         world.node_tree.nodes["Background"].inputs["Strength"].default_value = 1.0
         studio.world = world

@@ -326,6 +326,25 @@ def _enabled_for_exporter():
     return entry
 
 
+@contextlib.contextmanager
+def _exporter_log_warnings():
+    """The exporter's log at warnings and errors for one export, where it has no pre-export
+    hook to do so (:meth:`.hooks.glTF2ExportUserExtension.pre_export_hook`; Blender 4.2): it
+    takes its level from ``bpy.app.debug_value`` (0: info, 1: warnings), restored afterwards."""
+    import bpy
+
+    from ..addon import compat
+
+    if compat.has("exporter_pre_export_hook") or bpy.app.debug_value != 0:
+        yield
+        return
+    bpy.app.debug_value = 1
+    try:
+        yield
+    finally:
+        bpy.app.debug_value = 0
+
+
 def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=None,
                    bare: bool = False) -> None:
     """Run Blender's glTF exporter on ``objects`` only, with our hooks (unless ``bare``)."""
@@ -342,7 +361,7 @@ def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=N
     hooks.CONTEXT.bare = bare
     hooks.ERRORS.clear()
     try:
-        with _Swap(objects, list(variants), bare) as swap:
+        with _Swap(objects, list(variants), bare) as swap, _exporter_log_warnings():
             hooks.CONTEXT.gem_thickness = swap.thickness
             for o in bpy.context.view_layer.objects:
                 o.select_set(False)

@@ -286,10 +286,7 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
                 ext["KHR_materials_specular"] = _extension(
                     "KHR_materials_specular",
                     {"specularFactor": 1.0, "specularColorFactor": [1.0, 1.0, 1.0]})
-            dispersion = dispersion_of(stone.abbe)
-            if dispersion > 0:
-                ext["KHR_materials_dispersion"] = _extension(
-                    "KHR_materials_dispersion", {"dispersion": round(dispersion, 6)})
+            dispersion_extension(gltf2_material, dispersion_of(stone.abbe))
             info.update(ior=round(stone.ior, 6), abbe=round(stone.abbe, 4),
                         dispersion_bg=round(stone.dispersion_bg, 6),
                         iors=[round(n, 6) for n in optics.channel_iors(stone)],
@@ -318,8 +315,7 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             if gltf2_material.extensions is None:
                 gltf2_material.extensions = {}
             ext = gltf2_material.extensions
-            ext["KHR_materials_dispersion"] = _extension(
-                "KHR_materials_dispersion", {"dispersion": round(dispersion_of(abbe), 6)})
+            dispersion_extension(gltf2_material, dispersion_of(abbe))
             if "KHR_materials_volume" not in ext:  # dispersion is defined for volumes only
                 ext["KHR_materials_volume"] = _extension(
                     "KHR_materials_volume", {"thicknessFactor": ctx.thickness.get(name, 0.001)})
@@ -370,6 +366,27 @@ def gem_volume(gltf2_material, stone, thickness_m: float) -> None:
         if key == "KHR_materials_transmission":
             gltf2_material.extensions["KHR_materials_volume"] = ext
     gltf2_material.double_sided = False
+
+
+def dispersion_extension(gltf2_material, dispersion: float) -> None:
+    """``KHR_materials_dispersion`` = ``dispersion`` as Blender's exporter writes it from a
+    ``glTF Material Output`` node's Dispersion input (Blender 5.2 on, feature
+    ``exporter_dispersion`` of :mod:`jewel_mirror.addon.compat`): the socket's single precision
+    value, the extension just before ``KHR_materials_ior`` (the exporter's order). Where the
+    exporter wrote one itself (a designer's material with that node), the exporter's is kept.
+    Nothing for 0 (no dispersion, the exporter's rule)."""
+    ext = gltf2_material.extensions
+    value = _f32(dispersion)
+    if "KHR_materials_dispersion" in ext or value == 0.0:
+        return
+    item = _extension("KHR_materials_dispersion", {"dispersion": value})
+    items = list(ext.items())
+    ext.clear()
+    for key, extension in items:
+        if key == "KHR_materials_ior":
+            ext["KHR_materials_dispersion"] = item
+        ext[key] = extension
+    ext.setdefault("KHR_materials_dispersion", item)
 
 
 def _fill_gem(gltf2_material, stone) -> None:

@@ -38,7 +38,9 @@ METALLIC_THRESHOLD = 0.5
 
 def _principled(mat):
     """The Principled BSDF feeding the active material output's surface, or any one."""
-    if mat is None or not mat.use_nodes or mat.node_tree is None:
+    from ..addon import compat
+
+    if mat is None or not compat.uses_nodes(mat) or mat.node_tree is None:
         return None
     nodes = mat.node_tree.nodes
     outputs = [n for n in nodes if n.type == "OUTPUT_MATERIAL"]

@@ -38,6 +38,8 @@ import math
 
 import bpy
 
+from ..addon import compat
+
 GROUP = "JM Image-Based"
 MODES = {"nearest": 0, "linear": 1, "bezier": 2}
 
@@ -170,7 +172,7 @@ def image_based_material(name, angles, layout, image, blend="bezier", steepness=
     ``Blend Mode`` and ``Steepness`` are the group node's inputs on the material."""
     group = build_group(angles, layout, image)
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    compat.use_nodes(mat)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     nodes.clear()
     gn = nodes.new("ShaderNodeGroup")

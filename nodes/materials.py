@@ -8,7 +8,11 @@ Two node groups carry the physics, every material is a thin instance of one of t
   kept on the material (``Material.jewel_material.abbe`` / ``dispersion_bg``) because the
   export (KHR_materials_dispersion) and the per-channel reference renders need it.
 * ``JM Metal``: Metallic BSDF with the physical-conductor Fresnel (complex IOR n + ik at R, G,
-  B from the metal catalogue).
+  B from the metal catalogue). A Blender without the Metallic BSDF (4.2; feature
+  ``metallic_bsdf`` of :mod:`jewel_mirror.addon.compat`) gets the Principled BSDF's metallic
+  lobe instead, Hoffman's F82 tint model: base colour = the catalogue's normal-incidence
+  reflectance F0, Specular Tint = its F82 tint (both computed from n, k), through two more
+  group inputs (``Base Colour``, ``F82 Tint``).
 
 One material per catalogue entry (``JM Gem diamond``, ``JM Metal yellow_gold_18k``) is shared by
 every part that uses it.
@@ -27,6 +31,8 @@ during an export (that re-evaluated the shading of every object using it, every 
 from __future__ import annotations
 
 import bpy
+
+from ..addon import compat
 
 GEM_GROUP = "JM Gem"
 GLTF_NODE = "JM glTF"
@@ -88,14 +94,25 @@ def ensure_metal_group() -> bpy.types.ShaderNodeTree:
     _socket(group, "IOR", "INPUT", "NodeSocketVector", (0.18, 0.42, 1.37))
     _socket(group, "Extinction", "INPUT", "NodeSocketVector", (3.42, 2.35, 1.77))
     _socket(group, "Roughness", "INPUT", "NodeSocketFloat", 0.08, 0.0, 1.0)
+    conductor = compat.has("metallic_bsdf")
+    if not conductor:
+        compat.notice("metallic_bsdf")
+        _socket(group, "Base Colour", "INPUT", "NodeSocketColor", (0.94, 0.78, 0.45, 1.0))
+        _socket(group, "F82 Tint", "INPUT", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0))
     _socket(group, "Surface", "OUTPUT", "NodeSocketShader")
     nodes, links = group.nodes, group.links
     inp = nodes.new("NodeGroupInput")
     out = nodes.new("NodeGroupOutput")
-    bsdf = nodes.new("ShaderNodeBsdfMetallic")
-    bsdf.fresnel_type = "PHYSICAL_CONDUCTOR"
-    links.new(inp.outputs["IOR"], bsdf.inputs["IOR"])
-    links.new(inp.outputs["Extinction"], bsdf.inputs["Extinction"])
+    if conductor:
+        bsdf = nodes.new("ShaderNodeBsdfMetallic")
+        bsdf.fresnel_type = "PHYSICAL_CONDUCTOR"
+        links.new(inp.outputs["IOR"], bsdf.inputs["IOR"])
+        links.new(inp.outputs["Extinction"], bsdf.inputs["Extinction"])
+    else:  # the F82 tint model of the same metal (see the module doc)
+        bsdf = nodes.new("ShaderNodeBsdfPrincipled")
+        bsdf.inputs["Metallic"].default_value = 1.0
+        links.new(inp.outputs["Base Colour"], bsdf.inputs["Base Color"])
+        links.new(inp.outputs["F82 Tint"], bsdf.inputs["Specular Tint"])
     links.new(inp.outputs["Roughness"], bsdf.inputs["Roughness"])
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
     inp.location, bsdf.location, out.location = (-400, 0), (0, 0), (300, 0)
@@ -106,7 +123,7 @@ def _material(name: str, group: bpy.types.ShaderNodeTree) -> tuple[bpy.types.Mat
     mat = bpy.data.materials.get(name)
     if mat is None:
         mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    compat.use_nodes(mat)
     tree = mat.node_tree
     tree.nodes.clear()
     node = tree.nodes.new("ShaderNodeGroup")
@@ -167,7 +184,7 @@ def gltf_form(mat):
     A material without one (made before the form existed) gets it here: each engine keeps what
     it renders through an output of its own target, and the output it rendered through
     becomes the active ``JM glTF Output``. None for a material that is not ours."""
-    if mat is None or mat.jewel_material.kind not in ("gem", "metal") or not mat.use_nodes \
+    if mat is None or mat.jewel_material.kind not in ("gem", "metal") or not compat.uses_nodes(mat) \
             or mat.node_tree is None:
         return None
     nt = mat.node_tree
@@ -236,6 +253,9 @@ def metal_material(key: str, refresh: bool = False) -> bpy.types.Material:
     mat, node = _material(MATERIAL_PREFIX["metal"] + key, ensure_metal_group())
     node.inputs["IOR"].default_value = tuple(metal.n)
     node.inputs["Extinction"].default_value = tuple(metal.k)
+    if "F82 Tint" in node.inputs:  # a Blender without the Metallic BSDF (ensure_metal_group)
+        node.inputs["Base Colour"].default_value = (*metal.base_colour, 1.0)
+        node.inputs["F82 Tint"].default_value = (*metal.f82_tint, 1.0)
     mat.diffuse_color = (*metal.base_colour, 1.0)
     mat.metallic = 1.0
     mat.roughness = 0.08

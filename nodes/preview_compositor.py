@@ -7,11 +7,23 @@ compositor tree. Every node that executes a pass is labelled with the pass id (`
 ``texture_overlay``) and keeps the pass id in ``node["jm_pass"]``, so tests and the designer can
 see which pass a node runs. Per-frame values (shadow offsets about the moving anchor) are set by
 :func:`set_shadow_anchor`.
+
+The tree is the same on every supported Blender; how its nodes are made differs (features of
+:mod:`jewel_mirror.addon.compat`): from 5.0 the tree is the scene's ``compositing_node_group``,
+Math and Mix are the shader nodes, the Composite node is the group's output and node options
+(blur type, interpolation, alpha mapping) are menu sockets (``compositor_shared_nodes``); the
+blur's size is its Size input in pixels from 4.5, ``size_x``/``size_y`` before
+(``blur_size_pixels``); Blender 4.2's Transform of a blurred image reads garbage along the
+picture's border, so there a shadow moves the hard mask and blurs it after the move, by the
+radius scaled as the move scales it (the same picture: ``transform_of_blur``). :func:`_new`,
+:func:`_sockets`, :func:`_option`, :func:`_output` and :func:`_blur` hide the difference.
 """
 
 from __future__ import annotations
 
 import bpy
+
+from ..addon import compat
 
 VIDEO_IMAGE = "JM Video"
 CLOTH_MASK_IMAGE = "JM Cloth Mask"
@@ -37,20 +49,73 @@ def image(name: str, width: int, height: int, alpha: bool = True) -> bpy.types.I
 
 def _blur_size(node, px: int) -> None:
     px = max(int(round(px)), 0)
-    if "Size" in node.inputs:
+    if compat.has("blur_size_pixels"):
         sock = node.inputs["Size"]
         try:
             sock.default_value = (px, px)
         except TypeError:
             sock.default_value = px
-    else:  # pragma: no cover - before Blender 4.5
+    else:  # the size in pixels is size_x/size_y, the Size input a factor on it (1)
         node.size_x = node.size_y = px
+
+
+_SHARED = {"math": "ShaderNodeMath", "mix": "ShaderNodeMix"}
+_LEGACY = {"math": "CompositorNodeMath", "mix": "CompositorNodeMixRGB"}
+_SOCKETS = {  # node type -> role -> (input identifier with shared nodes, input before)
+    "CompositorNodeAlphaOver": {"fac": ("Fac", 0), "background": ("Background", 1),
+                                "foreground": ("Foreground", 2)},
+    "mix": {"fac": ("Factor_Float", "Fac"), "a": ("A_Color", 1), "b": ("B_Color", 2),
+            "out": ("Result_Color", "Image")},
+}
+
+
+def _new(N, kind: str):
+    """A compositor Math (``kind`` "math") or colour Mix ("mix") node of this Blender."""
+    shared = compat.has("compositor_shared_nodes")
+    node = N.new((_SHARED if shared else _LEGACY)[kind])
+    if kind == "mix":
+        if shared:
+            node.data_type = "RGBA"
+        node.blend_type = "MIX"
+    return node
+
+
+def _sockets(node, kind: str | None = None) -> dict:
+    """``{role: socket}`` of ``node`` (see :data:`_SOCKETS`): by identifier with the shared
+    nodes, by name or position before."""
+    shared = compat.has("compositor_shared_nodes")
+    out = {}
+    for role, (ident, legacy) in _SOCKETS[kind or node.bl_idname].items():
+        pool = node.outputs if role == "out" else node.inputs
+        out[role] = next(s for s in pool if s.identifier == ident) if shared else pool[legacy]
+    return out
+
+
+def _option(node, prop: str, value: str, socket: str, item: str) -> None:
+    """Node option ``prop`` = ``value`` before 5.0; from 5.0 menu input ``socket`` = ``item``."""
+    if compat.has("compositor_shared_nodes"):
+        node.inputs[socket].default_value = item
+    else:
+        setattr(node, prop, value)
+
+
+def _output(tree, N):
+    """The picture's end: a Composite node, or from 5.0 the node group's Group Output with an
+    ``Image`` socket. Returns (node, its image input)."""
+    if not compat.has("compositor_node_group"):
+        comp = N.new("CompositorNodeComposite")
+        comp.use_alpha = False
+        return comp, comp.inputs["Image"]
+    if "Image" not in {i.name for i in tree.interface.items_tree if i.item_type == "SOCKET"
+                       and i.in_out == "OUTPUT"}:
+        tree.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
+    comp = N.new("NodeGroupOutput")
+    return comp, comp.inputs["Image"]
 
 
 def build(scene, plan, width: int, height: int, engine: str) -> dict:
     """Replace the scene's compositor tree with the plan's; return ``{pass id: node}``."""
-    scene.use_nodes = True
-    tree = scene.node_tree
+    tree = compat.compositor_tree(scene, create=True)
     tree.nodes.clear()
     scale = width / float(plan.screen[0] or width)
     N, L = tree.nodes, tree.links
@@ -73,25 +138,22 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
         out[lp.id.removeprefix("JM ")] = rl
 
     # mask and blur of each unit
-    soft = {}
+    soft, hard = {}, {}
     for u, src in plan.masks.items():
         if src.startswith("alpha:"):
             sock = layers[src[len("alpha:"):]].outputs["Alpha"]
         else:
             sock = layers[src].outputs["Alpha"]
-        mask_node = _tag(N.new("CompositorNodeMath"), f"mask:{u}")
+        mask_node = _tag(_new(N, "math"), f"mask:{u}")
         mask_node.operation = "MAXIMUM"  # jm_mask_from_alpha, threshold 0: the coverage itself
         mask_node.inputs[1].default_value = 0.0
         mask_node.use_clamp = True
         L.new(sock, mask_node.inputs[0])
         out[f"mask:{u}"] = mask_node
         sock = mask_node.outputs[0]
+        hard[u] = sock
         if u in plan.blurs and plan.blurs[u] > 0:
-            blur = _tag(N.new("CompositorNodeBlur"), f"blur:{u}")
-            blur.filter_type = "GAUSS"
-            _blur_size(blur, plan.blurs[u] * scale)
-            blur["jm_radius_px"] = plan.blurs[u] * scale
-            L.new(sock, blur.inputs["Image"])
+            blur = _blur(N, L, sock, plan.blurs[u] * scale, f"blur:{u}")
             out[f"blur:{u}"] = blur
             sock = blur.outputs["Image"]
         soft[u] = sock
@@ -114,9 +176,10 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
             m = _tag(N.new("CompositorNodeImage"), "texture_overlay", "warped texture")
             m.image = image(OVERLAY_IMAGE, width, height, alpha=True)
             ao = _tag(N.new("CompositorNodeAlphaOver"), "texture_overlay")
-            ao.inputs["Fac"].default_value = float(e.get("opacity", 0.8))
-            L.new(accum, ao.inputs[1])
-            L.new(m.outputs["Image"], ao.inputs[2])
+            ao_in = _sockets(ao)
+            ao_in["fac"].default_value = float(e.get("opacity", 0.8))
+            L.new(accum, ao_in["background"])
+            L.new(m.outputs["Image"], ao_in["foreground"])
             accum = ao.outputs["Image"]
             out["texture_overlay"] = ao
 
@@ -124,22 +187,29 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
     for s in plan.shadows:
         u = s["unit"]
         tr = _tag(N.new("CompositorNodeTransform"), f"shadow:{u}", f"shadow:{u} (scale/offset)")
-        tr.filter_type = "BILINEAR"
+        _option(tr, "filter_type", "BILINEAR", "Interpolation", "Bilinear")
         tr.inputs["Scale"].default_value = s["scale"]
         tr["jm_offset"] = s["offset"]
         tr["jm_scale"] = s["scale"]
-        L.new(soft[u], tr.inputs["Image"])
-        k = _tag(N.new("CompositorNodeMath"), f"shadow:{u}", f"shadow:{u} strength")
+        moved = tr.outputs["Image"]
+        radius = plan.blurs.get(u, 0) * scale
+        if radius > 0 and not compat.has("transform_of_blur"):
+            # the hard mask moved, then blurred by the radius the move scales the blur to
+            L.new(hard[u], tr.inputs["Image"])
+            moved = _blur(N, L, moved, radius * s["scale"], f"shadow:{u}", f"shadow:{u} blur").outputs["Image"]
+        else:
+            L.new(soft[u], tr.inputs["Image"])
+        k = _tag(_new(N, "math"), f"shadow:{u}", f"shadow:{u} strength")
         k.operation = "MULTIPLY"
         k.inputs[1].default_value = s["strength"]
         k.use_clamp = True
-        L.new(tr.outputs["Image"], k.inputs[0])
-        mix = _tag(N.new("CompositorNodeMixRGB"), f"shadow:{u}", f"shadow:{u} darken")
-        mix.blend_type = "MIX"
-        mix.inputs[2].default_value = (0.0, 0.0, 0.0, 1.0)
-        L.new(k.outputs[0], mix.inputs["Fac"])
-        L.new(accum, mix.inputs[1])
-        accum = mix.outputs["Image"]
+        L.new(moved, k.inputs[0])
+        mix = _tag(_new(N, "mix"), f"shadow:{u}", f"shadow:{u} darken")
+        mix_io = _sockets(mix, "mix")
+        mix_io["b"].default_value = (0.0, 0.0, 0.0, 1.0)
+        L.new(k.outputs[0], mix_io["fac"])
+        L.new(accum, mix_io["a"])
+        accum = mix_io["out"]
         out[f"shadow:{u}"] = tr
 
     # layers back to front, each through its blurred mask (or its own alpha); the layers of a
@@ -150,16 +220,16 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
         u = c["unit"]
         rl = layers[c["colour"]]
         straight = _tag(N.new("CompositorNodePremulKey"), f"layer:{u}", f"layer:{u} straight")
-        straight.mapping = "PREMUL_TO_STRAIGHT"
+        _option(straight, "mapping", "PREMUL_TO_STRAIGHT", "Type", "To Straight")
         L.new(rl.outputs["Image"], straight.inputs["Image"])
-        mix = _tag(N.new("CompositorNodeMixRGB"), f"layer:{u}")
-        mix.blend_type = "MIX"
+        mix = _tag(_new(N, "mix"), f"layer:{u}")
+        mix_io = _sockets(mix, "mix")
         m = soft[u] if c["mask"] else rl.outputs["Alpha"]
         zs = c.get("zscope") if "Depth" in rl.outputs else None
         if zs != scope:
             scope, acc = zs, {}
         if zs is None:
-            L.new(m, mix.inputs["Fac"])
+            L.new(m, mix_io["fac"])
         else:
             z, key, tag = rl.outputs["Depth"], c.get("zkey") or u, f"depth:{u}"
             others = [v for k, v in acc.items() if k != key]
@@ -174,22 +244,22 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
                 shows = _math(N, L, "SUBTRACT", 1.0, hidden, tag)
                 t = _math(N, L, "MULTIPLY", m, shows, tag, f"depth:{u} weight")
                 out[f"depth:{u}"] = t.node
-                L.new(t, mix.inputs["Fac"])
+                L.new(t, mix_io["fac"])
             else:
-                L.new(m, mix.inputs["Fac"])
+                L.new(m, mix_io["fac"])
             if key in acc:
                 cov, zk = acc[key]
                 acc[key] = (_union(N, L, cov, m, tag), _math(N, L, "MINIMUM", zk, z, tag))
             else:
                 acc[key] = (m, z)
-        L.new(accum, mix.inputs[1])
-        L.new(straight.outputs["Image"], mix.inputs[2])
-        accum = mix.outputs["Image"]
+        L.new(accum, mix_io["a"])
+        L.new(straight.outputs["Image"], mix_io["b"])
+        accum = mix_io["out"]
         out[f"layer:{u}"] = mix
 
-    comp = _tag(N.new("CompositorNodeComposite"), "composite")
-    comp.use_alpha = False
-    L.new(accum, comp.inputs["Image"])
+    comp, picture = _output(tree, N)
+    _tag(comp, "composite")
+    L.new(accum, picture)
     out["composite"] = comp
     for i, n in enumerate(tree.nodes):
         if n.location == (0, 0) and n is not video:
@@ -197,9 +267,19 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
     return out
 
 
+def _blur(N, L, sock, radius_px: float, tag: str, label: str | None = None):
+    """A Gaussian Blur node of ``sock`` by ``radius_px``."""
+    blur = _tag(N.new("CompositorNodeBlur"), tag, label)
+    _option(blur, "filter_type", "GAUSS", "Type", "Gaussian")
+    _blur_size(blur, radius_px)
+    blur["jm_radius_px"] = radius_px
+    L.new(sock, blur.inputs["Image"])
+    return blur
+
+
 def _math(N, L, op: str, a, b, tag: str, label: str | None = None):
     """A Math node ``a op b`` (sockets or numbers); returns its output socket."""
-    n = _tag(N.new("CompositorNodeMath"), tag, label)
+    n = _tag(_new(N, "math"), tag, label)
     n.operation = op
     for sock, v in zip(n.inputs, (a, b)):
         if isinstance(v, (int, float)):
@@ -221,7 +301,7 @@ def set_shadow_anchor(scene, anchor_px, width: int, height: int) -> None:
     offset it. ``anchor_px``: one ``(x, y)`` for every shadow, or ``{unit: (x, y)}`` (several
     anchors; shadows of other units are left as they are). The Transform node scales about the
     picture's centre; ``t = (1 - s)(a - c) + offset``."""
-    tree = scene.node_tree
+    tree = compat.compositor_tree(scene)
     if tree is None:
         return
     for n in tree.nodes:

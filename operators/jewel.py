@@ -10,6 +10,7 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
+from ..addon import compat
 from ..domain.errors import JewelError
 
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "examples"
@@ -67,6 +68,7 @@ class JEWEL_OT_new_jewel(bpy.types.Operator):
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Built jewel {root.name}")
+        compat.report_limitations(self)
         return {"FINISHED"}
 
 
@@ -90,6 +92,7 @@ class JEWEL_OT_import_config(bpy.types.Operator, ImportHelper):
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Built jewel {root.name} from {Path(self.filepath).name}")
+        compat.report_limitations(self)
         return {"FINISHED"}
 
 

@@ -40,6 +40,7 @@ from types import SimpleNamespace
 import bpy
 import numpy as np
 
+from ..addon import compat
 from ..domain.errors import JewelError
 from ..nodes import preview_compositor as comp
 from ..turntable.export import ImageBasedJewel
@@ -238,21 +239,10 @@ def _keyframe_anchor(empty, objects, inputs: Inputs, frame_start, distance, mirr
     for o in [empty, *objects]:  # hiding must step, not fade
         ad = o.animation_data
         if ad and ad.action:
-            for fc in _fcurves(ad.action):
+            for fc in compat.action_fcurves(ad.action):
                 for kp in fc.keyframe_points:
                     kp.interpolation = "CONSTANT" if fc.data_path.startswith("hide") else "LINEAR"
     return poses
-
-
-def _fcurves(action):
-    if hasattr(action, "fcurves") and len(getattr(action, "fcurves", [])):
-        return list(action.fcurves)
-    out = []
-    for layer in getattr(action, "layers", []):
-        for strip in layer.strips:
-            for bag in getattr(strip, "channelbags", []):
-                out += list(bag.fcurves)
-    return out
 
 
 def _mirrored_K(doc, mirror=True):
@@ -300,9 +290,7 @@ def _set_engine(scene, engine: str, samples: int, raytrace: bool = True):
         c.sample_clamp_indirect = 10.0
         c.seed = 0
     elif engine == "eevee":
-        scene.render.engine = "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in \
-            {e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items} \
-            else "BLENDER_EEVEE"
+        scene.render.engine = compat.eevee_engine()
         e = scene.eevee
         e.taa_render_samples = max(1, int(samples))
         e.use_raytracing = bool(raytrace)
@@ -359,7 +347,7 @@ def _preview_stone_materials(roots) -> dict:
                 continue
             for i, slot in enumerate(o.material_slots):
                 m = slot.material
-                if m is None or not m.use_nodes or m.jewel_material.kind != "gem" or PREVIEW_OF in m:
+                if m is None or not compat.uses_nodes(m) or m.jewel_material.kind != "gem" or PREVIEW_OF in m:
                     continue
                 uses.setdefault((m.name, round(min(dims), 6)), (m, []))[1].append((o, i))
     out = {}
@@ -380,7 +368,7 @@ def _mask_material():
     mat = bpy.data.materials.get(MASK_MATERIAL)
     if mat is None:
         mat = bpy.data.materials.new(MASK_MATERIAL)
-        mat.use_nodes = True
+        compat.use_nodes(mat)
         nt = mat.node_tree
         nt.nodes.clear()
         em = nt.nodes.new("ShaderNodeEmission")
@@ -393,7 +381,7 @@ def _mask_material():
 def _world(scene, plan, inputs, env_shots, env_size, mirror):
     world = bpy.data.worlds.new(f"{SCENE_NAME} World")
     scene.world = world
-    world.use_nodes = True
+    compat.use_nodes(world)
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground")
     if plan.environment == "none":
@@ -841,7 +829,10 @@ def remove_preview(scene) -> None:
     collections = list(scene.collection.children_recursive)  # parents before children
     objects = list(scene.objects)
     data = list({o.data.as_pointer(): o.data for o in objects if o.data is not None}.values())
+    tree = compat.compositor_tree(scene) if compat.has("compositor_node_group") else None
     bpy.data.scenes.remove(scene)
+    if tree is not None and tree.users == 0:  # 5.0 on: the compositor is a node group of its own
+        bpy.data.node_groups.remove(tree)
     # what it made and nothing else uses any more: its collections, objects (the jewels' copies,
     # anchors, camera), their data, and the stone materials made for it
     for c in collections:

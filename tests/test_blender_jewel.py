@@ -10,6 +10,8 @@ import pytest
 
 from jewel_mirror.domain import config
 
+pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
 

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 

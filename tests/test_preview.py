@@ -149,6 +149,13 @@ def test_bad_input_clear_message_exit_2_no_output(tmp_path, capsys):
 # --------------------------------------------------------------------------------------------
 # Blender: scenes (no render)
 # --------------------------------------------------------------------------------------------
+def compositor(scene):
+    """The scene's compositor tree on this Blender (its node group from 5.0)."""
+    from jewel_mirror.addon.compat import compositor_tree
+
+    return compositor_tree(scene)
+
+
 def _build(bpy, tmp_path, **kw):
     from jewel_mirror.domain import config
     from jewel_mirror.preview import media, setup
@@ -158,6 +165,7 @@ def _build(bpy, tmp_path, **kw):
     return setup.build_preview(config.load(kw.pop("jewel", BROOCH)), inputs, frames=frames, **kw)
 
 
+@pytest.mark.matrix
 def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     bpy = bpy_empty
     scene, state = _build(bpy, tmp_path, engine="cycles", samples=2)
@@ -175,7 +183,7 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     crystal_layer = scene.view_layers["JM colour:crystal_brooch/crystal"]
     units = {lc.name: lc for lc in crystal_layer.layer_collection.children["JM Units"].children}
     assert units["JM crystal_brooch/plate"].indirect_only and not units["JM crystal_brooch/crystal"].exclude
-    tags = {n.get("jm_pass") for n in scene.node_tree.nodes}
+    tags = {n.get("jm_pass") for n in compositor(scene).nodes}
     assert {"video.mirror", "mask:crystal_brooch/plate", "blur:crystal_brooch/crystal",
             "shadow:crystal_brooch/plate", "layer:crystal_brooch/crystal", "composite"} <= tags
     env = scene.world.node_tree.nodes
@@ -186,14 +194,14 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
 
     g = brooch_graph(blur_radius=6.0, shadows=False)
     s2, _ = _build(bpy, tmp_path, engine="cycles", graph=g)
-    blur = [n for n in s2.node_tree.nodes if n.bl_idname == "CompositorNodeBlur"]
+    blur = [n for n in compositor(s2).nodes if n.bl_idname == "CompositorNodeBlur"]
     assert blur and all(n["jm_radius_px"] == pytest.approx(6.0) for n in blur)
-    assert not [n for n in s2.node_tree.nodes if n.bl_idname == "CompositorNodeTransform"]
+    assert not [n for n in compositor(s2).nodes if n.bl_idname == "CompositorNodeTransform"]
     assert any("left out: shadow" in line for line in s2["jm_log"])
     # optional cloth passes are passes of the same tree
     s3, st3 = _build(bpy, tmp_path, engine="cycles", extras=[{"kind": "cloth_recolour"},
                                                             {"kind": "texture_overlay"}])
-    tags3 = {n.get("jm_pass") for n in s3.node_tree.nodes}
+    tags3 = {n.get("jm_pass") for n in compositor(s3).nodes}
     assert {"cloth_recolour", "texture_overlay"} <= tags3
     mask = np.array(bpy.data.images["JM Cloth Mask"].pixels[:]).reshape(H, W, 4)
     assert mask[..., 0].max() > 0.9 and mask[..., 0].min() == 0.0
@@ -201,16 +209,14 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
         setup.remove_preview(s)
 
 
+@pytest.mark.matrix
 def test_lost_stretch_hides_and_all_lost_prunes(bpy_empty, tmp_path):
     bpy = bpy_empty
     scene, state = _build(bpy, tmp_path, n=5, lost=(2, 3), engine="cycles")
     plate = next(o for o in scene.objects if o.name.endswith(":plate"))
-    fc = next(f for f in plate.animation_data.action.fcurves if f.data_path == "hide_render") \
-        if hasattr(plate.animation_data.action, "fcurves") and len(plate.animation_data.action.fcurves) \
-        else None
-    from jewel_mirror.preview.setup import _fcurves
+    from jewel_mirror.addon.compat import action_fcurves
 
-    fc = fc or next(f for f in _fcurves(plate.animation_data.action) if f.data_path == "hide_render")
+    fc = next(f for f in action_fcurves(plate.animation_data.action) if f.data_path == "hide_render")
     hidden = [bool(fc.evaluate(scene.frame_start + i)) for i in range(5)]
     assert hidden == [False, False, True, True, False]
     assert len([vl for vl in scene.view_layers if vl.use]) == 2
@@ -251,6 +257,7 @@ def rendered(tmp_path_factory, bpy_session):
     return proc, out, video
 
 
+@pytest.mark.matrix
 def test_cli_render_writes_video_with_progress(rendered):
     proc, out, _video = rendered
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -302,6 +309,7 @@ def test_dispersive_reference_grazing_moissanite(bpy_empty, tmp_path):
     assert (single.max(-1) >= 255).sum() <= (ref.max(-1) >= 255).sum() + 4
 
 
+@pytest.mark.matrix
 def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     bpy = bpy_empty
     from jewel_mirror.addon.scene import create_jewel
@@ -327,7 +335,7 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
                                         anchor="right", engine="cycles", recolour=True,
                                         cloth_anchor="right") == {"FINISHED"}
     recoloured = [s for s in bpy.data.scenes if s.get("jewel_mirror_preview")][-1]
-    assert any(n.get("jm_pass") == "cloth_recolour" for n in recoloured.node_tree.nodes)
+    assert any(n.get("jm_pass") == "cloth_recolour" for n in compositor(recoloured).nodes)
     assert "extra pass cloth_recolour on anchor right" in list(recoloured["jm_log"])
     bpy.context.window.scene = orig
     bpy.context.view_layer.objects.active = root
@@ -397,7 +405,7 @@ def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
     colour = [vl for vl in scene.view_layers if vl.name.startswith("JM colour")]
     assert len(colour) == 4 and all(vl.use_pass_z for vl in colour)
     assert {c["zscope"] for c in state.plan.composite} == {"jewels"}
-    assert any(str(n.get("jm_pass", "")).startswith("depth:") for n in scene.node_tree.nodes)
+    assert any(str(n.get("jm_pass", "")).startswith("depth:") for n in compositor(scene).nodes)
     assert any("several jewels" in line for line in scene["jm_log"])
     graph_lines = [line for line in scene["jm_log"] if line.startswith("graph: ")]
     assert len(graph_lines) == len(set(graph_lines))  # two jewels, each decision said once
@@ -532,6 +540,7 @@ def _depth_graph(reverse: bool, group: bool):
     return g
 
 
+@pytest.mark.matrix
 def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
     """Plate and crystal in one depth group, listed front to back (the wrong order for a
     back-to-front composition): with the Z passes the crystal stays in front of the plate."""
@@ -560,6 +569,7 @@ def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
     assert err_z < 0.25 * err_wrong, (err_z, err_wrong)
 
 
+@pytest.mark.matrix
 def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     bpy = bpy_empty
     from jewel_mirror.preview import setup

@@ -34,6 +34,7 @@ def clip_file(tmp_path_factory):
     return s, write_video(s.frames, str(d / "mirror.avi"))
 
 
+@pytest.mark.matrix
 def test_track_then_import(scene, clip_file, tmp_path):
     s, path = clip_file
     clip = bpy.data.movieclips.load(path)
@@ -46,7 +47,9 @@ def test_track_then_import(scene, clip_file, tmp_path):
     cam = bpy.context.scene.camera
     assert empty.parent == cam and cam.data.background_images[0].use_flip_x
     assert cam.data.background_images[0].clip is not None
-    fc = {(c.data_path, c.array_index): c for c in empty.animation_data.action.fcurves}
+    from jewel_mirror.addon.compat import action_fcurves
+
+    fc = {(c.data_path, c.array_index): c for c in action_fcurves(empty.animation_data.action)}
     assert ("rotation_quaternion", 0) in fc and ("hide_render", 0) in fc
     assert fc[("hide_render", 0)].evaluate(5 + 1) == 1.0  # frame 5 lost (frame_start 1)
     assert fc[("hide_render", 0)].evaluate(1) == 0.0
@@ -64,6 +67,7 @@ def test_track_then_import(scene, clip_file, tmp_path):
     assert abs(px - (159 - s.anchor[0])) < 0.05
 
 
+@pytest.mark.matrix
 def test_bad_input_is_reported(scene, clip_file, tmp_path):
     s, path = clip_file
     clip = bpy.data.movieclips.load(path)

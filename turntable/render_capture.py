@@ -81,7 +81,7 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     import bpy
     from mathutils import Euler, Vector
 
-    from ..addon import reporting, scene
+    from ..addon import compat, reporting, scene
     from ..cli import blender_session
     from ..domain import config as jconfig
     from . import capture as jcap
@@ -121,7 +121,7 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     if denoise:
         sc.cycles.denoiser = "OPENIMAGEDENOISE"
     world = bpy.data.worlds.new("JM Capture World")
-    world.use_nodes = True
+    compat.use_nodes(world)
     # camera rays see a green backdrop (the known background); reflections and refractions
     # see a neutral studio, so the metal does not mirror the backdrop colour
     wn, wl = world.node_tree.nodes, world.node_tree.links
