@@ -180,7 +180,7 @@ def test_dispersion_is_what_the_exporter_writes_itself(bpy_empty, tmp_path):
         pytest.skip(f"Blender {bpy.app.version_string}'s exporter writes no KHR_materials_dispersion "
                     "(5.2 on): the hooks' extension is the one checked")
 
-    from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
+    from test_export import exporter_settings_group
 
     mat = bpy.data.materials["JM Gem topaz"]
     nt = mat.node_tree
@@ -190,7 +190,7 @@ def test_dispersion_is_what_the_exporter_writes_itself(bpy_empty, tmp_path):
     absorb.inputs["Density"].default_value = stone.absorption.density_per_m
     nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
     settings = nt.nodes.new("ShaderNodeGroup")
-    settings.node_tree = bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
+    settings.node_tree = exporter_settings_group()
     settings.inputs["Thickness"].default_value = ours["extensions"]["KHR_materials_volume"]["thicknessFactor"]
     settings.inputs["Dispersion"].default_value = 20.0 / stone.abbe
     try:

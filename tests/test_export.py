@@ -41,6 +41,21 @@ def _loadable(path):
         return None
 
 
+def exporter_settings_group():
+    """Blender's exporter's own ``glTF Material Output`` node group (made if missing); its
+    helpers' module was renamed after Blender 4.2."""
+    import bpy
+
+    try:
+        from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
+    except ImportError:  # Blender 4.2
+        from io_scene_gltf2.blender.com.gltf2_blender_material_helpers import (
+            create_settings_group,
+            get_gltf_node_name,
+        )
+    return bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
+
+
 def glb_json(path: Path) -> dict:
     data = path.read_bytes()
     magic, version, _ = struct.unpack("<III", data[:12])
@@ -563,8 +578,6 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
     and that group node with the same thickness: same values, same key order, the extension at
     the same place, the material single-sided; and no node group is left in the file."""
     bpy = bpy_empty
-    from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
-
     from jewel_mirror.addon import scene
     from jewel_mirror.domain import catalogue, config
     from jewel_mirror.export import gltf
@@ -588,8 +601,7 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
     absorb.inputs["Density"].default_value = stone.absorption.density_per_m
     nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
     settings = nt.nodes.new("ShaderNodeGroup")
-    settings.node_tree = bpy.data.node_groups.get(get_gltf_node_name()) \
-        or create_settings_group(get_gltf_node_name())
+    settings.node_tree = exporter_settings_group()
     settings.inputs["Thickness"].default_value = volume["thicknessFactor"]
     try:
         gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)

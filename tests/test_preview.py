@@ -17,6 +17,8 @@ from clips import make_clip, second_anchors
 
 from jewel_mirror.domain.errors import JewelError
 
+pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+
 ROOT = Path(__file__).resolve().parents[1]
 BROOCH = ROOT / "examples" / "crystal_brooch.json"
 W, H = 64, 48
@@ -165,7 +167,6 @@ def _build(bpy, tmp_path, **kw):
     return setup.build_preview(config.load(kw.pop("jewel", BROOCH)), inputs, frames=frames, **kw)
 
 
-@pytest.mark.matrix
 def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     bpy = bpy_empty
     scene, state = _build(bpy, tmp_path, engine="cycles", samples=2)
@@ -209,7 +210,6 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
         setup.remove_preview(s)
 
 
-@pytest.mark.matrix
 def test_lost_stretch_hides_and_all_lost_prunes(bpy_empty, tmp_path):
     bpy = bpy_empty
     scene, state = _build(bpy, tmp_path, n=5, lost=(2, 3), engine="cycles")
@@ -257,7 +257,6 @@ def rendered(tmp_path_factory, bpy_session):
     return proc, out, video
 
 
-@pytest.mark.matrix
 def test_cli_render_writes_video_with_progress(rendered):
     proc, out, _video = rendered
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -309,7 +308,6 @@ def test_dispersive_reference_grazing_moissanite(bpy_empty, tmp_path):
     assert (single.max(-1) >= 255).sum() <= (ref.max(-1) >= 255).sum() + 4
 
 
-@pytest.mark.matrix
 def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     bpy = bpy_empty
     from jewel_mirror.addon.scene import create_jewel
@@ -540,7 +538,6 @@ def _depth_graph(reverse: bool, group: bool):
     return g
 
 
-@pytest.mark.matrix
 def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
     """Plate and crystal in one depth group, listed front to back (the wrong order for a
     back-to-front composition): with the Z passes the crystal stays in front of the plate."""
@@ -569,7 +566,6 @@ def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
     assert err_z < 0.25 * err_wrong, (err_z, err_wrong)
 
 
-@pytest.mark.matrix
 def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     bpy = bpy_empty
     from jewel_mirror.preview import setup

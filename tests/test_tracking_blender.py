@@ -34,7 +34,7 @@ def clip_file(tmp_path_factory):
     return s, write_video(s.frames, str(d / "mirror.avi"))
 
 
-@pytest.mark.matrix
+@pytest.mark.matrix  # every Blender of the matrix (make test)
 def test_track_then_import(scene, clip_file, tmp_path):
     s, path = clip_file
     clip = bpy.data.movieclips.load(path)
@@ -67,7 +67,7 @@ def test_track_then_import(scene, clip_file, tmp_path):
     assert abs(px - (159 - s.anchor[0])) < 0.05
 
 
-@pytest.mark.matrix
+@pytest.mark.matrix  # every Blender of the matrix (make test)
 def test_bad_input_is_reported(scene, clip_file, tmp_path):
     s, path = clip_file
     clip = bpy.data.movieclips.load(path)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
-pytestmark = pytest.mark.blender
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,7 +77,6 @@ def _render_plane(angle, mode, steepness, colours, layout, alphas=None):
     return a[2, 2] if alphas is not None else a[2, 2, :3]
 
 
-@pytest.mark.matrix
 def test_ibr_group_capture_angle_and_between():
     """Grey tiles rendered through the group (Cycles, 4x4 px EXR). Blender's film adds a
     deterministic per-pixel deviation of a few percent even to a constant emission (measured:
@@ -107,7 +106,6 @@ def test_ibr_group_capture_angle_and_between():
     assert close(grey(7.0, "nearest"), 0.9)
 
 
-@pytest.mark.matrix
 def test_ibr_material_is_clear_where_the_views_saw_no_jewel():
     """The strip's alpha (each view's silhouette) makes the material transparent: a view whose
     tile is clear gives a clear pixel, half way to an opaque one half of it."""
@@ -149,7 +147,6 @@ def test_tilted_views_have_the_pose_of_calibration(blender_capture):
         assert (true & seen).sum() / (true | seen).sum() > 0.8
 
 
-@pytest.mark.matrix
 def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     out = tmp_path / "rec"
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(blender_capture), "--out",

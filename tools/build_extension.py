@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fetch_wheels  # noqa: E402
 
 ROOT = fetch_wheels.ROOT
-STAGE_IGNORE = shutil.ignore_patterns(".git", ".venv", "node_modules", "wheels", "out", "build",
+STAGE_IGNORE = shutil.ignore_patterns(".git", ".venv", ".venv-*", "node_modules", "wheels", "out", "build",
                                       "dist", "__pycache__", ".pytest_cache", ".hypothesis",
                                       ".ruff_cache", "*.blend1")
 
