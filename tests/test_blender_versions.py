@@ -180,25 +180,12 @@ def test_dispersion_is_what_the_exporter_writes_itself(bpy_empty, tmp_path):
         pytest.skip(f"Blender {bpy.app.version_string}'s exporter writes no KHR_materials_dispersion "
                     "(5.2 on): the hooks' extension is the one checked")
 
-    from test_export import exporter_settings_group
+    from test_export import exporter_volume_nodes
 
-    mat = bpy.data.materials["JM Gem topaz"]
-    nt = mat.node_tree
-    out = nt.get_output_node("ALL")
-    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
-    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
-    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
-    settings = nt.nodes.new("ShaderNodeGroup")
-    settings.node_tree = exporter_settings_group()
-    settings.inputs["Thickness"].default_value = ours["extensions"]["KHR_materials_volume"]["thicknessFactor"]
-    settings.inputs["Dispersion"].default_value = 20.0 / stone.abbe
-    try:
+    thickness = ours["extensions"]["KHR_materials_volume"]["thicknessFactor"]
+    with exporter_volume_nodes(bpy.data.materials["JM Gem topaz"], stone, thickness, 20.0 / stone.abbe):
         gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)
         gltf.export_jewel(root, tmp_path / "native", report=False)
-    finally:
-        nt.nodes.remove(settings)
-        nt.nodes.remove(absorb)
     ref = {m["name"]: m for m in glb_json(tmp_path / "ref.glb")["materials"]}["JM Gem topaz"]
     assert ref["extensions"]["KHR_materials_dispersion"] == ours["extensions"]["KHR_materials_dispersion"]
     assert [k for k in ours["extensions"] if k in ref["extensions"]] == list(ref["extensions"])

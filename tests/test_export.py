@@ -5,6 +5,7 @@ npm tools run with node, see ``tests/js``). One export of all examples is shared
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import struct
@@ -54,6 +55,29 @@ def exporter_settings_group():
             get_gltf_node_name,
         )
     return bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
+
+
+@contextlib.contextmanager
+def exporter_volume_nodes(mat, stone, thickness: float, dispersion: float | None = None):
+    """What Blender's exporter reads a gem's volume (and, 5.2 on, dispersion) from, in ``mat``
+    for the duration: a Volume Absorption with the stone's colour and density on the glTF
+    form's output (the one the exporter reads) and its ``glTF Material Output`` node."""
+    nt = mat.node_tree
+    out = nt.get_output_node("ALL")
+    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
+    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
+    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
+    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
+    settings = nt.nodes.new("ShaderNodeGroup")
+    settings.node_tree = exporter_settings_group()
+    settings.inputs["Thickness"].default_value = thickness
+    if dispersion is not None:
+        settings.inputs["Dispersion"].default_value = dispersion
+    try:
+        yield
+    finally:
+        nt.nodes.remove(settings)
+        nt.nodes.remove(absorb)
 
 
 def glb_json(path: Path) -> dict:
@@ -593,21 +617,8 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
     assert stone.absorption.density_per_m > 0  # the case with an attenuation distance
 
     # the exporter's own volume: the nodes it reads, in the material, our hooks not enabled
-    mat = bpy.data.materials["JM Gem topaz"]
-    nt = mat.node_tree
-    out = nt.get_output_node("ALL")  # the glTF form's output, the one the exporter reads
-    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
-    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
-    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
-    settings = nt.nodes.new("ShaderNodeGroup")
-    settings.node_tree = exporter_settings_group()
-    settings.inputs["Thickness"].default_value = volume["thicknessFactor"]
-    try:
+    with exporter_volume_nodes(bpy.data.materials["JM Gem topaz"], stone, volume["thicknessFactor"]):
         gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)
-    finally:
-        nt.nodes.remove(settings)
-        nt.nodes.remove(absorb)
     ref = {m["name"]: m for m in glb_json(tmp_path / "ref.glb")["materials"]}["JM Gem topaz"]
     ref_volume = ref["extensions"]["KHR_materials_volume"]
     assert list(volume.items()) == list(ref_volume.items())
