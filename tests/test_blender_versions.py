@@ -14,18 +14,13 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from glb import read_json as glb_json
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 pytestmark = [pytest.mark.blender, pytest.mark.matrix]
-
-
-def glb_json(path: Path) -> dict:
-    from test_export import glb_json as read
-
-    return read(path)
 
 
 def _f32(x: float) -> float:

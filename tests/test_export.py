@@ -8,12 +8,12 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from glb import read_json as glb_json
 
 pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
 
@@ -78,15 +78,6 @@ def exporter_volume_nodes(mat, stone, thickness: float, dispersion: float | None
     finally:
         nt.nodes.remove(settings)
         nt.nodes.remove(absorb)
-
-
-def glb_json(path: Path) -> dict:
-    data = path.read_bytes()
-    magic, version, _ = struct.unpack("<III", data[:12])
-    assert magic == 0x46546C67 and version == 2
-    length, kind = struct.unpack("<II", data[12:20])
-    assert kind == 0x4E4F534A
-    return json.loads(data[20:20 + length])
 
 
 @pytest.fixture(scope="module")
