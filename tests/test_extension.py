@@ -37,8 +37,13 @@ def test_manifest_declares_what_blender_requires():
 
 @pytest.mark.slow
 def test_zip_installs_registers_draws_and_unregisters(tmp_path):
+    from importlib.metadata import version
+
     import build_extension
 
+    # built by the builder of the Blender under test (each venv of the matrix has its own)
+    major_minor = ".".join(version("bpy").split(".")[:2])
+    assert f"/bpy/{major_minor}/scripts/" in build_extension.blender_ext().as_posix()
     zips = build_extension.build(tmp_path / "dist", "linux-x64")
     assert len(zips) == 1
     names = zipfile.ZipFile(zips[0]).namelist()
