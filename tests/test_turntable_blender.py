@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
-pytestmark = pytest.mark.blender
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 
