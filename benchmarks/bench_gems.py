@@ -35,6 +35,7 @@ import argparse
 import hashlib
 import json
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -57,7 +58,7 @@ VIEW = {"yaw": 12.0, "pitch": 62.0, "fov": 30.0}
 EEVEE_CASES = {("round", "diamond"), ("round", "sapphire"), ("cushion", "moissanite"), ("princess", "diamond"),
                ("pear", "emerald"), ("asscher", "diamond"), ("emerald", "emerald"), ("oval", "sapphire")}
 SWEEP = (("round", "diamond", False), ("cushion", "moissanite", True))
-BOUNCES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 16)
+BOUNCES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 16, 24, 32)
 
 
 def convex_cuts() -> list[str]:
@@ -178,8 +179,8 @@ def metrics(img, ref, mask) -> dict:
     try:
         import flip_evaluator
 
-        fmap = flip_evaluator.evaluate(b.astype(np.float32), a.astype(np.float32), "LDR")[0]
-        flip = float(np.asarray(fmap).reshape(mask.shape)[mask].mean())
+        fmap = flip_evaluator.evaluate(b.astype(np.float32), a.astype(np.float32), "LDR", applyMagma=False)[0]
+        flip = float(np.asarray(fmap)[..., 0][mask].mean())
     except Exception:  # noqa: BLE001 - FLIP is optional for the table
         flip = float("nan")
     return {"psnr": psnr, "ssim": ssim, "flip": flip}
@@ -319,6 +320,29 @@ def sweep_table(tmp, env, args):
     return rows
 
 
+def mirror_reference(cfg_data, video, anchors, samples, frame) -> np.ndarray:
+    """The Blender preview's frame path traced with the stones at their per-channel IORs (three
+    Cycles renders combined, ``preview.reference``): the mirror's reference."""
+    import bpy
+
+    from jewel_mirror.addon import scene as jscene
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import media, reference, setup
+
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    jscene.clear_caches()
+    inputs, _rng = media.load_inputs(str(video), str(anchors))
+    scn, state = setup.build_preview(config.parse(cfg_data), inputs, engine="cycles", samples=samples,
+                                     scene=bpy.context.scene)
+    fd, png = tempfile.mkstemp(suffix=".png")
+    os.close(fd)
+    try:
+        setup.update_frame(scn, state.frame_start + frame)
+        return reference.render_dispersive(scn, state.frame_start + frame, png, samples)
+    finally:
+        os.unlink(png)
+
+
 def mask_resources(glb) -> list[str]:
     """The mask resources of the colour passes that draw only refractive parts."""
     graph = json.loads(Path(glb).with_suffix(".passgraph.json").read_text())
@@ -335,7 +359,8 @@ def mirror_table(tmp, args):
     PAGE.close()  # one playwright at a time
 
     load = lambda name: json.loads((ROOT / "examples" / f"{name}.json").read_text())  # noqa: E731
-    items = [("crystal brooch", load("crystal_brooch"), False), ("halo pendant", load("halo_pendant"), True),
+    items = [("crystal brooch", load("crystal_brooch"), False), ("solitaire ring", load("solitaire_ring"), False),
+             ("pave band", load("pave_band"), False), ("halo pendant", load("halo_pendant"), True),
              ("stud earrings", load("stud_earrings"), True)]
     glbs = bench_runtime.export_all(tmp, items)
     w, h = 640, 360
@@ -343,7 +368,7 @@ def mirror_table(tmp, args):
     keep = 4
     rows = []
     for label, data, held in items:
-        _s, ref = bench_runtime.blender_frames(data, video, anchors, "cycles", args.ref_samples, [keep], keep)
+        ref = mirror_reference(data, video, anchors, args.ref_samples, keep)
         eevee_s, eevee = bench_runtime.blender_frames(data, video, anchors, "eevee", 16, [keep - 1, keep], keep)
         with Session([(glbs[label], None)], str(video), [("clip", Path(anchors))], msaa=4) as s:
             mask = np.zeros((h, w), bool)
@@ -363,9 +388,10 @@ def mirror_table(tmp, args):
                 (m, *_mirror_frame(glbs[label], video, anchors, keep, m)) for m in ("traced", "simple", "threejs")]:
             rows.append({"jewel": label, "held_out": held, "mode": mode,
                          "ms": secs * 1000 if mode == "EEVEE 16" else secs,
-                         "stones": metrics(pic, ref, mask)["psnr"], "jewel_region": metrics(pic, ref, region)["psnr"],
+                         "stones": metrics(pic, ref, mask), "jewel_region": metrics(pic, ref, region),
                          "pixels": int(mask.sum())})
-            print(f"{label} {mode}: stones {rows[-1]['stones']:.1f} dB, jewel {rows[-1]['jewel_region']:.1f} dB",
+            print(f"{label} {mode}: stones {rows[-1]['stones']['psnr']:.1f} dB, "
+                  f"jewel {rows[-1]['jewel_region']['psnr']:.1f} dB",
                   file=sys.stderr, flush=True)
     return rows
 
@@ -416,15 +442,16 @@ def lod_table(tmp, env, args):
         size = (max(px * 2, 32),) * 2
         fx = size[0] / (2 * math.tan(math.radians(VIEW["fov"] / 2)))
         view = dict(VIEW, distanceMm=fx * 6.0 / px)  # the 6 mm girdle px pixels across
-        full, ms_full, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0,
+        full, ms_full, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0, bounces=8,
                                           page_options={"gemLod": False})
-        lod, ms_lod, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0)
+        lod, ms_lod, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0, bounces=8,
+                                        page_options={"gemLod": True})
         diff = np.abs(full.astype(int) - lod.astype(int)).max(axis=2) > 0
         stone = np.zeros(diff.shape, bool)
         c = size[0] // 2
         r = max(px // 2, 1)
         stone[c - r:c + r + 1, c - r:c + r + 1] = True
-        bounce = min(max(math.ceil(2 * math.log2(max(px, 1))) - 7, 0), 16)  # runtime/src/gems.js
+        bounce = min(max(math.ceil(2 * math.log2(max(px, 1))) - 7, 0), 8)  # runtime/src/gems.js
         rows.append({"px": px, "bounces": bounce, "dispersion": px >= 16,
                      "psnr": metrics(lod, full, stone)["psnr"], "changed": float(diff[stone].mean()),
                      "ms_full": ms_full, "ms_lod": ms_lod})
@@ -474,7 +501,7 @@ def report(cuts, sweep, mirror, band, lod, args) -> str:
         lines.append(f"| {r['stone']}{' (held out)' if r['held_out'] else ''} | {r['size']} | {r['mode']} | "
                      f"{'yes' if r['dispersion'] else 'no'} | {'' if r['bounces'] is None else r['bounces']} | "
                      f"{_num(r['ms'], 1)} | {_num(r['psnr'], 2)} |")
-    lines += ["", "Where the curve flattens (the smallest bounce limit within 0.1 dB of 16 bounces):", ""]
+    lines += ["", f"Where the curve flattens (the smallest bounce limit within 0.1 dB of {BOUNCES[-1]} bounces):", ""]
     for stone in dict.fromkeys(r["stone"] for r in sweep):
         for size in dict.fromkeys(r["size"] for r in sweep if r["stone"] == stone):
             for disp in (True, False):
@@ -485,15 +512,16 @@ def report(cuts, sweep, mirror, band, lod, args) -> str:
                 top = sel[-1]["psnr"]
                 flat = next(r["bounces"] for r in sel if r["psnr"] >= top - 0.1)
                 lines.append(f"- {stone}, {size}, dispersion {'on' if disp else 'off'}: {flat} bounces "
-                             f"({top:.2f} dB at 16)")
+                             f"({top:.2f} dB at {BOUNCES[-1]})")
     lines += ["", "**In the mirror** (640x360, the jewel worn on a generated recording; against the Cycles "
-              f"preview at {args.ref_samples} samples): PSNR dB on the stones' pixels (their mask passes) and on "
-              "the jewel's region; ms per frame (EEVEE: its seconds).", "",
-              "| jewel | mode | stones' pixels | PSNR stones | PSNR jewel region | ms per frame |",
+              f"preview at {args.ref_samples} samples, the stones at their per-channel IORs): PSNR dB / SSIM / "
+              "FLIP on the stones' pixels (their mask passes) and on the jewel's region; ms per frame (EEVEE: "
+              "Blender's render).", "",
+              "| jewel | mode | stones' pixels | stones | jewel region | ms per frame |",
               "|---|---|---|---|---|---|"]
     for r in mirror:
         lines.append(f"| {r['jewel']}{' (held out)' if r['held_out'] else ''} | {r['mode']} | {r['pixels']} | "
-                     f"{r['stones']:.1f} | {r['jewel_region']:.1f} | {r['ms']:.0f} |")
+                     f"{m(r, 'stones')} | {m(r, 'jewel_region')} | {r['ms']:.0f} |")
     lines += ["", "**The 1034-stone band in the mirror** (ms per frame, median; PSNR on the stones' pixels "
               "against every stone traced at 8 bounces with dispersion):", "",
               "| size | stones | ms per frame | against the single refraction | PSNR dB against 8 bounces |",
@@ -502,9 +530,9 @@ def report(cuts, sweep, mirror, band, lod, args) -> str:
         base = next(b["ms"] for b in band if b["size"] == r["size"] and b["mode"] == "single refraction")
         lines.append(f"| {r['size']} | {r['mode']} | {r['ms']:.1f} | {r['ms'] / base:.2f}x | "
                      f"{_num(r.get('psnr_vs_full'), 1)} |")
-    lines += ["", "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(16, max(0, "
+    lines += ["", "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(8, max(0, "
               "ceil(2 log2 s) - 7)), none: the environment's mean inside; dispersion from 16 px): its error against "
-              "the full limit with dispersion, and the time of each:", "",
+              "the mirror's full limit (8 bounces) with dispersion, and the time of each:", "",
               "| s px | bounces | dispersion | PSNR dB against full | pixels changed | ms full | ms with the rule |",
               "|---|---|---|---|---|---|---|"]
     for r in lod:

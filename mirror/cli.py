@@ -92,7 +92,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stone shading: traced inside the facets (default), one refraction, or "
                         "three.js's own transmission (for comparisons)")
     p.add_argument("--bounces", type=int,
-                   help="the gems' bounce limit (default 8 in the mirror, 16 in a studio render)")
+                   help="the gems' bounce limit (default 8 in the mirror, with a level of detail by size on "
+                        "screen; 32 in a studio render, without)")
     p.add_argument("--no-dispersion", action="store_true", help="stones traced at n_D only")
 
 
@@ -407,19 +408,39 @@ def parse_environment(text: str):
     return text
 
 
-def supersampled(rgb: np.ndarray, n: int) -> np.ndarray:
-    """A picture rendered at ``n`` times the size, filtered down in linear light by a Gaussian
-    of 0.6 output pixels (about Cycles' pixel filter, a Blackman-Harris 1.5 px wide) and
-    averaged over each n x n block: RGB uint8, sRGB-encoded."""
-    import cv2
+BLACKMAN_HARRIS_PX = 3.0
+"""The width of the pixel filter of a studio render: Cycles' default Blackman-Harris filter of
+1.5 px (Cycles doubles a window function's width: 3 px across, standard deviation 0.42 px)."""
 
+
+def pixel_filter(n: int, width: float = BLACKMAN_HARRIS_PX) -> tuple[np.ndarray, np.ndarray]:
+    """The weights of a Blackman-Harris window ``width`` output pixels across on a grid ``n``
+    times finer: ``(offsets, weights)``, offsets of fine samples from ``n * i`` for output pixel
+    ``i`` (whose centre is fine coordinate ``n * i + (n - 1) / 2``), weights summing to 1."""
+    m = np.arange(-int(np.ceil(width * n)), int(np.ceil(width * n)) + 1)
+    x = (m + 0.5) / n - 0.5  # the fine sample's centre from the output pixel's centre, px
+    t = x / width + 0.5
+    a0, a1, a2, a3 = 0.35875, 0.48829, 0.14128, 0.01168
+    w = np.where(np.abs(x) < width / 2, a0 - a1 * np.cos(2 * np.pi * t) + a2 * np.cos(4 * np.pi * t)
+                 - a3 * np.cos(6 * np.pi * t), 0.0)
+    keep = w > 0
+    return m[keep], w[keep] / w[keep].sum()
+
+
+def supersampled(rgb: np.ndarray, n: int) -> np.ndarray:
+    """A picture rendered at ``n`` times the size, filtered down in linear light as Cycles
+    filters its samples (:func:`pixel_filter`, separable; the border extended): RGB uint8,
+    sRGB-encoded."""
     if n <= 1:
         return rgb
     x = rgb.astype(np.float64) / 255.0
     lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
-    lin = cv2.GaussianBlur(lin, (0, 0), 0.6 * n)
+    offsets, weights = pixel_filter(n)
     h, w = rgb.shape[0] // n, rgb.shape[1] // n
-    small = lin[:h * n, :w * n].reshape(h, n, w, n, 3).mean(axis=(1, 3))
+    pad = int(np.abs(offsets).max())
+    p = np.pad(lin[:h * n, :w * n], ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+    rows = sum(wk * p[pad + mk:pad + mk + h * n:n] for mk, wk in zip(offsets, weights))
+    small = sum(wk * rows[:, pad + mk:pad + mk + w * n:n] for mk, wk in zip(offsets, weights))
     enc = np.where(small <= 0.0031308, 12.92 * small, 1.055 * np.clip(small, 0, None) ** (1 / 2.4) - 0.055)
     return np.clip(enc * 255 + 0.5, 0, 255).astype(np.uint8)
 

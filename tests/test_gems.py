@@ -481,3 +481,21 @@ def test_studio_arguments_are_checked_first(stones, tmp_path, capsys, args, fiel
     err = capsys.readouterr().err
     assert rc == 2 and field in err, err
     assert not out.exists()
+
+
+def test_studio_pictures_are_filtered_as_cycles_filters():
+    """Supersampled studio pictures go down through Cycles' own pixel filter (Blackman-Harris,
+    3 px across): a flat picture stays flat, a line one pixel wide stays centred and symmetric."""
+    from jewel_mirror.mirror.cli import pixel_filter, supersampled
+
+    for n in (2, 3, 4):
+        offsets, weights = pixel_filter(n)
+        assert weights.sum() == pytest.approx(1.0)
+        centre = (n - 1) / 2
+        np.testing.assert_allclose(sorted(offsets - centre), sorted(centre - offsets))  # symmetric
+        flat = np.full((8 * n, 8 * n, 3), 188, np.uint8)
+        assert np.all(supersampled(flat, n) == 188)
+        line = np.zeros((8 * n, 8 * n, 3), np.uint8)
+        line[:, 4 * n:5 * n] = 255
+        row = supersampled(line, n)[4, :, 0].astype(int)
+        assert row.argmax() == 4 and row[3] == row[5] > 0 and row[2] == row[6]

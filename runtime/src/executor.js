@@ -255,7 +255,9 @@ export class Executor {
     if (mode === 'traced') {
       const { planes, why } = uneven ? { planes: null, why: 'scaled unevenly' } : jewel.planesOf(mesh);
       const made = planes ? createGemMaterial(mesh.material, planes, {
-        dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 16 : 8), flagNonFinite: this.options.flagNonFinite, lod: this.options.gemLod !== false,
+        // a studio render is a still: every stone at 32 bounces, no level of detail, unless asked
+        dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 32 : 8), flagNonFinite: this.options.flagNonFinite,
+        lod: this.options.gemLod ?? !this.options.studio,
       }) : { material: null, reason: why };
       if (made.material) return made;
       const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });

@@ -7,8 +7,10 @@
 // carry only their transforms; rotations with an even scale):
 //
 // * the entry: the exact unpolarised dielectric Fresnel reflectance R at the facet, R of the
-//   environment reflected, 1 - R refracted in, tinted by the material's base colour (as glTF's
-//   KHR_materials_transmission and Blender's Principled BSDF tint every refraction);
+//   environment reflected, 1 - R refracted in, tinted by the square root of the material's base
+//   colour at every crossing of the surface: light that goes in and out once has the base colour
+//   (what Blender's Principled BSDF does: Cycles, the reference, agrees to 40 dB with it and to
+//   28 dB with a whole base colour per crossing);
 // * at every internal hit, the exit plane found analytically; Beer-Lambert absorption per
 //   channel over the segment (the catalogue's coefficient, per mm); the Fresnel split from the
 //   inside: the transmitted part leaves and shows what lies that way (the cube map, and the
@@ -92,7 +94,7 @@ uniform samplerCube envMap;
 uniform vec4 planes[${planes}];
 uniform vec3 iors;
 uniform float iorD;          // n_D: the stone traced once, without dispersion
-uniform vec3 tint;           // the material's base colour: every refraction through the surface
+uniform vec3 tint;           // sqrt(base colour): every crossing of the surface
 uniform vec3 sigma;          // absorption per metre of path, per channel
 uniform float thickness;     // metres: how far behind the stone the parts it refracts lie
 uniform float dispersiveStone;
@@ -244,7 +246,7 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     planes: { value: planes.map(([x, y, z, d]) => new THREE.Vector4(x, y, z, d)) },
     iors: { value: new THREE.Vector3(...iors) },
     iorD: { value: Math.max(nD, 1) },
-    tint: { value: new THREE.Vector3(...(gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [1, 1, 1])) },
+    tint: { value: new THREE.Vector3(...(gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [1, 1, 1]).map(Math.sqrt)) },
     sigma: { value: new THREE.Vector3(...sigma) },
     thickness: { value: Math.max(Number(gltfMaterial.thickness ?? 0.001), 0) },
     dispersiveStone: { value: dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1 ? 1 : 0 },
