@@ -188,6 +188,8 @@ def main(argv=None) -> int:
                 ms, passes, pic, gpu = runtime_frames(glbs[label], video, anchors, msaa, args.gl,
                                                       keep if compare else None)
                 row[f"runtime{msaa}_ms"], row["passes"], row[f"runtime{msaa}_pic"] = ms, passes, pic
+            # the same frames with every stone one refraction (the stones' share of the time)
+            row["simple_ms"], *_ = runtime_frames(glbs[label], video, anchors, 0, args.gl, None, stones="simple")
             bframes = range(keep - args.blender_frames + 1, keep + 1)
             for engine in ("eevee", "cycles"):
                 s, pic = blender_frames(data, video, anchors, engine, 16, bframes, keep if compare else None)
@@ -224,18 +226,19 @@ def report(rows, args, gpu) -> str:
         "## Runtime mirror against the Blender preview",
         "",
         f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}` on {machine()}; "
-        f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms: the page's own, per frame "
+        f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms (its stones traced, "
+        "runtime/src/gems.js; beside it the same frames with every stone one refraction): the page's own, per frame "
         f"(median of {args.frames - 2} frames), the frame's GPU work waited for; Blender: seconds per "
         f"frame (median of {args.blender_frames}), the preview's pass graph (view layers and compositor).",
         "",
-        "| jewel | set | size | runtime ms (msaa 0 / 4) | passes | EEVEE 16 s | Cycles 16 s | "
-        "fastest Blender / runtime |",
-        "|---|---|---|---:|---:|---:|---:|---:|",
+        "| jewel | set | size | runtime ms (msaa 0 / 4) | stones one refraction, ms | passes | EEVEE 16 s | "
+        "Cycles 16 s | fastest Blender / runtime |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {r['size']} | "
-                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {r['passes']:g} | {r['eevee_s']:.2f} | "
-                     f"{r['cycles_s']:.2f} | {r['speedup']:.0f}x |")
+                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {r.get('simple_ms', float('nan')):.1f} | "
+                     f"{r['passes']:g} | {r['eevee_s']:.2f} | {r['cycles_s']:.2f} | {r['speedup']:.0f}x |")
     lines += [
         "",
         f"Error on the jewel's region of frame 4 at 640x360 against the preview at Cycles {args.ref_samples} "

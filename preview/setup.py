@@ -552,16 +552,8 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
         passmod.zscope_all(plan)
 
     _set_engine(scene, engine, samples, raytrace)
-    r = scene.render
-    r.resolution_x, r.resolution_y, r.resolution_percentage = W, H, 100
-    r.film_transparent = True
-    r.use_compositing = True
-    r.image_settings.file_format = "PNG"
-    r.image_settings.color_mode = "RGB"
-    r.image_settings.color_depth = "8"
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    r.dither_intensity = 0.0
+    picture_settings(scene, W, H, transparent=True)
+    scene.render.use_compositing = True
     _preview_stone_materials(roots)
 
     # view layers, as the plan says
@@ -692,6 +684,20 @@ def _direct_plan(plan, unit_colls, hidden):
 # --------------------------------------------------------------------------------------------
 def state_of(scene) -> PreviewState | None:
     return _STATES.get(scene.name)
+
+
+def picture_settings(scene, W: int, H: int, transparent: bool) -> None:
+    """The render's picture: W x H, 8-bit RGB PNG, sRGB-encoded linear light (no view
+    transform, no look, no dither); a transparent film (composited) or the world behind."""
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = W, H, 100
+    r.film_transparent = transparent
+    r.image_settings.file_format = "PNG"
+    r.image_settings.color_mode = "RGB"
+    r.image_settings.color_depth = "8"
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    r.dither_intensity = 0.0
 
 
 def update_frame(scene, frame: int | None = None) -> None:

@@ -60,8 +60,9 @@ def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", 
     import bpy
     import mathutils
 
+    from ..addon import compat
     from ..addon.scene import create_jewel
-    from .setup import _set_engine
+    from .setup import _set_engine, picture_settings
 
     scene = scene or bpy.context.scene
     root = create_jewel(cfg, collection=scene.collection)
@@ -82,7 +83,7 @@ def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", 
     scene.camera = obj
     world = bpy.data.worlds.new("JM Studio World")
     scene.world = world
-    world.use_nodes = True
+    compat.use_nodes(world)
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground")
     bg.inputs["Strength"].default_value = 1.0
@@ -101,16 +102,8 @@ def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", 
         c.caustics_reflective = c.caustics_refractive = True
         c.blur_glossy = 0.0
         c.sample_clamp_indirect = 0.0
-    r = scene.render
-    r.resolution_x, r.resolution_y, r.resolution_percentage = W, H, 100
-    r.film_transparent = False
-    r.image_settings.file_format = "PNG"
-    r.image_settings.color_mode = "RGB"
-    r.image_settings.color_depth = "8"
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    r.dither_intensity = 0.0
-    scene.use_nodes = False
+    picture_settings(scene, W, H, transparent=False)
+    scene.render.use_compositing = False  # the render as it is: no compositor
     return scene
 
 

@@ -499,3 +499,40 @@ def test_studio_pictures_are_filtered_as_cycles_filters():
         line[:, 4 * n:5 * n] = 255
         row = supersampled(line, n)[4, :, 0].astype(int)
         assert row.argmax() == 4 and row[3] == row[5] > 0 and row[2] == row[6]
+
+
+@pytest.mark.parametrize("view,size", [({"yaw": 12, "pitch": 62, "fov": 30}, (64, 40)),
+                                       ({"yaw": -100, "pitch": -20, "fov": 12}, (40, 64)),
+                                       ({"yaw": 45, "pitch": 90, "fov": 40, "distanceMm": 25}, (33, 33))])
+def test_the_blender_studio_sees_what_the_runtime_studio_sees(bpy_empty, view, size):
+    """The Cycles reference's camera (jewel_mirror.preview.studio) and the runtime's
+    (runtime/src/studio.js, run by node) put every corner of the jewel's bounds on the same
+    pixel, to a hundredth of a pixel, at any view and picture shape."""
+    import shutil
+
+    import mathutils
+    from bpy_extras.object_utils import world_to_camera_view
+
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import studio as bstudio
+
+    node = shutil.which("node")
+    assert node, "node runs the runtime's plain-math modules"
+    cfg = config.parse({"format": "jewel_mirror.jewel", "version": 1, "name": "cam", "metal": "gold_18k_yellow",
+                        "parts": [{"id": "stone", "kind": "stone", "stone": {"cut": "pear", "gem": "diamond"}}]})
+    W, H = size
+    scene = bstudio.build_studio(cfg, [0.5, 0.5, 0.5], view, (W, H), samples=1)
+    root = next(o for o in scene.objects if o.parent is None and o.type != "CAMERA")
+    lo, hi = bstudio.jewel_bounds(root)
+    corners = [[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)]
+    script = ("import('" + str(Path(__file__).resolve().parents[1] / "runtime" / "src" / "studio.js") + "')"
+              f".then((m) => console.log(JSON.stringify(m.studioCamera({json.dumps(view)}, [{W}, {H}], "
+              f"{json.dumps(list(map(float, lo)))}, {json.dumps(list(map(float, hi)))}))))")
+    cam = json.loads(subprocess.run([node, "--input-type=module", "-e", script], capture_output=True, text=True,
+                                    check=True).stdout)
+    K, R, t = np.array(cam["K"]), np.array(cam["pose"]["rotation"]), np.array(cam["pose"]["position"])
+    for c in corners:
+        x = R @ np.array(c) + t
+        u, v = K[0, 2] + K[0, 0] * x[0] / -x[2], K[1, 2] - K[1, 1] * x[1] / -x[2]
+        b = world_to_camera_view(scene, scene.camera, mathutils.Vector(c))
+        assert (b.x * W - 0.5, (1 - b.y) * H - 0.5) == pytest.approx((u, v), abs=0.01)
