@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``python -m jewel_mirror``: the headless command line (see ``cli.py``)."""
 
-from .cli import exit_process, main
+from .cli import main
+from .session import exit_process
 
 exit_process(main())

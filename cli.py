@@ -9,47 +9,19 @@ unexpected failure. Subcommands that need Blender import the ``bpy`` module lazi
 from __future__ import annotations
 
 import argparse
-import gc
-import os
 import sys
 from pathlib import Path
 
 from .domain.errors import JewelError
+from .export import cli as export_cli
+from .mirror import cli as mirror_cli
+from .preview import cli as preview_cli
+from .session import blender_session, step
+from .tracking import cli as tracking_cli
+from .turntable import cli as turntable_cli
 
 ROOT = Path(__file__).resolve().parent
 EXAMPLES = ROOT / "examples"
-
-
-def step(message: str) -> None:
-    """One progress line on stderr."""
-    print(message, file=sys.stderr, flush=True)
-
-
-def exit_process(code: int):
-    """Leave the process with ``code``. Once ``bpy`` is loaded, skip the C++ exit handlers:
-    bpy 4.5's teardown can deadlock (its delayed-close thread waits on a condition variable
-    that a static destructor is destroying), hanging a finished run forever. Everything this
-    package writes is closed (and atomically renamed) before we get here."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    if "bpy" in sys.modules:
-        os._exit(code)
-    sys.exit(code)
-
-
-def blender_session():
-    """Import bpy, start from an empty factory scene and register the extension's classes."""
-    import bpy
-
-    from . import register
-
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    register()
-    # Blender's and the exporter's modules are long-lived: moved out of the collector's view,
-    # a full collection no longer walks them (about 30 ms each, falling into any export)
-    gc.collect()
-    gc.freeze()
-    return bpy
 
 
 # --- report -------------------------------------------------------------------------------
@@ -192,7 +164,7 @@ def run_demo(args) -> int:
          f"-> {out / 'capture'}")
     _demo_subcommand(path, out / "capture", "--step", cap["step"], "--half-range", cap["half_range"],
                      "--size", cap["size"], "--samples", cap["samples"],
-                     module="jewel_mirror.turntable.render_capture")
+                     module="jewel_mirror.turntable.blender.render_capture")
     step("demo: the image-based jewel (visual hull, atlas, view strip, glTF + pass graph)")
     _demo_subcommand("turntable", out / "capture", "--out", out / "image_based")
     from .tracking import synthetic
@@ -224,53 +196,28 @@ def run_demo(args) -> int:
     return 0
 
 
-def _subcommands():
-    commands = {
-        "report": (_report_args, run_report, "build a jewel and print (and write) its product report"),
-        "validate": (_validate_args, run_validate, "check jewel files against the schema"),
-        "schema": (_schema_args, run_schema, "print the JSON Schema of jewel files"),
-        "demo": (_demo_args, run_demo,
-                 "the whole product on bundled samples: report, export, tracking, mirror preview"),
-    }
-    try:
-        from .tracking import cli as tracking_cli
-    except ImportError:
-        tracking_cli = None
-    if tracking_cli is not None:
-        commands["track"] = (tracking_cli.add_arguments, tracking_cli.run,
-                             "track jewel anchors in a mirror video")
-    try:
-        from .turntable import cli as turntable_cli
-    except ImportError:
-        turntable_cli = None
-    if turntable_cli is not None:
-        commands["turntable"] = (turntable_cli.add_arguments, turntable_cli.run,
-                                 "reconstruct an image-based jewel from a turntable capture")
-    try:
-        from .export import cli as export_cli
-    except ImportError:
-        export_cli = None
-    if export_cli is not None:
-        commands["export"] = (export_cli.add_arguments, export_cli.run,
-                              "export jewels as glTF + pass graph + report (parallel, headless)")
-    try:
-        from .preview import cli as preview_cli
-    except ImportError:
-        preview_cli = None
-    if preview_cli is not None:
-        commands["preview"] = (preview_cli.add_arguments, preview_cli.run,
-                               "render the mirror preview of a jewel over a tracked video")
-    from .mirror import cli as mirror_cli
-
-    commands["mirror"] = (mirror_cli.add_arguments, mirror_cli.run,
-                          "the runtime mirror in a real browser: frames rendered headless, or --serve")
-    return commands
+COMMANDS = {
+    "report": (_report_args, run_report, "build a jewel and print (and write) its product report"),
+    "validate": (_validate_args, run_validate, "check jewel files against the schema"),
+    "schema": (_schema_args, run_schema, "print the JSON Schema of jewel files"),
+    "demo": (_demo_args, run_demo, "the whole product on bundled samples: report, export, tracking, mirror preview"),
+    "track": (tracking_cli.add_arguments, tracking_cli.run, "track jewel anchors in a mirror video"),
+    "turntable": (turntable_cli.add_arguments, turntable_cli.run,
+                  "reconstruct an image-based jewel from a turntable capture"),
+    "export": (export_cli.add_arguments, export_cli.run,
+               "export jewels as glTF + pass graph + report (parallel, headless)"),
+    "preview": (preview_cli.add_arguments, preview_cli.run,
+                "render the mirror preview of a jewel over a tracked video"),
+    "mirror": (mirror_cli.add_arguments, mirror_cli.run,
+               "the runtime mirror in a real browser: frames rendered headless, or --serve"),
+}
+"""Every subcommand: (add its arguments, run it, its one-line help)."""
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m jewel_mirror", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
-    for name, (add, run, help_text) in _subcommands().items():
+    for name, (add, run, help_text) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text, description=help_text)
         add(sp)
         sp.set_defaults(run=run)

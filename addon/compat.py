@@ -168,6 +168,25 @@ def limitations() -> list[str]:
     return [f"Blender {bpy.app.version_string}: {f.without}" for f in missing()]
 
 
+def wrap_lines(text: str, width: int) -> list[str]:
+    """``text`` in lines of at most ``width`` characters (a panel's labels)."""
+    import textwrap
+
+    return textwrap.wrap(text, width) or [""]
+
+
+def draw_limitations(layout) -> None:
+    """What this Blender does differently (:func:`limitations`), in a box; nothing on a Blender
+    that has every feature."""
+    lines = limitations()
+    if not lines:
+        return
+    box = layout.box()
+    for line in lines:
+        for i, part in enumerate(wrap_lines(line, 48)):
+            box.label(text=part, icon="INFO" if i == 0 else "BLANK1")
+
+
 _NOTICED: set[str] = set()
 _REPORTED: set[str] = set()
 

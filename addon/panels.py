@@ -7,6 +7,7 @@ import json
 
 import bpy
 
+from .compat import draw_limitations, wrap_lines
 from .scene import find_root
 
 CATEGORY = "Jewel Mirror"
@@ -98,7 +99,7 @@ class JEWEL_PT_part(_Sidebar, bpy.types.Panel):
         if props.error:
             box = layout.box()
             box.alert = True
-            for i, line in enumerate(_wrap(props.error, 48)):
+            for i, line in enumerate(wrap_lines(props.error, 48)):
                 box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
         col = layout.column()
         col.label(text=f"{props.part_id}: {props.kind.replace('_', ' ')}", icon="MESH_DATA")
@@ -135,26 +136,6 @@ class JEWEL_PT_part(_Sidebar, bpy.types.Panel):
                 if props.kind == "shank" and name == "inner_diameter" and props.ring_system != "NONE":
                     continue
                 box.prop(group, name)
-
-
-def _wrap(text: str, width: int) -> list[str]:
-    import textwrap
-
-    return textwrap.wrap(text, width) or [""]
-
-
-def draw_limitations(layout) -> None:
-    """What this Blender does differently (:func:`~jewel_mirror.addon.compat.limitations`), in a
-    box; nothing on a Blender that has every feature."""
-    from . import compat
-
-    lines = compat.limitations()
-    if not lines:
-        return
-    box = layout.box()
-    for line in lines:
-        for i, part in enumerate(_wrap(line, 48)):
-            box.label(text=part, icon="INFO" if i == 0 else "BLANK1")
 
 
 class JEWEL_PT_report(_Sidebar, bpy.types.Panel):
@@ -194,7 +175,7 @@ class JEWEL_PT_report(_Sidebar, bpy.types.Panel):
         for w in report["warnings"]:
             box = layout.box()
             box.alert = True
-            for line in _wrap(w["message"], 48):
+            for line in wrap_lines(w["message"], 48):
                 box.label(text=line)
 
 

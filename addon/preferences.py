@@ -4,7 +4,7 @@
 import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
-from .. import __package__ as ADDON_PACKAGE  # "bl_ext.<repo>.jewel_mirror" inside Blender
+ADDON_PACKAGE = __package__.rpartition(".")[0]  # "bl_ext.<repo>.jewel_mirror" inside Blender
 
 
 def _metals(self, context):
@@ -32,10 +32,10 @@ class JEWEL_AP_preferences(bpy.types.AddonPreferences):
         row = layout.row()
         row.prop(self, "report_size")
         row.prop(self, "report_samples")
-        from . import compat, panels
+        from . import compat
 
         layout.label(text="Tested on Blender " + ", ".join(f"{a}.{b}" for a, b in compat.SUPPORTED))
-        panels.draw_limitations(layout)
+        compat.draw_limitations(layout)
 
 
 def get(context=None):

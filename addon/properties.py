@@ -22,22 +22,11 @@ from bpy.props import (
 from bpy.types import PropertyGroup
 
 from ..domain.params import Param
-
-_UPDATES = {"suspended": 0}
-
-
-class suspended_updates:
-    """Context manager: set many properties without regenerating after each one."""
-
-    def __enter__(self):
-        _UPDATES["suspended"] += 1
-
-    def __exit__(self, *exc):
-        _UPDATES["suspended"] -= 1
+from .values import OPTIONAL_SENTINEL, UPDATES, suspended_updates
 
 
 def _on_part_change(self, context):
-    if _UPDATES["suspended"]:
+    if UPDATES["suspended"]:
         return
     obj = self.id_data
     if isinstance(obj, bpy.types.Object):
@@ -48,7 +37,7 @@ def _on_part_change(self, context):
 
 def _on_cut_change(self, context):
     """A new cut starts from that cut's ideal proportions."""
-    if _UPDATES["suspended"]:
+    if UPDATES["suspended"]:
         return
     from ..domain import cuts
 
@@ -62,20 +51,6 @@ def _on_cut_change(self, context):
 
 def _title(text: str) -> str:
     return text.replace("_", " ").title()
-
-
-OPTIONAL_SENTINEL = 0
-"""An optional parameter (None allowed) shows as 0 in Blender: "0 = not set"."""
-
-
-def blender_value(p: Param, value):
-    """A domain value as stored in a Blender property."""
-    return OPTIONAL_SENTINEL if p.optional and value is None else value
-
-
-def param_value(p: Param, value):
-    """A Blender property's value as the domain value."""
-    return None if p.optional and value == OPTIONAL_SENTINEL else value
 
 
 def prop_from_param(p: Param, update=_on_part_change):

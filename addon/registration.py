@@ -11,42 +11,20 @@ empty at import)."""
 
 
 def _ui_classes() -> list[type]:
+    from ..operators import export as export_ops
     from ..operators import jewel as jewel_ops
+    from ..operators import preview as preview_ops
+    from ..operators import tracking as tracking_ops
+    from ..operators import turntable as turntable_ops
     from . import panels, preferences
 
-    classes = [*preferences.CLASSES, *jewel_ops.CLASSES, *panels.CLASSES]
-    try:  # tracking operators (issue 4) register when their module is present
-        from ..operators import tracking as tracking_ops
-    except ImportError:
-        tracking_ops = None
-    if tracking_ops is not None:
-        classes += list(tracking_ops.CLASSES)
-    try:  # mirror preview operator (issue 5)
-        from ..operators import preview as preview_ops
-    except ImportError:
-        preview_ops = None
-    if preview_ops is not None:
-        classes += list(preview_ops.CLASSES)
-    try:  # turntable import (issue 6) registers when its module is present
-        from ..operators import turntable as turntable_ops
-    except ImportError:
-        turntable_ops = None
-    if turntable_ops is not None:
-        classes += list(turntable_ops.CLASSES)
-    try:  # glTF export operators and the pass-graph node tree (issue 3)
-        from ..operators import export as export_ops
-    except ImportError:
-        export_ops = None
-    if export_ops is not None:
-        classes += list(export_ops.CLASSES)
-    return classes
+    return [*preferences.CLASSES, *jewel_ops.CLASSES, *panels.CLASSES, *tracking_ops.CLASSES,
+            *preview_ops.CLASSES, *turntable_ops.CLASSES, *export_ops.CLASSES]
 
 
 def _export_menus() -> tuple:
-    try:
-        from ..operators import export as export_ops
-    except ImportError:
-        return ()
+    from ..operators import export as export_ops
+
     return export_ops.MENU_EXPORT
 
 

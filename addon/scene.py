@@ -20,7 +20,7 @@ from ..domain import config as jconfig
 from ..domain.errors import JewelError
 from ..domain.mesh import Mesh, facet_polygons
 from ..domain.units import M_PER_MM
-from .properties import blender_value, param_value, suspended_updates
+from .values import blender_value, param_value, suspended_updates
 
 _CACHES: dict[int, jbuild.BuildCache] = {}
 """Runtime build caches by jewel root (``session_uid``); never saved, rebuilt on demand."""

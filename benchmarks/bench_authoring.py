@@ -166,6 +166,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from jewel_mirror.cli import exit_process
+    from jewel_mirror.session import exit_process
 
     exit_process(main())

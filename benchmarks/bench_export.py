@@ -57,10 +57,10 @@ def configs() -> dict[str, dict]:
 
 
 def bench_jewels(repeat: int) -> list[dict]:
-    from jewel_mirror import cli
+    from jewel_mirror import session
     from jewel_mirror.domain import config
 
-    bpy = cli.blender_session()
+    bpy = session.blender_session()
     from jewel_mirror.addon import scene
     from jewel_mirror.export import gltf
 
@@ -183,7 +183,7 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    # bpy's exit handlers can hang after an export (see cli.exit_process): leave without them
+    # bpy's exit handlers can hang after an export (see session.exit_process): leave without them
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

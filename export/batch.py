@@ -115,9 +115,9 @@ def _session():
     global _SESSION
     if _SESSION is None:
         os.environ.setdefault("PYTHONHASHSEED", "0")
-        from .. import cli
+        from ..session import blender_session
 
-        _SESSION = cli.blender_session()
+        _SESSION = blender_session()
     return _SESSION
 
 

@@ -502,7 +502,7 @@ def run_studio(args, size, step) -> int:
 
 
 def run(args) -> int:
-    from ..cli import step
+    from ..session import step
 
     if args.bounces is not None and not 0 <= args.bounces <= 64:
         raise JewelError("--bounces", args.bounces, "a bounce limit in [0, 64]")

@@ -105,8 +105,8 @@ def check_out(path: str) -> str:
 
 
 def run(args) -> int:
-    from ..cli import blender_session, step
     from ..domain import config
+    from ..session import blender_session, step
     from ..turntable.export import is_reconstruction, load_reconstruction
     from . import media
 
@@ -157,11 +157,11 @@ def run(args) -> int:
     from . import render, setup
 
     step(f"building the preview scene ({args.mode}, {args.engine}, {args.samples} samples)")
-    scene, state = setup.build_preview(jewels, anchors, engine=args.engine, samples=args.samples,
-                                       raytrace=not args.no_raytrace, graph=graph,
-                                       options=options, frames=frames, extras=extras,
-                                       env_shots=args.env_shots, mode=args.mode,
-                                       scene=bpy.context.scene, dispersion=args.dispersion)
+    settings = setup.PreviewOptions(engine=args.engine, samples=args.samples, raytrace=not args.no_raytrace,
+                                    graph=graph, scene_options=options, frames=frames, extras=tuple(extras),
+                                    env_shots=args.env_shots, mode=args.mode, scene=bpy.context.scene,
+                                    dispersion=args.dispersion)
+    scene, state = setup.build_preview(jewels, anchors, settings)
     for line in scene["jm_log"]:
         step(f"  {line}")
     if args.log:

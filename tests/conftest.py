@@ -57,7 +57,7 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    """bpy 4.5's exit handlers can deadlock after a render (see ``cli.exit_process``): once
+    """bpy 4.5's exit handlers can deadlock after a render (see ``session.exit_process``): once
     pytest has reported, leave without them."""
     import sys
 

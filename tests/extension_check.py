@@ -113,4 +113,4 @@ def main(zip_path: str) -> None:
 if __name__ == "__main__":
     main(sys.argv[1])
     sys.stdout.flush()
-    os._exit(0)  # skip bpy 4.5's exit handlers, which can deadlock (see cli.exit_process)
+    os._exit(0)  # skip bpy 4.5's exit handlers, which can deadlock (see session.exit_process)
