@@ -607,7 +607,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=["cuts", "sweep", "mirror", "band", "lod"], action="append",
                     help="run these parts only, keeping the others' last results")
     args = ap.parse_args(argv)
-    from jewel_mirror.cli import blender_session
+    from jewel_mirror.session import blender_session
 
     blender_session()
     tmp = Path(tempfile.mkdtemp(prefix="jm-bench-gems-"))

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Mirror preview: error against run time (issue 5).
+"""Mirror preview: error against run time.
 
 One frame of a synthetic mirror clip (tracking/synthetic.py, ground-truth anchors) with the
 crystal brooch on the tracked cloth, rendered by:
@@ -108,9 +108,9 @@ def main(argv=None):
         plot(d["rows"], *d["size"], d["reference_samples"])
         return 0
     sys.path.insert(0, str(ROOT.parent))
-    from jewel_mirror.cli import blender_session
     from jewel_mirror.domain import config
     from jewel_mirror.preview import media, reference, render, setup
+    from jewel_mirror.session import blender_session
 
     w, h = args.size, args.size * 3 // 4
     tmp = tempfile.mkdtemp(prefix="jm-bench-preview-")

@@ -161,7 +161,7 @@ def main(argv=None) -> int:
     if args.quick:
         args.ref_samples = 32
     sizes = SIZES[:1] if args.quick else SIZES
-    from jewel_mirror.cli import blender_session
+    from jewel_mirror.session import blender_session
 
     items = jewels()
     keep = 4  # the frame compared with the reference
@@ -318,4 +318,4 @@ def plot(rows):
 if __name__ == "__main__":
     code = main()
     sys.stdout.flush()
-    os._exit(code)  # bpy's exit handlers can hang (see jewel_mirror.cli.exit_process)
+    os._exit(code)  # bpy's exit handlers can hang (see jewel_mirror.session.exit_process)

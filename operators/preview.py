@@ -29,9 +29,9 @@ from ..domain.errors import JewelError
 
 def _jewel_object(obj):
     """The jewel root of ``obj`` (a modelled jewel), ``obj`` itself if it is an imported
-    image-based jewel (:func:`~jewel_mirror.turntable.blender_io.import_model`), else None."""
+    image-based jewel (:func:`~jewel_mirror.turntable.blender.model.import_model`), else None."""
     from ..addon.scene import find_root
-    from ..turntable.blender_io import CAPTURE_FOLDER
+    from ..turntable.blender.model import CAPTURE_FOLDER
 
     if obj is None:
         return None
@@ -45,7 +45,7 @@ def _jewel_of(obj):
     """What the preview builds for :func:`_jewel_object`'s result: the jewel's configuration,
     or the image-based jewel it was imported from."""
     from ..addon.scene import config_from_blender, find_root
-    from ..turntable.blender_io import image_based_jewel
+    from ..turntable.blender.model import image_based_jewel
 
     return config_from_blender(obj) if find_root(obj) is not None else image_based_jewel(obj)
 
@@ -136,9 +136,9 @@ class JEWEL_OT_mirror_preview(MirrorInputs, bpy.types.Operator):
         try:
             jewels = [(_jewel_of(obj), anchor) for obj, anchor in self.jewel_objects(context)]
             anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), self.anchor_paths())
-            scene, _state = setup.build_preview(jewels, anchor_set, engine=self.engine,
-                                                samples=self.samples, frames=frames,
-                                                extras=self.extras())
+            settings = setup.PreviewOptions(engine=self.engine, samples=self.samples, frames=frames,
+                                            extras=tuple(self.extras()))
+            scene, _state = setup.build_preview(jewels, anchor_set, settings)
             inputs = next(iter(anchor_set.values()))
         except JewelError as e:
             self.report({"ERROR"}, str(e))

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The mirror preview (issue 5): Blender executes the pass graph over a recorded mirror video.
+"""The mirror preview: Blender executes the pass graph over a recorded mirror video.
 
 Blender-free modules (tested without ``bpy``): :mod:`.environment` (the cube map of the paper's
 Fig. 3 and its equirectangular world image, numpy/OpenCV), :mod:`.media` (video and anchors

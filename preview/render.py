@@ -21,6 +21,7 @@ import numpy as np
 
 from ..domain.config import publish
 from ..domain.errors import JewelError
+from .dispersion import combine_channels, ior_sockets
 
 
 class VideoOut:
@@ -127,13 +128,37 @@ def render_frame(scene, frame: int, png: str) -> np.ndarray:
     return np.ascontiguousarray(img[..., ::-1])
 
 
+def render_channels(scene, frame: int, png: str, stones) -> np.ndarray:
+    """One frame with the scene's engine as it is set: one render if ``stones`` is empty, else
+    three renders with every stone of ``stones`` at its channel-``c`` IOR, channel ``c`` of
+    render ``c`` kept (:func:`combine_channels`); the IORs are restored afterwards."""
+    from .setup import state_of
+
+    if not stones:
+        return render_frame(scene, frame, png)
+    saved = {m: [s.default_value for s in ior_sockets(m)] for m in stones}
+    outs = []
+    try:
+        for c in range(3):
+            for m, iors in stones.items():
+                for s in ior_sockets(m):
+                    s.default_value = iors[c]
+            st = state_of(scene)
+            if st is not None:
+                st.last_frame = None
+            outs.append(render_frame(scene, frame, png))
+    finally:
+        for m, values in saved.items():
+            for s, v in zip(ior_sockets(m), values):
+                s.default_value = v
+    return combine_channels(outs)
+
+
 def render_state_frame(scene, state, frame: int, png: str) -> np.ndarray:
     """A preview frame: :func:`render_frame`, or per channel for the dispersive stones the
-    preview was built with (``dispersion``, :func:`.reference.render_channels`)."""
+    preview was built with (``dispersion``, :func:`render_channels`)."""
     stones = getattr(state, "dispersive", None)
     if stones:
-        from .reference import render_channels
-
         return render_channels(scene, frame, png, stones)
     return render_frame(scene, frame, png)
 

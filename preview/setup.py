@@ -3,10 +3,10 @@
 
 :func:`build_preview` makes a new scene holding
 
-* the mirror camera (intrinsics from ANCHORS.json, :func:`operators.tracking.setup_camera`; the
+* the mirror camera (intrinsics from ANCHORS.json, :func:`jewel_mirror.addon.camera.setup_camera`; the
   video as its background, flipped as a mirror),
 * per jewel an anchor Empty under the camera, keyframed per *video* frame with
-  :func:`operators.tracking.anchor_to_camera` (the one place the mirror flip happens) from the
+  :func:`jewel_mirror.addon.camera.anchor_to_camera` (the one place the mirror flip happens) from the
   jewel's anchor track, and the jewel (built by :func:`addon.scene.create_jewel`) parented to
   it. Several jewels may sit on several anchors of one video (one ANCHORS.json per anchor,
   named, see :func:`.media.load_anchor_set`; a jewel names its anchor, default the first).
@@ -35,7 +35,10 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from types import SimpleNamespace
+from typing import Any
 
 import bpy
 import numpy as np
@@ -94,11 +97,8 @@ def passgraph_for(cfg, screen, options=None):
     from ..domain import build as jbuild
     from ..domain.decomposition import SceneOptions, scene_from_built
     from ..domain.passgraph import build_passgraph
+    from ..export.mapping import WEAR, material_of
 
-    try:
-        from ..export.gltf import WEAR, material_of
-    except ImportError:  # pragma: no cover - the export being rewritten
-        WEAR, material_of = _wear(), _material_of
     opts = replace(options or SceneOptions(), screen_size=(int(screen[0]), int(screen[1])))
     return build_passgraph(scene_from_built(jbuild.build(cfg), material_of, opts, to_mirror=WEAR))
 
@@ -118,7 +118,7 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     import mathutils
 
     from ..nodes import ibr
-    from ..turntable.blender_io import import_model
+    from ..turntable.blender.model import import_model
 
     root = bpy.data.objects.new(jewel.name, None)
     root.empty_display_type = "PLAIN_AXES"
@@ -139,22 +139,6 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     for made in (mat, group, *images):
         made[PREVIEW_OF] = str(jewel.folder)
     return root
-
-
-def _wear():  # pragma: no cover
-    c, s = math.cos(math.radians(-90.0)), math.sin(math.radians(-90.0))
-    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]], float)
-
-
-def _material_of(bp):  # pragma: no cover
-    from ..domain import catalogue
-    from ..domain.decomposition import Material
-
-    if bp.role == "stone":
-        st = catalogue.stone(bp.material)
-        return Material("gem", ior=st.ior, transmission=1.0, abbe=st.abbe,
-                        dispersion_bg=st.dispersion_bg, name=st.key)
-    return Material("metal", metallic=1.0, roughness=0.08, name=bp.material)
 
 
 # --------------------------------------------------------------------------------------------
@@ -213,7 +197,7 @@ def _keyframe_anchor(empty, objects, inputs: Inputs, frame_start, distance, mirr
     Returns per video frame (location, rotation 3x3) or None (lost)."""
     import mathutils
 
-    from ..operators.tracking import anchor_to_camera
+    from ..addon.camera import anchor_to_camera
 
     poses = []
     for rec in inputs.records:
@@ -410,32 +394,64 @@ def _set_pixels(img, rgb_bottom_up: np.ndarray, alpha: np.ndarray | None = None)
     img.update()
 
 
-def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int = 16,
-                  raytrace: bool = True, graph=None, options=None, frames=None,
-                  extras=(), env_shots=None, env_size=(256, 128), mode: str = "passgraph",
-                  mirror: bool = True, fill: float = FILL, separate_masks=None,
-                  frame_start: int = 1, name: str = SCENE_NAME, scene=None,
-                  dispersion: float | None = None):
+@dataclass(frozen=True)
+class PreviewOptions:
+    """How :func:`build_preview` builds the preview scene.
+
+    ``engine``/``samples``/``raytrace``: the render engine (``eevee`` or ``cycles``), its
+    samples and EEVEE's ray tracing. ``graph``: a pass graph (``PassGraph``) to execute instead
+    of the one decomposed from the jewels (how a changed graph changes the preview).
+    ``scene_options``: the decomposition's :class:`~jewel_mirror.domain.decomposition.SceneOptions`.
+    ``frames``: the video frames to be rendered (pruning looks at these; default all).
+    ``extras``: optional preview passes (``cloth_recolour``, ``texture_overlay``, see
+    :mod:`.passes`), each on the tracked region of its ``anchor`` (default: the first; an unknown
+    name is a :class:`JewelError`). ``env_shots``/``env_size``: the environment cube map's
+    source pictures and size. ``mode``: ``passgraph`` (the pass graph executed) or ``direct``
+    (the jewel rendered as it is). ``mirror``: the video flipped as a mirror shows it. ``fill``:
+    the share of the tracked region the jewel fills. ``separate_masks``: one mask pass per part.
+    ``frame_start``/``name``: the scene's first frame and name; ``scene``: build into this
+    (empty) scene instead of a new one (headless: the context scene, so that ``frame_set``
+    evaluates it). ``dispersion``: a B-G threshold: stones more dispersive are rendered per
+    channel at their R/G/B IORs and combined (:func:`.render.render_channels`, 3 renders a
+    frame; each colour pass is per channel, so channel ``c`` of the composite is exact for
+    wavelength ``c``); the others, and every stone when None, render once at their IOR (logged).
+    """
+
+    engine: str = "eevee"
+    samples: int = 16
+    raytrace: bool = True
+    graph: Any = None
+    scene_options: Any = None
+    frames: Any = None
+    extras: Sequence[dict] = ()
+    env_shots: Any = None
+    env_size: tuple[int, int] = (256, 128)
+    mode: str = "passgraph"
+    mirror: bool = True
+    fill: float = FILL
+    separate_masks: Any = None
+    frame_start: int = 1
+    name: str = SCENE_NAME
+    scene: Any = None
+    dispersion: float | None = None
+
+
+def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None, **changes):
     """Build the preview scene; return ``(scene, state)``.
 
     ``inputs``: the :class:`~.media.Inputs` of one anchor track, or ``{anchor name: Inputs}``
     (several anchors of one video, the first is the default). ``jewels``: a jewel config (or an
     :class:`~jewel_mirror.turntable.export.ImageBasedJewel`), or a list of them or of
     ``(jewel, anchor name)`` pairs; a jewel without an anchor name goes on the default anchor;
-    an unknown name is a :class:`JewelError`. ``graph``: a pass graph (``PassGraph``) to
-    execute instead of the one decomposed from the jewels (how a changed graph changes the
-    preview). ``frames``: the video frames to be rendered (pruning
-    looks at these; default all). ``extras``: optional preview passes (``cloth_recolour``,
-    ``texture_overlay``, see :mod:`.passes`), each on the tracked region of its ``anchor``
-    (default: the first; an unknown name is a :class:`JewelError`). ``scene``: build into this
-    (empty) scene instead
-    of a new one (headless: the context scene, so that ``frame_set`` evaluates it).
-    ``dispersion``: a B-G threshold: stones more dispersive are rendered per channel at their
-    R/G/B IORs and combined (:func:`.reference.render_channels`, 3 renders a frame; each colour
-    pass is per channel, so channel ``c`` of the composite is exact for wavelength ``c``); the
-    others, and every stone when None, render once at their IOR (logged)."""
+    an unknown name is a :class:`JewelError`. ``settings``: a :class:`PreviewOptions`;
+    keyword ``changes`` replace its fields (``build_preview(cfg, inputs, engine="cycles")``)."""
+    o = replace(settings or PreviewOptions(), **changes)
+    engine, samples, raytrace, graph, options = o.engine, o.samples, o.raytrace, o.graph, o.scene_options
+    frames, extras, env_shots, env_size, mode = o.frames, o.extras, o.env_shots, o.env_size, o.mode
+    mirror, fill, separate_masks, frame_start = o.mirror, o.fill, o.separate_masks, o.frame_start
+    name, scene, dispersion = o.name, o.scene, o.dispersion
+    from ..addon.camera import setup_camera
     from ..addon.scene import create_jewel
-    from ..operators.tracking import setup_camera
 
     if mode not in ("passgraph", "direct"):
         raise JewelError("mode", mode, "passgraph or direct")
@@ -596,7 +612,7 @@ def build_preview(jewels, inputs: Inputs, *, engine: str = "eevee", samples: int
     state.poses_of = {cfg.name: p for (cfg, _a), p in zip(pairs, all_poses)}
     state.mode = mode
     _STATES[scene.name] = state
-    from .reference import dispersive_stones
+    from .dispersion import dispersive_stones
 
     state.dispersive, disp_log = ({}, []) if dispersion is None else \
         dispersive_stones(scene, float(dispersion))

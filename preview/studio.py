@@ -109,8 +109,9 @@ def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", 
 
 def render_studio(scene, png: str, dispersion: bool = True) -> np.ndarray:
     """The studio picture (RGB uint8, sRGB-encoded): with ``dispersion``, three renders at the
-    stones' per-channel IORs combined (:func:`.reference.render_channels`)."""
-    from .reference import dispersive_stones, render_channels
+    stones' per-channel IORs combined (:func:`.render.render_channels`)."""
+    from .dispersion import dispersive_stones
+    from .render import render_channels
 
     stones = dispersive_stones(scene, 0.0)[0] if dispersion else {}
     return render_channels(scene, scene.frame_current, png, stones)

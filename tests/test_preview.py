@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Mirror preview (issue 5): the pass graph executed by Blender over a tracked mirror video.
+"""Mirror preview: the pass graph executed by Blender over a tracked mirror video.
 
 Tiny on purpose (64x48 video, a few frames, Cycles at a few samples): one CLI render shared by
 the render checks, the rest inspects scenes without rendering."""

@@ -227,7 +227,7 @@ def test_camera_model_and_alignment_agree_with_python(clip):
     """runtime/src/camera.js and formats.js under node against the preview's Python: anchor poses
     (mirror, rotation, depth), the projection onto pixel centres, and the alignment of anchors in
     time (other frame rates, shorter and longer anchors)."""
-    from jewel_mirror.operators.tracking import anchor_to_camera
+    from jewel_mirror.addon.camera import anchor_to_camera
     from jewel_mirror.preview import media
     from jewel_mirror.preview.setup import _mirrored_K
     from jewel_mirror.tracking.anchors import read_anchors
