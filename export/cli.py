@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from .gltf import FORMATS
+from .mapping import FORMATS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

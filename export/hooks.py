@@ -363,9 +363,9 @@ def _refractive(mat) -> bool:
         return True
     if props is not None and props.kind == "metal":
         return False
-    from .selection import _principled
+    from ..nodes.materials import principled_bsdf
 
-    bsdf = _principled(mat)
+    bsdf = principled_bsdf(mat)
     return bsdf is not None and "Transmission Weight" in bsdf.inputs and \
         float(bsdf.inputs["Transmission Weight"].default_value) > 0.0
 

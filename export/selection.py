@@ -15,7 +15,7 @@ extension): classified from their materials, decomposed, exported like a jewel.
 * **Ids**: ``JEWEL/OBJECT`` (the object's Blender name; ``JEWEL`` for the top-level parent the
   jewel is named after), the glTF node name and extras.
 * **Frame**: as for our jewels, the model's front faces ``+Z`` (it is turned by
-  :data:`.gltf.WEAR` for the mirror); Blender metres become millimetres for the decomposition.
+  :data:`.mapping.WEAR` for the mirror); Blender metres become millimetres for the decomposition.
 * **Reuse**: linked duplicates (one mesh datablock) get their hull computed once.
 """
 
@@ -31,30 +31,17 @@ from ..domain.decomposition import Geometry, Material, Part, Scene, SceneOptions
 from ..domain.errors import JewelError
 from ..domain.passgraph import build_passgraph, export_log, to_json
 from ..domain.units import m_to_mm
+from .mapping import WEAR
 
 SELECTION_REPORT_FORMAT = "jewel_mirror.selection_report"
 METALLIC_THRESHOLD = 0.5
 
 
-def _principled(mat):
-    """The Principled BSDF feeding the active material output's surface, or any one."""
-    from ..addon import compat
-
-    if mat is None or not compat.uses_nodes(mat) or mat.node_tree is None:
-        return None
-    nodes = mat.node_tree.nodes
-    outputs = [n for n in nodes if n.type == "OUTPUT_MATERIAL"]
-    outputs.sort(key=lambda n: not n.is_active_output)
-    for out in outputs:
-        links = out.inputs["Surface"].links
-        if links and links[0].from_node.type == "BSDF_PRINCIPLED":
-            return links[0].from_node
-    return next((n for n in nodes if n.type == "BSDF_PRINCIPLED"), None)
-
-
 def material_of_blender(mat) -> Material:
     """What the decomposition needs of an ordinary Blender material (see the module doc)."""
-    bsdf = _principled(mat)
+    from ..nodes.materials import principled_bsdf
+
+    bsdf = principled_bsdf(mat)
     if bsdf is None:
         colour = tuple(float(c) for c in mat.diffuse_color[:3]) if mat is not None else (0.8,) * 3
         return Material("diffuse", base_colour=colour, name=mat.name if mat is not None else "")
@@ -141,8 +128,6 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
     """The decomposition's :class:`Scene` of ``objects`` (with descendants): one part per mesh
     object; returns it and {object name: stable id}."""
     import bpy
-
-    from .gltf import WEAR
 
     to_mirror = WEAR if to_mirror is None else np.asarray(to_mirror, dtype=np.float64)
     bpy.context.view_layer.update()  # world matrices of objects moved since the last update

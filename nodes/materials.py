@@ -268,3 +268,17 @@ def metal_material(key: str, refresh: bool = False) -> bpy.types.Material:
 
 def material_for(role: str, key: str) -> bpy.types.Material:
     return gem_material(key) if role == "stone" else metal_material(key)
+
+
+def principled_bsdf(mat):
+    """The Principled BSDF feeding the active material output's surface, or any one."""
+    if mat is None or not compat.uses_nodes(mat) or mat.node_tree is None:
+        return None
+    nodes = mat.node_tree.nodes
+    outputs = [n for n in nodes if n.type == "OUTPUT_MATERIAL"]
+    outputs.sort(key=lambda n: not n.is_active_output)
+    for out in outputs:
+        links = out.inputs["Surface"].links
+        if links and links[0].from_node.type == "BSDF_PRINCIPLED":
+            return links[0].from_node
+    return next((n for n in nodes if n.type == "BSDF_PRINCIPLED"), None)
