@@ -5,7 +5,7 @@ and run time; visual hull IoU / Chamfer against voxel resolution and reconstruct
     .venv/bin/python benchmarks/bench_turntable.py [--jewel crystal_brooch] [--size 128]
         [--samples 64] [--out benchmarks/out] [--views-only]
 
-A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.render_capture`: 91 views,
+A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.blender.render_capture`: 91 views,
 2 degrees, +-90, camera raised 20 degrees, denoised, in a child process) plus held-out views at
 odd degrees (half way between two captures of the 91) and *between* (at half degrees: a quarter
 of the way, where the Bezier and linear blends differ); captures of 46, 23 and 12 views are
@@ -66,12 +66,12 @@ METHODS = ("naive-nearest", "naive-linear", "naive-bezier", "ours-nearest", "our
 
 def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> None:
     """Render the Cycles capture of ``a.jewel`` into ``folder`` in a child process, unless it
-    is there already (``kw``: :func:`~jewel_mirror.turntable.render_capture.render`'s)."""
+    is there already (``kw``: :func:`~jewel_mirror.turntable.blender.render_capture.render`'s)."""
     if os.path.isfile(os.path.join(folder, "manifest.json")):
         return
     t = time.perf_counter()
     args = ", ".join(f"{k}={v!r}" for k, v in kw.items())
-    code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
+    code = ("import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
             f"r.render({os.path.join(os.path.dirname(HERE), 'examples', a.jewel + '.json')!r}, {folder!r}, "
             f"{step}, {half_range}, {a.size}, {a.samples}, {args}, progress=lambda m: None); "
             "sys.stdout.flush(); os._exit(0)")

@@ -24,7 +24,7 @@ def export_for_mirror(obj) -> Path:
     (its folder's ``jewel.glb``)."""
     from ..addon.scene import find_root
     from ..export.gltf import export_jewel
-    from ..turntable.blender_io import CAPTURE_FOLDER
+    from ..turntable.blender.model import CAPTURE_FOLDER
 
     root = find_root(obj)
     if root is None:

@@ -41,7 +41,7 @@ class JEWEL_OT_import_capture(bpy.types.Operator, ImportHelper):
         return context.mode == "OBJECT"
 
     def execute(self, context):
-        from ..turntable import blender_io
+        from ..turntable.blender import model as blender_io
 
         folder = Path(self.directory or Path(self.filepath).parent)
         try:

@@ -298,7 +298,7 @@ def test_refinement_recovers_the_rig(tmp_path):
 
 @pytest.mark.parametrize("kind", ["chessboard", "charuco"])
 def test_board_intrinsics(tmp_path, kind):
-    from jewel_mirror.turntable.render_capture import board_images
+    from jewel_mirror.turntable.synthetic import board_images
 
     K = np.array([[240.0, 0, 47.5], [0, 240.0, 47.5], [0, 0, 1]])
     spec = board_images(K, 96, tmp_path, kind=kind)
@@ -375,7 +375,7 @@ def test_cli_writes_outputs(gem_capture, tmp_path, capsys):
 
 
 def test_intrinsics_from_the_manifest_board(broken):
-    from jewel_mirror.turntable.render_capture import board_images
+    from jewel_mirror.turntable.synthetic import board_images
 
     m = _manifest(broken)
     K = capture.parse_intrinsics(m.pop("intrinsics"), "intrinsics", "m")

@@ -122,7 +122,7 @@ def blender_capture(tmp_path_factory):
     """One small Cycles capture (7 views at 30 deg, 64 px, 4 samples, 2 views tilted by 60 deg)
     in a child process."""
     d = tmp_path_factory.mktemp("cycles_capture")
-    code = ("import sys,os; from jewel_mirror.turntable import render_capture as r; "
+    code = ("import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
             f"r.render({str(ROOT / 'examples' / 'crystal_brooch.json')!r}, {str(d)!r}, 30.0, 90.0, 64, 4, "
             "heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)], progress=lambda m: None); "
             "sys.stdout.flush(); os._exit(0)")

@@ -62,7 +62,7 @@ def run(args) -> int:
             # a child process: bpy and pymeshlab bundle clashing native libraries
             import subprocess
 
-            r = subprocess.run([sys.executable, "-m", "jewel_mirror.turntable.blender_io", str(st.dir)],
+            r = subprocess.run([sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
                                capture_output=True, text=True)
             if r.returncode != 0 or not st.path("jewel.glb").is_file():
                 raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])

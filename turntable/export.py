@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Export-ready data of an image-based jewel: the pass-graph node dict (Blender-free) and a .glb
-of the imported Blender object (bpy, through ``bpy.ops.export_scene.gltf``).
+"""Export-ready data of an image-based jewel: the pass-graph node dict and its pass graph (the
+.glb of the imported Blender object is :func:`jewel_mirror.turntable.blender.model.export_glb`).
 
 The pass node (``kind: "image_based"``) is what the pass graph needs to schedule the jewel as
 one pass: its textures (the per-view atlas strip, the hull mesh), the capture angles, the blend
@@ -131,20 +131,3 @@ def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
 def _strip_size(node: dict) -> tuple[int, int]:
     lay = node.get("layout") or {"tile": 1, "cols": 1, "rows": 1}
     return int(lay["tile"] * lay["cols"]), int(lay["tile"] * lay["rows"])
-
-
-def export_glb(obj, path, node: dict | None = None) -> str:
-    """Write ``obj`` (an imported image-based jewel) alone to ``path`` (.glb)."""
-    import bpy
-
-    if node is not None:
-        obj["jm_image_based"] = json.dumps(node)
-    # found like a modelled jewel's nodes: by extras.jewel_mirror.id (= its pass-graph draws id)
-    obj["jewel_mirror"] = {"id": obj.name}
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    obj.select_set(True)
-    bpy.context.view_layer.objects.active = obj
-    bpy.ops.export_scene.gltf(filepath=str(path), export_format="GLB", use_selection=True,
-                              export_extras=True, export_yup=True)
-    return str(path)

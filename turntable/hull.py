@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..domain.errors import JewelError
-from .calibration import project
+from .camera import project
 
 
 @dataclass
@@ -220,7 +220,7 @@ def auto_volume(sils, K, camera, angles) -> dict:
     d = float(camera["distance"])
     size = 1.0 * w * d / K[0, 0]
     vol = {"center": [0.0, 0.0, 0.0], "size": size}
-    from .calibration import projections
+    from .camera import projections
 
     g = carve(sils, projections(K, camera, angles), vol, 48, outside_keeps=False)
     if not g.occupancy.any():

@@ -52,7 +52,7 @@ def barycentric(ids: np.ndarray, tri2d: np.ndarray):
 
 def mesh_mask(vertices, faces, P, shape) -> np.ndarray:
     """Silhouette of a mesh through a 3x4 projection."""
-    from .calibration import project
+    from .camera import project
 
     uv, z = project(P, vertices)
     tri = uv[faces]

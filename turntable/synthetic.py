@@ -5,6 +5,7 @@ in front of a smooth gradient background, rasterised with :mod:`.raster`."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -130,3 +131,48 @@ def wire_mesh(thickness=0.12):
     wire.apply_translation([2.0, 0, 2.5])
     m = trimesh.util.concatenate([plate, wire])
     return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+
+def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboard"):
+    """Chessboard (``pattern`` inner corners) or ChArUco (``pattern`` squares, DICT_4X4_50)
+    photos, 4x the view size, through intrinsics ``K`` of the views."""
+    import cv2
+
+    S = 4
+    Kb = np.array([[K[0, 0] * S, 0, (K[0, 2] + 0.5) * S - 0.5], [0, K[1, 1] * S, (K[1, 2] + 0.5) * S - 0.5], [0, 0, 1]])
+    W = size * S
+    cols, rows = pattern[0] + 1, pattern[1] + 1
+    px = 40
+    tex = np.full(((rows + 2) * px, (cols + 2) * px), 255, np.uint8)
+    if kind == "charuco":
+        cols, rows = pattern
+        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+        board = cv2.aruco.CharucoBoard((cols, rows), 1.0, 0.7, dictionary)
+        tex = board.generateImage(((cols + 2) * px, (rows + 2) * px), marginSize=px)
+    else:
+        for r in range(rows):
+            for c in range(cols):
+                if (r + c) % 2 == 0:
+                    tex[(r + 1) * px:(r + 2) * px, (c + 1) * px:(c + 2) * px] = 0
+    files = []
+    sq = 1.0  # board units: one square
+    board_w = (cols + 2) * sq
+    for i in range(count):
+        ax = math.radians([-20, 15, 5][i % 3])
+        ay = math.radians([10, -18, 25][i % 3])
+        Rx = np.array([[1, 0, 0], [0, math.cos(ax), -math.sin(ax)], [0, math.sin(ax), math.cos(ax)]])
+        Ry = np.array([[math.cos(ay), 0, math.sin(ay)], [0, 1, 0], [-math.sin(ay), 0, math.cos(ay)]])
+        R = Ry @ Rx
+        f = Kb[0, 0]
+        z = f * board_w / (0.75 * W)
+        t = np.array([0, 0, z]) - R @ np.array([board_w / 2, (rows + 2) * sq / 2, 0])
+        H = Kb @ np.column_stack([R[:, 0], R[:, 1], t]) @ np.diag([sq / px, sq / px, 1])
+        img = cv2.warpPerspective(tex, H, (W, W), flags=cv2.INTER_AREA, borderValue=180)
+        name = f"board/{kind}_{i:02d}.png"
+        (folder / "board").mkdir(parents=True, exist_ok=True)
+        jcap.write_image(folder / name, np.repeat(img[:, :, None], 3, axis=2))
+        files.append(name)
+    if kind == "charuco":
+        return {"board": "charuco", "images": files, "squares": list(pattern), "square": 1.0,
+                "marker": 0.7, "dictionary": "DICT_4X4_50"}
+    return {"board": "chessboard", "images": files, "pattern": list(pattern), "square": 1.0}

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .calibration import project
+from .camera import project
 from .raster import barycentric, triangle_ids
 
 

@@ -1,0 +1,106 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Reconstruction outputs into Blender (bpy): a mesh object (mm -> m) with the atlas uv and the
+"JM Image-Based" material, parented to a turntable Empty, and its .glb."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ...domain.errors import JewelError
+
+CAPTURE_FOLDER = "jewel_mirror_capture"
+"""Custom property of an imported image-based jewel: its reconstruction folder."""
+
+
+def read_obj(path: Path):
+    v, vt, faces, fuv = [], [], [], []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        p = line.split()
+        if not p:
+            continue
+        if p[0] == "v":
+            v.append([float(x) for x in p[1:4]])
+        elif p[0] == "vt":
+            vt.append([float(x) for x in p[1:3]])
+        elif p[0] == "f":
+            idx = [q.split("/") for q in p[1:4]]
+            faces.append([int(q[0]) - 1 for q in idx])
+            if len(idx[0]) > 1 and idx[0][1]:
+                fuv.append([int(q[1]) - 1 for q in idx])
+    return np.array(v), np.array(faces, int), (np.array(vt) if vt else None), (np.array(fuv, int) if fuv else None)
+
+
+def import_model(folder, name: str | None = None, blend: str | None = None, steepness: float | None = None):
+    """Import a reconstruction folder (``model.json``, ``hull.obj``, ``strip.png``)."""
+    import bpy
+
+    from ...nodes import ibr
+
+    folder = Path(folder)
+    mpath = folder / "model.json"
+    if not mpath.is_file():
+        raise JewelError("model", str(mpath), "a turntable reconstruction folder (model.json)", str(mpath))
+    m = json.loads(mpath.read_text(encoding="utf-8"))
+    v, f, vt, fuv = read_obj(folder / m["mesh"])
+    if len(f) == 0:
+        raise JewelError("mesh", str(folder / m["mesh"]), "a non-empty mesh", str(folder / m["mesh"]))
+    name = name or folder.name
+    me = bpy.data.meshes.new(name)
+    me.from_pydata((v * 0.001).tolist(), [], f.tolist())
+    if vt is not None:
+        uvl = me.uv_layers.new(name="UVMap")
+        loops = (fuv if fuv is not None else f).reshape(-1)
+        uvl.data.foreach_set("uv", vt[loops].reshape(-1).astype(np.float32))
+    me.update()
+    obj = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(obj)
+    img = bpy.data.images.load(str((folder / m["strip"]).resolve()), check_existing=False)
+    img.pack()
+    mat = ibr.image_based_material(f"JM Image-Based {name}", m["angles"], m["layout"], img,
+                                   blend or m.get("blend", "bezier"),
+                                   m.get("steepness", 4.0) if steepness is None else steepness)
+    me.materials.append(mat)
+    obj["jm_image_based"] = json.dumps(m["pass_node"])
+    obj[CAPTURE_FOLDER] = str(folder.resolve())  # what the Mirror Preview re-imports
+    return obj
+
+
+def image_based_jewel(obj):
+    """The :class:`~.export.ImageBasedJewel` of an imported reconstruction (:func:`import_model`
+    stored its folder), named after the object, with the blend mode and steepness its
+    material has now (the designer may have changed them)."""
+    from dataclasses import replace
+
+    from ...nodes import ibr
+    from ..export import load_reconstruction
+
+    jewel = load_reconstruction(obj[CAPTURE_FOLDER], name=obj.name)
+    mat = obj.active_material
+    group = ibr.group_node(mat) if mat is not None and mat.node_tree else None
+    if group is None:
+        return jewel
+    node = dict(jewel.node, steepness=float(group.inputs["Steepness"].default_value))
+    mode = {v: k for k, v in ibr.MODES.items()}.get(int(round(group.inputs["Blend Mode"].default_value)))
+    if mode is not None:
+        node["blend"] = mode
+    return replace(jewel, node=node)
+
+
+def export_glb(obj, path, node: dict | None = None) -> str:
+    """Write ``obj`` (an imported image-based jewel) alone to ``path`` (.glb)."""
+    import bpy
+
+    if node is not None:
+        obj["jm_image_based"] = json.dumps(node)
+    # found like a modelled jewel's nodes: by extras.jewel_mirror.id (= its pass-graph draws id)
+    obj["jewel_mirror"] = {"id": obj.name}
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.export_scene.gltf(filepath=str(path), export_format="GLB", use_selection=True,
+                              export_extras=True, export_yup=True)
+    return str(path)
