@@ -216,43 +216,90 @@ def require_solid(mesh: Mesh, what: str) -> Mesh:
 
 # --- construction -------------------------------------------------------------------------
 def triangulate_polygon(polygon: np.ndarray) -> np.ndarray:
-    """Ear-clipping triangulation of a simple polygon given counter-clockwise, (k, 2).
+    """Ear-clipping triangulation of a simple polygon given counter-clockwise, (k, 2): the
+    best-shaped ear (largest smallest angle) first and, should a flat triangle remain at the end
+    (collinear vertices), other ear orders until none is flat.
 
     Returns (k - 2, 3) indices into ``polygon``, counter-clockwise.
     """
     pts = np.asarray(polygon, dtype=np.float64)
-    if _signed_area(pts) < 0:
+    if signed_area(pts) < 0:
         raise ValueError("polygon must be counter-clockwise")
+    scale = float(np.ptp(pts, axis=0).max()) or 1.0
+    rng = np.random.default_rng(0)
+    best = None
+    for attempt in range(40):
+        tris = _ear_clip(pts, rng if attempt else None)
+        a, b, c = pts[tris[:, 0]], pts[tris[:, 1]], pts[tris[:, 2]]
+        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        worst = float(area.min())
+        if best is None or worst > best[0]:
+            best = (worst, tris)
+        if worst > 1e-9 * scale * scale:
+            break
+    return best[1]
+
+
+def _ear_clip(pts: np.ndarray, rng) -> np.ndarray:
     index = list(range(len(pts)))
-    triangles = []
-    guard = 0
-    while len(index) > 3 and guard < 10 * len(pts) ** 2:
-        guard += 1
+    tris = []
+    scale = float(np.ptp(pts, axis=0).max()) or 1.0
+    while len(index) > 3:
         k = len(index)
+        best, best_q = None, -1.0
         for j in range(k):
             i0, i1, i2 = index[j - 1], index[j], index[(j + 1) % k]
             a, b, c = pts[i0], pts[i1], pts[i2]
-            if _cross2(b - a, c - b) <= 0:
+            cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+            if cross <= 1e-12 * scale * scale:
                 continue  # reflex or flat corner
             others = [i for i in index if i not in (i0, i1, i2)]
             if others and _points_in_triangle(pts[others], a, b, c).any():
                 continue
-            triangles.append((i0, i1, i2))
-            del index[j]
-            break
-        else:  # numerically flat leftovers: clip the flattest corner
-            j = 1
-            triangles.append((index[j - 1], index[j], index[j + 1]))
-            del index[j]
-    triangles.append(tuple(index))
-    return np.array(triangles, dtype=np.int64)
+            quality = min(_angle(a, b, c), _angle(b, c, a), _angle(c, a, b))
+            if rng is not None:
+                quality = rng.random()
+            if quality > best_q:
+                best, best_q = j, quality
+        if best is None:  # numerically flat leftovers
+            best = 1
+        j = best
+        tris.append((index[j - 1], index[j], index[(j + 1) % len(index)]))
+        del index[j]
+    tris.append(tuple(index))
+    return np.array(tris, dtype=np.int64)
+
+
+def _angle(a, b, c) -> float:
+    u, v = b - a, c - a
+    nu, nv = np.linalg.norm(u), np.linalg.norm(v)
+    if nu < 1e-300 or nv < 1e-300:
+        return 0.0
+    return float(np.arccos(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0)))
+
+
+def star_centre(polygon: np.ndarray):
+    """A point from which the CCW ``polygon`` is strictly star-shaped (every vertex seen at a
+    strictly increasing angle), trying the origin and the centroid; None if neither works."""
+    polygon = np.asarray(polygon, dtype=np.float64)
+    size = float(np.ptp(polygon, axis=0).max()) or 1.0
+    for c in (np.zeros(2), polygon.mean(axis=0)):
+        d = polygon - c
+        nxt = np.roll(d, -1, axis=0)
+        cross = d[:, 0] * nxt[:, 1] - d[:, 1] * nxt[:, 0]
+        dot = np.einsum("ij,ij->i", d, nxt)
+        turn = np.arctan2(cross, dot)
+        if (cross > 1e-10 * size * size).all() and abs(turn.sum() - 2 * np.pi) < 1e-6:
+            return c
+    return None
 
 
 def _cross2(a, b):
     return a[0] * b[1] - a[1] * b[0]
 
 
-def _signed_area(pts: np.ndarray) -> float:
+def signed_area(pts: np.ndarray) -> float:
+    """Area of a 2D polygon (k, 2), positive when counter-clockwise."""
     x, y = pts[:, 0], pts[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
@@ -265,16 +312,20 @@ def _points_in_triangle(p, a, b, c):
 
 
 def sweep(profile: np.ndarray, origins: np.ndarray, u_axes: np.ndarray, v_axes: np.ndarray,
-          closed: bool, scales: np.ndarray | None = None) -> Mesh:
+          closed: bool, scales: np.ndarray | None = None, fan_caps: bool = False) -> Mesh:
     """Sweep a closed 2D ``profile`` (k, 2) along a path of frames.
 
     Profile point (s, t) at path station i sits at ``origins[i] + s*u_axes[i] + t*v_axes[i]``
     (times ``scales[i]`` if given). A closed path makes a torus-like tube; an open path is capped
-    at both ends. The result is oriented outward whatever the winding of the inputs.
+    at both ends, by an ear-clipped polygon or, with ``fan_caps`` and a star-shaped profile
+    (:func:`star_centre`: convex, or sampled along rays), by a fan from an added centre vertex
+    (no thin triangles). The result is oriented outward whatever the winding of the inputs.
     """
     profile = np.asarray(profile, dtype=np.float64)
-    if _signed_area(profile) < 0:
+    if signed_area(profile) < 0:
         profile = profile[::-1]
+    origins = np.asarray(origins, dtype=np.float64)
+    u_axes, v_axes = np.asarray(u_axes, dtype=np.float64), np.asarray(v_axes, dtype=np.float64)
     k, stations = len(profile), len(origins)
     s = profile[:, 0][None, :, None]
     t = profile[:, 1][None, :, None]
@@ -291,7 +342,18 @@ def sweep(profile: np.ndarray, origins: np.ndarray, u_axes: np.ndarray, v_axes: 
         d = ((i + 1) % stations) * k + j
         faces.append(np.stack([a, b, c], axis=1))
         faces.append(np.stack([a, c, d], axis=1))
-    if not closed:
+    centre = star_centre(profile) if fan_caps and not closed else None
+    if centre is not None:
+        n = len(vertices)
+        s0 = 1.0 if scales is None else float(np.asarray(scales, float)[0])
+        s1 = 1.0 if scales is None else float(np.asarray(scales, float)[-1])
+        caps = [origins[0] + s0 * (centre[0] * u_axes[0] + centre[1] * v_axes[0]),
+                origins[-1] + s1 * (centre[0] * u_axes[-1] + centre[1] * v_axes[-1])]
+        vertices = np.vstack([vertices, caps])
+        last = (stations - 1) * k
+        faces += [np.stack([np.full(k, n), (j + 1) % k, j], axis=1),
+                  np.stack([np.full(k, n + 1), last + j, last + (j + 1) % k], axis=1)]
+    elif not closed:
         cap = triangulate_polygon(profile)
         faces.append(cap[:, ::-1])                     # start cap
         faces.append(cap + (stations - 1) * k)         # end cap
@@ -301,15 +363,13 @@ def sweep(profile: np.ndarray, origins: np.ndarray, u_axes: np.ndarray, v_axes: 
     return mesh
 
 
-def prism(polygon: np.ndarray, z0: float, z1: float) -> Mesh:
-    """Extrude a simple 2D polygon (k, 2) from height ``z0`` to ``z1``."""
-    polygon = np.asarray(polygon, dtype=np.float64)
-    k = len(polygon)
+def prism(polygon: np.ndarray, z0: float, z1: float, fan_caps: bool = False) -> Mesh:
+    """Extrude a simple 2D polygon (k, 2) from height ``z0`` to ``z1`` (``fan_caps``: see
+    :func:`sweep`)."""
     origins = np.array([[0.0, 0.0, z0], [0.0, 0.0, z1]])
     ex = np.tile([1.0, 0.0, 0.0], (2, 1))
     ey = np.tile([0.0, 1.0, 0.0], (2, 1))
-    del k
-    return sweep(polygon, origins, ex, ey, closed=False)
+    return sweep(polygon, origins, ex, ey, closed=False, fan_caps=fan_caps)
 
 
 def circle(radius: float, segments: int, phase: float = 0.0) -> np.ndarray:

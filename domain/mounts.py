@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .errors import JewelError
-from .mesh import Mesh, circle, concatenate, sweep
+from .mesh import Mesh, circle, concatenate, prism, signed_area, sweep
 from .params import Param, validate_params
 
 
@@ -285,14 +285,9 @@ class _Outline:
                 if not polys:
                     raise JewelError("seat.outline", "too small", "an outline that survives an "
                                                                   f"offset of {d:g} mm")
-                poly = max((np.asarray(q, float) for q in polys), key=lambda q: abs(_signed_area(q)))
+                poly = max((np.asarray(q, float) for q in polys), key=lambda q: abs(signed_area(q)))
             out.append(_ray_points(poly, angles))
         return out
-
-
-def _signed_area(p: np.ndarray) -> float:
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def _ray_points(poly: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -349,7 +344,7 @@ def _check_seat(seat) -> _Outline:
     if len(pts) < 3:
         raise JewelError("seat.outline", "degenerate", "at least 3 distinct points")
     half = np.abs(pts).max(axis=0)
-    area = _signed_area(pts) if 2 * half.max() <= 100.0 else 0.0  # (no overflow on 1e300 mm)
+    area = signed_area(pts) if 2 * half.max() <= 100.0 else 0.0  # (no overflow on 1e300 mm)
     if area < 0:
         pts = pts[::-1]
         area = -area
@@ -400,133 +395,6 @@ def _check_seat(seat) -> _Outline:
 
 
 # --- construction helpers -------------------------------------------------------------------
-def _triangulate(polygon: np.ndarray) -> np.ndarray:
-    """Ear clipping of a simple CCW polygon that clips the best-shaped ear (largest smallest
-    angle) and, should a flat triangle remain at the end (collinear vertices), tries other ear
-    orders until none is flat."""
-    pts = np.asarray(polygon, float)
-    scale = float(np.ptp(pts, axis=0).max()) or 1.0
-    rng = np.random.default_rng(0)
-    best = None
-    for attempt in range(40):
-        tris = _ear_clip(pts, rng if attempt else None)
-        a, b, c = pts[tris[:, 0]], pts[tris[:, 1]], pts[tris[:, 2]]
-        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-        worst = float(area.min())
-        if best is None or worst > best[0]:
-            best = (worst, tris)
-        if worst > 1e-9 * scale * scale:
-            break
-    return best[1]
-
-
-def _ear_clip(pts: np.ndarray, rng) -> np.ndarray:
-    index = list(range(len(pts)))
-    tris = []
-    scale = float(np.ptp(pts, axis=0).max()) or 1.0
-    while len(index) > 3:
-        k = len(index)
-        best, best_q = None, -1.0
-        for j in range(k):
-            i0, i1, i2 = index[j - 1], index[j], index[(j + 1) % k]
-            a, b, c = pts[i0], pts[i1], pts[i2]
-            cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
-            if cross <= 1e-12 * scale * scale:
-                continue
-            others = [i for i in index if i not in (i0, i1, i2)]
-            if others:
-                q = pts[others]
-                if ((_side(a, b, q) >= 0) & (_side(b, c, q) >= 0) & (_side(c, a, q) >= 0)).any():
-                    continue
-            quality = min(_angle(a, b, c), _angle(b, c, a), _angle(c, a, b))
-            if rng is not None:
-                quality = rng.random()
-            if quality > best_q:
-                best, best_q = j, quality
-        if best is None:  # numerically flat leftovers
-            best = 1
-        j = best
-        tris.append((index[j - 1], index[j], index[(j + 1) % len(index)]))
-        del index[j]
-    tris.append(tuple(index))
-    return np.array(tris, dtype=np.int64)
-
-
-def _side(u, v, q):
-    return (v[0] - u[0]) * (q[:, 1] - u[1]) - (v[1] - u[1]) * (q[:, 0] - u[0])
-
-
-def _angle(a, b, c) -> float:
-    u, v = b - a, c - a
-    nu, nv = np.linalg.norm(u), np.linalg.norm(v)
-    if nu < 1e-300 or nv < 1e-300:
-        return 0.0
-    return float(np.arccos(np.clip(np.dot(u, v) / (nu * nv), -1.0, 1.0)))
-
-
-def _sweep(profile, origins, u_axes, v_axes, closed: bool, scales=None) -> Mesh:
-    """:func:`.mesh.sweep`, with robust caps for non-convex profiles on open paths."""
-    if closed:
-        return sweep(profile, origins, u_axes, v_axes, closed=True, scales=scales)
-    profile = np.asarray(profile, dtype=np.float64)
-    if _signed_area(profile) < 0:
-        profile = profile[::-1]
-    k, stations = len(profile), len(origins)
-    scale = 1.0 if scales is None else np.asarray(scales, float)[:, None, None]
-    rings = np.asarray(origins, float)[:, None, :] + scale * (
-        profile[:, 0][None, :, None] * np.asarray(u_axes, float)[:, None, :]
-        + profile[:, 1][None, :, None] * np.asarray(v_axes, float)[:, None, :])
-    j = np.arange(k)
-    faces = []
-    for i in range(stations - 1):
-        a, b = i * k + j, i * k + (j + 1) % k
-        c, d = (i + 1) * k + (j + 1) % k, (i + 1) * k + j
-        faces += [np.stack([a, b, c], axis=1), np.stack([a, c, d], axis=1)]
-    vertices = rings.reshape(-1, 3)
-    centre = _star_centre(profile)
-    if centre is not None:
-        # star-shaped (convex, or sampled along rays): fan from an added centre vertex
-        n = len(vertices)
-        s0 = 1.0 if scales is None else float(np.asarray(scales, float)[0])
-        s1 = 1.0 if scales is None else float(np.asarray(scales, float)[-1])
-        cap_pts = [np.asarray(origins[0], float) + s0 * (centre[0] * np.asarray(u_axes[0], float)
-                                                         + centre[1] * np.asarray(v_axes[0], float)),
-                   np.asarray(origins[-1], float) + s1 * (centre[0] * np.asarray(u_axes[-1], float)
-                                                          + centre[1] * np.asarray(v_axes[-1], float))]
-        vertices = np.vstack([vertices, cap_pts])
-        last = (stations - 1) * k
-        faces += [np.stack([np.full(k, n), (j + 1) % k, j], axis=1),
-                  np.stack([np.full(k, n + 1), last + j, last + (j + 1) % k], axis=1)]
-    else:
-        cap = _triangulate(profile)
-        faces += [cap[:, ::-1], cap + (stations - 1) * k]
-    m = Mesh(vertices, np.concatenate(faces))
-    if m.volume() < 0:
-        m.faces = m.faces[:, ::-1].copy()
-    return m
-
-
-def _star_centre(polygon: np.ndarray):
-    """A point from which the CCW ``polygon`` is strictly star-shaped (every vertex seen at a
-    strictly increasing angle), trying the origin and the centroid; None if neither works."""
-    size = float(np.ptp(polygon, axis=0).max()) or 1.0
-    for c in (np.zeros(2), polygon.mean(axis=0)):
-        d = polygon - c
-        nxt = np.roll(d, -1, axis=0)
-        cross = d[:, 0] * nxt[:, 1] - d[:, 1] * nxt[:, 0]
-        dot = np.einsum("ij,ij->i", d, nxt)
-        turn = np.arctan2(cross, dot)
-        if (cross > 1e-10 * size * size).all() and abs(turn.sum() - 2 * np.pi) < 1e-6:
-            return c
-    return None
-
-
-def _prism(polygon, z0: float, z1: float) -> Mesh:
-    polygon = np.asarray(polygon, float)
-    return _sweep(polygon, np.array([[0.0, 0.0, z0], [0.0, 0.0, z1]]),
-                  np.tile([1.0, 0.0, 0.0], (2, 1)), np.tile([0.0, 1.0, 0.0], (2, 1)), False)
-
-
 def _tube(path: np.ndarray, profile: np.ndarray, reference: np.ndarray,
           scales: np.ndarray | None = None) -> Mesh:
     """Capped sweep of ``profile`` (s along ``reference`` made normal to the path, t across)."""
@@ -537,7 +405,7 @@ def _tube(path: np.ndarray, profile: np.ndarray, reference: np.ndarray,
     u = ref - np.einsum("ij,ij->i", ref, tangent)[:, None] * tangent
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     v = np.cross(tangent, u)
-    return _sweep(profile, path, u, v, closed=False, scales=scales)
+    return sweep(profile, path, u, v, closed=False, scales=scales, fan_caps=True)
 
 
 def _ring(path: np.ndarray, profile: np.ndarray, up=(0.0, 0.0, 1.0)) -> Mesh:
@@ -576,7 +444,7 @@ def _frame_y_rotation(angle: float, origin) -> np.ndarray:
 
 
 def _box(x0, x1, y0, y1, z0, z1) -> Mesh:
-    return _prism(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float), z0, z1)
+    return prism(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float), z0, z1, fan_caps=True)
 
 
 # --- shank ----------------------------------------------------------------------------------
@@ -773,7 +641,7 @@ def _collar(ol: _Outline, wall: float, height: float, lip: float, depth: float, 
         prof.append((c, zt - min(lip, 0.5 * height)))
     prof += [(c, s.girdle_bottom), (-ledge, s.girdle_bottom - drop), (-ledge, zb)]
     prof = np.array(prof, float)
-    if _signed_area(prof) < 0:
+    if signed_area(prof) < 0:
         prof = prof[::-1]
     offsets = sorted({float(o) for o in prof[:, 0]})
     ring_of = dict(zip(offsets, ol.rings(offsets)))
@@ -865,8 +733,8 @@ def channel(seat, count: int = 5, gap: float = 0.2, wall: float = 0.6, wall_heig
         ups = np.stack([np.sin(angles), np.zeros(n), np.cos(angles)], axis=1)
         origins = big_r * ups - np.array([0.0, 0.0, big_r])
     side = np.tile([0.0, 1.0, 0.0], (len(origins), 1))
-    parts = [_sweep(prof, origins, side, ups, closed=False),
-             _sweep(prof * [-1.0, 1.0], origins, side, ups, closed=False)]
+    parts = [sweep(prof, origins, side, ups, closed=False, fan_caps=True),
+             sweep(prof * [-1.0, 1.0], origins, side, ups, closed=False, fan_caps=True)]
     bw = p["bar_width"]
     if p["bars"]:
         bar_top = s.girdle_bottom - max(0.05, 0.5 * (bw - p["gap"]) * ol.pavilion_slope + 0.05)
@@ -907,7 +775,7 @@ def bail(loop_diameter: float = 4.0, wire: float = 1.0, width: float = 2.0,
 
 
 def _back_plate(ol: _Outline, distance: float, z0: float, z1: float) -> Mesh:
-    return _prism(ol.offset(distance), z0, z1)
+    return prism(ol.offset(distance), z0, z1, fan_caps=True)
 
 
 def pendant(seat, style: str = "bezel", wall: float = 0.6, height: float = 0.8,
@@ -963,7 +831,7 @@ def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
         ang = np.linspace(0.0, 2 * np.pi, p["segments"], endpoint=False)
         outline = np.stack([a * np.cos(ang), b * np.sin(ang)], axis=1)
     t = p["thickness"]
-    parts = [_prism(outline, -t, 0.0)]
+    parts = [prism(outline, -t, 0.0, fan_caps=True)]
     r = p["pin_diameter"] / 2.0
     y_pin = 0.2 * b
     # keep the pin's furniture inside the plate at this height
@@ -990,7 +858,7 @@ def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
                        (1.5, z_s1), (1.5, z_top), (-1.5, z_top)], float) + [y_pin, 0.0]
     origins = np.array([[x_c - 1.0, 0, 0], [x_c + 1.0, 0, 0]], float)
     ey, ez = np.tile([0.0, 1.0, 0.0], (2, 1)), np.tile([0.0, 0.0, 1.0], (2, 1))
-    parts.append(_sweep(u_poly, origins, ey, ez, closed=False))
+    parts.append(sweep(u_poly, origins, ey, ez, closed=False, fan_caps=True))
     return concatenate(parts)
 
 
@@ -1017,7 +885,7 @@ def earring_stud(seat, post_length: float = 11.0, post_diameter: float = 0.8,
     parts.append(_back_plate(ol, p["clearance"] + 0.5 * p["cup_wall"], z_floor, zb + 0.05))
     r = p["post_diameter"] / 2.0
     z_end = z_floor - p["post_length"]
-    parts.append(_prism(circle(r, 16), z_end, z_floor + 0.5 * p["cup_floor"]))
+    parts.append(prism(circle(r, 16), z_end, z_floor + 0.5 * p["cup_floor"], fan_caps=True))
     if p["butterfly"]:
         hole = r + 0.05
         span = max(p["butterfly_size"] / 2.0, hole + 1.0)
