@@ -280,7 +280,7 @@ def test_a_subset_of_directions_finds_a_subset_of_the_relations():
     """The first, coarse test of a group's neighbour pairs (a few of the sampled directions)
     may miss relations but never invents one, and concludes no containment: what makes its
     one-cycle conclusion safe."""
-    from jewel_mirror.domain import decomposition as dm
+    from jewel_mirror.domain.decomposition import geometry as dm
 
     scene = pave_band_scene(200)
     parts = sorted(scene.parts, key=lambda p: p.id)
@@ -368,9 +368,9 @@ def test_instances_are_projected_once_per_rotation_with_the_same_extents():
     points; instances that are nearly all rotated differently take the direct path."""
     from types import SimpleNamespace
 
-    from jewel_mirror.domain import decomposition as dec
+    from jewel_mirror.domain.decomposition import from_built, geometry
 
-    stone = SimpleNamespace(vertices=dec.hull_points(np.concatenate(
+    stone = SimpleNamespace(vertices=from_built.hull_points(np.concatenate(
         [round_stone_points((0, 0, 0), 1.3, (0, 0, 1), 24), [[0.1, 0.2, -0.5]]])))
     rng = np.random.default_rng(3)
 
@@ -390,11 +390,11 @@ def test_instances_are_projected_once_per_rotation_with_the_same_extents():
         built = SimpleNamespace(config=SimpleNamespace(name="j"), parts=[SimpleNamespace(
             id="s", role="stone", material="diamond", mesh=stone, instances=instances,
             world_matrices=lambda instances=instances: np.array(instances))])
-        scene = dec.scene_from_built(built, lambda bp: DIAMOND)
+        scene = from_built.scene_from_built(built, lambda bp: DIAMOND)
         parts = sorted(scene.parts, key=lambda p: p.id)
         assert all(p.geometry.frame is not None for p in parts)
-        d, u, v, _ = dec.view_directions(scene.options.view)
-        proj = dec._Projected(parts, d, u, v)
+        d, u, v, _ = geometry.view_directions(scene.options.view)
+        proj = geometry._Projected(parts, d, u, v)
         cols = np.ascontiguousarray(proj.axes.transpose(1, 0, 2).reshape(-1, 3).T)
         assert proj._project_instances(parts, list(range(len(parts))), cols, len(d)) == framed
         for i, p in enumerate(parts):
@@ -408,9 +408,9 @@ def test_projected_extents_are_the_per_direction_extremes_of_each_parts_points()
     """_Projected computes every part's 8-DOP and depth interval for all directions in blocks
     of parts with the same point count: the same float32 values as projecting each part's
     points on each direction's axes one by one (mixed point counts: outer points and not)."""
-    from jewel_mirror.domain import decomposition as dec
+    from jewel_mirror.domain.decomposition import geometry as dec
 
-    scene = dec.pave_band_scene(60)
+    scene = pave_band_scene(60)
     parts = sorted(scene.parts, key=lambda p: p.id)
     for p in parts[1::3]:
         p.geometry.outer = dec.outer_points(p.geometry.points, 8)
