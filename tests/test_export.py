@@ -28,7 +28,7 @@ needs_node = pytest.mark.skipif(not HAVE_NPM_TOOLS, reason="node + npm tools (to
 VARIANTS = {"rose": {"metal": "gold_18k_rose"}, "white": {"metal": "gold_18k_white"},
             "sapphire": {"stone": "sapphire"}}
 JUSTIFIED_WARNINGS: dict[str, str] = {}
-"""Validator issue codes accepted as warnings, with the reason. Empty: every example validates
+"""Validator message codes accepted as warnings, with the reason. Empty: every example validates
 with zero errors, zero warnings (and zero infos and hints)."""
 
 
