@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -26,6 +24,12 @@ if __package__ in (None, ""):  # run as a script: make `jewel_mirror` importable
 
 from jewel_mirror.domain.decomposition import SceneOptions, decompose, pave_band_scene  # noqa: E402
 from jewel_mirror.domain.passgraph import build_passgraph, to_json  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme import publish, report_only  # noqa: E402
+
+SECTION = "bench_decomposition"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_decomposition.json."""
 
 CONFIGS = {
     "merge": (SceneOptions(), True),
@@ -64,32 +68,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--plot", default=str(Path(__file__).parent / "out" / "bench_decomposition.png"),
                     help="write a PNG plot here ('' for none)")
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"Python {platform.python_version()}")
+    if args.report_only:
+        return report_only(SECTION, render)
     results = {}
     for name, (options, instances) in CONFIGS.items():
         decompose(pave_band_scene(20, options))  # warm-up
-        rows = [run(n, options, args.repeat if n < 10000 else 1, instances) for n in args.sizes]
-        results[name] = rows
-        print(f"\n## cycle rule / batching: {name}")
-        print(f"{'parts':>6} {'decomp ms':>10} {'graph ms':>9} {'json ms':>8} {'total ms':>9} "
-              f"{'ms/part':>8} {'growth':>6} {'pairs':>8} {'us/pair':>7} {'behind':>8} {'units':>6} "
-              f"{'passes':>6} {'json kB':>8}")
-        prev = None
-        for r in rows:
-            total = r["decompose"] + r["graph"]
-            growth = "" if prev is None else \
-                f"{math.log(total / prev[1]) / math.log(r['n'] / prev[0]):.2f}"
-            print(f"{r['n']:>6} {r['decompose']:>10.1f} {r['graph']:>9.1f} {r['json']:>8.1f} "
-                  f"{total:>9.1f} {total / r['n']:>8.3f} {growth:>6} {r['pairs']:>8} "
-                  f"{1e3 * r['decompose'] / max(r['pairs'], 1):>7.2f} "
-                  f"{r['behind']:>8} {r['units']:>6} {r['passes']:>6} {r['bytes'] / 1e3:>8.1f}")
-            prev = (r["n"], total)
-    print("\ntotal = decomposition + pass-graph build (JSON shown apart); growth = exponent "
-          "between consecutive sizes; pairs = pairs given to the per-direction test after the "
-          "continuous broad phase (without the instance shortcut it grows with the band's width "
-          "until every stone sees the far side: ~80 per stone)")
+        results[name] = [run(n, options, args.repeat if n < 10000 else 1, instances) for n in args.sizes]
+    print(publish(SECTION, {"configs": results, "args": {"sizes": args.sizes, "repeat": args.repeat}}, render))
     if args.plot:
         import matplotlib
 
@@ -115,6 +103,31 @@ def main(argv=None) -> int:
         fig.savefig(args.plot, dpi=120)
         print(f"plot: {args.plot}")
     return 0
+
+
+def render(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    args = results["args"]
+    lines = ["## Decomposition and pass graph", "",
+             f"`.venv/bin/python benchmarks/bench_decomposition.py` on {results['machine']}; a pave band of n "
+             f"parts (`pave_band_scene`), best of {args['repeat']} runs (one at 10000 parts). total = "
+             "decomposition + pass-graph build (JSON apart), ms; growth = exponent between consecutive "
+             "sizes (2 would be all-pairs); pairs = pairs given to the per-direction test after the "
+             "broad phase. Plot: `benchmarks/out/bench_decomposition.png`."]
+    for name, rows in results["configs"].items():
+        lines += ["", f"**{name}**", "",
+                  "| parts | decompose ms | graph ms | json ms | total ms | ms/part | growth | pairs | "
+                  "behind | units | passes | json kB |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        prev = None
+        for r in rows:
+            total = r["decompose"] + r["graph"]
+            growth = "" if prev is None else f"{math.log(total / prev[1]) / math.log(r['n'] / prev[0]):.2f}"
+            lines.append(f"| {r['n']} | {r['decompose']:.1f} | {r['graph']:.1f} | {r['json']:.1f} | {total:.1f} | "
+                         f"{total / r['n']:.3f} | {growth} | {r['pairs']} | {r['behind']} | {r['units']} | "
+                         f"{r['passes']} | {r['bytes'] / 1e3:.1f} |")
+            prev = (r["n"], total)
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

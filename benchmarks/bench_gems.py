@@ -50,8 +50,10 @@ CACHE = OUT / "gems"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_export  # noqa: E402 - the 1034-stone band
 import bench_runtime  # noqa: E402 - the mirror recording, the preview's frames
-from readme import machine, write_section  # noqa: E402
+from readme import publish, report_only  # noqa: E402
 
+SECTION = "bench_gems"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_gems.json."""
 GEMS = ("diamond", "sapphire", "emerald", "moissanite")
 TUNED = ("round", "emerald", "baguette")
 VIEW = {"yaw": 12.0, "pitch": 62.0, "fov": 30.0}
@@ -462,12 +464,12 @@ def lod_table(tmp, env, args):
 # ---------------------------------------------------------------------------------------------
 # Report
 # ---------------------------------------------------------------------------------------------
-def report(cuts, sweep, mirror, band, lod, args) -> str:
+def report(cuts, sweep, mirror, band, lod, args, machine: str) -> str:
     def m(r, k):
         v = r.get(k)
         return "" if v is None else f"{v['psnr']:.1f} / {v['ssim']:.3f} / {v['flip']:.3f}"
 
-    lines = [f"Machine: {machine()}. Command: `.venv/bin/python benchmarks/bench_gems.py"
+    lines = [f"Machine: {machine}. Command: `.venv/bin/python benchmarks/bench_gems.py"
              f"{' --quick' if args.quick else ''} --ref-samples {args.ref_samples} --size {args.size} "
              f"--sweep-samples {args.sweep_samples}`. "
              "The runtime in headless Chromium on SwiftShader (WebGL 2 on the CPU cores).", "",
@@ -606,7 +608,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-samples", type=int, default=128, help="Cycles samples of the 640x360 sweep reference")
     ap.add_argument("--only", choices=["cuts", "sweep", "mirror", "band", "lod"], action="append",
                     help="run these parts only, keeping the others' last results")
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
+    if args.report_only:
+        return report_only(SECTION, render)
     from jewel_mirror.session import blender_session
 
     blender_session()
@@ -634,13 +640,20 @@ def main(argv=None) -> int:
             saved.write_text(json.dumps({**results, "args": vars(args)}, indent=1, default=float))
     finally:
         PAGE.close()
-    text = report(results["cuts"], results["sweep"], results["mirror"], results["band"], results["lod"], args)
-    print(text)
     if results["sweep"]:
         plot(results["sweep"], OUT / "bench_gems.png")
-    write_section("bench_gems", text + "\n\n![stone error against frame time](out/bench_gems.png)\n\n"
-                  "![a round diamond: the runtime, Cycles, EEVEE, three.js](out/gems_diamond.png)")
+    print(publish(SECTION, {**results, "args": vars(args)}, render))
     return 0
+
+
+def render(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    from types import SimpleNamespace
+
+    text = report(results["cuts"], results["sweep"], results["mirror"], results["band"], results["lod"],
+                  SimpleNamespace(**results["args"]), results["machine"])
+    return text + ("\n\n![stone error against frame time](out/bench_gems.png)\n\n"
+                   "![a round diamond: the runtime, Cycles, EEVEE, three.js](out/gems_diamond.png)")
 
 
 if __name__ == "__main__":

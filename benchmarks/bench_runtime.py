@@ -43,10 +43,12 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_export  # noqa: E402 - the export benchmark's 100- and 1034-stone jewels
-from readme import machine, write_section  # noqa: E402
+from readme import publish, report_only  # noqa: E402
 
 EXAMPLES = ROOT / "examples"
 SIZES = ((640, 360), (1280, 720))
+SECTION = "bench_runtime"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_runtime.json."""
 SHOWN = ("solitaire", "brooch")
 """The jewels whose compared frames are shown side by side (benchmarks/out/runtime_vs_preview.png)."""
 
@@ -157,7 +159,11 @@ def main(argv=None) -> int:
                     help="frames rendered per Blender mode, the first left out of its time (default 2)")
     ap.add_argument("--ref-samples", type=int, default=128)
     ap.add_argument("--gl", default="swiftshader", choices=["swiftshader", "hardware"])
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
+    if args.report_only:
+        return report_only(SECTION, render)
     if args.quick:
         args.ref_samples = 32
     sizes = SIZES[:1] if args.quick else SIZES
@@ -209,23 +215,27 @@ def main(argv=None) -> int:
             print(f"{label} {w}x{h}: runtime {row['runtime0_ms']:.1f} / {row['runtime4_ms']:.1f} ms "
                   f"(msaa 0 / 4), {row['passes']:g} passes; EEVEE 16 {row['eevee_s']:.2f} s, Cycles 16 "
                   f"{row['cycles_s']:.2f} s; {row['speedup']:.0f}x", file=sys.stderr, flush=True)
-    text = report(rows, args, gpu)
-    print(text)
-    OUT.mkdir(exist_ok=True)
-    (OUT / "bench_runtime.json").write_text(json.dumps({"rows": rows, "args": vars(args), "gpu": gpu}, indent=1))
     plot(rows)
     if shown:
         side_by_side(shown, args.ref_samples)
-    write_section("bench_runtime", text + "\n\n![runtime against the preview](out/bench_runtime.png)\n\n"
-                  "![the jewels in each](out/runtime_vs_preview.png)")
+    print(publish(SECTION, {"rows": rows, "args": vars(args), "gpu": gpu}, render))
     return 0
 
 
-def report(rows, args, gpu) -> str:
+def render(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    from types import SimpleNamespace
+
+    text = report(results["rows"], SimpleNamespace(**results["args"]), results["gpu"], results["machine"])
+    return text + ("\n\n![runtime against the preview](out/bench_runtime.png)\n\n"
+                   "![the jewels in each](out/runtime_vs_preview.png)")
+
+
+def report(rows, args, gpu, machine: str) -> str:
     lines = [
         "## Runtime mirror against the Blender preview",
         "",
-        f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}` on {machine()}; "
+        f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}` on {machine}; "
         f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms (its stones traced, "
         "runtime/src/gems.js; beside it the same frames with every stone one refraction): the page's own, per frame "
         f"(median of {args.frames - 2} frames), the frame's GPU work waited for; Blender: seconds per "
