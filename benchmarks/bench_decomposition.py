@@ -114,7 +114,9 @@ def render(results: dict) -> str:
              "decomposition + pass-graph build (JSON apart), ms; growth = exponent between consecutive "
              "sizes (2 would be all-pairs); pairs = pairs given to the per-direction test after the "
              "broad phase. Plot: `benchmarks/out/bench_decomposition.png`."]
-    for name, rows in results["configs"].items():
+    configs = results["configs"]
+    for name in sorted(configs, key=lambda n: (list(CONFIGS).index(n) if n in CONFIGS else len(CONFIGS), n)):
+        rows = configs[name]
         lines += ["", f"**{name}**", "",
                   "| parts | decompose ms | graph ms | json ms | total ms | ms/part | growth | pairs | "
                   "behind | units | passes | json kB |",
