@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Image-based jewels from turntable captures (issue 6; Blender-free: numpy, OpenCV, scikit-image,
-pymeshlab, xatlas).
+"""Image-based jewels from turntable captures (Blender-free: numpy, OpenCV, scikit-image,
+pymeshlab, xatlas; the Blender part is :mod:`.blender`). The capture folder: ``docs/capture.md``.
 
 * :mod:`.capture` - the capture folder layout and ``manifest.json``; loading with clear errors.
+* :mod:`.camera` - the rig's pose per view angle, projections.
 * :mod:`.calibration` - intrinsics (chessboard / ChArUco or given), turntable extrinsics from the
   angles, refinement by silhouette mismatch.
 * :mod:`.silhouettes` - segmentation against the known background (shadow/highlight aware).
@@ -13,8 +14,10 @@ pymeshlab, xatlas).
   no-geometry peer, a numpy novel-view renderer (hull warp + residual DIS optical flow).
 * :mod:`.evaluate` - PSNR/SSIM, IoU, Chamfer, the exact visual hull of a true mesh.
 * :mod:`.pipeline` - the stages with a progress callback. :mod:`.cli` - ``python -m jewel_mirror
-  turntable``. :mod:`.export` - the image-based pass node, its pass graph
-  (``image_based`` pass, :mod:`jewel_mirror.domain.passgraph`), glTF (bpy).
+  turntable``. :mod:`.export` - the image-based pass node and its pass graph (``image_based``
+  pass, :mod:`jewel_mirror.domain.passgraph`).
 * :mod:`.synthetic` - Blender-free synthetic captures for fast tests.
-* :mod:`.render_capture` - Cycles ground-truth captures of the project's parametric jewels (bpy).
+* :mod:`.blender` - the Blender part (bpy): the reconstruction as a Blender object and its glTF
+  (:mod:`.blender.model`), the preview files (:mod:`.blender.preview`), Cycles ground-truth
+  captures of the project's parametric jewels (:mod:`.blender.render_capture`).
 """

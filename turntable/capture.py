@@ -41,7 +41,7 @@ steps are allowed, a missing view is just an absent angle.
 A second rotation axis: ``tilted`` views were taken with the jewel first tilted by ``tilt``
 degrees about the turntable's X axis (right-handed, towards the camera for a positive tilt at
 angle 0), then turned by ``angle`` (the pose is composed in
-:func:`jewel_mirror.turntable.calibration.view_pose`): rings of views from above or below, in
+:func:`jewel_mirror.turntable.camera.view_pose`): rings of views from above or below, in
 any order, each (angle, tilt) once. They carve the visual hull with the views (a single ring
 never looks along what lies beside a stone on a plate); the view-dependent blending, the
 textures and the export use the ``views`` ring.
