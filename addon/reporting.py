@@ -20,6 +20,7 @@ import numpy as np
 from ..domain import report as jreport
 from ..domain import weights as jweights
 from . import compat, scene
+from .output import quiet_stdout
 
 
 class _Progress:
@@ -154,7 +155,8 @@ def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "picture.png"
             studio.render.filepath = str(path)
-            bpy.ops.render.render(write_still=True, scene=studio.name)
+            with quiet_stdout():
+                bpy.ops.render.render(write_still=True, scene=studio.name)
             return path.read_bytes()
     finally:
         bpy.data.scenes.remove(studio)

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from ..addon.output import quiet_stdout
 from ..domain.config import publish
 from ..domain.errors import JewelError
 from .dispersion import combine_channels, ior_sockets
@@ -89,27 +90,6 @@ class VideoOut:
             os.unlink(self.tmp)
 
 
-class _quiet_stdout:
-    """Blender's per-tile render log goes to fd 1; keep the progress lines (stderr) readable."""
-
-    def __enter__(self):
-        try:
-            sys.stdout.flush()
-            self.saved = os.dup(1)
-            null = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(null, 1)
-            os.close(null)
-        except OSError:
-            self.saved = None
-        return self
-
-    def __exit__(self, *exc):
-        if self.saved is not None:
-            os.dup2(self.saved, 1)
-            os.close(self.saved)
-        return False
-
-
 def render_frame(scene, frame: int, png: str) -> np.ndarray:
     """Render scene frame ``frame`` (all view layers, compositor) and return RGB uint8."""
     import bpy
@@ -120,7 +100,7 @@ def render_frame(scene, frame: int, png: str) -> np.ndarray:
     setup.update_frame(scene, frame)
     scene.frame_set(frame)
     scene.render.filepath = png
-    with _quiet_stdout(), bpy.context.temp_override(scene=scene):
+    with quiet_stdout(), bpy.context.temp_override(scene=scene):
         bpy.ops.render.render(write_still=True, scene=scene.name)
     img = cv2.imread(png, cv2.IMREAD_COLOR)
     if img is None:

@@ -93,6 +93,11 @@ def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
     assert report["stones"][0]["carat_each"] == pytest.approx(1.0, abs=1e-3)
     assert "data:image/png;base64," in (tmp_path / "demo" / "solitaire_ring.report.html").read_text()
     assert "rendering" in proc.stderr
+    # quiet: our progress lines only, none of Blender's render log (Cycles prints it on fd 1)
+    for line in (proc.stdout + proc.stderr).splitlines():
+        assert not line.startswith(("Fra:", "Saved:", "Time:")) and " | Sample " not in line, line
+    steps = [line for line in proc.stderr.splitlines() if line.startswith("demo: ")]
+    assert len(steps) >= 8 and steps[-1].startswith("demo: done"), steps
 
 
 def _check_demo_mirror(out, stderr):

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...addon.output import quiet_stdout
 from ..synthetic import board_images
 
 SENSOR_MM = 36.0
@@ -109,7 +110,8 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
         with tempfile.TemporaryDirectory() as tmp:
             p = Path(tmp) / "f.png"
             sc.render.filepath = str(p)
-            bpy.ops.render.render(write_still=True)
+            with quiet_stdout():
+                bpy.ops.render.render(write_still=True)
             (folder / name).parent.mkdir(parents=True, exist_ok=True)
             (folder / name).write_bytes(p.read_bytes())
 
