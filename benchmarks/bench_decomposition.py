@@ -72,12 +72,12 @@ def main(argv=None) -> int:
                     help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
     if args.report_only:
-        return report_only(SECTION, render)
+        return report_only(SECTION, render_section)
     results = {}
     for name, (options, instances) in CONFIGS.items():
         decompose(pave_band_scene(20, options))  # warm-up
         results[name] = [run(n, options, args.repeat if n < 10000 else 1, instances) for n in args.sizes]
-    print(publish(SECTION, {"configs": results, "args": {"sizes": args.sizes, "repeat": args.repeat}}, render))
+    print(publish(SECTION, {"configs": results, "args": {"sizes": args.sizes, "repeat": args.repeat}}, render_section))
     if args.plot:
         import matplotlib
 
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def render(results: dict) -> str:
+def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     args = results["args"]
     lines = ["## Decomposition and pass graph", "",

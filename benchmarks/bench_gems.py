@@ -612,7 +612,7 @@ def main(argv=None) -> int:
                     help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
     if args.report_only:
-        return report_only(SECTION, render)
+        return report_only(SECTION, render_section)
     from jewel_mirror.session import blender_session
 
     blender_session()
@@ -642,11 +642,11 @@ def main(argv=None) -> int:
         PAGE.close()
     if results["sweep"]:
         plot(results["sweep"], OUT / "bench_gems.png")
-    print(publish(SECTION, {**results, "args": vars(args)}, render))
+    print(publish(SECTION, {**results, "args": vars(args)}, render_section))
     return 0
 
 
-def render(results: dict) -> str:
+def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     from types import SimpleNamespace
 

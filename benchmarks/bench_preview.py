@@ -16,8 +16,10 @@ all compared with the reference: Cycles at ``--ref-samples`` with dispersion (th
 per-channel IORs, :mod:`jewel_mirror.preview.reference`). Error on the jewel's region (the
 bounding box, padded by 3 px, of the pixels where the reference differs from the video): PSNR
 and SSIM, and NVIDIA FLIP when ``flip_evaluator`` imports. Prints a table, writes
-``benchmarks/out/preview_error_time.png`` and ``.json``, and states the crossover (the fastest
-mode reaching each PSNR level).
+``benchmarks/out/preview_error_time.png``, saves its results as ``benchmarks/out/bench_preview.json``
+and writes its section of ``benchmarks/README.md`` (``benchmarks/readme.py``; ``--report-only``
+writes it again from the saved results), and states the crossover (the fastest mode reaching
+each PSNR level).
 
     .venv/bin/python benchmarks/bench_preview.py [--size 128] [--ref-samples 512] [--quick]
 
@@ -52,7 +54,6 @@ that (``--dispersion MIN_BG``).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -63,6 +64,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme import load_results, publish, report_only  # noqa: E402
+
+SECTION = "bench_preview"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_preview.json."""
 
 
 def make_clip(folder, w, h, n=3):
@@ -102,9 +108,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer modes (smoke run)")
     ap.add_argument("--jewel", default=str(ROOT / "examples" / "crystal_brooch.json"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from the last JSON")
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
+    if args.report_only:
+        return report_only(SECTION, render_section)
     if args.replot:
-        d = json.loads((OUT / "preview_error_time.json").read_text())
+        d = load_results(SECTION)
         plot(d["rows"], *d["size"], d["reference_samples"])
         return 0
     sys.path.insert(0, str(ROOT.parent))
@@ -199,10 +209,9 @@ def main(argv=None):
             print(f"  dispersion pass on {a}: {by[a]['psnr']:.2f} -> {by[b]['psnr']:.2f} dB, "
                   f"{by[a]['seconds']:.2f} -> {by[b]['seconds']:.2f} s")
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "preview_error_time.json").write_text(json.dumps(
-        {"size": [w, h], "box": list(map(int, box)), "reference_seconds": t_ref,
-         "reference_samples": args.ref_samples, "rows": rows, "crossover": crossover,
-         "machine": _machine()}, indent=1))
+    publish(SECTION, {"size": [w, h], "box": list(map(int, box)), "reference_seconds": t_ref,
+                      "reference_samples": args.ref_samples, "rows": rows, "crossover": crossover,
+                      "machine": _machine(), "quick": bool(args.quick)}, render_section)
     plot(rows, w, h, args.ref_samples)
     import cv2
 
@@ -220,6 +229,26 @@ def main(argv=None):
     cv2.imwrite(str(OUT / "preview_modes.png"), np.concatenate(rows_img, 0))
     print(f"wrote {OUT / 'preview_error_time.png'}")
     return 0
+
+
+def render_section(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    w, h = results["size"]
+    y0, y1, x0, x1 = results["box"]
+    lines = ["## Mirror preview: error against run time", "",
+             f"`.venv/bin/python benchmarks/bench_preview.py{' --quick' if results.get('quick') else ''}` on "
+             f"{results['machine']}. One frame of a synthetic mirror clip with the crystal brooch on the tracked "
+             f"cloth, {w}x{h}; error on the jewel's region ({x1 - x0}x{y1 - y0} px) against Cycles at "
+             f"{results['reference_samples']} samples per channel at the per-channel IORs "
+             f"({results['reference_seconds']:.1f} s). Plots: `out/preview_error_time.png`, `out/preview_modes.png`.",
+             "", "| mode | s/frame | PSNR dB | SSIM | FLIP |", "|---|---:|---:|---:|---:|"]
+    for r in sorted(results["rows"], key=lambda r: r["seconds"]):
+        flip = "n/a" if r.get("flip") is None else f"{r['flip']:.3f}"
+        lines.append(f"| {r['mode']} | {r['seconds']:.2f} | {r['psnr']:.2f} | {r['ssim']:.3f} | {flip} |")
+    lines += ["", "The fastest mode reaching each error level:", "", "| level | mode |", "|---|---|"]
+    for level, mode in results["crossover"].items():
+        lines.append(f"| {level} | {mode or 'none'} |")
+    return "\n".join(lines)
 
 
 def _machine() -> str:

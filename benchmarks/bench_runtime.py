@@ -163,7 +163,7 @@ def main(argv=None) -> int:
                     help="write the README section again from the saved results, measuring nothing")
     args = ap.parse_args(argv)
     if args.report_only:
-        return report_only(SECTION, render)
+        return report_only(SECTION, render_section)
     if args.quick:
         args.ref_samples = 32
     sizes = SIZES[:1] if args.quick else SIZES
@@ -218,11 +218,11 @@ def main(argv=None) -> int:
     plot(rows)
     if shown:
         side_by_side(shown, args.ref_samples)
-    print(publish(SECTION, {"rows": rows, "args": vars(args), "gpu": gpu}, render))
+    print(publish(SECTION, {"rows": rows, "args": vars(args), "gpu": gpu}, render_section))
     return 0
 
 
-def render(results: dict) -> str:
+def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     from types import SimpleNamespace
 

@@ -4,10 +4,10 @@ so that the tables there are always the ones a run printed.
 
 The one mechanism every script uses: a run measures, then :func:`publish` saves its results
 (plain JSON, with the machine line of the run) as ``benchmarks/out/KEY.json`` and writes the
-section that the script's ``render(results) -> str`` makes of them. ``--report-only``
+section that the script's ``render_section(results) -> str`` makes of them. ``--report-only``
 (:func:`report_only`) writes the section again from the saved results without measuring, and
 ``tests/test_benchmarks.py`` checks that every committed section is what its script renders
-from its committed results. A script names its key in ``SECTION`` and keeps ``render`` free of
+from its committed results. A script names its key in ``SECTION`` and keeps ``render_section`` free of
 anything but the results (no clock, no machine probe)."""
 
 from __future__ import annotations

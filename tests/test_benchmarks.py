@@ -62,7 +62,7 @@ def test_section_is_what_the_script_renders_from_its_results(path, readme):
     assert "machine" in results, "results saved without readme.save_results"
     committed = readme.section(module.SECTION)
     assert committed is not None, f"benchmarks/README.md has no {module.SECTION} section"
-    assert committed == module.render(results).strip(), \
+    assert committed == module.render_section(results).strip(), \
         f"benchmarks/README.md differs from what {path.name} renders: run it with --report-only"
 
 
