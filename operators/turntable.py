@@ -41,7 +41,7 @@ class JEWEL_OT_import_capture(bpy.types.Operator, ImportHelper):
         return context.mode == "OBJECT"
 
     def execute(self, context):
-        from ..turntable.blender import model as blender_io
+        from ..turntable.blender import model
 
         folder = Path(self.directory or Path(self.filepath).parent)
         try:
@@ -61,7 +61,7 @@ class JEWEL_OT_import_capture(bpy.types.Operator, ImportHelper):
                     self.report({"ERROR"}, msg)
                     return {"CANCELLED"}
                 folder = out
-            obj = blender_io.import_model(folder, blend=self.blend, steepness=self.steepness)
+            obj = model.import_model(folder, blend=self.blend, steepness=self.steepness)
         except JewelError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}

@@ -110,7 +110,7 @@ CAPTURE_PART = "capture"
 
 def _image_based_root(jewel: ImageBasedJewel, collection):
     """An Empty named after the jewel with the reconstruction (:func:`~jewel_mirror.turntable.
-    blender_io.import_model`: hull mesh, atlas uv, "JM Image-Based" material) under it, turned
+    blender.model.import_model`: hull mesh, atlas uv, "JM Image-Based" material) under it, turned
     as the capture saw it: the turntable camera looked from -Y with +Z up, the mirror's from the
     anchor's +Z with +Y up (``Rx(-90 deg)``, as a modelled jewel is worn), so that the anchor's
     rest pose shows the capture at 0 degrees and a turn of the anchor about its up axis shows

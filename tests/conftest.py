@@ -52,6 +52,29 @@ def tmp_out(tmp_path):
     return out
 
 
+BLENDER_FIXTURES = {"bpy_session", "bpy_empty"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """A test that takes a Blender fixture is a ``blender`` test (pyproject.toml's markers)."""
+    for item in items:
+        if BLENDER_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.blender)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    """A test not marked ``blender`` that loads bpy fails, naming itself: so that ``pytest -m
+    "not blender"`` stays the Blender-free suite (it sees the first such test of a run)."""
+    import sys
+
+    before = "bpy" in sys.modules
+    outcome = yield
+    if not before and "bpy" in sys.modules and item.get_closest_marker("blender") is None:
+        outcome.force_exception(AssertionError(
+            f"{item.nodeid} imports bpy: mark it pytest.mark.blender"))
+
+
 def pytest_sessionfinish(session, exitstatus):
     session.config.jewel_mirror_exitstatus = int(exitstatus)
 

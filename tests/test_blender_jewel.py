@@ -10,7 +10,7 @@ import pytest
 
 from jewel_mirror.domain import config
 
-pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix (make test)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))

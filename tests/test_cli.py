@@ -57,6 +57,7 @@ def test_schema_command_prints_the_published_schema():
 
 @pytest.mark.slow
 @pytest.mark.matrix
+@pytest.mark.blender
 def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
     """The README's demo: report + picture, export, a turntable capture reconstructed, a
     generated mirror video tracked at two anchors, and the mirror preview of the brooch and the

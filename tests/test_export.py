@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from glb import read_json as glb_json
 
-pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix (make test)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix (make test)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))

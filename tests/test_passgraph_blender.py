@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
+pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix (make test)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
