@@ -322,7 +322,12 @@ def sweep_table(tmp, env, args):
 
 def mirror_reference(cfg_data, video, anchors, samples, frame) -> np.ndarray:
     """The Blender preview's frame path traced with the stones at their per-channel IORs (three
-    Cycles renders combined, ``preview.reference``): the mirror's reference."""
+    Cycles renders combined, ``preview.reference``): the mirror's reference. Cached."""
+    key = hashlib.sha1(json.dumps([cfg_data, samples, frame], sort_keys=True).encode()
+                       + Path(video).read_bytes() + Path(anchors).read_bytes()).hexdigest()[:16]
+    cached = CACHE / f"mirror-{key}.npy"
+    if cached.exists():
+        return np.load(cached)
     import bpy
 
     from jewel_mirror.addon import scene as jscene
@@ -338,9 +343,12 @@ def mirror_reference(cfg_data, video, anchors, samples, frame) -> np.ndarray:
     os.close(fd)
     try:
         setup.update_frame(scn, state.frame_start + frame)
-        return reference.render_dispersive(scn, state.frame_start + frame, png, samples)
+        ref = reference.render_dispersive(scn, state.frame_start + frame, png, samples)
     finally:
         os.unlink(png)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    np.save(cached, ref)
+    return ref
 
 
 def mask_resources(glb) -> list[str]:
@@ -385,7 +393,7 @@ def mirror_table(tmp, args):
         ys, xs = np.nonzero(changed)
         region[max(ys.min() - 3, 0):ys.max() + 4, max(xs.min() - 3, 0):xs.max() + 4] = True
         for mode, pic, secs in [("EEVEE 16", eevee, eevee_s)] + [
-                (m, *_mirror_frame(glbs[label], video, anchors, keep, m)) for m in ("traced", "simple", "threejs")]:
+                (name, *_mirror_frame(glbs[label], video, anchors, keep, (w, h), *how)) for name, how in MIRROR_MODES]:
             rows.append({"jewel": label, "held_out": held, "mode": mode,
                          "ms": secs * 1000 if mode == "EEVEE 16" else secs,
                          "stones": metrics(pic, ref, mask), "jewel_region": metrics(pic, ref, region),
@@ -396,9 +404,29 @@ def mirror_table(tmp, args):
     return rows
 
 
-def _mirror_frame(glb, video, anchors, keep, mode, **options):
-    ms, _passes, pic, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep, stones=mode,
-                                                          **options)
+# the runtime's modes in the mirror: (row, (stones, supersampling, page options)); supersampled
+# n times and filtered down as Cycles filters (mirror.cli.supersampled), the picture's edges are
+# Cycles' and what differs is the shading; ms: the frame at the mirror's own size
+MIRROR_MODES = [
+    ("traced", ("traced", 1, {})),
+    ("traced, 3x filtered as Cycles", ("traced", 3, {})),
+    ("traced, parts behind looked up on the picture, 3x", ("traced", 3, {"gemProbe": False})),
+    ("one refraction, 3x", ("simple", 3, {})),
+    ("three.js transmission, 3x", ("threejs", 3, {})),
+]
+
+
+def _mirror_frame(glb, video, anchors, keep, size, stones, n=1, page_options=None):
+    from jewel_mirror.mirror.cli import supersampled
+
+    w, h = size
+    ms, _passes, pic, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep, stones=stones,
+                                                          page_options=page_options or {})
+    if n > 1:
+        _ms, _passes, big, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep,
+                                                               stones=stones, size=(w * n, h * n),
+                                                               page_options=page_options or {})
+        pic = supersampled(big, n)
     return pic, ms
 
 

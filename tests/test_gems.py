@@ -536,3 +536,57 @@ def test_the_blender_studio_sees_what_the_runtime_studio_sees(bpy_empty, view, s
         u, v = K[0, 2] + K[0, 0] * x[0] / -x[2], K[1, 2] - K[1, 1] * x[1] / -x[2]
         b = world_to_camera_view(scene, scene.camera, mathutils.Vector(c))
         assert (b.x * W - 0.5, (1 - b.y) * H - 0.5) == pytest.approx((u, v), abs=0.01)
+
+
+def _softbox_environment(path):
+    """Equirectangular: a dim room, a soft box above and one on a side, a warm floor."""
+    h, w = 128, 256
+    lat = 90 - (np.arange(h)[:, None] + 0.5) * 180 / h + 0 * np.arange(w)[None]
+    lon = (np.arange(w)[None] + 0.5) * 360 / w - 180 + 0 * lat
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:] = (40, 40, 42)
+    img[lat < 0] = (40, 60, 80)  # BGR: warm
+    img[lat > 60] = (240, 240, 240)
+    img[(np.abs(lat - 15) < 15) & (np.abs(lon - 60) < 25)] = (210, 215, 220)
+    cv2.imwrite(str(path), img)
+    return path
+
+
+def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
+    """The brooch's crystal on its silver plate in a soft-box studio, against Cycles: with the
+    plate drawn into a probe from the crystal's centre, the crystal's pixels come closer to Cycles
+    than with the plate looked up on the picture behind the crystal (the paper's way), by at least
+    0.5 dB (0.9 measured here; 2 dB in the benchmark's studio, 4.7 in its mirror); the log says
+    which stone sees its setting so."""
+    from bpy_extras.object_utils import world_to_camera_view
+
+    from jewel_mirror.domain import config
+    from jewel_mirror.preview import studio as bstudio
+
+    data = json.loads((Path(__file__).resolve().parents[1] / "examples" / "crystal_brooch.json").read_text())
+    (tmp_path / "brooch.json").write_text(json.dumps(data))
+    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(tmp_path / "brooch.json"), "--out",
+                        str(tmp_path), "--jobs", "1", "--quiet"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    glb = tmp_path / f"{data['name']}.glb"
+    env = str(_softbox_environment(tmp_path / "softboxes.png"))
+    view, size = {"yaw": 20, "pitch": 55}, (72, 72)
+    scene = bstudio.build_studio(config.parse(data), env, view, size, samples=48)
+    ref = bstudio.render_studio(scene, str(tmp_path / "cycles.png"))
+    # the crystal's pixels: its vertices' convex hull on the picture (a convex stone)
+    crystal = next(o for o in scene.objects if o.type == "MESH" and any(
+        m is not None and m.jewel_material.kind == "gem" for m in o.data.materials))
+    pts = [world_to_camera_view(scene, scene.camera, crystal.matrix_world @ v.co) for v in crystal.data.vertices]
+    hull = cv2.convexHull(np.array([(p.x * size[0], (1 - p.y) * size[1]) for p in pts], np.float32))
+    mask = np.zeros(size[::-1], np.uint8)
+    cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
+    mask = cv2.erode(mask, np.ones((3, 3), np.uint8)) > 0
+    psnr = {}
+    for probe in (True, False):
+        rgb, _stats, log, errors = studio_picture(glb, {"environment": env, "view": view}, size, 3, msaa=0,
+                                                  page_options={"gemProbe": probe})
+        assert not errors, errors
+        mse = np.mean((rgb[mask].astype(float) - ref[mask]) ** 2) / 255 ** 2
+        psnr[probe] = 10 * math.log10(1 / mse)
+        assert any("the parts behind it seen from its centre" in line for line in log) == probe, log
+    assert psnr[True] >= psnr[False] + 0.5, psnr

@@ -29,6 +29,8 @@ import { createGemMaterial } from './gems.js';
 import { createStoneMaterial } from './stones.js';
 
 const FACES = ['x+', 'x-', 'y+', 'y-', 'z+', 'z-'];
+/** Pixels per cube face of a stone's probe. */
+const PROBE_SIZE = 128;
 /** GL cube face (+X, -X, +Y, -Y, +Z, -Z) of each pass-graph face, camera frame. */
 const GL_FACE = { 'x+': 0, 'x-': 1, 'z+': 2, 'z-': 3, 'y+': 4, 'y-': 5 };
 const FILE_FACE = (f) => f.replace('+', 'p').replace('-', 'm');
@@ -240,7 +242,7 @@ export class Executor {
    * gives no planes (a designer's concave stone) or `options.stones` asks, the single refraction
    * of ./stones.js (`simple`), or three.js's own transmission (`threejs`), said in the log.
    */
-  stoneMaterial(jewel, mesh, pass, backgrounds, uneven) {
+  stoneMaterial(jewel, mesh, pass, backgrounds, uneven, single = false) {
     const dispersive = pass.shader === 'jm_colour_refractive_dispersive' && this.options.dispersion !== false;
     const mode = this.options.stones || 'traced';
     if (mode === 'threejs') return threeTransmission(mesh.material);
@@ -258,6 +260,9 @@ export class Executor {
         // a studio render is a still: every stone at 32 bounces, no level of detail, unless asked
         dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 32 : 8), flagNonFinite: this.options.flagNonFinite,
         lod: this.options.gemLod ?? !this.options.studio,
+        // a stone drawn once sees the parts behind it from its own centre (copies of a stone,
+        // drawn at once, look them up on the picture)
+        probe: single && this.options.gemProbe !== false,
       }) : { material: null, reason: why };
       if (made.material) return made;
       const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });
@@ -282,7 +287,7 @@ export class Executor {
         const strip = pass.inputs.find((i) => i.role === 'views');
         made = imageBasedMaterial(pass.params, strip ? jewel.textures.get(strip.resource) : null);
       } else if (shading === 'refractive') {
-        made = this.stoneMaterial(jewel, mesh, pass, backgrounds.length, matrices.some(unevenScale));
+        made = this.stoneMaterial(jewel, mesh, pass, backgrounds.length, matrices.some(unevenScale), matrices.length === 1);
       } else if (shading === 'reflective') {
         made = reflectiveMaterial(mesh.material);
       } else {
@@ -308,6 +313,10 @@ export class Executor {
       inst.group.add(obj);
       unit.objects.push(obj);
       unit.parts.push(made);
+      if (made.probe) {
+        const target = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
+        (unit.probes ||= []).push({ obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target) });
+      }
     }
     unit.draws = [...groups.values()].reduce((n, gr) => n + gr.matrices.length, 0);
     unit.calls = groups.size;
@@ -426,6 +435,7 @@ export class Executor {
           o.geometry?.dispose();
           o.material?.dispose();
         }
+        for (const p of u.probes || []) p.target.dispose();
       }
     }
     for (const m of Object.values(this.materials)) m?.dispose?.();
@@ -564,6 +574,7 @@ export class Executor {
         if (target.jmBox) this.begin(target, null, true);
         return false;
       }
+      if (u.probes) this.renderProbes(inst, s, u);
       // drawn over the union of its last box and this one, both cleared
       const area = this.begin(target, u.box, true);
       const bgs = s.inputs.filter((i) => i.role === 'background').map((i) => this.target(inst, i.resource, i.frame).texture);
@@ -619,8 +630,36 @@ export class Executor {
     return false;
   }
 
-  showOnly(unit) {
-    for (const inst of this.instances) for (const u of inst.units.values()) for (const o of u.objects) o.visible = u === unit;
+  showOnly(...units) {
+    for (const inst of this.instances) for (const u of inst.units.values()) for (const o of u.objects) o.visible = units.includes(u);
+  }
+
+  /**
+   * What a stone drawn once sees behind it: the parts of its pass's background inputs (their
+   * colour passes' units, shaded as in those passes) rendered from the stone's centre into a
+   * cube map, coverage in alpha, every frame; the stone looks it up where its rays leave.
+   */
+  renderProbes(inst, step, unit) {
+    const units = step.inputs.filter((i) => i.role === 'background')
+      .map((i) => inst.steps.find((x) => x.output === i.resource)?.unitRef).filter(Boolean);
+    const r = this.renderer;
+    const auto = r.autoClear;
+    r.autoClear = true;
+    r.setClearColor(0x000000, 0);
+    this.showOnly(...units);
+    const metals = units.flatMap((u) => u.parts).filter((m) => m.occlude);
+    for (const p of unit.probes) {
+      p.obj.updateWorldMatrix(true, false);
+      p.camera.position.setFromMatrixPosition(p.obj.matrixWorld);
+      p.camera.updateMatrixWorld(true);
+      const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
+      const tint = p.made.material.uniforms.tint.value.clone().multiply(p.made.material.uniforms.tint.value);
+      for (const m of metals) m.occlude(p.camera.position, radius, tint);
+      p.camera.update(r, this.scene);
+      p.made.bindProbe(p.target.texture);
+    }
+    for (const m of metals) m.occlude(null);
+    r.autoClear = auto;
   }
 
   /** The composite pass: video, shadows, layers; returns the shadows' boxes per jewel. */

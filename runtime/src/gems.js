@@ -15,7 +15,8 @@
 //   channel over the segment (the catalogue's coefficient, per mm); the Fresnel split from the
 //   inside: the transmitted part leaves and shows what lies that way (the cube map, and the
 //   parts behind the stone through the pass graph's background inputs where the graph says the
-//   stone refracts them), the reflected part goes on; total internal reflection where the angle
+//   stone refracts them; a stone drawn once sees them from its centre, through a probe the
+//   executor draws), the reflected part goes on; total internal reflection where the angle
 //   passes the critical one;
 // * a bounce limit, after which what is left of the light shows the environment's mean (a long
 //   trapped path leaves anywhere; once under a thousandth it leaves along its next direction):
@@ -102,6 +103,9 @@ uniform float dispersionMinPx;
 #if BACKGROUNDS > 0
 uniform sampler2D backgrounds[BACKGROUNDS];
 #endif
+#ifdef PROBE
+uniform samplerCube probe;   // the parts behind the stone rendered from its centre (alpha: coverage)
+#endif
 ${FRESNEL}
 ${COLOUR}
 const int MAX_BOUNCES = ${maxBounces};
@@ -120,7 +124,13 @@ vec3 environmentMean() {
 // the light arriving along -d at world point p, from what lies in direction d
 vec3 seen(vec3 d, vec3 p) {
   vec3 env = environment(d);
-#if BACKGROUNDS > 0
+#ifdef PROBE
+  // the parts the graph puts behind the stone as the stone sees them (from its centre: a
+  // lookup corrected for the ray's start on a sphere about it measured no better), the
+  // environment where they leave it uncovered
+  vec4 acc = texture(probe, d);
+  return acc.rgb + (1.0 - acc.a) * env;
+#elif BACKGROUNDS > 0
   if (dot(d, normalize(p)) > 0.0) { // away from the camera: the parts behind, through the graph
     vec4 clip = projectionMatrix * vec4(p + d * thickness, 1.0);
     vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
@@ -221,7 +231,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, probe = false }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -257,23 +267,32 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
     lod: { value: lod ? 1 : 0 },
+    probe: { value: null },
   };
+  const defines = { BACKGROUNDS: count };
+  if (flagNonFinite) defines.FLAG_NONFINITE = '';
+  if (probe && count > 0) defines.PROBE = '';
   const material = new THREE.ShaderMaterial({
     name: `jm_gem:${gltfMaterial.name}`,
     glslVersion: THREE.GLSL3,
     vertexShader: VERTEX,
     fragmentShader: fragmentShader(planes.length, count, Math.max(1, Math.ceil(bounceLimit))),
     uniforms,
-    defines: flagNonFinite ? { BACKGROUNDS: count, FLAG_NONFINITE: '' } : { BACKGROUNDS: count },
+    defines,
     side: THREE.FrontSide,
   });
   const disp = uniforms.dispersiveStone.value
     ? `dispersion at n = ${iors.map((n) => n.toFixed(4)).join(', ')} (from ${DISPERSION_MIN_PX} px across)` : `at n = ${nD.toFixed(4)}`;
   return {
     material,
-    note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}`,
+    note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}${'PROBE' in defines ? ', the parts behind it seen from its centre' : ''}`,
     /** Reads the cube map's mean: its mip levels are wanted. */
     needsMipmaps: true,
+    /** Sees the parts behind it through a probe rendered from its centre (see the executor). */
+    probe: 'PROBE' in defines,
+    bindProbe(texture) {
+      uniforms.probe.value = texture;
+    },
     bind({ env, envSize, envMipmaps, backgrounds: textures, screen, pxPerUnit }) {
       uniforms.envMap.value = env;
       uniforms.envTopLod.value = envMipmaps ? Math.log2(envSize || 1) : 0;

@@ -40,7 +40,7 @@ in vec3 vWorldPos;
 in vec3 vWorldNormal;
 in vec2 vUv;
 out vec4 outColor;
-vec3 toCamera() { return normalize(-vWorldPos); }  // the camera sits at the origin
+vec3 toCamera() { return normalize(cameraPosition - vWorldPos); }  // the mirror's camera sits at the origin; a stone's probe at the stone
 vec3 facingNormal() { vec3 N = normalize(vWorldNormal); return gl_FrontFacing ? N : -N; }
 `;
 

@@ -45,9 +45,13 @@ export function reflectiveMaterial(gltfMaterial) {
     f0: { value: new THREE.Vector3(...base) },
     useNK: { value: hasNK },
     roughness: { value: gltfMaterial.roughness ?? 0.1 },
+    occluder: { value: new THREE.Vector4(0, 0, 0, 0) },
+    occluderTint: { value: new THREE.Vector3(1, 1, 1) },
   };
   const fragment = /* glsl */ `
 ${PART_FRAGMENT}uniform samplerCube envMap;
+uniform vec4 occluder;      // a stone's sphere (centre, radius; radius 0: none) hiding what is behind it
+uniform vec3 occluderTint;  // its base colour: it shows the environment's mean through it
 uniform float envSize;
 uniform vec3 eta;
 uniform vec3 kappa;
@@ -65,6 +69,13 @@ void main() {
   float alpha = roughness * roughness;
   float lod = log2(max(alpha * envSize / 1.5707963, 1.0));
   vec3 env = textureLod(envMap, R, lod).rgb;
+  if (occluder.w > 0.0) { // drawn for a stone's probe: the metal mirrors the stone, not what it hides
+    vec3 o = occluder.xyz - vWorldPos;
+    float b = dot(o, R);
+    if (b > 0.0 && b * b > dot(o, o) - occluder.w * occluder.w) {
+      env = occluderTint * textureLod(envMap, R, log2(max(envSize, 1.0))).rgb;
+    }
+  }
   outColor = vec4(F * env, 1.0);
 }
 `;
@@ -77,6 +88,11 @@ void main() {
     bind({ env, envSize }) {
       uniforms.envMap.value = env;
       uniforms.envSize.value = envSize;
+    },
+    /** While a stone's probe is drawn: the stone's sphere (centre, radius: world) and its colour. */
+    occlude(centre, radius, tint) {
+      uniforms.occluder.value.set(centre?.x ?? 0, centre?.y ?? 0, centre?.z ?? 0, centre ? radius : 0);
+      if (tint) uniforms.occluderTint.value.copy(tint);
     },
   };
 }

@@ -86,9 +86,9 @@ export class Mirror {
    * browser plays, or {frameServer: base}), `anchors` ['NAME=URL' | 'URL'], optional `frames`
    * 'A:B', `size` [W, H], `extras` (cloth passes). Everything is checked before the first frame.
    */
-  async open({ jewels, video, anchors, frames = null, size = null, extras = [], studio = null, stones, bounces, dispersion, flagNonFinite, gemLod }) {
+  async open({ jewels, video, anchors, frames = null, size = null, extras = [], studio = null, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe }) {
     if (!jewels?.length) throw new MirrorInputError(null, 'jewel', jewels, 'at least one jewel (its .glb)');
-    if (studio) return this.openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod });
+    if (studio) return this.openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe });
     if (!anchors?.length) throw new MirrorInputError(null, 'anchors', anchors, 'at least one ANCHORS.json');
     const docs = new Map();
     for (const text of anchors) {
@@ -128,6 +128,7 @@ export class Mirror {
       dispersion,
       flagNonFinite,
       gemLod,
+      gemProbe,
       msaa: this.msaa,
       shots: this.options.shots,
       display: this.options.display,
@@ -150,7 +151,7 @@ export class Mirror {
    * b]} linear radiance, or {url, label} of an equirectangular PNG, HDR or EXR) seen from
    * `studio.view` ({yaw, pitch, distanceMm, fov}); one frame, no video.
    */
-  async openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod }) {
+  async openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe }) {
     const [url] = splitJewel(jewels[0]);
     const jewel = await loadJewel(url, { fetchBytes: this.fetchBytes, resolve: this.options.resolve });
     const [W, H] = size || [512, 512];
@@ -172,6 +173,7 @@ export class Mirror {
       dispersion,
       flagNonFinite,
       gemLod,
+      gemProbe,
     });
     await this.executor.setup([{ jewel, anchor: 'studio' }], new Map([['studio', track]]), [W, H]);
     this.setSize(W, H);
