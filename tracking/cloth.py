@@ -45,6 +45,7 @@ from .homography import (
 )
 
 MIN_REGION = 8
+"""Smallest accepted region side in pixels."""
 MIN_TEXTURE = 0.1
 """Smallest trackable texture: root mean square image gradient (grey levels per pixel) in the
 region's weakest direction at a 3-pixel scale. Sensor noise alone gives under 0.05 up to a
@@ -53,7 +54,19 @@ TEXTURE_SCALE = 3.0
 HOMOGRAPHY_FLOOR = 0.05
 """Smallest weight of a mesh vertex in the orientation homography (occluded vertices follow
 the smoothness prior and still carry some information)."""
-"""Smallest accepted region side in pixels."""
+OCCLUDER_CORE = 6.0
+"""Side (pixels) of the smallest square of rejected pixels taken as an occluder."""
+OCCLUDER_MARGIN = 4.0
+"""Pixels of the first frame within this distance (pixels) of an occluder's rejected pixels
+are rejected too: its rim, where the image is a blend of both, would otherwise push the mesh
+aside as the occluder moves."""
+LK_WINDOW = 21
+"""Side in pixels of the Lucas-Kanade window of the prediction."""
+CARRY = 0.01
+"""Weight (relative to the mean data term per vertex) that holds each vertex near its
+prediction during the refinement: a vertex with texture of its own hardly feels it; one
+without (plain cloth, or hidden by an occluder) keeps its last shape relative to the cloth's
+motion instead of drifting with whatever the prior extrapolates."""
 
 
 @dataclass
@@ -127,6 +140,45 @@ def region_texture(gray: np.ndarray, region) -> float:
     gx, gy = gx.astype(np.float64), gy.astype(np.float64)
     S = np.array([[np.mean(gx * gx), np.mean(gx * gy)], [np.mean(gx * gy), np.mean(gy * gy)]])
     return float(np.sqrt(max(np.linalg.eigvalsh(S)[0], 0.0)))
+
+
+def noise_level(gray: np.ndarray, region) -> float:
+    """Standard deviation (grey levels) of the sensor noise inside ``region``, from the median
+    of the image's second differences (Immerkaer's operator, robust to the texture)."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(round(v)) for v in region)
+    h, w = gray.shape
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return 1.0
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(gray[y0:y1, x0:x1].astype(np.float32), -1, k)[1:-1, 1:-1]
+    return float(max(1.4826 * np.median(np.abs(r)) / 6.0, 0.25))
+
+
+def vertex_texture(gray: np.ndarray, points, window: int, noise: float) -> np.ndarray:
+    """Signal to noise ratio of the image gradient around each point (a ``window`` pixels
+    square, in its weakest direction): how far a Lucas-Kanade measurement there can be
+    trusted. Sensor noise alone reads about 1."""
+    import cv2
+
+    f = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), 1.0)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    a, b, c = (cv2.boxFilter(v, -1, (window, window)) for v in (gx * gx, gx * gy, gy * gy))
+    h, w = gray.shape
+    p = np.asarray(points, float).reshape(-1, 2)
+    xi = np.clip(np.round(p[:, 0]), 0, w - 1).astype(int)
+    yi = np.clip(np.round(p[:, 1]), 0, h - 1).astype(int)
+    A, B, C = (m[yi, xi].astype(np.float64) for m in (a, b, c))
+    lmin = 0.5 * (A + C) - np.sqrt(np.maximum(0.25 * (A - C) ** 2 + B * B, 0.0))
+    # gradient noise of this filter chain for unit sensor noise
+    d = np.zeros((15, 15), np.float32)
+    d[7, 7] = 1.0
+    kx = cv2.Sobel(cv2.GaussianBlur(d, (0, 0), 1.0), cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    floor = noise * float(np.sqrt((kx.astype(np.float64) ** 2).sum()))
+    return np.sqrt(np.maximum(lmin, 0.0)) / max(floor, 1e-6)
 
 
 def to_gray8(frame) -> np.ndarray:
@@ -235,10 +287,17 @@ def _areas(V, t):
 
 
 class _Level:
-    def __init__(self, mesh: Mesh, stride: int, sigma: float, T: np.ndarray, sigma_t: float):
+    def __init__(self, mesh: Mesh, stride: int, sigma: float, T: np.ndarray, sigma_t: float,
+                 raw: np.ndarray):
         self.stride, self.sigma, self.sigma_t = stride, sigma, sigma_t
         self.p, self.idx, self.w = mesh.pixels(stride, T.shape)
+        nx = len(np.unique(self.p[:, 0])) if len(self.p) else 0
+        self.grid = (len(self.p) // nx, nx) if nx else (0, 0)
+        """Rows and columns of the template pixels (a regular grid, row by row)."""
         self.T = T[self.p[:, 1].astype(int), self.p[:, 0].astype(int)].astype(np.float64)
+        self.clipped = clipped_map(raw, sigma_t)[self.p[:, 1].astype(int),
+                                                 self.p[:, 0].astype(int)].astype(np.float64)
+        """Clipped fraction (:func:`clipped_map`) of each template pixel on the first frame."""
         n = mesh.n
         k = self.idx
         self.pair = (k[:, :, None] * n + k[:, None, :]).reshape(len(k), 9)
@@ -271,6 +330,12 @@ class ClothTracker:
 
     def __init__(self, first_frame, region, anchor, K=None, options: TrackerOptions | None = None,
                  fps: float = 30.0):
+        from .blas import one_thread
+
+        with one_thread():
+            self._start(first_frame, region, anchor, K, options, fps)
+
+    def _start(self, first_frame, region, anchor, K, options, fps):
         self.opt = options or TrackerOptions()
         g = to_gray(first_frame)
         self.shape = g.shape
@@ -286,6 +351,11 @@ class ClothTracker:
         side = max(x1 - x0, y1 - y0)
         spacing = self.opt.spacing or max(side / max(self.opt.cells, 1), 2.0)
         self.mesh = Mesh(region, anchor, spacing, g.shape)
+        self.noise = noise_level(g, region)
+        snr = vertex_texture(g, self.mesh.V0, LK_WINDOW, self.noise)
+        self._texture = np.clip((snr - 1.5) / 3.0, 0.0, 1.0) ** 2
+        """Weight of each vertex's Lucas-Kanade motion: 0 on plain cloth (where the flow
+        follows whatever edge passes, an occluder's), 1 on clear texture."""
         self._prior_scale = (max(self.mesh.nx, self.mesh.ny, 2) - 1) ** 4 / 8.0 ** 4
         self.anchor0 = np.array(anchor, float)
         self.template = g
@@ -313,6 +383,13 @@ class ClothTracker:
 
     # ------------------------------------------------------------------ per frame
     def step(self, frame) -> FrameResult:
+        """Track one more frame."""
+        from .blas import one_thread
+
+        with one_thread():
+            return self._step(frame)
+
+    def _step(self, frame) -> FrameResult:
         import cv2
 
         self.index += 1
@@ -434,28 +511,37 @@ class ClothTracker:
             fy = cv2.remap(flow[..., 1], pts[:, 0:1], pts[:, 1:2], cv2.INTER_LINEAR)
             d = np.c_[fx.ravel(), fy.ravel()]
             wts = np.ones(len(d))
-        wts = wts * np.isfinite(d).all(1)
+        wts = wts * np.isfinite(d).all(1) * self._texture
         sup = getattr(self, "_support", None)
         if sup is not None and len(sup) == len(wts):
             # vertices the synthesis could not see last frame (occluded) get their motion
-            # from the smoothness prior, not from flow that may follow the occluder
-            wts = wts * np.clip((sup - 0.3) / 0.5, 1e-3, 1.0)
+            # from the cloth's, not from flow that may follow the occluder
+            wts = wts * np.clip((sup - 0.3) / 0.5, 0.0, 1.0)
         d = np.nan_to_num(d)
-        return V + self._smooth_displacements(d, wts)
+        return V + self._smooth_displacements(V, d, wts)
 
-    def _smooth_displacements(self, d, w0) -> np.ndarray:
-        """Robust (Huber IRLS) fit of a smooth displacement field to per-vertex observations."""
+    def _smooth_displacements(self, V, d, w0) -> np.ndarray:
+        """Displacements of all vertices from per-vertex observations ``d`` of weights
+        ``w0``: a similarity motion of the whole mesh (weighted, Huber) plus a smooth
+        deviation from it (Huber IRLS with the second-difference prior) that vanishes where
+        nothing is observed. Vertices without texture or hidden from view thus move with the
+        cloth instead of following the flow of whatever passes over them."""
         n = self.mesh.n
+        if n == 0 or not np.any(w0 > 0):
+            return np.zeros_like(d) if not np.any(w0 > 0) else d
+        g = _similarity_motion(V, d, w0)
+        r = d - g
         lam = self.opt.smoothness * 4.0
         w = w0.copy()
-        sol = d.copy()
+        sol = np.zeros_like(r)
+        wmean = max(float(w0.mean()), 1e-6)
         for _ in range(3):
-            A = np.diag(w + 1e-6) + lam * self.mesh.DtD
-            sol = np.linalg.solve(A, w[:, None] * d)
-            e = np.linalg.norm(sol - d, axis=1)
-            s = max(1.4826 * np.median(e[w0 > 0]) if np.any(w0 > 0) else 1.0, 0.3)
+            A = np.diag(w + 0.01 * wmean) + lam * wmean * self.mesh.DtD
+            sol = np.linalg.solve(A, w[:, None] * r)
+            e = np.linalg.norm(sol - r, axis=1)
+            s = max(1.4826 * np.median(e[w0 > 0]), 0.3)
             w = w0 * np.where(e < 1.5 * s, 1.0, 1.5 * s / np.maximum(e, 1e-9))
-        return sol if n else d
+        return g + sol
 
     # ------------------------------------------------------------------ analysis by synthesis
     def _roi(self, V, margin):
@@ -497,15 +583,15 @@ class ClothTracker:
             if sig_t not in self._blurred:
                 self._blurred[sig_t] = (cv2.GaussianBlur(self.template, (0, 0), sig_t)
                                         if sig_t > 0 else self.template)
-            out.append(_Level(self.mesh, st, sig_i, self._blurred[sig_t], sig_t))
+            out.append(_Level(self.mesh, st, sig_i, self._blurred[sig_t], sig_t, self.template))
         out.reverse()
         self._level_cache[key] = out
         return out
 
     def _refine(self, g, V):
-        import cv2
 
         V = V.copy()
+        Vp = V.copy()  # the prediction: where a vertex without data of its own stays
         self.levels = self._levels_for(V)
         a, b = self.gain, self.bias
         iters = list(self.opt.iterations) + [self.opt.iterations[-1]] * len(self.levels)
@@ -516,27 +602,27 @@ class ClothTracker:
             x0, y0, x1, y1 = self._roi(V, 4 + 3 * lev.sigma)
             if x1 - x0 < 4 or y1 - y0 < 4:
                 return V, 0.0, 0.0
-            roi = g[y0:y1, x0:x1].astype(np.float32)
-            if lev.sigma > 0:
-                roi = cv2.GaussianBlur(roi, (0, 0), lev.sigma)
-            gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-            gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-            stack = cv2.merge([roi, gx, gy])
-            rh, rw = roi.shape
+            stack = image_stack(g[y0:y1, x0:x1], lev.sigma)
+            rh, rw = stack.shape[:2]
             last = li == len(self.levels) - 1
+            rho = None
             for _ in range(iters[li]):
                 P = lev.B @ V - [x0, y0]
-                valid = (P[:, 0] >= 0) & (P[:, 0] <= rw - 1) & (P[:, 1] >= 0) & (P[:, 1] <= rh - 1)
-                if valid.mean() < 0.2:
+                inside = (P[:, 0] >= 0) & (P[:, 0] <= rw - 1) & (P[:, 1] >= 0) & (P[:, 1] <= rh - 1)
+                if inside.mean() < 0.2:
                     return V, 0.0, 0.0
                 s = _sample(stack, P).astype(np.float64)
                 Iw, Ix, Iy = s[:, 0], s[:, 1], s[:, 2]
+                valid = inside & (np.abs(s[:, 3] - lev.clipped) < CLIP_TOLERANCE)
+                if valid.sum() < 6:  # clipped: the next, finer level may see more
+                    break
                 T = lev.T
                 r = Iw - (a * T + b)
                 sc = max(1.4826 * np.median(np.abs(r[valid] - np.median(r[valid]))), 2.0)
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid
-                dV, da, db = self._gn_step(lev, Ix, Iy, T, r, rho, V)
+                rho = mask_occluder(rho, (np.abs(r) >= c) & valid, lev.grid, lev.stride)
+                dV, da, db = self._gn_step(lev, Ix, Iy, T, r, rho, V, Vp)
                 if not (np.all(np.isfinite(dV)) and np.isfinite(da) and np.isfinite(db)):
                     return V, 0.0, 0.0
                 step = np.abs(dV).max()
@@ -548,18 +634,20 @@ class ClothTracker:
                     a, b = 1.0, 0.0
                 if step < 0.01:
                     break
-            if last:
+            if last and rho is not None:
                 # per-vertex support: fraction of its pixels that agree with the synthesis
                 tot = lev.Bt @ np.ones(len(rho))
                 self._support = np.where(tot > 0, (lev.Bt @ rho) / np.maximum(tot, 1e-9), 0.0)
-                inl = float(rho[valid].sum() / max(valid.sum(), 1)) * float(valid.mean())
+                # agreement of the pixels that can be seen (clipped ones say nothing), times
+                # the share of the region inside the frame
+                inl = float(rho[valid].sum() / max(valid.sum(), 1)) * float(inside.mean())
                 m = rho > 0.5
                 if m.sum() > 10:
                     ncc = _ncc(Iw[m], T[m])
         self.gain, self.bias = a, b
         return V, inl, ncc
 
-    def _gn_step(self, lev, Ix, Iy, T, r, rho, V):
+    def _gn_step(self, lev, Ix, Iy, T, r, rho, V, Vp):
         n = self.mesh.n
         c3 = np.stack([rho * Ix * Ix, rho * Ix * Iy, rho * Iy * Iy], axis=1)
         S = (lev.W6 @ c3).reshape(-1, 6, 3)  # per triangle: 6 unique products x 3 channels
@@ -587,6 +675,10 @@ class ClothTracker:
         Hm[n:2 * n, n:2 * n] += lam * self.mesh.DtD
         gvec[:n] += lam * self.mesh.DtD @ V[:, 0]
         gvec[n:2 * n] += lam * self.mesh.DtD @ V[:, 1]
+        mu = CARRY * dmean
+        Hm[np.diag_indices(2 * n)] += mu
+        gvec[:n] += mu * (V[:, 0] - Vp[:, 0])
+        gvec[n:2 * n] += mu * (V[:, 1] - Vp[:, 1])
         Hm[np.diag_indices(m)] += 1e-3 * dmean + 1e-9
         Hm[2 * n, 2 * n] += 1e-3 * Haa + 1e-9
         Hm[2 * n + 1, 2 * n + 1] += 1e-3 * Hbb + 1e-9
@@ -655,10 +747,11 @@ class ClothTracker:
         anchor = V[self.mesh.anchor_index].copy() if self.patch is None else self.patch.anchor(V)
         H = R = cond = None
         try:
+            # vertices weighted by what places them: texture of their own, seen this frame
             sup = getattr(self, "_support", None)
-            wts = None
+            wts = HOMOGRAPHY_FLOOR + self._texture
             if sup is not None and len(sup) == len(V) and (sup > 0.5).sum() >= 4:
-                wts = HOMOGRAPHY_FLOOR + np.clip((sup - 0.5) / 0.4, 0.0, 1.0) ** 2
+                wts = HOMOGRAPHY_FLOOR + self._texture * np.clip((sup - 0.5) / 0.4, 0.0, 1.0) ** 2
             fit = fit_homography(self.mesh.V0, V, weights=wts, threshold=1.0)
             H, cond = fit.H, fit.condition
             if self.patch is not None:
@@ -687,6 +780,92 @@ def local_homography(H, P, X) -> np.ndarray:
     if not np.all(np.isfinite(out)) or abs(out[2, 2]) < 1e-12:
         raise DegenerateHomography("local motion is degenerate")
     return out / out[2, 2]
+
+
+SATURATED = 250.0
+"""Grey level at or above which a pixel is taken as a saturated highlight (clipped by the
+camera's exposure)."""
+CLIP_TOLERANCE = 1e-3
+"""A sample is left out when the saturated share of what reaches it (through the blur and the
+gradient stencil) differs by more than this between the first frame and the current one: a
+highlight that saturates (or stops saturating) as the exposure drifts biases even a sample
+it only touches; one saturated alike in both frames is consistent."""
+
+
+def clipped_map(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """Share (float32) of saturated pixels (:data:`SATURATED`) that reach each pixel through
+    its 3x3 gradient stencil and a blur of ``sigma``: 0 where nothing is saturated."""
+    import cv2
+
+    m = cv2.blur((gray >= SATURATED).astype(np.float32), (3, 3))
+    return cv2.GaussianBlur(m, (0, 0), sigma) if sigma > 0 else m
+
+
+def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """The image blurred by ``sigma``, its x and y gradients and its saturated share
+    (:func:`clipped_map`), as 4 float32 channels for one bilinear sampling."""
+    import cv2
+
+    raw = np.asarray(gray)
+    f = raw.astype(np.float32)
+    if sigma > 0:
+        f = cv2.GaussianBlur(f, (0, 0), sigma)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return cv2.merge([f, gx, gy, clipped_map(raw, sigma)])
+
+
+def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
+    """Weights ``rho`` of template pixels on a regular ``grid`` (rows, columns; ``stride``
+    pixels apart) with the surroundings of every solid group of ``rejected`` pixels (one that
+    holds a square of :data:`OCCLUDER_CORE` pixels: the misfit along an edge is thin, an
+    occluder is not) set to 0, out to :data:`OCCLUDER_MARGIN` pixels beyond it."""
+    import cv2
+
+    ny, nx = grid
+    if ny * nx != len(rho) or ny < 2 or nx < 2 or not rejected.any():
+        return rho
+    k = int(min(max(2, round(OCCLUDER_CORE / stride)), ny, nx))
+    core = cv2.erode(rejected.reshape(ny, nx).astype(np.uint8), np.ones((k, k), np.uint8),
+                     borderType=cv2.BORDER_REPLICATE)
+    if not core.any():
+        return rho
+    reach = max(1, int(round(OCCLUDER_MARGIN / stride)))
+    grown = cv2.dilate(core, np.ones((k + 2 * reach, k + 2 * reach), np.uint8))
+    return np.where(grown.ravel() > 0, 0.0, rho)
+
+
+def _similarity_motion(V, d, w, iterations: int = 3) -> np.ndarray:
+    """Displacements at ``V`` of the similarity (rotation, scale, translation) that best fits
+    the observed displacements ``d`` (weights ``w``, Huber); the weighted median translation
+    where the points do not determine one."""
+    W = np.maximum(np.asarray(w, float), 0.0)
+    X = V + d
+    ww = W.copy()
+    out = None
+    for _ in range(iterations):
+        s = ww.sum()
+        if s <= 1e-12:
+            break
+        cv = (ww[:, None] * V).sum(0) / s
+        cx = (ww[:, None] * X).sum(0) / s
+        p, q = V - cv, X - cx
+        a = (ww * (p * q).sum(1)).sum()
+        b = (ww * (p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0])).sum()
+        den = (ww * (p * p).sum(1)).sum()
+        if den <= 1e-9 * s:
+            out = np.broadcast_to(cx - cv, V.shape).copy()
+            break
+        a, b = a / den, b / den
+        M = np.array([[a, -b], [b, a]])
+        out = (p @ M.T + cx) - V
+        e = np.linalg.norm(out - d, axis=1)
+        sc = max(1.4826 * np.median(e[W > 0]), 0.3)
+        ww = W * np.where(e < 1.5 * sc, 1.0, 1.5 * sc / np.maximum(e, 1e-9))
+    if out is None:
+        k = W > 0
+        out = np.broadcast_to(np.median(d[k], axis=0) if k.any() else np.zeros(2), V.shape).copy()
+    return out
 
 
 def _sample(img, P) -> np.ndarray:

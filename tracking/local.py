@@ -35,6 +35,19 @@ MIN_SCALE, MAX_SCALE = 0.6, 1.7
 """Local scale range (current / first frame) inside which the patch refines the anchor."""
 
 
+MESH_SIGMA = 2.0
+"""Prior standard deviation (pixels) of the correction's translation and linear terms: where
+the patch's own texture does not determine a direction (an edge, a plain patch, pixels hidden
+by an occluder) the anchor stays with the mesh; where it does, the data outweigh it by orders
+of magnitude."""
+ANISOTROPY = 0.02
+"""The prior towards the mesh is at least this fraction of the patch's strongest information
+(translation, and linear terms): a direction the patch knows 50 times less well than its best
+one is shared with the mesh."""
+MIN_INLIERS = 0.6
+"""Smallest window-weighted fraction of the patch that must agree with the first frame for the
+correction to be taken (an occluder over the rest)."""
+
 PRECISION = 0.08
 """Target standard deviation (pixels) of the anchor's refinement at a noise of ``NOISE`` grey
 levels, from the Gauss-Newton normal matrix of the first frame's patch (Cramer-Rao bound):
@@ -66,6 +79,12 @@ def _patch_pixels(shape, anchor, radius, region):
     return np.c_[px.ravel(), py.ravel()]
 
 
+def _patch_grid(P) -> tuple:
+    """Rows and columns of the patch pixels (a regular grid, row by row)."""
+    nx = len(np.unique(P[:, 0])) if len(P) else 0
+    return (len(P) // nx, nx) if nx else (0, 0)
+
+
 def anchor_precision(template: np.ndarray, anchor, radius: float, region,
                      sigma: float = 0.8) -> float:
     """Predicted standard deviation (pixels) of the refined anchor for a patch of ``radius``."""
@@ -89,13 +108,18 @@ def anchor_precision(template: np.ndarray, anchor, radius: float, region,
     return float(NOISE * np.sqrt(v)) if np.isfinite(v) and v > 0 else float("inf")
 
 
+PLAIN = 10.0
+"""The patch is off when even its best radius predicts a precision over ``PLAIN`` times
+:data:`PRECISION` (the anchor's surroundings carry no texture at all)."""
+
+
 def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
                   largest: float = 48.0) -> float:
     """The smallest patch radius (pixels, ``smallest`` .. ``largest``, at most half the
-    region's longer side) whose predicted precision reaches :data:`PRECISION`; 0 when even
-    the best one is over twice as imprecise (the anchor's surroundings are too plain: a
-    larger patch would span the very bends it is meant to follow, so the mesh alone
-    places the anchor)."""
+    region's longer side) whose predicted precision reaches :data:`PRECISION` (else the most
+    precise one); 0 when even that one is :data:`PLAIN` times less precise. A patch on an
+    edge or on faint texture still places the anchor across the edge and leaves the rest to
+    the mesh (:data:`MESH_SIGMA`)."""
     x0, y0, x1, y1 = region
     cap = max(min(largest, 0.5 * max(x1 - x0, y1 - y0)), 4.0)
     r = min(smallest, cap)
@@ -103,7 +127,7 @@ def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
     while r < cap and best[0] > PRECISION:
         r = min(r * 1.25, cap)
         best = min(best, (anchor_precision(template, anchor, r, region), r))
-    return float(best[1]) if best[0] <= 2 * PRECISION else 0.0
+    return float(best[1]) if best[0] <= PLAIN * PRECISION else 0.0
 
 
 def _basis(d: np.ndarray) -> np.ndarray:
@@ -124,6 +148,8 @@ class AnchorPatch:
         d = (self.P0 - self.a0) / r
         self.B = _basis(d)
         self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / 0.6 ** 2)
+        self.grid = _patch_grid(self.P0)
+        self.stride = float(max(1, int(r // 16)))
         self.idx, self.wts = mesh.barycentric(self.P0)
         sw = np.sqrt(self.window)[:, None]
         self._fit = np.linalg.pinv(self.B * sw) * sw.T  # (BASIS, N)
@@ -139,6 +165,12 @@ class AnchorPatch:
         self._crop = np.ascontiguousarray(t[cy0:cy1, cx0:cx1])
         self._crop_at = (cx0, cy0)
         self.T = self._templates(0.0, (1.0, 0.0))
+        from .cloth import clipped_map
+
+        yi, xi = (self.P0[:, 1] - cy0).astype(int), (self.P0[:, 0] - cx0).astype(int)
+        self.clipped = [clipped_map(self._crop, sg)[yi, xi].astype(np.float64)
+                        for sg in self.sigmas]
+        """Per level, the clipped fraction of each patch pixel on the first frame."""
         self.quadratic = quadratic
         self.coef = np.zeros((BASIS, 2))
         self.gain, self.bias = 1.0, 0.0
@@ -209,6 +241,7 @@ class AnchorPatch:
             d = np.asarray(motion, float)
         d = d / max(np.hypot(*d), 1e-9)
         saved = (self.coef.copy(), self.gain, self.bias, self.shade.copy())
+        saved_t = (self._smear, self.T)
         best = None
         for L in smears:
             self.coef, self.gain, self.bias, self.shade = saved
@@ -220,6 +253,7 @@ class AnchorPatch:
         self.accepted = best is not None
         if best is None:
             self.coef, self.gain, self.bias, self.shade = saved
+            self._smear, self.T = saved_t
             return False
         (_, self._smear, self.coef, self.gain, self.bias, self.shade, self.inliers, self.ncc,
          self.T) = best
@@ -232,9 +266,8 @@ class AnchorPatch:
         return A[:2].T
 
     def _refine(self, gray: np.ndarray, V, reset: bool) -> bool:
-        import cv2
 
-        from .cloth import _ncc, _sample
+        from .cloth import CLIP_TOLERANCE, _ncc, _sample, image_stack, mask_occluder
 
         if len(self.P0) < 25:
             return False
@@ -248,7 +281,7 @@ class AnchorPatch:
         uv = self.B[:, 1:3]
         h, w = gray.shape
         n = len(base)
-        for sig, T, iters in zip(self.sigmas, self.T, self.iterations):
+        for sig, T, iters, clipped in zip(self.sigmas, self.T, self.iterations, self.clipped):
             X = base + self.B @ coef
             m = int(3 * sig + 6)
             x0 = int(max(np.floor(X[:, 0].min()) - m, 0))
@@ -257,13 +290,8 @@ class AnchorPatch:
             y1 = int(min(np.ceil(X[:, 1].max()) + m + 1, h))
             if x1 - x0 < 8 or y1 - y0 < 8:
                 return False
-            roi = gray[y0:y1, x0:x1].astype(np.float32)
-            if sig > 0:
-                roi = cv2.GaussianBlur(roi, (0, 0), sig)
-            gx = cv2.Sobel(roi, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-            gy = cv2.Sobel(roi, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-            stack = cv2.merge([roi, gx, gy])
-            rh, rw = roi.shape
+            stack = image_stack(gray[y0:y1, x0:x1], sig)
+            rh, rw = stack.shape[:2]
             for _ in range(iters):
                 X = base + self.B @ coef - [x0, y0]
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
@@ -271,11 +299,15 @@ class AnchorPatch:
                     return False
                 smp = _sample(stack, X).astype(np.float64)
                 Iw, Ix, Iy = smp[:, 0], smp[:, 1], smp[:, 2]
+                valid &= np.abs(smp[:, 3] - clipped) < CLIP_TOLERANCE
+                if valid.sum() < 25:
+                    return False
                 r = Iw - ((a + uv @ shade) * T + b)
                 rv = r[valid]
                 sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
+                rho = mask_occluder(rho, (np.abs(r) >= c) & valid, self.grid, self.stride)
                 J = np.empty((n, 2 * BASIS + 4))
                 J[:, :BASIS] = Ix[:, None] * self.B
                 J[:, BASIS:2 * BASIS] = Iy[:, None] * self.B
@@ -287,13 +319,26 @@ class AnchorPatch:
                 g = Jw.T @ r
                 dmean = max(np.trace(Hm[:2 * BASIS, :2 * BASIS]) / (2 * BASIS), 1e-6)
                 reg = np.full(2 * BASIS + 4, 1e-4 * dmean)
+                # the mesh, where the patch's texture says nothing (a plain patch) or little
+                # (along an edge: directions the patch knows far less well than its best
+                # one are lifted to ANISOTROPY of it, towards the mesh)
+                floor = (sc / MESH_SIGMA) ** 2
+                prior = []
+                for ks in ((0,), (1, 2)):
+                    kk = list(ks) + [BASIS + k for k in ks]
+                    lam, vec = np.linalg.eigh(Hm[np.ix_(kk, kk)])
+                    lift = np.maximum(ANISOTROPY * lam[-1] - lam, 0.0) + floor
+                    prior.append((kk, (vec * lift) @ vec.T))
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
                 reg[2 * BASIS + 2:] = np.diag(Hm)[2 * BASIS + 2:] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
-                g[:2 * BASIS] += reg[:2 * BASIS] * np.r_[coef[:, 0], coef[:, 1]] * (
-                    np.r_[[0, 0, 0, 1, 1, 1], [0, 0, 0, 1, 1, 1]])
+                cvec = np.r_[coef[:, 0], coef[:, 1]]
+                g[:2 * BASIS] += reg[:2 * BASIS] * cvec
+                for kk, Pm in prior:
+                    Hm[np.ix_(kk, kk)] += Pm
+                    g[kk] += Pm @ cvec[kk]
                 g[2 * BASIS + 2:] += reg[2 * BASIS + 2:] * shade
                 try:
                     delta = -np.linalg.solve(Hm, g)
@@ -311,13 +356,16 @@ class AnchorPatch:
                     return False
                 if step < 0.005:
                     break
+        # agreement over the usable part of the patch (clipped pixels say nothing either way)
         wsum = (self.window * valid).sum()
-        self.inliers = float((rho > 0.25 * self.window).sum() / max(valid.sum(), 1))
         mk = rho > 0.25 * self.window
+        self.inliers = float((self.window * mk).sum() / max(wsum, 1e-9))
+        if wsum < 0.3 * self.window.sum():
+            self.inliers = 0.0
         self.ncc = _ncc(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
         self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
                            + 30.0 * (1.0 - self.inliers))
-        if wsum <= 0 or self.inliers < 0.5 or self.ncc < 0.8:
+        if wsum <= 0 or self.inliers < MIN_INLIERS or self.ncc < 0.8:
             return False
         if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
             return False

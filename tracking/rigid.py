@@ -335,6 +335,13 @@ class CylinderTracker:
         self.n_seed = max(len(self.img), 1)
 
     def step(self, frame) -> RigidResult:
+        """Track one more frame."""
+        from .blas import one_thread
+
+        with one_thread():
+            return self._step(frame)
+
+    def _step(self, frame) -> RigidResult:
         import cv2
 
         self.index += 1
