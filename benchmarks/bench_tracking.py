@@ -49,6 +49,7 @@ from jewel_mirror.tracking.homography import (  # noqa: E402
 )
 from jewel_mirror.tracking.peers import EccPatchTracker, LkPointTracker  # noqa: E402
 from jewel_mirror.tracking.synthetic import (  # noqa: E402
+    Occluder,
     Wrinkle,
     fast_motion,
     make_sequence,
@@ -82,6 +83,8 @@ def _blender(seed, image, push, wind):
 
 W1 = (Wrinkle((0.25, 0.0), 20, 16, 40, 4, 80), Wrinkle((-0.3, 0.3), 100, 14, 30, 3, 50))
 W2 = (Wrinkle((0.3, -0.2), 60, 14, 50, 3.5, 70), Wrinkle((0.1, 0.35), 150, 12, 35, 3, 45))
+W3 = (Wrinkle((0.15, 0.1), 110, 12, 45, 3.5, 60), Wrinkle((-0.2, -0.3), 35, 18, 60, 4, 100),
+      Wrinkle((0.45, 0.4), 160, 10, 25, 2.5, 40))
 # (name, split, what, builder): held-out rows were never run while parameters were chosen
 SEQUENCES = [
     ("sway+bend", "tuning", "astronaut 640x480, tilt/roll/zoom, bend 0.8 region, stretch",
@@ -108,25 +111,56 @@ SEQUENCES = [
      lambda n: make_sequence(640, 480, n, image="retina", noise=3.0, exposure=0.4, seed=8)),
     ("Blender cloth A", "tuning", "simulated cloth 480x360 (sphere push, wind), astronaut, lit",
      lambda n: _blender(0, "astronaut", 0.5, 60.0)()),
-    ("wave 0.35+occl.", "held-out", "rocket 640x480, wave 0.35 region 0-5 px, exposure, "
+    ("wave 0.35+occl.", "held-out (seen)", "rocket 640x480, wave 0.35 region 0-5 px, exposure, "
      "occluder",
      lambda n: make_sequence(640, 480, n, image="rocket", motion=wave_motion(5, speed=0.15),
                              wavelength=0.35, exposure=0.25, noise=1.5,
                              occluder=(n // 2, n // 2 + 30, False), seed=11)),
-    ("weave wrinkles", "held-out", "fine weave over astronaut 640x480, folds + wave 0.6",
+    ("weave wrinkles", "held-out (seen)", "fine weave over astronaut 640x480, folds + wave 0.6",
      lambda n: make_sequence(640, 480, n, image="weave:astronaut", motion=wave_motion(3),
                              wavelength=0.6, wrinkles=W2, seed=12)),
-    ("fast brick", "held-out", "brick 640x480, up to 12 px/frame, blur, exposure",
+    ("fast brick", "held-out (seen)", "brick 640x480, up to 12 px/frame, blur, exposure",
      lambda n: make_sequence(640, 480, n, image="brick", motion=fast_motion(12, period=50),
                              blur=1.0, exposure=0.2, seed=13)),
-    ("low moon wave", "held-out", "moon (low contrast) 640x480, wave 0.6 region 0-4 px",
+    ("low moon wave", "held-out (seen)", "moon (low contrast) 640x480, wave 0.6 region 0-4 px",
      lambda n: make_sequence(640, 480, n, image="moon", motion=wave_motion(4), wavelength=0.6,
                              noise=1.5, seed=14)),
-    ("stretch", "held-out", "camera 640x480, 10 % stretch, strong tilts",
+    ("stretch", "held-out (seen)", "camera 640x480, 10 % stretch, strong tilts",
      lambda n: make_sequence(640, 480, n, image="camera",
                              motion=smooth_motion(1.3, bend=2.0, stretch=0.1), seed=15)),
-    ("Blender cloth B", "held-out", "simulated cloth 480x360, coffee, harder push and wind",
+    ("Blender cloth B", "held-out (seen)", "simulated cloth 480x360, coffee, harder push and wind",
      lambda n: _blender(3, "coffee", 0.7, 90.0)()),
+    # written before the last choices of parameters and never run while they were made
+    ("tissue+hand", "held-out", "immunohistochemistry 640x480, wave 0.7 region 0-5 px, "
+     "exposure, noise 2, textured occluder (coins) crossing the anchor diagonally",
+     lambda n: make_sequence(640, 480, n, image="immunohistochemistry",
+                             motion=wave_motion(5, sway=1.2, speed=0.2), wavelength=0.7,
+                             noise=2.0, exposure=0.3,
+                             occluder=Occluder(n // 3, n // 3 + 40, (-1.6, -1.4), (1.4, 1.6),
+                                               0.4, "coins"), seed=21)),
+    ("page 720p+hand", "held-out", "printed page 1280x720, wave 0.4 region 0-4 px, noise 2, "
+     "a large flat occluder rising over the region's left half",
+     lambda n: make_sequence(1280, 720, n, image="page", motion=wave_motion(4, speed=0.1),
+                             wavelength=0.4, noise=2.0,
+                             occluder=Occluder(n // 2, n // 2 + 35, (-0.7, 2.0), (-0.7, -2.0),
+                                               0.55), seed=22)),
+    ("coins folds", "held-out", "coins 640x480, three shaded folds, stretch, sway",
+     lambda n: make_sequence(640, 480, n, image="coins", motion=smooth_motion(0.8, bend=1.5),
+                             wrinkles=W3, noise=1.5, seed=23)),
+    ("weave camera fast", "held-out", "fine weave over camera 640x480, up to 10 px/frame, "
+     "half-frame blur",
+     lambda n: make_sequence(640, 480, n, image="weave:camera",
+                             motion=fast_motion(10, period=60), blur=0.5, seed=24)),
+    ("low page wave", "held-out", "printed page at 10 % contrast 640x480, wave 0.45 region "
+     "0-3 px, noise 1.5",
+     lambda n: make_sequence(640, 480, n, image="low:page", motion=wave_motion(3, speed=0.16),
+                             wavelength=0.45, noise=1.5, seed=25)),
+    ("cell exposure", "held-out", "cell 640x480, gain +-35 %, noise 2.5, tilts and bend",
+     lambda n: make_sequence(640, 480, n, image="cell", noise=2.5, exposure=0.35,
+                             motion=smooth_motion(1.1, bend=2.5), seed=26)),
+    ("Blender cloth C", "held-out", "simulated cloth 480x360, immunohistochemistry, push "
+     "and wind of other strengths, another path",
+     lambda n: _blender(7, "immunohistochemistry", 0.6, 75.0)()),
 ]
 
 
@@ -272,9 +306,12 @@ def rigid_rows(n):
     rows = []
     cases = [("wrist 320x240", "tuning", dict(width=320, height=240)),
              ("wrist 640x480", "tuning", dict(width=640, height=480)),
-             ("wrist 640x480 r35 twist 35", "held-out",
+             ("wrist 640x480 r35 twist 35", "held-out (seen)",
               dict(width=640, height=480, radius=35.0, twist=35.0, tilt=12.0, noise=2.0,
-                   seed=9, depth=450.0))]
+                   seed=9, depth=450.0)),
+             ("wrist 480x360 r28 twist 30", "held-out",
+              dict(width=480, height=360, radius=28.0, twist=30.0, tilt=15.0, noise=2.5,
+                   seed=31, depth=380.0))]
     for name, split, kw in cases:
         s = make_cylinder_sequence(n_frames=n, **kw)
         for sil in (False, True):

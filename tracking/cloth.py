@@ -78,7 +78,11 @@ class TrackerOptions:
     levels: int = 3
     """Pyramid levels of the analysis-by-synthesis refinement (pixel strides finest * 2^l)."""
     finest_stride: int = 2
-    """Template pixel stride at the finest level (1 = every pixel)."""
+    """Template pixel stride at the finest level (1 = every pixel)..."""
+    max_samples: int = 10000
+    """...or larger, so that the finest level samples at most about this many pixels (a
+    large region in a large frame costs no more than a small one: the anchor's precision
+    comes from its own patch)."""
     iterations: tuple = (4, 3, 2, 2, 2)
     """Gauss-Newton iterations per level, coarsest first (truncated/padded to ``levels``)."""
     flow: str = "lk"
@@ -95,7 +99,12 @@ class TrackerOptions:
     """Smallest half side in pixels of the anchor's local refinement patch (:mod:`.local`);
     0 = off (the anchor is the mesh vertex)."""
     patch_radius_max: float = 32.0
-    """Largest half side: the patch grows up to it until its texture is rich enough."""
+    """Largest half side (at most half the region's longer side)."""
+    patch_ladder: float = 1.6
+    """Ratio between the radii of successive patches from ``patch_radius`` to
+    ``patch_radius_max``, the anchor taken from the largest that agrees with the smaller
+    (:class:`.local.PatchLadder`); 0 = one patch, the smallest radius whose texture predicts
+    enough precision (:func:`.local.choose_radius`)."""
     max_fold: float = 0.05
     """Fraction of flipped triangles above which the mesh is rebuilt from its homography."""
 
@@ -351,6 +360,9 @@ class ClothTracker:
         side = max(x1 - x0, y1 - y0)
         spacing = self.opt.spacing or max(side / max(self.opt.cells, 1), 2.0)
         self.mesh = Mesh(region, anchor, spacing, g.shape)
+        area = (x1 - x0) * (y1 - y0)
+        self._stride = max(int(self.opt.finest_stride),
+                           int(np.ceil(np.sqrt(area / max(self.opt.max_samples, 1)))), 1)
         self.noise = noise_level(g, region)
         snr = vertex_texture(g, self.mesh.V0, LK_WINDOW, self.noise)
         self._texture = np.clip((snr - 1.5) / 3.0, 0.0, 1.0) ** 2
@@ -373,11 +385,14 @@ class ClothTracker:
         self._orb = None
         self.patch = None
         if self.opt.patch_radius > 0:
-            from .local import AnchorPatch, choose_radius
+            from .local import AnchorPatch, PatchLadder, choose_radius, radius_ladder
 
-            r = choose_radius(g, anchor, region, self.opt.patch_radius,
-                              max(self.opt.patch_radius, self.opt.patch_radius_max))
-            if r > 0:
+            largest = max(self.opt.patch_radius, self.opt.patch_radius_max)
+            r = choose_radius(g, anchor, region, self.opt.patch_radius, largest)
+            radii = radius_ladder(self.opt.patch_radius, largest, region, self.opt.patch_ladder)
+            if r > 0 and len(radii) > 1:
+                self.patch = PatchLadder(g, anchor, radii, region, self.mesh)
+            elif r > 0:
                 self.patch = AnchorPatch(g, anchor, r, region, self.mesh)
         self.first = self._result(0, 1.0, note="first frame")
 
@@ -573,7 +588,7 @@ class ClothTracker:
         beta = 0.5
         out = []
         for lev in range(self.opt.levels):
-            st = self.opt.finest_stride * 2 ** lev
+            st = self._stride * 2 ** lev
             if q < 1:
                 st = max(st, int(np.floor(1.0 / q)) * 2 ** lev)
             sig_i = 0.0 if st * q <= 1.0 else 0.5 * st * q

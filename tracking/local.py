@@ -29,6 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 BASIS = 6
+WINDOW = 0.6
+"""Standard deviation of the patch's Gaussian window, as a fraction of its radius."""
 MAX_SMEAR = 24
 """Longest motion blur (pixels) a template is smeared by."""
 MIN_SCALE, MAX_SCALE = 0.6, 1.7
@@ -44,6 +46,16 @@ ANISOTROPY = 0.02
 """The prior towards the mesh is at least this fraction of the patch's strongest information
 (translation, and linear terms): a direction the patch knows 50 times less well than its best
 one is shared with the mesh."""
+HOLD = 1.0
+SHADE = 1.0
+MISFIT = 0.1
+"""A larger patch is taken when its warp leaves at most this much more residual (relative)
+over the smallest patch's pixels than the smallest patch's own warp..."""
+MISFIT_FLOOR = 0.5
+"""...plus this (grey levels squared)."""
+BLUR_RATIO = 3.0
+"""A patch is a candidate under motion blur when its radius is at least this many times the
+length of the smear."""
 MIN_INLIERS = 0.6
 """Smallest window-weighted fraction of the patch that must agree with the first frame for the
 correction to be taken (an occluder over the rest)."""
@@ -66,13 +78,18 @@ def _gradients(img: np.ndarray, sigma: float):
     return f, gx, gy
 
 
+def patch_stride(radius: float) -> int:
+    """Pixel stride of a patch of ``radius``: at most 33 samples a side."""
+    return max(1, int(np.ceil((2 * float(radius) + 1) / 33.0)))
+
+
 def _patch_pixels(shape, anchor, radius, region):
-    """Integer pixels of the patch inside the frame and the region; every pixel up to a
-    radius of 16, then every second, third... (about 33 x 33 samples at most)."""
+    """Integer pixels of the patch inside the frame and the region, :func:`patch_stride`
+    apart (33 x 33 samples at most)."""
     h, w = shape
     ax, ay = float(anchor[0]), float(anchor[1])
     x0, y0, x1, y1 = region
-    st = max(1, int(radius // 16))
+    st = patch_stride(radius)
     xs = np.arange(np.ceil(max(ax - radius, x0, 0)), np.floor(min(ax + radius, x1, w - 1)) + 1, st)
     ys = np.arange(np.ceil(max(ay - radius, y0, 0)), np.floor(min(ay + radius, y1, h - 1)) + 1, st)
     px, py = np.meshgrid(xs, ys)
@@ -95,7 +112,7 @@ def anchor_precision(template: np.ndarray, anchor, radius: float, region,
     yi, xi = P[:, 1].astype(int), P[:, 0].astype(int)
     d = (P - np.asarray(anchor, float)) / radius
     B = _basis(d)
-    w = np.exp(-0.5 * (d ** 2).sum(1) / 0.6 ** 2)
+    w = np.exp(-0.5 * (d ** 2).sum(1) / WINDOW ** 2)
     Ix, Iy, T = gx[yi, xi].astype(float), gy[yi, xi].astype(float), f[yi, xi].astype(float)
     J = np.c_[Ix[:, None] * B, Iy[:, None] * B, -T, -np.ones_like(T), -T[:, None] * B[:, 1:3]]
     Hm = (J * w[:, None]).T @ J
@@ -130,6 +147,26 @@ def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
     return float(best[1]) if best[0] <= PLAIN * PRECISION else 0.0
 
 
+def radius_ladder(smallest: float, largest: float, region, ratio: float) -> list:
+    """Radii from ``smallest`` to ``largest`` (at most half the region's longer side) in
+    steps of ``ratio``, the last one the largest; one radius when ``ratio`` is at most 1."""
+    x0, y0, x1, y1 = region
+    cap = max(min(largest, 0.5 * max(x1 - x0, y1 - y0)), 4.0)
+    r = min(smallest, cap)
+    if not ratio > 1.0:
+        return [r]
+    out = [r]
+    while out[-1] * ratio < cap * 1.1:
+        out.append(min(out[-1] * ratio, cap))
+    if out[-1] < cap:
+        out[-1] = cap
+    return out
+
+
+_TRANSLATION = [0, BASIS]
+_LINEAR = [1, 2, BASIS + 1, BASIS + 2]
+
+
 def _basis(d: np.ndarray) -> np.ndarray:
     u, v = d[:, 0], d[:, 1]
     return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
@@ -147,9 +184,9 @@ class AnchorPatch:
         self.radius = r
         d = (self.P0 - self.a0) / r
         self.B = _basis(d)
-        self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / 0.6 ** 2)
+        self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / WINDOW ** 2)
         self.grid = _patch_grid(self.P0)
-        self.stride = float(max(1, int(r // 16)))
+        self.stride = float(patch_stride(r))
         self.idx, self.wts = mesh.barycentric(self.P0)
         sw = np.sqrt(self.window)[:, None]
         self._fit = np.linalg.pinv(self.B * sw) * sw.T  # (BASIS, N)
@@ -180,6 +217,9 @@ class AnchorPatch:
         self.accepted = False
         self._smear = 0.0
         self._cost = np.inf
+        self.spread = np.full(2, np.inf)
+        """Standard deviation (pixels, x and y) of the last accepted anchor."""
+        self._scale = 2.0
 
     def _templates(self, length: float, direction) -> list:
         """Template samples per level, smeared by a motion of ``length`` pixels along
@@ -249,14 +289,14 @@ class AnchorPatch:
             ok = self._refine(gray, V, reset) or (not reset and self._refine(gray, V, True))
             if ok and (best is None or self._cost < best[0]):
                 best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.shade,
-                        self.inliers, self.ncc, self.T)
+                        self.inliers, self.ncc, self.T, self.spread)
         self.accepted = best is not None
         if best is None:
             self.coef, self.gain, self.bias, self.shade = saved
             self._smear, self.T = saved_t
             return False
         (_, self._smear, self.coef, self.gain, self.bias, self.shade, self.inliers, self.ncc,
-         self.T) = best
+         self.T, self.spread) = best
         return True
 
     def local_jacobian(self, V) -> np.ndarray:
@@ -276,6 +316,7 @@ class AnchorPatch:
             return False
         base = self.base(V)
         coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
+        c_last = np.r_[coef[:, 0], coef[:, 1]] * HOLD
         a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
         shade = np.zeros(2) if reset else self.shade.copy()
         uv = self.B[:, 1:3]
@@ -292,6 +333,7 @@ class AnchorPatch:
                 return False
             stack = image_stack(gray[y0:y1, x0:x1], sig)
             rh, rw = stack.shape[:2]
+            prior = None
             for _ in range(iters):
                 X = base + self.B @ coef - [x0, y0]
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
@@ -322,23 +364,24 @@ class AnchorPatch:
                 # the mesh, where the patch's texture says nothing (a plain patch) or little
                 # (along an edge: directions the patch knows far less well than its best
                 # one are lifted to ANISOTROPY of it, towards the mesh)
-                floor = (sc / MESH_SIGMA) ** 2
-                prior = []
-                for ks in ((0,), (1, 2)):
-                    kk = list(ks) + [BASIS + k for k in ks]
-                    lam, vec = np.linalg.eigh(Hm[np.ix_(kk, kk)])
-                    lift = np.maximum(ANISOTROPY * lam[-1] - lam, 0.0) + floor
-                    prior.append((kk, (vec * lift) @ vec.T))
+                if prior is None:  # once per level: the patch's information changes little
+                    floor = (sc / MESH_SIGMA) ** 2
+                    prior = []
+                    for kk in _TRANSLATION, _LINEAR:
+                        lam, vec = np.linalg.eigh(Hm[np.ix_(kk, kk)])
+                        lift = np.maximum(ANISOTROPY * lam[-1] - lam, 0.0)
+                        prior.append((np.ix_(kk, kk), kk, (vec * lift) @ vec.T,
+                                      floor * np.eye(len(kk))))
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
-                reg[2 * BASIS + 2:] = np.diag(Hm)[2 * BASIS + 2:] + 1e-9
+                reg[2 * BASIS + 2:] = SHADE * np.diag(Hm)[2 * BASIS + 2:] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
                 cvec = np.r_[coef[:, 0], coef[:, 1]]
                 g[:2 * BASIS] += reg[:2 * BASIS] * cvec
-                for kk, Pm in prior:
-                    Hm[np.ix_(kk, kk)] += Pm
-                    g[kk] += Pm @ cvec[kk]
+                for ix, kk, Pm, Pf in prior:
+                    Hm[ix] += Pm + Pf
+                    g[kk] += Pm @ (cvec[kk] - c_last[kk]) + Pf @ cvec[kk]
                 g[2 * BASIS + 2:] += reg[2 * BASIS + 2:] * shade
                 try:
                     delta = -np.linalg.solve(Hm, g)
@@ -369,11 +412,51 @@ class AnchorPatch:
             return False
         if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
             return False
+        # standard deviation of the anchor (x, y): the weighted least squares' sandwich
+        # covariance at the residuals' scale
+        try:
+            Hi = np.linalg.inv(Hm)
+        except np.linalg.LinAlgError:
+            return False
+        cov = sc * sc * (Hi @ ((J * (rho * rho)[:, None]).T @ J) @ Hi)
+        self.spread = np.sqrt(np.maximum(np.diag(cov)[_TRANSLATION], 0.0))
+        self._scale = sc
         self.coef, self.gain, self.bias, self.shade = coef, a, b, shade
         return True
 
     def anchor(self, V) -> np.ndarray:
         return self.mesh_coef(V)[0] + self.coef[0]
+
+    def predict(self, P, V):
+        """Where this patch's warp puts first-frame points ``P`` (N, 2), and its gain there."""
+        Bp = _basis((np.asarray(P, float) - self.a0) / self.radius)
+        return Bp @ (self.mesh_coef(V) + self.coef), self.gain + Bp[:, 1:3] @ self.shade
+
+    def misfit(self, gray: np.ndarray, V, other: AnchorPatch) -> float:
+        """Mean robust residual (grey levels squared) of ``other``'s warp over this patch's
+        pixels and window, at the finest level: how well another patch's answer explains
+        the anchor's immediate surroundings."""
+        import cv2
+
+        from .cloth import _sample
+
+        X, gain = other.predict(self.P0, V)
+        sig = self.sigmas[-1]
+        m = int(3 * sig + 3)
+        h, w = gray.shape
+        x0, y0 = int(max(np.floor(X[:, 0].min()) - m, 0)), int(max(np.floor(X[:, 1].min()) - m, 0))
+        x1 = int(min(np.ceil(X[:, 0].max()) + m + 1, w))
+        y1 = int(min(np.ceil(X[:, 1].max()) + m + 1, h))
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return float("inf")
+        roi = gray[y0:y1, x0:x1].astype(np.float32)
+        if sig > 0:
+            roi = cv2.GaussianBlur(roi, (0, 0), sig)
+        Iw = _sample(roi, X - [x0, y0]).ravel().astype(np.float64)
+        r = Iw - (gain * self.T[-1] + other.bias)
+        c = 4.685 * max(self._scale, 1.5)
+        rho = np.minimum(r * r, c * c) * self.window
+        return float(rho.sum() / max(self.window.sum(), 1e-9))
 
     def local_points(self, V, k: int = 5):
         """A ``k x k`` grid over the patch: first-frame points and their current positions
@@ -383,3 +466,53 @@ class AnchorPatch:
         d = np.c_[gx.ravel(), gy.ravel()] * 0.7
         P = self.a0 + d * self.radius
         return P, _basis(d) @ (self.mesh_coef(V) + self.coef)
+
+
+class PatchLadder:
+    """Patches of several radii around the anchor, each refined on its own; the anchor is
+    taken from the largest one that explains the anchor's immediate surroundings (the
+    smallest patch's pixels) about as well as the smallest one does. A larger patch is less
+    noisy; where the cloth bends or folds within it, or where a periodic weave lets it slip,
+    its quadratic warp no longer fits the middle, and a smaller one is taken, frame by frame.
+    Under motion blur a patch must be several times larger than the smear to place the
+    anchor along the motion (:data:`BLUR_RATIO`); smaller ones are not candidates. Same
+    interface as :class:`AnchorPatch`."""
+
+    def __init__(self, template: np.ndarray, anchor, radii, region, mesh):
+        self.patches = [AnchorPatch(template, anchor, r, region, mesh) for r in sorted(radii)]
+        self.chosen = self.patches[-1]
+        self.accepted = False
+
+    @property
+    def radius(self) -> float:
+        return self.chosen.radius
+
+    @property
+    def inliers(self) -> float:
+        return self.chosen.inliers
+
+    @property
+    def ncc(self) -> float:
+        return self.chosen.ncc
+
+    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None) -> bool:
+        ok = [p.refine(gray, V, reset=reset, motion=motion) for p in self.patches]
+        good = [p for p, o in zip(self.patches, ok) if o]
+        self.accepted = bool(good)
+        if not good:
+            return False
+        sharp = [p for p in good if p.radius >= BLUR_RATIO * p._smear] or good[-1:]
+        ref = sharp[0]
+        base = ref.misfit(gray, V, ref)
+        chosen = ref
+        for p in sharp[1:]:
+            if ref.misfit(gray, V, p) <= (1.0 + MISFIT) * base + MISFIT_FLOOR:
+                chosen = p
+        self.chosen = chosen
+        return True
+
+    def anchor(self, V) -> np.ndarray:
+        return self.chosen.anchor(V)
+
+    def local_points(self, V, k: int = 5):
+        return self.chosen.local_points(V, k)

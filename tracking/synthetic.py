@@ -18,8 +18,8 @@ deformations far shorter than the region. Textures (:func:`texture`): scikit-ima
 photographs, fine natural textures (``brick``, ``grass``, ``gravel``), a procedural fine weave
 over a faint photograph (``weave:NAME``), a low-contrast photograph (``low:NAME``) and a flat
 grey (``flat``, nothing to track). Nuisances on top: camera noise, an exposure (gain/offset)
-drift, motion blur (average of sub-frame renders), a passing occluder, black frames and a cut
-to another scene.
+drift, motion blur (average of sub-frame renders), a passing occluder (flat or textured, on
+any straight path: :class:`Occluder`), black frames and a cut to another scene.
 """
 
 from __future__ import annotations
@@ -58,6 +58,22 @@ class Wrinkle:
     period: float = 90.0
     shading: float = 0.15
     """Relative brightness change per unit slope of the fold (light from one side)."""
+
+
+@dataclass(frozen=True)
+class Occluder:
+    """A hand-like disc passing in front of the cloth from frame ``first`` to ``last``: its
+    centre moves in a straight line from ``start`` to ``end`` (fractions of the region's half
+    sides, (0, 0) = the region's centre, (1, 1) = its bottom-right corner), its radius is
+    ``radius`` times the region's height; flat skin colour, or (``texture``, an image name
+    of :func:`texture`) a texture of its own that moves with it."""
+
+    first: int
+    last: int
+    start: tuple = (-1.5, 0.6)
+    end: tuple = (1.5, 0.6)
+    radius: float = 0.35
+    texture: str | None = None
 
 
 @dataclass(frozen=True)
@@ -256,8 +272,8 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
     ``exposure``: amplitude of the relative gain drift (0.3 -> gain in [0.7, 1.3]) plus a
     proportional offset; ``blur``: exposure time in frames for motion blur (0 = none);
     ``occluder``: ``(first, last, full)`` frames during which a textureless hand-like disc
-    crosses the region (``full=True``: covers the whole region); ``black_frames``: indices
-    rendered black.
+    crosses the region (``full=True``: covers the whole region), or an :class:`Occluder`;
+    ``black_frames``: indices rendered black.
     """
     import cv2
 
@@ -347,7 +363,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
             img = img * (1.0 + fold_terms(u, t)[1])[..., None]
         return img
 
-    other = None
+    other = hand = None
     if cut:
         other = texture(cut_image, width, height, margin).astype(np.float32)
 
@@ -364,7 +380,22 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
             M = np.float32([[1, 0, sx], [0, 1, off[1] * 0.5]])
             img = cv2.warpAffine(other, M, (width, height), flags=cv2.WARP_INVERSE_MAP)
             visible = False
-        if occluder and occluder[0] <= i <= occluder[1]:
+        if isinstance(occluder, Occluder) and occluder.first <= i <= occluder.last:
+            s = (i - occluder.first) / max(occluder.last - occluder.first, 1)
+            f = np.asarray(occluder.start) + s * (np.asarray(occluder.end) - np.asarray(occluder.start))
+            cx, cy = cx_r + f[0] * rw_, cy_r + f[1] * rh_
+            rad = occluder.radius * (region[3] - region[1])
+            mask = ((xs - cx) ** 2 + (ys - cy) ** 2) < rad ** 2
+            if occluder.texture:
+                if hand is None:
+                    hand = texture(occluder.texture, width, height, 0.0).astype(np.float32)
+                hx = np.clip(xs[mask] - cx + width / 2, 0, width - 1).astype(int)
+                hy = np.clip(ys[mask] - cy + height / 2, 0, height - 1).astype(int)
+                img[mask] = hand[hy, hx]
+            else:
+                img[mask] = (150, 170, 200)
+            visible = (a[0] - cx) ** 2 + (a[1] - cy) ** 2 >= rad ** 2
+        elif occluder and not isinstance(occluder, Occluder) and occluder[0] <= i <= occluder[1]:
             s = (i - occluder[0]) / max(occluder[1] - occluder[0], 1)
             if occluder[2]:
                 x0r, y0r, x1r, y1r = region
