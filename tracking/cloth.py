@@ -83,7 +83,7 @@ class TrackerOptions:
     """...or larger, so that the finest level samples at most about this many pixels (a
     large region in a large frame costs no more than a small one: the anchor's precision
     comes from its own patch)."""
-    iterations: tuple = (4, 3, 2, 2, 2)
+    iterations: tuple = (3, 2, 2, 2, 2)
     """Gauss-Newton iterations per level, coarsest first (truncated/padded to ``levels``)."""
     flow: str = "lk"
     """Prediction: ``lk`` (pyramidal LK on vertices), ``dis``, ``farneback`` or ``none``."""
@@ -620,7 +620,7 @@ class ClothTracker:
             stack = image_stack(g[y0:y1, x0:x1], lev.sigma)
             rh, rw = stack.shape[:2]
             last = li == len(self.levels) - 1
-            rho = None
+            rho = sc = None
             for _ in range(iters[li]):
                 P = lev.B @ V - [x0, y0]
                 inside = (P[:, 0] >= 0) & (P[:, 0] <= rw - 1) & (P[:, 1] >= 0) & (P[:, 1] <= rh - 1)
@@ -633,7 +633,8 @@ class ClothTracker:
                     break
                 T = lev.T
                 r = Iw - (a * T + b)
-                sc = max(1.4826 * np.median(np.abs(r[valid] - np.median(r[valid]))), 2.0)
+                if sc is None:  # the residuals' scale, once per level
+                    sc = max(1.4826 * np.median(np.abs(r[valid] - np.median(r[valid]))), 2.0)
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid
                 rho = mask_occluder(rho, (np.abs(r) >= c) & valid, lev.grid, lev.stride)
@@ -678,10 +679,11 @@ class ClothTracker:
         Hm = np.zeros((m, m))
         Hm[:n, :n], Hm[:n, n:2 * n], Hm[n:2 * n, n:2 * n] = Hxx, Hxy, Hyy
         Hm[n:2 * n, :n] = Hxy.T
-        Hm[:2 * n, 2 * n], Hm[:2 * n, 2 * n + 1] = np.r_[Hxa, Hya], np.r_[Hxb, Hyb]
+        Hm[:n, 2 * n], Hm[n:2 * n, 2 * n] = Hxa, Hya
+        Hm[:n, 2 * n + 1], Hm[n:2 * n, 2 * n + 1] = Hxb, Hyb
         Hm[2 * n, :2 * n], Hm[2 * n + 1, :2 * n] = Hm[:2 * n, 2 * n], Hm[:2 * n, 2 * n + 1]
         Hm[2 * n:, 2 * n:] = [[Haa, Hab], [Hab, Hbb]]
-        gvec = np.r_[gxv, gyv, ga, gb]
+        gvec = np.concatenate([gxv, gyv, [ga, gb]])
         dmean = max(np.trace(Hm[:2 * n, :2 * n]) / (2 * n), 1e-6)
         # second differences shrink with the spacing h as h^2 and their count grows as 1/h^2:
         # scaling by (cells/8)^4 keeps the prior's strength independent of the mesh resolution
@@ -710,7 +712,7 @@ class ClothTracker:
                                  check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return np.full((n, 2), np.nan), np.nan, np.nan
-        return np.c_[d[:n], d[n:2 * n]], d[2 * n], d[2 * n + 1]
+        return d[:2 * n].reshape(2, n).T, d[2 * n], d[2 * n + 1]
 
     def _score(self, g, V):
         """Inlier fraction and NCC of the synthetic frame at ``V`` (without refining)."""

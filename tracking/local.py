@@ -165,6 +165,7 @@ def radius_ladder(smallest: float, largest: float, region, ratio: float) -> list
 
 _TRANSLATION = [0, BASIS]
 _LINEAR = [1, 2, BASIS + 1, BASIS + 2]
+_IX_T, _IX_L = np.ix_(_TRANSLATION, _TRANSLATION), np.ix_(_LINEAR, _LINEAR)
 
 
 def _basis(d: np.ndarray) -> np.ndarray:
@@ -220,6 +221,7 @@ class AnchorPatch:
         self.spread = np.full(2, np.inf)
         """Standard deviation (pixels, x and y) of the last accepted anchor."""
         self._scale = 2.0
+        self._starved = False
 
     def _templates(self, length: float, direction) -> list:
         """Template samples per level, smeared by a motion of ``length`` pixels along
@@ -256,23 +258,29 @@ class AnchorPatch:
         det = abs(np.linalg.det(self.local_jacobian(V)))
         return float(np.sqrt(det)) if np.isfinite(det) else 0.0
 
-    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None) -> bool:
+    def _attempt(self, gray: np.ndarray, V, reset: bool) -> bool:
+        """One refinement; a failed start from the last correction is retried from the mesh
+        alone, unless it failed for want of usable pixels."""
+        return self._refine(gray, V, reset) or (
+            not reset and not self._starved and self._refine(gray, V, True))
+
+    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None,
+               smears=None) -> bool:
         """Refine the correction against ``gray`` (uint8 or float grey frame) for the mesh
         ``V``; True when accepted (then :attr:`coef` holds it), False to keep the last one.
-        A failed start from the last correction is retried from the mesh alone. ``motion``:
-        the anchor's image motion since the previous frame; above 2 pixels the template is
-        also tried smeared along it by half and by all of it (motion blur), and the best
-        agreement wins."""
-        smears = [0.0]
-        if motion is not None and np.all(np.isfinite(motion)):
-            speed = float(np.hypot(*motion))
-            if speed > 2.0:
-                smears += [min(0.5 * speed, MAX_SMEAR), min(speed, MAX_SMEAR)]
-        if len(smears) == 1:
+        ``motion``: the anchor's image motion since the previous frame; above 2 pixels the
+        template is also tried smeared along it by half and by all of it (motion blur), and
+        the best agreement wins; ``smears`` (pixels) replaces those lengths."""
+        if smears is None:
+            smears = [0.0]
+            if motion is not None and np.all(np.isfinite(motion)):
+                speed = float(np.hypot(*motion))
+                if speed > 2.0:
+                    smears += [min(0.5 * speed, MAX_SMEAR), min(speed, MAX_SMEAR)]
+        if list(smears) == [0.0] or motion is None or not np.all(np.isfinite(motion)):
             self.T = self._templates(0.0, (1.0, 0.0)) if self._smear else self.T
             self._smear = 0.0
-            self.accepted = self._refine(gray, V, reset) or (
-                not reset and self._refine(gray, V, True))
+            self.accepted = self._attempt(gray, V, reset)
             return self.accepted
         J = self.local_jacobian(V)
         try:
@@ -286,7 +294,7 @@ class AnchorPatch:
         for L in smears:
             self.coef, self.gain, self.bias, self.shade = saved
             self.T = self._templates(L / max(np.sqrt(abs(np.linalg.det(J))), 1e-3), d)
-            ok = self._refine(gray, V, reset) or (not reset and self._refine(gray, V, True))
+            ok = self._attempt(gray, V, reset)
             if ok and (best is None or self._cost < best[0]):
                 best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.shade,
                         self.inliers, self.ncc, self.T, self.spread)
@@ -309,6 +317,7 @@ class AnchorPatch:
 
         from .cloth import CLIP_TOLERANCE, _ncc, _sample, image_stack, mask_occluder
 
+        self._starved = True
         if len(self.P0) < 25:
             return False
         s = self.local_scale(V)
@@ -316,7 +325,7 @@ class AnchorPatch:
             return False
         base = self.base(V)
         coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
-        c_last = np.r_[coef[:, 0], coef[:, 1]] * HOLD
+        c_last = coef.T.ravel() * HOLD
         a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
         shade = np.zeros(2) if reset else self.shade.copy()
         uv = self.B[:, 1:3]
@@ -333,7 +342,7 @@ class AnchorPatch:
                 return False
             stack = image_stack(gray[y0:y1, x0:x1], sig)
             rh, rw = stack.shape[:2]
-            prior = None
+            prior = sc = None
             for _ in range(iters):
                 X = base + self.B @ coef - [x0, y0]
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
@@ -344,9 +353,11 @@ class AnchorPatch:
                 valid &= np.abs(smp[:, 3] - clipped) < CLIP_TOLERANCE
                 if valid.sum() < 25:
                     return False
+                self._starved = False
                 r = Iw - ((a + uv @ shade) * T + b)
-                rv = r[valid]
-                sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
+                if sc is None:  # the residuals' scale, once per level
+                    rv = r[valid]
+                    sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
                 rho = mask_occluder(rho, (np.abs(r) >= c) & valid, self.grid, self.stride)
@@ -367,17 +378,16 @@ class AnchorPatch:
                 if prior is None:  # once per level: the patch's information changes little
                     floor = (sc / MESH_SIGMA) ** 2
                     prior = []
-                    for kk in _TRANSLATION, _LINEAR:
-                        lam, vec = np.linalg.eigh(Hm[np.ix_(kk, kk)])
+                    for kk, ix in (_TRANSLATION, _IX_T), (_LINEAR, _IX_L):
+                        lam, vec = np.linalg.eigh(Hm[ix])
                         lift = np.maximum(ANISOTROPY * lam[-1] - lam, 0.0)
-                        prior.append((np.ix_(kk, kk), kk, (vec * lift) @ vec.T,
-                                      floor * np.eye(len(kk))))
+                        prior.append((ix, kk, (vec * lift) @ vec.T, floor * np.eye(len(kk))))
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
                 reg[2 * BASIS + 2:] = SHADE * np.diag(Hm)[2 * BASIS + 2:] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
-                cvec = np.r_[coef[:, 0], coef[:, 1]]
+                cvec = coef.T.ravel()
                 g[:2 * BASIS] += reg[:2 * BASIS] * cvec
                 for ix, kk, Pm, Pf in prior:
                     Hm[ix] += Pm + Pf
@@ -392,7 +402,7 @@ class AnchorPatch:
                 step = np.abs(delta[:2 * BASIS]).max()
                 if step > 0.5 * self.radius:
                     delta *= 0.5 * self.radius / step
-                coef = coef + np.c_[delta[:BASIS], delta[BASIS:2 * BASIS]]
+                coef = coef + delta[:2 * BASIS].reshape(2, BASIS).T
                 a, b = a + delta[2 * BASIS], b + delta[2 * BASIS + 1]
                 shade = np.clip(shade + delta[2 * BASIS + 2:], -0.5 * a, 0.5 * a)
                 if not (0.2 < a < 5):
@@ -405,6 +415,7 @@ class AnchorPatch:
         self.inliers = float((self.window * mk).sum() / max(wsum, 1e-9))
         if wsum < 0.3 * self.window.sum():
             self.inliers = 0.0
+            self._starved = True
         self.ncc = _ncc(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
         self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
                            + 30.0 * (1.0 - self.inliers))
@@ -496,7 +507,12 @@ class PatchLadder:
         return self.chosen.ncc
 
     def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None) -> bool:
-        ok = [p.refine(gray, V, reset=reset, motion=motion) for p in self.patches]
+        # the largest patch finds the motion blur's length, the others take it
+        big = self.patches[-1]
+        ok_big = big.refine(gray, V, reset=reset, motion=motion)
+        smears = [big._smear] if ok_big else None
+        ok = [p.refine(gray, V, reset=reset, motion=motion, smears=smears)
+              for p in self.patches[:-1]] + [ok_big]
         good = [p for p, o in zip(self.patches, ok) if o]
         self.accepted = bool(good)
         if not good:
