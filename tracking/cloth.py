@@ -89,7 +89,7 @@ class TrackerOptions:
     """Prediction: ``lk`` (pyramidal LK on vertices), ``dis``, ``farneback`` or ``none``."""
     flow_levels: int = 3
     analysis_by_synthesis: bool = True
-    smoothness: float = 0.05
+    smoothness: float = 0.01
     """Weight of the second-difference prior relative to the mean data term per vertex."""
     min_inliers: float = 0.35
     min_ncc: float = 0.6

@@ -5,23 +5,34 @@ cloth mesh, matched again to the current frame with a warp of its own.
 The mesh (:mod:`.cloth`) follows the cloth as a whole; its smoothness prior and its cell size
 keep it from following a bend or a fold shorter than a few cells, so on its own the anchor
 would follow the sway and not the bend. Here a square patch of the first frame around the
-anchor (``2 * radius + 1`` pixels a side, every pixel, a Gaussian window) is mapped by
+anchor (``2 * radius + 1`` pixels a side, at most 33 samples a side, a Gaussian window) is
+mapped by
 
     x(p) = M(p) + sum_k c_k b_k((p - a0) / radius),   b = [1, u, v, u^2, u v, v^2]
 
 where ``M`` is the current mesh warp (itself smoothed over the patch into the same quadratic
 basis, so that its kinks between triangles do not bias the patch) and the 12 coefficients
 ``c`` (a quadratic displacement field per axis) are estimated by robust Gauss-Newton (Tukey
-weights from the MAD of the residuals) against the first frame, with a gain, a gain gradient
-across the patch and an offset of the patch's own (the local shading of a fold). Because the
-basis holds no prior towards the mesh, nothing pulls the anchor back to the global motion;
-because the reference is the first frame, nothing accumulates. The coefficients carry over
-from frame to frame (a travelling bend moves little between frames). The anchor is
-``x(a0)``; the local affine part gives the orientation its local in-plane motion (:meth:`AnchorPatch.local_points`).
+weights from the MAD of the residuals; solid groups of rejected pixels masked with their rim,
+as an occluder; saturated highlights left out where the exposure changed them) against the
+first frame, with a gain, a gain gradient across the patch and an offset of the patch's own
+(the local shading of a fold). The prior on ``c`` is weak: a standard deviation of
+:data:`MESH_SIGMA` pixels towards the mesh, orders of magnitude below the data wherever the
+patch has texture, so nothing pulls the anchor back to the global motion; along an edge (a
+direction the patch knows :data:`ANISOTROPY` times less well than its best one) the last
+correction holds. Because the reference is the first frame, nothing accumulates. The
+coefficients carry over from frame to frame (a travelling bend moves little between frames).
+The anchor is ``x(a0)``; the local affine part gives the orientation its local in-plane
+motion (:meth:`AnchorPatch.local_points`).
+
+No single size suits every cloth: a larger patch averages more noise away, a smaller one is
+not bent by a fold inside the larger one nor lets a fine weave slip by a thread.
+:class:`PatchLadder` refines patches of several radii and takes, frame by frame, the largest
+whose warp explains the smallest one's pixels about as well as the smallest one does.
 
 The refinement is refused (the mesh's anchor plus the last correction is used) when the patch
-is mostly occluded, when the patch's match is poor, or when the cloth's scale has changed so
-much that a fixed-size patch no longer fits it.
+is mostly occluded or saturated, when its match is poor, or when the cloth's scale has changed
+so much that a fixed-size patch no longer fits it.
 """
 
 from __future__ import annotations
@@ -43,11 +54,12 @@ the patch's own texture does not determine a direction (an edge, a plain patch, 
 by an occluder) the anchor stays with the mesh; where it does, the data outweigh it by orders
 of magnitude."""
 ANISOTROPY = 0.02
-"""The prior towards the mesh is at least this fraction of the patch's strongest information
-(translation, and linear terms): a direction the patch knows 50 times less well than its best
-one is shared with the mesh."""
-HOLD = 1.0
-SHADE = 1.0
+"""Directions of the translation (and of the linear terms) that the patch's texture fixes
+less than this fraction as well as its best one (along an edge) are held, in proportion, at
+the last frame's correction: they would otherwise wander with the noise and the exposure."""
+SPAN = 4.0
+"""The smallest patch of a ladder spans at least this many correlation lengths of its
+texture (:func:`correlation_length`) in radius."""
 MISFIT = 0.1
 """A larger patch is taken when its warp leaves at most this much more residual (relative)
 over the smallest patch's pixels than the smallest patch's own warp..."""
@@ -145,6 +157,25 @@ def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
         r = min(r * 1.25, cap)
         best = min(best, (anchor_precision(template, anchor, r, region), r))
     return float(best[1]) if best[0] <= PLAIN * PRECISION else 0.0
+
+
+def correlation_length(template: np.ndarray, anchor, radius: float = 16.0) -> float:
+    """Correlation length (pixels) of the texture around ``anchor``: the ratio of its
+    standard deviation to its root mean square gradient (a sine of period ``p`` gives
+    ``p / 2 pi``). A patch must span several of them to place the anchor: a coarse texture
+    (a blurry or enlarged image) needs a larger smallest patch than a fine weave."""
+    import cv2
+
+    x, y, r = int(round(anchor[0])), int(round(anchor[1])), int(radius)
+    h, w = template.shape
+    p = template[max(y - r, 0):min(y + r + 1, h), max(x - r, 0):min(x + r + 1, w)]
+    if p.shape[0] < 5 or p.shape[1] < 5:
+        return 0.0
+    p = p.astype(np.float64)
+    gx = cv2.Sobel(p, cv2.CV_64F, 1, 0, ksize=3, scale=0.125)[1:-1, 1:-1]
+    gy = cv2.Sobel(p, cv2.CV_64F, 0, 1, ksize=3, scale=0.125)[1:-1, 1:-1]
+    g2 = float(np.mean(gx * gx + gy * gy))
+    return float(np.sqrt(p[1:-1, 1:-1].var() / g2)) if g2 > 1e-9 else 0.0
 
 
 def radius_ladder(smallest: float, largest: float, region, ratio: float) -> list:
@@ -325,7 +356,7 @@ class AnchorPatch:
             return False
         base = self.base(V)
         coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
-        c_last = coef.T.ravel() * HOLD
+        c_last = coef.T.ravel()  # along an edge the last correction holds
         a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
         shade = np.zeros(2) if reset else self.shade.copy()
         uv = self.B[:, 1:3]
@@ -385,7 +416,7 @@ class AnchorPatch:
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
-                reg[2 * BASIS + 2:] = SHADE * np.diag(Hm)[2 * BASIS + 2:] + 1e-9
+                reg[2 * BASIS + 2:] = np.diag(Hm)[2 * BASIS + 2:] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
                 cvec = coef.T.ravel()
                 g[:2 * BASIS] += reg[:2 * BASIS] * cvec
