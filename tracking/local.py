@@ -68,6 +68,12 @@ MISFIT_FLOOR = 0.5
 BLUR_RATIO = 3.0
 """A patch is a candidate under motion blur when its radius is at least this many times the
 length of the smear."""
+CORE = 12.0
+"""Radius (pixels) around the anchor that must agree with the first frame, whatever the
+patch's size."""
+JUMP = 2.0
+"""Largest change (pixels) of the correction from one frame to the next; a larger one is
+tried again from the mesh alone (a patch partly hidden can slide along what is left in view)."""
 MIN_INLIERS = 0.6
 """Smallest window-weighted fraction of the patch that must agree with the first frame for the
 correction to be taken (an occluder over the rest)."""
@@ -217,6 +223,8 @@ class AnchorPatch:
         d = (self.P0 - self.a0) / r
         self.B = _basis(d)
         self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / WINDOW ** 2)
+        self._core = np.exp(-0.5 * ((self.P0 - self.a0) ** 2).sum(1) / (WINDOW * CORE) ** 2)
+        """The window of the smallest patch, for the agreement around the anchor itself."""
         self.grid = _patch_grid(self.P0)
         self.stride = float(patch_stride(r))
         self.idx, self.wts = mesh.barycentric(self.P0)
@@ -253,6 +261,8 @@ class AnchorPatch:
         """Standard deviation (pixels, x and y) of the last accepted anchor."""
         self._scale = 2.0
         self._starved = False
+        self._since = 0
+        """Frames since the last accepted correction."""
 
     def _templates(self, length: float, direction) -> list:
         """Template samples per level, smeared by a motion of ``length`` pixels along
@@ -292,6 +302,7 @@ class AnchorPatch:
     def _attempt(self, gray: np.ndarray, V, reset: bool) -> bool:
         """One refinement; a failed start from the last correction is retried from the mesh
         alone, unless it failed for want of usable pixels."""
+        self._since += 1
         return self._refine(gray, V, reset) or (
             not reset and not self._starved and self._refine(gray, V, True))
 
@@ -450,10 +461,15 @@ class AnchorPatch:
         self.ncc = _ncc(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
         self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
                            + 30.0 * (1.0 - self.inliers))
-        if wsum <= 0 or self.inliers < MIN_INLIERS or self.ncc < 0.8:
+        # and around the anchor itself: a large patch must not answer for a hidden anchor
+        core = self._core * valid
+        core_in = float((self._core * mk).sum() / max(core.sum(), 1e-9))
+        if wsum <= 0 or self.inliers < MIN_INLIERS or core_in < MIN_INLIERS or self.ncc < 0.8:
             return False
         if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
             return False
+        if np.hypot(*(coef[0] - self.coef[0])) > JUMP * (1.0 + 0.5 * self._since):
+            return False  # a jump relative to the mesh: a slide along what is left in view
         # standard deviation of the anchor (x, y): the weighted least squares' sandwich
         # covariance at the residuals' scale
         try:
@@ -464,6 +480,7 @@ class AnchorPatch:
         self.spread = np.sqrt(np.maximum(np.diag(cov)[_TRANSLATION], 0.0))
         self._scale = sc
         self.coef, self.gain, self.bias, self.shade = coef, a, b, shade
+        self._since = 0
         return True
 
     def anchor(self, V) -> np.ndarray:
@@ -524,6 +541,7 @@ class PatchLadder:
         self.patches = [AnchorPatch(template, anchor, r, region, mesh) for r in sorted(radii)]
         self.chosen = self.patches[-1]
         self.accepted = False
+        self._last, self._since = None, 0
 
     @property
     def radius(self) -> float:
@@ -548,6 +566,13 @@ class PatchLadder:
         self.accepted = bool(good)
         if not good:
             return False
+        self._since += 1
+        if self._last is not None:  # no jump of the output relative to the mesh either
+            limit = JUMP * (1.0 + 0.5 * self._since)
+            good = [p for p in good if np.hypot(*(p.coef[0] - self._last)) <= limit]
+            if not good:
+                self.accepted = False
+                return False
         sharp = [p for p in good if p.radius >= BLUR_RATIO * p._smear] or good[-1:]
         ref = sharp[0]
         base = ref.misfit(gray, V, ref)
@@ -556,6 +581,7 @@ class PatchLadder:
             if ref.misfit(gray, V, p) <= (1.0 + MISFIT) * base + MISFIT_FLOOR:
                 chosen = p
         self.chosen = chosen
+        self._last, self._since = chosen.coef[0].copy(), 0
         return True
 
     def anchor(self, V) -> np.ndarray:
