@@ -531,7 +531,13 @@ class ClothTracker:
         if sup is not None and len(sup) == len(wts):
             # vertices the synthesis could not see last frame (occluded) get their motion
             # from the cloth's, not from flow that may follow the occluder
-            wts = wts * np.clip((sup - 0.3) / 0.5, 0.0, 1.0)
+            # (its neighbours' too: an occluder reaches a vertex's flow window before the
+            # vertex's own triangles)
+            import cv2
+
+            near = cv2.erode(sup.reshape(self.mesh.ny, self.mesh.nx).astype(np.float32),
+                             np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+            wts = wts * np.clip((near.ravel() - 0.3) / 0.5, 0.0, 1.0)
         d = np.nan_to_num(d)
         return V + self._smooth_displacements(V, d, wts)
 

@@ -72,8 +72,9 @@ CORE = 12.0
 """Radius (pixels) around the anchor that must agree with the first frame, whatever the
 patch's size."""
 JUMP = 2.0
-"""Largest change (pixels) of the correction from one frame to the next; a larger one is
-tried again from the mesh alone (a patch partly hidden can slide along what is left in view)."""
+"""Largest change (pixels) of a patch's correction from one frame to the next, growing by
+half of it for every frame the patch was refused; a larger change is refused (a patch partly
+hidden can slide along what is left in view)."""
 MIN_INLIERS = 0.6
 """Smallest window-weighted fraction of the patch that must agree with the first frame for the
 correction to be taken (an occluder over the rest)."""
@@ -541,7 +542,6 @@ class PatchLadder:
         self.patches = [AnchorPatch(template, anchor, r, region, mesh) for r in sorted(radii)]
         self.chosen = self.patches[-1]
         self.accepted = False
-        self._last, self._since = None, 0
 
     @property
     def radius(self) -> float:
@@ -563,16 +563,13 @@ class PatchLadder:
         ok = [p.refine(gray, V, reset=reset, motion=motion, smears=smears)
               for p in self.patches[:-1]] + [ok_big]
         good = [p for p, o in zip(self.patches, ok) if o]
+        small = self.patches[0]
+        if (not ok[0] and not small._starved
+                and small.radius >= BLUR_RATIO * small._smear):
+            good = []  # the anchor's own surroundings disagree: no larger patch answers for them
         self.accepted = bool(good)
         if not good:
             return False
-        self._since += 1
-        if self._last is not None:  # no jump of the output relative to the mesh either
-            limit = JUMP * (1.0 + 0.5 * self._since)
-            good = [p for p in good if np.hypot(*(p.coef[0] - self._last)) <= limit]
-            if not good:
-                self.accepted = False
-                return False
         sharp = [p for p in good if p.radius >= BLUR_RATIO * p._smear] or good[-1:]
         ref = sharp[0]
         base = ref.misfit(gray, V, ref)
@@ -581,7 +578,6 @@ class PatchLadder:
             if ref.misfit(gray, V, p) <= (1.0 + MISFIT) * base + MISFIT_FLOOR:
                 chosen = p
         self.chosen = chosen
-        self._last, self._since = chosen.coef[0].copy(), 0
         return True
 
     def anchor(self, V) -> np.ndarray:
