@@ -5,14 +5,17 @@ npm tools run with node, see ``tests/js``). One export of all examples is shared
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from glb import read_json as glb_json
+
+pytestmark = pytest.mark.matrix  # every Blender of the matrix (make test)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -39,13 +42,42 @@ def _loadable(path):
         return None
 
 
-def glb_json(path: Path) -> dict:
-    data = path.read_bytes()
-    magic, version, _ = struct.unpack("<III", data[:12])
-    assert magic == 0x46546C67 and version == 2
-    length, kind = struct.unpack("<II", data[12:20])
-    assert kind == 0x4E4F534A
-    return json.loads(data[20:20 + length])
+def exporter_settings_group():
+    """Blender's exporter's own ``glTF Material Output`` node group (made if missing); its
+    helpers' module was renamed after Blender 4.2."""
+    import bpy
+
+    try:
+        from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
+    except ImportError:  # Blender 4.2
+        from io_scene_gltf2.blender.com.gltf2_blender_material_helpers import (
+            create_settings_group,
+            get_gltf_node_name,
+        )
+    return bpy.data.node_groups.get(get_gltf_node_name()) or create_settings_group(get_gltf_node_name())
+
+
+@contextlib.contextmanager
+def exporter_volume_nodes(mat, stone, thickness: float, dispersion: float | None = None):
+    """What Blender's exporter reads a gem's volume (and, 5.2 on, dispersion) from, in ``mat``
+    for the duration: a Volume Absorption with the stone's colour and density on the glTF
+    form's output (the one the exporter reads) and its ``glTF Material Output`` node."""
+    nt = mat.node_tree
+    out = nt.get_output_node("ALL")
+    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
+    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
+    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
+    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
+    settings = nt.nodes.new("ShaderNodeGroup")
+    settings.node_tree = exporter_settings_group()
+    settings.inputs["Thickness"].default_value = thickness
+    if dispersion is not None:
+        settings.inputs["Dispersion"].default_value = dispersion
+    try:
+        yield
+    finally:
+        nt.nodes.remove(settings)
+        nt.nodes.remove(absorb)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +99,27 @@ def exported(bpy_session, tmp_path_factory):
         variants = VARIANTS if cfg.name == "crystal_brooch" else cfg.options.get("variants")
         results[cfg.name] = gltf.export_jewel(root, out, variants=variants)
     return out, results
+
+
+def test_every_export_matches_the_published_extras_schema(exported):
+    """The extras a runtime reads (schemas/export.schema.json, docs/export.md): root, node ids,
+    stone and metal optics, and per stone mesh its facet planes or why it has none."""
+    import jsonschema
+
+    schema = json.loads((ROOT / "schemas" / "export.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    out, results = exported
+    stone_meshes = 0
+    for name in results:
+        doc = glb_json(out / f"{name}.glb")
+        jsonschema.validate(doc, schema)
+        stone_meshes += sum("planes" in m.get("extras", {}).get("jewel_mirror", {}) for m in doc["meshes"])
+    assert stone_meshes >= len(results)  # every example has a stone mesh
+    bad = glb_json(out / "solitaire_ring.glb")
+    mesh = next(m for m in bad["meshes"] if "planes" in m.get("extras", {}).get("jewel_mirror", {}))
+    mesh["extras"]["jewel_mirror"]["planes"] = [[0, 1, 0]]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
 
 
 def test_every_example_gives_the_three_outputs(exported):
@@ -561,8 +614,6 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
     and that group node with the same thickness: same values, same key order, the extension at
     the same place, the material single-sided; and no node group is left in the file."""
     bpy = bpy_empty
-    from io_scene_gltf2.blender.com.material_helpers import create_settings_group, get_gltf_node_name
-
     from jewel_mirror.addon import scene
     from jewel_mirror.domain import catalogue, config
     from jewel_mirror.export import gltf
@@ -578,22 +629,8 @@ def test_gem_volume_from_the_hook_is_what_the_exporter_writes_from_nodes(bpy_emp
     assert stone.absorption.density_per_m > 0  # the case with an attenuation distance
 
     # the exporter's own volume: the nodes it reads, in the material, our hooks not enabled
-    mat = bpy.data.materials["JM Gem topaz"]
-    nt = mat.node_tree
-    out = nt.get_output_node("ALL")  # the glTF form's output, the one the exporter reads
-    absorb = nt.nodes.new("ShaderNodeVolumeAbsorption")
-    absorb.inputs["Color"].default_value = (*stone.absorption.colour, 1.0)
-    absorb.inputs["Density"].default_value = stone.absorption.density_per_m
-    nt.links.new(absorb.outputs["Volume"], out.inputs["Volume"])
-    settings = nt.nodes.new("ShaderNodeGroup")
-    settings.node_tree = bpy.data.node_groups.get(get_gltf_node_name()) \
-        or create_settings_group(get_gltf_node_name())
-    settings.inputs["Thickness"].default_value = volume["thicknessFactor"]
-    try:
+    with exporter_volume_nodes(bpy.data.materials["JM Gem topaz"], stone, volume["thicknessFactor"]):
         gltf.export_objects(gltf.jewel_objects(root), tmp_path / "ref.glb", bare=True)
-    finally:
-        nt.nodes.remove(settings)
-        nt.nodes.remove(absorb)
     ref = {m["name"]: m for m in glb_json(tmp_path / "ref.glb")["materials"]}["JM Gem topaz"]
     ref_volume = ref["extensions"]["KHR_materials_volume"]
     assert list(volume.items()) == list(ref_volume.items())
