@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Deformable cloth tracker: a 2D triangle mesh follows the cloth in the image plane.
 
-Method (after Hilsmann & Eisert 2008, as summarised in PAPER.md section 3):
+Method (after Hilsmann & Eisert 2008, as used for jewellery by Eisert, Jacquemin, Hilsmann,
+"Virtual jewel rendering for augmented reality environments"):
 
 * **Mesh.** A regular grid of vertices over the region marked on the first frame, split into
   triangles; its spacing is chosen so that the *anchor is a mesh vertex*. Every template pixel
@@ -385,11 +386,22 @@ class ClothTracker:
         self._orb = None
         self.patch = None
         if self.opt.patch_radius > 0:
-            from .local import AnchorPatch, PatchLadder, choose_radius, radius_ladder
+            from .local import (
+                SPAN,
+                AnchorPatch,
+                PatchLadder,
+                choose_radius,
+                correlation_length,
+                radius_ladder,
+            )
 
             largest = max(self.opt.patch_radius, self.opt.patch_radius_max)
             r = choose_radius(g, anchor, region, self.opt.patch_radius, largest)
-            radii = radius_ladder(self.opt.patch_radius, largest, region, self.opt.patch_ladder)
+            # the smallest patch spans several correlation lengths of the texture: on a
+            # coarse (blurry, enlarged) texture a small patch has too little to hold on to
+            smallest = min(max(self.opt.patch_radius, SPAN * correlation_length(g, anchor)),
+                           largest)
+            radii = radius_ladder(smallest, largest, region, self.opt.patch_ladder)
             if r > 0 and len(radii) > 1:
                 self.patch = PatchLadder(g, anchor, radii, region, self.mesh)
             elif r > 0:

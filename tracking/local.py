@@ -20,8 +20,9 @@ first frame, with a gain, a gain gradient across the patch and an offset of the 
 :data:`MESH_SIGMA` pixels towards the mesh, orders of magnitude below the data wherever the
 patch has texture, so nothing pulls the anchor back to the global motion; along an edge (a
 direction the patch knows :data:`ANISOTROPY` times less well than its best one) the last
-correction holds. Because the reference is the first frame, nothing accumulates. The
-coefficients carry over from frame to frame (a travelling bend moves little between frames).
+correction holds, fading towards the mesh (:data:`HOLD`). Because the reference is the first
+frame, nothing accumulates. The coefficients carry over from frame to frame (a travelling bend
+moves little between frames).
 The anchor is ``x(a0)``; the local affine part gives the orientation its local in-plane
 motion (:meth:`AnchorPatch.local_points`).
 
@@ -30,9 +31,9 @@ not bent by a fold inside the larger one nor lets a fine weave slip by a thread.
 :class:`PatchLadder` refines patches of several radii and takes, frame by frame, the largest
 whose warp explains the smallest one's pixels about as well as the smallest one does.
 
-The refinement is refused (the mesh's anchor plus the last correction is used) when the patch
-is mostly occluded or saturated, when its match is poor, or when the cloth's scale has changed
-so much that a fixed-size patch no longer fits it.
+The refinement is refused (the mesh's anchor plus the last correction, fading towards the
+mesh, is used) when the patch is mostly occluded or saturated, when its match is poor, or when
+the cloth's scale has changed so much that a fixed-size patch no longer fits it.
 """
 
 from __future__ import annotations
@@ -56,10 +57,11 @@ of magnitude."""
 ANISOTROPY = 0.02
 """Directions of the translation (and of the linear terms) that the patch's texture fixes
 less than this fraction as well as its best one (along an edge) are held, in proportion, at
-the last frame's correction: they would otherwise wander with the noise and the exposure."""
+the last frame's correction (fading, :data:`HOLD`): they would otherwise wander with the
+noise and the exposure."""
 SPAN = 4.0
 """The smallest patch of a ladder spans at least this many correlation lengths of its
-texture (:func:`correlation_length`) in radius."""
+texture (:func:`correlation_length`) in radius (:class:`.cloth.ClothTracker` applies it)."""
 MISFIT = 0.1
 """A larger patch is taken when its warp leaves at most this much more residual (relative)
 over the smallest patch's pixels than the smallest patch's own warp..."""
@@ -75,6 +77,12 @@ JUMP = 2.0
 """Largest change (pixels) of a patch's correction from one frame to the next, growing by
 half of it for every frame the patch was refused; a larger change is refused (a patch partly
 hidden can slide along what is left in view)."""
+HOLD = 0.9
+"""Share of its correction that a patch keeps from one frame to the next where nothing
+determines it: in the directions its texture does not fix (:data:`ANISOTROPY`) and, all of
+it, while the patch is refused. The mesh is the prior: a correction that nothing confirms
+returns to it within about ``1 / (1 - HOLD)`` frames instead of holding whatever it was when
+the data last spoke (the pull of an occluder, say)."""
 MIN_INLIERS = 0.6
 """Smallest window-weighted fraction of the patch that must agree with the first frame for the
 correction to be taken (an occluder over the rest)."""
@@ -314,6 +322,8 @@ class AnchorPatch:
         ``motion``: the anchor's image motion since the previous frame; above 2 pixels the
         template is also tried smeared along it by half and by all of it (motion blur), and
         the best agreement wins; ``smears`` (pixels) replaces those lengths."""
+        if not self.accepted and not reset:
+            self.coef = HOLD * self.coef  # refused last frame: nothing confirms the correction
         if smears is None:
             smears = [0.0]
             if motion is not None and np.all(np.isfinite(motion)):
@@ -368,7 +378,7 @@ class AnchorPatch:
             return False
         base = self.base(V)
         coef = np.zeros((BASIS, 2)) if reset else self.coef.copy()
-        c_last = coef.T.ravel()  # along an edge the last correction holds
+        c_last = HOLD * coef.T.ravel()  # along an edge the last correction holds, fading
         a, b = (1.0, 0.0) if reset else (self.gain, self.bias)
         shade = np.zeros(2) if reset else self.shade.copy()
         uv = self.B[:, 1:3]
