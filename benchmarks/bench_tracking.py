@@ -85,6 +85,7 @@ W1 = (Wrinkle((0.25, 0.0), 20, 16, 40, 4, 80), Wrinkle((-0.3, 0.3), 100, 14, 30,
 W2 = (Wrinkle((0.3, -0.2), 60, 14, 50, 3.5, 70), Wrinkle((0.1, 0.35), 150, 12, 35, 3, 45))
 W3 = (Wrinkle((0.15, 0.1), 110, 12, 45, 3.5, 60), Wrinkle((-0.2, -0.3), 35, 18, 60, 4, 100),
       Wrinkle((0.45, 0.4), 160, 10, 25, 2.5, 40))
+W4 = (Wrinkle((-0.1, 0.15), 75, 15, 45, 3.5, 90), Wrinkle((0.35, -0.25), 130, 13, 35, 3, 55))
 # (name, split, what, builder): held-out rows were never run while parameters were chosen
 SEQUENCES = [
     ("sway+bend", "tuning", "astronaut 640x480, tilt/roll/zoom, bend 0.8 region, stretch",
@@ -161,6 +162,21 @@ SEQUENCES = [
     ("Blender cloth C", "held-out", "simulated cloth 480x360, immunohistochemistry, push "
      "and wind of other strengths, another path",
      lambda n: _blender(7, "immunohistochemistry", 0.6, 75.0)()),
+    # three more, written after the last change of the tracker and before its only full run
+    ("chelsea 720p+hand", "held-out", "chelsea 1280x720, wave 0.6 region 0-5 px, exposure, "
+     "noise 2, a flat occluder crossing below the anchor",
+     lambda n: make_sequence(1280, 720, n, image="chelsea", motion=wave_motion(5, speed=0.14),
+                             wavelength=0.6, noise=2.0, exposure=0.25,
+                             occluder=Occluder(n // 3, n // 3 + 45, (-1.8, 0.5), (1.8, 0.3),
+                                               0.4), seed=41)),
+    ("gravel folds fast", "held-out", "gravel 640x480, up to 8 px/frame, half-frame blur, "
+     "two shaded folds",
+     lambda n: make_sequence(640, 480, n, image="gravel", motion=fast_motion(8, period=70),
+                             blur=0.5, wrinkles=W4, seed=42)),
+    ("retina stretch", "held-out", "retina 640x480, 8 % stretch, tilts, bend, gain +-30 %, "
+     "noise 2",
+     lambda n: make_sequence(640, 480, n, image="retina", noise=2.0, exposure=0.3,
+                             motion=smooth_motion(1.2, bend=2.0, stretch=0.08), seed=43)),
 ]
 
 
@@ -344,7 +360,8 @@ def table(rows, real, e2e, rigid):
            f"{DRIFT_FLOOR} px); *deg* = local orientation error mean / max; ms = median per "
            "frame, tracking alone, this run. Goals (cloth): mean <= "
            f"{GOAL_MEAN}, max <= {GOAL_MAX}, drift <= {GOAL_DRIFT}, no lost visible frame; "
-           "*beats* = lower mean and lower max than both peers.", "",
+           "*beats* = lower mean and lower max than both peers (else the peer and the figure that "
+           "is not beaten; why: `docs/tracking.md`, where it fails).", "",
            "| sequence | split | frames | cloth mean / max | lost | drift | deg | ECC patch "
            "mean / max | LK point mean / max | ms cloth / ECC / LK | goals | beats peers |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -353,7 +370,8 @@ def table(rows, real, e2e, rigid):
         drift_ok = c["drift"] <= GOAL_DRIFT or c["late"] <= DRIFT_FLOOR
         goals = [c["mean"] <= GOAL_MEAN, c["max"] <= GOAL_MAX, drift_ok,
                  c["lost_visible"] == 0]
-        beats = all(c[m] < p[m] for p in (e, k) for m in ("mean", "max"))
+        worse = [f"{lb} {m}" for lb, p in (("ECC", e), ("LK", k)) for m in ("mean", "max")
+                 if not c[m] < p[m]]
         miss = [w for w, ok in zip(("mean", "max", "drift", "lost"), goals) if not ok]
         deg = c.get("deg", (np.nan, np.nan))
         out.append(
@@ -364,7 +382,7 @@ def table(rows, real, e2e, rigid):
             f"{_f(k['mean'], 3)} / {_f(k['max'])} ({k['lost_visible']} lost) | "
             f"{_f(c['ms'], 1)} / {_f(e['ms'], 1)} / {_f(k['ms'], 1)} | "
             f"{'met' if not miss else 'missed: ' + ', '.join(miss)} | "
-            f"{'yes' if beats else 'no'} |")
+            f"{'yes' if not worse else 'no: ' + ', '.join(worse)} |")
     out += ["", "Real clips (shipped inside scikit-image; no ground truth): forward-backward "
             "distance in pixels of the clip as tracked (mean over the clip / at its first "
             "frame), and lost frames over both passes. Goal (cloth): mean <= 0.5, no lost "
