@@ -85,6 +85,7 @@ W1 = (Wrinkle((0.25, 0.0), 20, 16, 40, 4, 80), Wrinkle((-0.3, 0.3), 100, 14, 30,
 W2 = (Wrinkle((0.3, -0.2), 60, 14, 50, 3.5, 70), Wrinkle((0.1, 0.35), 150, 12, 35, 3, 45))
 W3 = (Wrinkle((0.15, 0.1), 110, 12, 45, 3.5, 60), Wrinkle((-0.2, -0.3), 35, 18, 60, 4, 100),
       Wrinkle((0.45, 0.4), 160, 10, 25, 2.5, 40))
+W5 = (Wrinkle((0.2, 0.25), 40, 14, 40, 3.0, 75), Wrinkle((-0.35, -0.1), 95, 16, 50, 3.5, 110))
 W4 = (Wrinkle((-0.1, 0.15), 75, 15, 45, 3.5, 90), Wrinkle((0.35, -0.25), 130, 13, 35, 3, 55))
 # (name, split, what, builder): held-out rows were never run while parameters were chosen
 SEQUENCES = [
@@ -177,6 +178,15 @@ SEQUENCES = [
      "noise 2",
      lambda n: make_sequence(640, 480, n, image="retina", noise=2.0, exposure=0.3,
                              motion=smooth_motion(1.2, bend=2.0, stretch=0.08), seed=43)),
+    # two more, written after the held-out rows above had been run once and before the
+    # tracker's next change was run anywhere
+    ("Blender cloth D", "held-out", "simulated cloth 480x360, chelsea, push and wind of other "
+     "strengths, another path",
+     lambda n: _blender(11, "chelsea", 0.55, 70.0)()),
+    ("rocket folds exposure", "held-out", "rocket 640x480, two shaded folds, gain +-30 %, "
+     "noise 2, tilts and bend",
+     lambda n: make_sequence(640, 480, n, image="rocket", motion=smooth_motion(1.0, bend=1.5),
+                             wrinkles=W5, exposure=0.3, noise=2.0, seed=51)),
 ]
 
 

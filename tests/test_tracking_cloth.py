@@ -88,6 +88,20 @@ def test_mesh_pushed_hard_on_a_clean_image_is_not_lost():
     assert np.max(e[8:14]) < 0.5 and np.max(e[16:]) < 0.5
 
 
+def test_a_mesh_thrown_off_the_cloth_is_found_again_in_the_same_frame():
+    s = make_sequence(320, 240, 16, seed=2)
+    tr = ClothTracker(s.frames[0], s.region, s.anchor, s.K)
+    res = [tr.first]
+    for i, f in enumerate(s.frames[1:], 1):
+        if i == 8:  # the whole mesh a region's width away: nothing there agrees
+            tr.V = tr.V + [0.8 * (s.region[2] - s.region[0]), 0.0]
+        res.append(tr.step(f))
+    sane(res)
+    assert not any(r.lost for r in res), [r.note for r in res]
+    assert "found again" in res[8].note
+    assert np.max(errors(res, s)[8:]) < 0.5
+
+
 def test_folds_and_shading_never_read_as_lost():
     s = make_sequence(320, 240, 40, wrinkles=(Wrinkle((0.2, 0.0), 30, 8, 30, 4, 40),
                                               Wrinkle((-0.3, 0.2), 120, 6, 20, 3, 30)),

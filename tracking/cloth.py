@@ -24,8 +24,10 @@ Method (after Hilsmann & Eisert 2008, as used for jewellery by Eisert, Jacquemin
   ``np.bincount`` and solved densely below 900 unknowns (faster at these sizes), with
   ``scipy.sparse`` above.
 * **Lost and re-detection.** A frame is lost when too few pixels agree with the synthetic frame
-  (robust inlier fraction) or their normalised correlation is low, when the frame is black, or
-  when the mesh folds. Lost frames carry no pose. While lost, every frame is matched against the
+  (robust inlier fraction) or their normalised correlation is low, and a search in the same
+  frame (from the last good mesh and by re-detection, below) does not find the cloth either, or
+  when the frame is black. A mesh that folds is rebuilt from its homography, not lost. Lost
+  frames carry no pose. While lost, every frame is matched against the
   first-frame template (ORB features + RANSAC homography); a verified match restarts the mesh.
 """
 
@@ -449,6 +451,12 @@ class ClothTracker:
         local = self.patch is not None and np.all(np.isfinite(V)) and self.patch.refine(
             g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
         if not agrees and not (local and self.patch.inliers >= 0.7 and self.patch.ncc >= 0.9):
+            # before the cloth is declared gone, it is searched for in this very frame (from
+            # the last good mesh and by re-detection): a prediction or a refinement that went
+            # astray is no reason to report a cloth in plain view as lost
+            found = self._search(g, note, "found again")
+            if found is not None:
+                return found
             return self._lose(g, f"lost (inliers {inl:.2f}, ncc {ncc:.2f})")
         self.V_prev, self.V = self.V, V
         self.prev_gray = g
@@ -479,8 +487,19 @@ class ClothTracker:
 
     def _recover(self, g, note) -> FrameResult:
         self.since_lost += 1
+        found = self._search(g, note, "recovered",
+                             self.since_lost % max(self.opt.redetect_every, 1) == 0)
+        if found is not None:
+            return found
+        return FrameResult(self.index, self.index / self.fps, True, 0.0,
+                           note=(note + "; " if note else "") + "lost")
+
+    def _search(self, g, note, what, redetect=True) -> FrameResult | None:
+        """The cloth in ``g`` from the last good mesh or (``redetect``) by re-detection against
+        the first frame, accepted with the stricter agreement of a re-detection; None if not
+        found."""
         cands = [self.V]
-        if self.since_lost % max(self.opt.redetect_every, 1) == 0:
+        if redetect:
             H = self._redetect(g)
             if H is not None:
                 cands.insert(0, apply_homography(H, self.mesh.V0))
@@ -497,9 +516,8 @@ class ClothTracker:
                     self.patch.refine(g, V2, reset=True)
                 self.prev_gray = g
                 return self._result(self.index, float(np.clip(inl * ncc, 0, 1)),
-                                    (note + "; " if note else "") + "recovered")
-        return FrameResult(self.index, self.index / self.fps, True, 0.0,
-                           note=(note + "; " if note else "") + "lost")
+                                    (note + "; " if note else "") + what)
+        return None
 
     # ------------------------------------------------------------------ prediction
     def _predict(self, g) -> np.ndarray:
