@@ -163,7 +163,7 @@ SEQUENCES = [
     ("Blender cloth C", "held-out", "simulated cloth 480x360, immunohistochemistry, push "
      "and wind of other strengths, another path",
      lambda n: _blender(7, "immunohistochemistry", 0.6, 75.0)()),
-    # three more, written after the last change of the tracker and before its only full run
+    # three more, written after the last choice of parameters and before any run of them
     ("chelsea 720p+hand", "held-out", "chelsea 1280x720, wave 0.6 region 0-5 px, exposure, "
      "noise 2, a flat occluder crossing below the anchor",
      lambda n: make_sequence(1280, 720, n, image="chelsea", motion=wave_motion(5, speed=0.14),
@@ -178,8 +178,9 @@ SEQUENCES = [
      "noise 2",
      lambda n: make_sequence(640, 480, n, image="retina", noise=2.0, exposure=0.3,
                              motion=smooth_motion(1.2, bend=2.0, stretch=0.08), seed=43)),
-    # two more, written after the held-out rows above had been run once and before the
-    # tracker's next change was run anywhere
+    # two more, written after the held-out rows above had been run once (Blender cloth C then
+    # showed a frame lost in plain view, which led to the search of the same frame before a
+    # loss) and before that change was run on anything
     ("Blender cloth D", "held-out", "simulated cloth 480x360, chelsea, push and wind of other "
      "strengths, another path",
      lambda n: _blender(11, "chelsea", 0.55, 70.0)()),
