@@ -27,7 +27,8 @@
 //
 // Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
 // bounce limit is min(limit, max(0, ceil(2 log2 s) - 7)) (up to 11 px: none, the environment's
-// mean inside; 16 px: 1; 64 px: 5; 181 px: 8, the mirror's limit; 512 px: 11) and dispersion
+// mean inside, or for a set stone what lies behind; 16 px: 1; 64 px: 5; 181 px: 8, the mirror's
+// limit; 512 px: 11; a path cut short leaves along its next direction) and dispersion
 // only from 16 pixels up; benchmarks/bench_gems.py measures what it costs in error and time.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
@@ -142,6 +143,16 @@ ${unrolled}
   return env;
 }
 
+// what a stone too small for its light to be traced shows through it: a loose stone the
+// environment's mean; a set one what lies behind it along the refracted ray (its seat, mostly)
+vec3 inside(vec3 Tw, vec3 Pw) {
+#if BACKGROUNDS > 0
+  return seen(Tw, Pw);
+#else
+  return environmentMean();
+#endif
+}
+
 // radiance towards the camera of the ray entering at the pixel, at refractive index n
 vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, int bounces) {
   float cosi = clamp(dot(-Dw, Nw), 0.0, 1.0);
@@ -152,7 +163,7 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
   // no internal path traced (the level of detail of a stone a few pixels across): the light
   // refracted in shows the environment's mean, absorbed over the stone's mean chord (4/3 of its
   // radius) and tinted again on its way out: a clear stone in a uniform environment stays exact
-  if (bounces <= 0) return result + w * tint * exp(-sigma * (stoneRadius * scale * 4.0 / 3.0)) * environmentMean();
+  if (bounces <= 0) return result + w * tint * exp(-sigma * (stoneRadius * scale * 4.0 / 3.0)) * inside(Tw, Pw);
   vec3 t = Linv * Tw;
   float tl = length(t);
   if (!(tl > 0.0)) return result + w * seen(Dw, Pw);
@@ -179,16 +190,17 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
     if (Fi < 1.0) result += w * (1.0 - Fi) * tint * seen(refract(tw, -nw, n), pw);
     w *= Fi;
     t = reflect(t, nl);
-    // once under a thousandth, what is left leaves along its next way; after the last bounce
-    // it shows the environment's mean (where a long trapped path leaves is anyone's guess):
-    // accounted for, not dropped
+    // once under a thousandth, what is left leaves along its next way, and so where the level
+    // of detail cuts the path short (what it would meet first); after the full limit it shows
+    // the environment's mean (where a long trapped path leaves is anyone's guess): accounted
+    // for, not dropped
     if (max(w.r, max(w.g, w.b)) < 1e-3) {
       result += w * seen(normalize(L * t), pw);
       w = vec3(0.0);
       break;
     }
     if (b + 1 >= bounces) {
-      result += w * environmentMean();
+      result += w * (bounces < MAX_BOUNCES ? seen(normalize(L * t), pw) : environmentMean());
       w = vec3(0.0);
       break;
     }
