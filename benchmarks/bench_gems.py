@@ -410,9 +410,9 @@ def mirror_table(tmp, args):
 # n times and filtered down as Cycles filters (mirror.cli.supersampled), the picture's edges are
 # Cycles' and what differs is the shading; ms: the frame at the mirror's own size
 MIRROR_MODES = [
-    ("traced", ("traced", 1, {})),
+    ("traced, setting seen from the stone (gemProbe)", ("traced", 1, {"gemProbe": True})),
+    ("traced, setting seen from the stone (gemProbe), 3x filtered as Cycles", ("traced", 3, {"gemProbe": True})),
     ("traced, 3x filtered as Cycles", ("traced", 3, {})),
-    ("traced, parts behind looked up on the picture, 3x", ("traced", 3, {"gemProbe": False})),
     ("one refraction, 3x", ("simple", 3, {})),
     ("three.js transmission, 3x", ("threejs", 3, {})),
 ]

@@ -190,17 +190,21 @@ vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, i
     if (Fi < 1.0) result += w * (1.0 - Fi) * tint * seen(refract(tw, -nw, n), pw);
     w *= Fi;
     t = reflect(t, nl);
-    // once under a thousandth, what is left leaves along its next way, and so where the level
-    // of detail cuts the path short (what it would meet first); after the full limit it shows
-    // the environment's mean (where a long trapped path leaves is anyone's guess): accounted
-    // for, not dropped
+    // once under a thousandth, what is left leaves along its next way, and so in a set stone
+    // where the level of detail cuts the path short (its seat, what it would meet first);
+    // otherwise after the limit it shows the environment's mean (where a long trapped path
+    // leaves is anyone's guess): accounted for, not dropped
     if (max(w.r, max(w.g, w.b)) < 1e-3) {
       result += w * seen(normalize(L * t), pw);
       w = vec3(0.0);
       break;
     }
     if (b + 1 >= bounces) {
+#if BACKGROUNDS > 0
       result += w * (bounces < MAX_BOUNCES ? seen(normalize(L * t), pw) : environmentMean());
+#else
+      result += w * environmentMean();
+#endif
       w = vec3(0.0);
       break;
     }
