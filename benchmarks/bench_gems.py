@@ -378,6 +378,7 @@ def mirror_table(tmp, args):
     keep = 4
     rows = []
     for label, data, held in items:
+        native = {}  # the mirror's own frames per (stones, options): their ms, and their picture at 1x
         ref = mirror_reference(data, video, anchors, args.ref_samples, keep)
         eevee_s, eevee = bench_runtime.blender_frames(data, video, anchors, "eevee", 16, [keep - 1, keep], keep)
         with Session([(glbs[label], None)], str(video), [("clip", Path(anchors))], msaa=4) as s:
@@ -395,7 +396,8 @@ def mirror_table(tmp, args):
         ys, xs = np.nonzero(changed)
         region[max(ys.min() - 3, 0):ys.max() + 4, max(xs.min() - 3, 0):xs.max() + 4] = True
         for mode, pic, secs in [("EEVEE 16", eevee, eevee_s)] + [
-                (name, *_mirror_frame(glbs[label], video, anchors, keep, (w, h), *how)) for name, how in MIRROR_MODES]:
+                (name, *_mirror_frame(glbs[label], video, anchors, keep, (w, h), native, *how))
+                for name, how in MIRROR_MODES]:
             rows.append({"jewel": label, "held_out": held, "mode": mode,
                          "ms": secs * 1000 if mode == "EEVEE 16" else secs,
                          "stones": metrics(pic, ref, mask), "jewel_region": metrics(pic, ref, region),
@@ -418,12 +420,16 @@ MIRROR_MODES = [
 ]
 
 
-def _mirror_frame(glb, video, anchors, keep, size, stones, n=1, page_options=None):
+def _mirror_frame(glb, video, anchors, keep, size, native, stones, n=1, page_options=None):
+    """(picture, ms): ``native`` keeps the mirror's own frames of a glb's modes, rendered once."""
     from jewel_mirror.mirror.cli import supersampled
 
     w, h = size
-    ms, _passes, pic, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep, stones=stones,
-                                                          page_options=page_options or {})
+    key = (stones, json.dumps(page_options or {}, sort_keys=True))
+    if key not in native:
+        native[key] = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep, stones=stones,
+                                                   page_options=page_options or {})
+    ms, _passes, pic, _gpu = native[key]
     if n > 1:
         _ms, _passes, big, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep,
                                                                stones=stones, size=(w * n, h * n),

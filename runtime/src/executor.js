@@ -316,7 +316,8 @@ export class Executor {
       unit.parts.push(made);
       if (made.probe) {
         const target = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
-        (unit.probes ||= []).push({ obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target) });
+        const tint = made.material.uniforms.tint.value; // sqrt(base colour): squared, the base colour
+        (unit.probes ||= []).push({ obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target), colour: tint.clone().multiply(tint) });
       }
     }
     unit.draws = [...groups.values()].reduce((n, gr) => n + gr.matrices.length, 0);
@@ -641,8 +642,9 @@ export class Executor {
    * cube map, coverage in alpha, every frame; the stone looks it up where its rays leave.
    */
   renderProbes(inst, step, unit) {
-    const units = step.inputs.filter((i) => i.role === 'background')
-      .map((i) => inst.steps.find((x) => x.output === i.resource)?.unitRef).filter(Boolean);
+    // the background inputs' units, found once (every step is known by the first frame)
+    const units = (unit.probeUnits ||= step.inputs.filter((i) => i.role === 'background')
+      .map((i) => inst.steps.find((x) => x.output === i.resource)?.unitRef).filter(Boolean));
     const r = this.renderer;
     const auto = r.autoClear;
     r.autoClear = true;
@@ -654,8 +656,7 @@ export class Executor {
       p.camera.position.setFromMatrixPosition(p.obj.matrixWorld);
       p.camera.updateMatrixWorld(true);
       const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
-      const tint = p.made.material.uniforms.tint.value.clone().multiply(p.made.material.uniforms.tint.value);
-      for (const m of metals) m.occlude(p.camera.position, radius, tint);
+      for (const m of metals) m.occlude(p.camera.position, radius, p.colour);
       p.camera.update(r, this.scene);
       p.made.bindProbe(p.target.texture);
     }
