@@ -4,4 +4,5 @@
 from .cli import main
 from .session import exit_process
 
-exit_process(main())
+if __name__ == "__main__":  # not in a worker process that multiprocessing spawns from here
+    exit_process(main())

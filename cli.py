@@ -157,7 +157,7 @@ def run_demo(args) -> int:
     out = Path(args.out).resolve()
     step("demo: export (glTF + pass graph + report)")
     _demo_subcommand("export", path, *([mirror] if mirror != path else []),
-                     "--out", out / "export", "--jobs", "1")
+                     "--out", out / "export", "--workers", "1")
     cap = DEMO_CAPTURE
     views = len(range(-cap["half_range"], cap["half_range"] + 1, cap["step"]))
     step(f"demo: a turntable capture of {cfg.name} ({views} views, {cap['size']} px, Cycles) "
@@ -205,7 +205,9 @@ COMMANDS = {
     "turntable": (turntable_cli.add_arguments, turntable_cli.run,
                   "reconstruct an image-based jewel from a turntable capture"),
     "export": (export_cli.add_arguments, export_cli.run,
-               "export jewels as glTF + pass graph + report (parallel, headless)"),
+               "export jewels as glTF + pass graph + report (on Dask workers, headless)"),
+    "sweep": (export_cli.add_sweep_arguments, export_cli.run_sweep,
+              "list a jewel file's sweep: its products and files, nothing built"),
     "preview": (preview_cli.add_arguments, preview_cli.run,
                 "render the mirror preview of a jewel over a tracked video"),
     "mirror": (mirror_cli.add_arguments, mirror_cli.run,

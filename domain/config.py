@@ -30,6 +30,9 @@ VERSION = 1
 SCHEMA_ID = "https://jewel-mirror.invalid/schemas/jewel-1.schema.json"
 ID_PATTERN = r"^[a-z][a-z0-9_]{0,47}$"
 _ID = re.compile(ID_PATTERN)
+NAME_PATTERN = r"^[a-z][a-z0-9_]{0,47}(--[a-z0-9_]+)*$"
+"""A jewel's name: an id, or a sweep's product (``solitaire_ring--ruby--us7``)."""
+_NAME = re.compile(NAME_PATTERN)
 
 STONE_KINDS = ("stone",)
 ROLE_OF_KIND = {name: k.role for name, k in KINDS.items()}
@@ -101,6 +104,8 @@ class JewelConfig:
     parts: list[PartConfig]
     description: str = ""
     options: dict[str, Any] = field(default_factory=dict)
+    sweep: list[Any] = field(default_factory=list)
+    """Configurator axes (:mod:`.sweep`, which checks them), as read."""
 
     def part(self, part_id: str) -> PartConfig:
         for p in self.parts:
@@ -116,7 +121,8 @@ class JewelConfig:
 
 
 # --- reading ------------------------------------------------------------------------------
-_TOP_FIELDS = {"$schema", "format", "version", "name", "metal", "description", "parts", "options"}
+_TOP_FIELDS = {"$schema", "format", "version", "name", "metal", "description", "parts", "options",
+               "sweep"}
 _PART_FIELDS = {"id", "kind", "parent", "at", "location", "rotation", "metal", "holds", "stone",
                 "proportions", "params", "ring_size", "label"}
 
@@ -148,7 +154,7 @@ def _parse(data: Any) -> JewelConfig:
     if _require(data, "version", "version", f"{VERSION}") != VERSION:
         raise JewelError("version", data["version"], f"{VERSION} (the version this extension reads)")
     name = _require(data, "name", "name", "a jewel name")
-    if not isinstance(name, str) or not _ID.match(name):
+    if not isinstance(name, str) or not _NAME.match(name) or len(name) > 63:
         raise JewelError("name", name, f"a name matching {ID_PATTERN}")
     metal = _require(data, "metal", "metal", "a metal key")
     catalogue.metal(metal, field="metal")
@@ -162,7 +168,10 @@ def _parse(data: Any) -> JewelConfig:
     if not isinstance(raw_parts, list) or not raw_parts:
         raise JewelError("parts", raw_parts, "a non-empty list of parts")
     parts = [_parse_part(p, f"parts[{i}]") for i, p in enumerate(raw_parts)]
-    cfg = JewelConfig(name, metal, parts, description, options)
+    sweep = data.get("sweep", [])
+    if not isinstance(sweep, list):
+        raise JewelError("sweep", sweep, "a list of axes")
+    cfg = JewelConfig(name, metal, parts, description, options, list(sweep))
     _check_references(cfg)
     return cfg
 
@@ -346,6 +355,8 @@ def to_dict(cfg: JewelConfig) -> dict[str, Any]:
     if cfg.options:
         out["options"] = dict(cfg.options)
     out["parts"] = parts
+    if cfg.sweep:
+        out["sweep"] = list(cfg.sweep)
     return out
 
 
@@ -390,6 +401,38 @@ def save(cfg: JewelConfig, path: str | os.PathLike) -> None:
 def _params_schema(params: dict[str, Param]) -> dict:
     return {"type": "object", "additionalProperties": False,
             "properties": {name: p.json_schema() for name, p in params.items()}}
+
+
+def _axis_schema(metals: list[str]) -> dict:
+    """A sweep axis (:mod:`.sweep`)."""
+    from . import catalogue, cuts
+
+    def axis(kind: str, values: dict, part: str, **more) -> dict:
+        props = {"axis": {"const": kind}, "part": {"type": "string", "pattern": ID_PATTERN,
+                                                   "description": part},
+                 "values": {"type": "array", "minItems": 1, "items": values}, **more}
+        return {"if": {"properties": {"axis": {"const": kind}}, "required": ["axis"]},
+                "then": {"properties": props, "required": ["axis", "values"]
+                         + ([] if kind == "metal" else ["part"])}}
+
+    return {
+        "type": "object", "additionalProperties": False, "required": ["axis", "values"],
+        "properties": {
+            "axis": {"enum": ["metal", "gem", "size", "cut", "ring_size"]},
+            "part": {"type": "string", "pattern": ID_PATTERN, "description": "the part it changes"},
+            "values": {"type": "array", "minItems": 1},
+            "system": {"type": "string", "description": "ring_size: the sizes' system"},
+        },
+        "allOf": [
+            axis("metal", {"enum": metals}, "a metal part (default: every part wearing the jewel's metal)",
+                 system=False),
+            axis("gem", {"enum": sorted(catalogue.stones())}, "a part with a stone", system=False),
+            axis("size", {"type": "number"}, "a part with a stone: its size_by unit (carat or mm)",
+                 system=False),
+            axis("cut", {"enum": list(cuts.CUT_NAMES)}, "a part with a stone", system=False),
+            axis("ring_size", {"type": ["number", "string"]}, "a shank"),
+        ],
+    }
 
 
 def json_schema() -> dict:
@@ -461,13 +504,16 @@ def json_schema() -> dict:
             "$schema": {"type": "string"},
             "format": {"const": FORMAT},
             "version": {"const": VERSION},
-            "name": {"type": "string", "pattern": ID_PATTERN},
+            "name": {"type": "string", "pattern": NAME_PATTERN, "maxLength": 63},
             "metal": {"enum": metals},
             "description": {"type": "string"},
             "options": {"type": "object"},
             "parts": {"type": "array", "minItems": 1, "items": {"$ref": "#/$defs/part"}},
+            "sweep": {"type": "array", "items": {"$ref": "#/$defs/axis"},
+                      "description": "configurator axes: every combination of their values is "
+                                     "one product of the batch export (docs/batch.md)"},
         },
-        "$defs": {"part": {
+        "$defs": {"axis": _axis_schema(metals), "part": {
             "type": "object", "additionalProperties": False, "required": ["id", "kind"],
             "properties": part_props, "allOf": rules,
         }},

@@ -1,22 +1,36 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Headless batch export: many jewels, in parallel worker processes, each with its own ``bpy``.
+"""Headless batch export on Dask: many jewels, in worker processes each keeping one ``bpy``.
 
-A *job* is one input file: a jewel file (``.json``/``.toml``: one jewel) or a ``.blend`` (every
-jewel root in it). Jewel files are read and validated in the parent first (no Blender needed),
-so a bad file fails at once with its reason and starts no worker. Workers are started once and
-each keeps its ``bpy`` for the jobs it is given (the import and factory reset cost about a
-second); every job starts from an empty factory scene. A failing jewel never stops the others.
+A *job* is one output file set: a jewel file (``.json``/``.toml``: one jewel, or one file of
+its sweep, :mod:`jewel_mirror.domain.sweep`) or a ``.blend`` (every jewel root in it). Jewel
+files are read and validated by the client first (no Blender needed), so a bad file fails at
+once with its reason and starts no worker. The jobs run on a ``dask.distributed`` cluster: an
+embedded ``LocalCluster`` of worker processes (one thread each) or a running scheduler whose
+workers the user started (``dask worker ADDRESS``). Each worker process loads ``bpy`` once,
+when it joins (:class:`BlenderWorker`, a worker plugin: about a second), and keeps it for all
+its jobs; every job starts from an empty factory scene. The longest jobs go first (task
+priority). A failing jewel never stops the others; a job whose worker died (killed, out of
+memory) is run again on another worker or the worker's replacement (Dask's own retry of lost
+tasks) and its outcome says so. Outputs are written atomically into the output folder by the
+worker, or, where that folder is not the worker's (another machine without a shared folder),
+returned to the client, which writes them.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import shutil
 import sys
+import tempfile
 import time
 import traceback
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from distributed import WorkerPlugin
 
 from ..domain.errors import JewelError
 
@@ -39,6 +53,12 @@ class Job:
     (named after the file)."""
     cost: float = 1.0
     """Rough relative export time, to start the longest jobs first."""
+    data: dict | None = None
+    """A sweep's file: its jewel document (the design with its geometry values)."""
+    variants: dict | None = None
+    """A sweep's file: its ``options.variants`` (one per material combination)."""
+    products: int = 1
+    """How many products (sweep combinations) its file holds."""
 
 
 @dataclass
@@ -52,6 +72,12 @@ class Outcome:
     paths: list[str] = field(default_factory=list)
     seconds: float = 0.0
     log: list[str] = field(default_factory=list)
+    products: int = 1
+    """Products (a sweep's combinations) in its file."""
+    retried: bool = False
+    """Its job was run again after the worker running it was lost."""
+    skipped: bool = False
+    """``resume``: its outputs were newer than its input, nothing was exported."""
 
 
 @contextlib.contextmanager
@@ -77,8 +103,9 @@ def _cost(cfg) -> float:
 
 
 def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
-    """Jobs for the inputs and the inputs that fail before any Blender work (reason given)."""
-    from ..domain import config
+    """Jobs for the inputs (a sweep: one per file of its products) and the inputs that fail
+    before any Blender work (reason given)."""
+    from ..domain import config, sweep
     from . import gltf
 
     jobs, failed, names = [], [], {}
@@ -96,15 +123,56 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
             if suffix not in CONFIG_SUFFIXES:
                 raise JewelError("input", src, "a jewel file (.json/.toml) or a .blend")
             cfg = config.load(src)
-            gltf.parse_variants(cfg.options.get("variants"), cfg)
-            if cfg.name in names:
-                raise JewelError("name", cfg.name, f"a jewel name not used by {names[cfg.name]} "
-                                 "in the same batch (its outputs would overwrite each other)")
-            names[cfg.name] = src
-            jobs.append(Job(src, "config", cfg.name, cost=_cost(cfg)))
+            if not cfg.sweep:
+                gltf.parse_variants(cfg.options.get("variants"), cfg)
+                files = [None]
+            else:
+                data = config.read_text(Path(src).read_text(encoding="utf-8"), suffix, src)
+                try:
+                    sweep.axes(cfg)
+                except JewelError as err:
+                    raise err.in_file(src) from None
+                files = sweep.files(cfg, data, src)
+            new = []
+            for f in files:
+                name = cfg.name if f is None else f.name
+                if name in names:
+                    raise JewelError("name", name, f"a jewel name not used by {names[name]} "
+                                     "in the same batch (its outputs would overwrite each other)",
+                                     src)
+                if f is None:
+                    new.append(Job(src, "config", name, cost=_cost(cfg)))
+                else:
+                    gltf.parse_variants(f.variants, config.parse(f.data, src))
+                    new.append(Job(src, "config", name, cost=_cost(cfg), data=f.data,
+                                   variants=f.variants, products=len(f.products)))
+            names.update({j.name: src for j in new})
+            jobs.extend(new)
         except JewelError as err:
             failed.append(Outcome(src, Path(src).stem, False, str(err), True))
     return jobs, failed
+
+
+def outputs_of(job: Job, fmt: str, xml: bool = False) -> list[str]:
+    """The file names a config job writes (a .blend's jewels are known only once it is open)."""
+    model = [f"{job.name}.glb"] if fmt == "glb" else [f"{job.name}.gltf", f"{job.name}.bin"]
+    return [f"{job.name}.passgraph.json", f"{job.name}.report.json",
+            *([f"{job.name}.passgraph.xml"] if xml else []), *model]
+
+
+def up_to_date(job: Job, out_dir, fmt: str, xml: bool = False) -> list[str] | None:
+    """``resume``: the job's output paths if every one of them is newer than its input (and
+    than this package's exporter), else None."""
+    if job.kind != "config":
+        return None
+    try:
+        newest_input = max(Path(job.source).stat().st_mtime, Path(__file__).stat().st_mtime)
+        paths = [Path(out_dir) / n for n in outputs_of(job, fmt, xml)]
+        if all(p.stat().st_mtime >= newest_input for p in paths):
+            return [str(p) for p in paths]
+    except OSError:
+        pass
+    return None
 
 
 # --- worker side ----------------------------------------------------------------------------
@@ -134,9 +202,9 @@ def run_job(job: Job, out_dir: str, fmt: str, xml: bool = False) -> list[Outcome
         if job.kind == "config":
             bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
             scene.clear_caches()
-            cfg = config.load(job.source)
+            cfg = config.load(job.source) if job.data is None else config.parse(job.data, job.source)
             root = scene.create_jewel(cfg, source_file=job.source)
-            roots = [(root, cfg.options.get("variants"))]
+            roots = [(root, cfg.options.get("variants") if job.data is None else job.variants)]
         else:
             bpy.ops.wm.open_mainfile(filepath=job.source, load_ui=False)
             scene.clear_caches()
@@ -159,7 +227,7 @@ def run_job(job: Job, out_dir: str, fmt: str, xml: bool = False) -> list[Outcome
             outcomes.append(Outcome(job.source, result.name, True,
                                     paths=[str(p) for p in result.paths],
                                     seconds=time.perf_counter() - (t0 if len(roots) == 1 else t1),
-                                    log=result.log))
+                                    log=result.log, products=job.products))
         except JewelError as err:
             outcomes.append(Outcome(job.source, name, False, str(err), True,
                                     seconds=time.perf_counter() - t1))
@@ -208,110 +276,305 @@ def _unexpected(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}{where}"
 
 
-def _warm_quietly() -> None:
-    # Blender and the exporter print on file descriptor 1: a worker's stdout goes to stderr,
-    # the parent's stdout is for results.
-    os.dup2(2, 1)
+def _warm() -> None:
+    """Load ``bpy`` and what every first job would import or load (the exporter, scipy for the
+    decomposition, the catalogues)."""
+    _session()
+    import io_scene_gltf2.blender.exp.export  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
+    from ..addon import scene  # noqa: F401
+    from ..domain import catalogue, report, weights  # noqa: F401
+    from . import gltf, selection  # noqa: F401
+
+    catalogue.metals()
+    catalogue.stones()
+
+
+_WORKER: dict = {}
+"""This worker process's Blender: ``seconds`` its start took, ``error`` why it failed."""
+_BLENDER_THREAD = None
+
+
+def on_blender_thread(fn, *args):
+    """Run ``fn(*args)`` on this process's Blender thread and return its result: ``bpy`` is
+    loaded and used by one and the same thread (a module loaded by one thread and driven by
+    another crashes), which is not the thread Dask runs a task on."""
+    return _blender_thread().submit(fn, *args).result()
+
+
+def _blender_thread():
+    """The Blender thread, started (loading ``bpy`` first thing) on first use."""
+    global _BLENDER_THREAD
+    from concurrent.futures import ThreadPoolExecutor
+
+    if _BLENDER_THREAD is None:
+        _BLENDER_THREAD = ThreadPoolExecutor(1, thread_name_prefix="blender")
+        _BLENDER_THREAD.submit(_start_worker)
+    return _BLENDER_THREAD
+
+
+class BlenderWorker(WorkerPlugin):
+    """Dask worker plugin: the worker process loads ``bpy`` once, when it joins the cluster
+    (a replacement worker too), on a thread of its own that runs every job of the worker
+    (:func:`on_blender_thread`). Blender and the exporter print on file descriptor 1: a
+    worker's descriptor 1 is its stderr. numpy's BLAS/OpenMP get one thread (a worker runs one
+    job at a time; the workers share the cores)."""
+
+    name = "jewel-mirror-blender"
+    idempotent = True
+
+    def setup(self, worker=None):
+        os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+        sys.stdout.flush()
+        os.dup2(2, 1)
+        _blender_thread()  # bpy loads now, while the client still plans
+
+
+def _noop():
+    return None
+
+
+def _start_worker() -> None:
+    t0 = time.perf_counter()
     try:
-        _session()
-        # what every first job would import or load (the exporter, scipy for the
-        # decomposition, the catalogues): done while the parent still reads the inputs
-        import io_scene_gltf2.blender.exp.export  # noqa: F401
-        import scipy.sparse.csgraph  # noqa: F401
-        import scipy.spatial  # noqa: F401
-
-        from ..addon import scene  # noqa: F401
-        from ..domain import catalogue, report, weights  # noqa: F401
-        from . import gltf, selection  # noqa: F401
-
-        catalogue.metals()
-        catalogue.stones()
-    except Exception:  # noqa: BLE001 - the job reports it
-        pass
+        _warm()
+        _WORKER.update(error="", seconds=time.perf_counter() - t0)
+    except BaseException as err:  # noqa: BLE001 - every job on this worker reports it
+        _WORKER.update(error=f"{type(err).__name__}: {err}", seconds=time.perf_counter() - t0)
+    _WORKER["pid"] = os.getpid()
 
 
-def _run_packed(args):
-    job = args[0]
-    return job, run_job(*args)
+def worker_state() -> dict:
+    """Run on each worker (``Client.run``): its pid, Blender start seconds and error."""
+    on_blender_thread(_noop)
+    return dict(_WORKER)
 
 
-# --- parent side ----------------------------------------------------------------------------
-def _start_pool(workers: int):
-    """``workers`` spawned processes, each warming its ``bpy`` at once (:func:`_warm_quietly`)
-    and then taking jobs one at a time until the batch ends."""
-    import multiprocessing
+def _unfit(where: str) -> str:
+    return (f"the Dask worker {where} cannot load Blender's bpy ({_WORKER['error']}): start "
+            "`dask worker` with the Python environment that has Jewel Mirror's requirements")
 
-    # multiprocessing.Pool, not ProcessPoolExecutor: a bpy worker does not always exit by
-    # itself at shutdown, Pool.terminate() ends it once every job is done.
-    ctx = multiprocessing.get_context("spawn")
-    # one thread per worker for numpy's BLAS/OpenMP (read when a worker imports numpy): the
-    # workers already use every core, more threads only spin and contend
-    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-    os.environ.update({k: "1" for k in _THREAD_VARIABLES})
+
+def export_task(job: Job, out_dir: str, fmt: str, xml: bool, shared: bool) -> dict:
+    """One job on a worker: ``{"outcomes", "files"}``; ``files`` (``shared`` False: the
+    output folder is not this worker's) are ``[(name, bytes)]``, the model last, for the
+    client to write. A worker without ``bpy`` returns ``{"unfit": reason}``."""
+    from distributed import get_worker
+
+    on_blender_thread(_noop)
+    if _WORKER["error"]:
+        return {"unfit": _unfit(get_worker().address)}
+    if shared:
+        return {"outcomes": on_blender_thread(run_job, job, out_dir, fmt, xml), "files": None}
+    tmp = tempfile.mkdtemp(prefix="jewel_mirror-")
     try:
-        return ctx.Pool(workers, initializer=_warm_quietly)
+        outcomes = on_blender_thread(run_job, job, tmp, fmt, xml)
+        files = [(Path(p).name, Path(p).read_bytes()) for o in outcomes for p in o.paths]
+        return {"outcomes": outcomes, "files": files}
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
-def export_all(sources, out_dir, fmt: str = "glb", jobs: int = 0, progress=None,
-               collection: str = "", xml: bool = False) -> list[Outcome]:
-    """Export every jewel of ``sources`` into ``out_dir``; returns one outcome per jewel (input
-    order). ``jobs``: worker processes (0: one per CPU, at most one per job; 1: in this
-    process). ``progress(done, total, outcome)`` is called as each jewel finishes.
+# --- client side ----------------------------------------------------------------------------
+CONNECT_TIMEOUT = 5.0
+"""Seconds to reach a scheduler before ``--scheduler`` is refused."""
+WORKER_TIMEOUT = 60.0
+"""Seconds to wait for a scheduler's first worker."""
+
+
+@dataclass
+class Cluster:
+    client: object
+    description: str
+    """``3 workers (embedded)`` or the scheduler's address."""
+    dashboard: str
+    """The Dask dashboard's address, or why there is none."""
+    workers: dict
+    """Worker address -> :func:`worker_state` (when the batch started)."""
+    shared: bool = True
+
+
+def _dashboard(link: str | None) -> str:
+    import importlib.util
+
+    if importlib.util.find_spec("bokeh") is None:
+        return "unavailable (Dask's dashboard needs bokeh: pip install bokeh)"
+    return link or "unavailable"
+
+
+@contextlib.contextmanager
+def cluster(workers: int = 0, scheduler: str = ""):
+    """A :class:`Cluster`: the scheduler at ``scheduler`` (``tcp://HOST:PORT``), or an embedded
+    ``LocalCluster`` of ``workers`` processes (0: one per core), each warmed with ``bpy``;
+    closed (the embedded one stopped) at the end. An unreachable scheduler, one without
+    workers or a worker without ``bpy`` is a :class:`JewelError` naming the address."""
+    from distributed import Client, LocalCluster
+
+    local = None
+    try:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT}s", set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise JewelError("--scheduler", scheduler, "the address of a running Dask scheduler "
+                                 f"(tcp://HOST:PORT); none answered within {CONNECT_TIMEOUT:g} s "
+                                 f"({type(err).__name__})") from None
+            try:
+                client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+            except TimeoutError:
+                client.close()
+                raise JewelError("--scheduler", scheduler, "a scheduler with at least one worker "
+                                 f"(start one: dask worker {scheduler}); none joined within "
+                                 f"{WORKER_TIMEOUT:g} s") from None
+            description = f"the scheduler at {scheduler}"
+        else:
+            n = workers if workers > 0 else (os.cpu_count() or 1)
+            local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                 host="127.0.0.1", scheduler_port=0,
+                                 dashboard_address=":0" if _has_bokeh() else None,
+                                 silence_logs=logging.CRITICAL,
+                                 env={k: "1" for k in _THREAD_VARIABLES})
+            client = Client(local, set_as_default=False)
+            description = f"{n} worker{'s' if n != 1 else ''} on this machine"
+        try:
+            client.register_plugin(BlenderWorker())
+            states = client.run(worker_state)
+            bad = {a: s for a, s in states.items() if s["error"]}
+            if bad:
+                address, state = next(iter(bad.items()))
+                _WORKER.update(state)
+                raise JewelError("--scheduler" if scheduler else "worker", address,
+                                 "a worker that can load Blender's bpy; it cannot "
+                                 f"({state['error']}): start `dask worker` with the Python "
+                                 "environment that has Jewel Mirror's requirements")
+            yield Cluster(client, description, _dashboard(getattr(client, "dashboard_link", None)
+                                                          if local is None or _has_bokeh() else None),
+                          states)
+        finally:
+            client.close()
+    finally:
+        if local is not None:
+            local.close()
+
+
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
+def _suspicious(dask_scheduler=None, keys=()):
+    """Run on the scheduler: how often each task was on a worker that died."""
+    return {k: dask_scheduler.tasks[k].suspicious for k in keys if k in dask_scheduler.tasks}
+
+
+def _folder_is_shared(client, out_dir: Path) -> bool:
+    """Whether every worker sees the client's ``out_dir`` (a token file the client wrote)."""
+    token = out_dir / f".jewel_mirror-batch-{uuid.uuid4().hex}"
+    token.write_text("")
+    try:
+        return all(client.run(os.path.exists, str(token)).values())
+    finally:
+        token.unlink(missing_ok=True)
+
+
+def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=None,
+               collection: str = "", xml: bool = False, scheduler: str = "",
+               resume: bool = False, yes: bool = False, announce=None) -> list[Outcome]:
+    """Export every jewel of ``sources`` into ``out_dir`` on a Dask cluster; returns one
+    outcome per jewel (input order; a sweep's files in the order of its combinations).
+    ``workers``: the embedded cluster's worker processes (0: one per core, at most one per job);
+    ``scheduler``: a running scheduler's address instead. ``progress(done, total, outcome)``
+    is called as each jewel finishes, ``announce(line)`` with the cluster and its dashboard.
     ``collection``: for .blend inputs, the collection whose objects are exported as one model.
-    ``xml``: also write each jewel's ``NAME.passgraph.xml``.
+    ``xml``: also write each jewel's ``NAME.passgraph.xml``. ``resume``: a jewel whose outputs
+    are newer than its input is skipped. More than :data:`~jewel_mirror.domain.sweep.MAX_PRODUCTS`
+    products need ``yes``."""
+    from ..domain import sweep
 
-    With several workers, they are started *before* the inputs are read and checked, so that
-    their Blender start (about a second each) overlaps the parent's own work; the longest jobs
-    go first."""
     sources = [str(s) for s in sources]
-    workers = jobs if jobs > 0 else (os.cpu_count() or 1)
-    workers = max(1, min(workers, len(sources)))
-    pool = _start_pool(workers) if workers > 1 else None
-    try:
-        return _export_all(sources, str(out_dir), fmt, pool, workers, progress, collection, xml)
-    finally:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-
-
-def _export_all(sources, out_dir, fmt, pool, workers, progress, collection,
-                xml=False) -> list[Outcome]:
+    out_dir = Path(out_dir)
     planned, failed = plan(sources, collection)
+    products = sum(j.products for j in planned)
+    if products > sweep.MAX_PRODUCTS and not yes:
+        raise JewelError("sweep", products, f"at most {sweep.MAX_PRODUCTS} products in one batch "
+                         "without --yes (these inputs make that many)")
     total = len(planned) + len(failed)
     done = 0
-    results: dict[int, list[Outcome]] = {}
     order = {s: i for i, s in enumerate(sources)}
+    results: dict[tuple[int, int], list[Outcome]] = {}
 
-    def report(outs):
+    def report(key, outs):
         nonlocal done
+        results[key] = outs
         for o in outs:
             done += 1
             if progress:
                 progress(done, total, o)
 
-    for o in failed:
-        results.setdefault(order[o.source], []).append(o)
-        report([o])
-    if not planned:
-        return [o for i in sorted(results) for o in results[i]]
-    if pool is None:
-        for job in planned:
-            outs = run_job(job, out_dir, fmt, xml)
-            results[order[job.source]] = outs
-            report(outs)
-    else:
-        # the longest jobs first (stable for equal cost), so that no worker is left with one
-        # long jewel at the end; one job per message (chunksize 1) keeps the workers balanced
-        longest_first = sorted(planned, key=lambda j: -j.cost)
-        for job, outs in pool.imap_unordered(_run_packed,
-                                             [(j, out_dir, fmt, xml) for j in longest_first]):
-            results[order[job.source]] = outs
-            report(outs)
-    return [o for i in sorted(results) for o in results[i]]
+    for k, o in enumerate(failed):
+        report((order[o.source], -1 - k), [o])
+    todo = []
+    for k, job in enumerate(planned):
+        kept = up_to_date(job, out_dir, fmt, xml) if resume else None
+        if kept is not None:
+            report((order[job.source], k), [Outcome(job.source, job.name, True, paths=kept,
+                                                    products=job.products, skipped=True)])
+        else:
+            todo.append((k, job))
+    if todo:
+        n = max(1, min(workers if workers > 0 else (os.cpu_count() or 1), len(todo)))
+        with cluster(n, scheduler) as c:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            if announce:
+                announce(f"exporting {len(todo)} jewel{'s' if len(todo) != 1 else ''} on "
+                         f"{c.description}; Dask dashboard: {c.dashboard}")
+            shared = not scheduler or _folder_is_shared(c.client, out_dir)
+            _run(c.client, todo, out_dir, fmt, xml, shared, order, report)
+    return [o for key in sorted(results) for o in results[key]]
+
+
+def _run(client, todo, out_dir: Path, fmt, xml, shared, order, report) -> None:
+    from distributed import as_completed
+
+    from ..domain.config import write_atomic
+
+    futures = {}
+    for k, job in todo:
+        # the longest jobs first (higher priority), so that no worker is left with one long
+        # jewel at the end; pure=False: every job runs, even one submitted twice
+        fut = client.submit(export_task, job, str(out_dir), fmt, xml, shared,
+                            key=f"export-{k}-{job.name}", priority=int(job.cost * 100),
+                            pure=False)
+        futures[fut] = (k, job)
+    retried_keys: set[str] = set()
+    for fut in as_completed(list(futures), loop=client.loop):
+        k, job = futures[fut]
+        key = (order[job.source], k)
+        try:
+            res = fut.result()
+        except Exception as err:  # noqa: BLE001 - KilledWorker (lost too often) and the like
+            report(key, [Outcome(job.source, job.name, False, _unexpected(err))])
+            continue
+        if "unfit" in res:
+            report(key, [Outcome(job.source, job.name, False, res["unfit"])])
+            continue
+        outs = res["outcomes"]
+        if res["files"] is not None:
+            for name, data in res["files"]:  # in the worker's order: the model last
+                write_atomic(out_dir / name, data)
+            for o in outs:
+                o.paths = [str(out_dir / Path(p).name) for p in o.paths]
+        lost = client.run_on_scheduler(_suspicious, keys=[fut.key]).get(fut.key, 0)
+        if lost:
+            retried_keys.add(fut.key)
+            for o in outs:
+                o.retried = True
+            if shared:  # what the lost worker left half-written (never in place of an output)
+                for o in outs:
+                    for tmp in out_dir.glob(f".{o.name}.*.tmp"):
+                        shutil.rmtree(tmp, ignore_errors=True)
+        report(key, outs)
+        fut.release()

@@ -438,7 +438,7 @@ def test_cli_batch_with_one_bad_jewel_still_writes_the_good_ones(tmp_path):
     bad.write_text('{"format": "jewel_mirror.jewel", "version": 1, "name": "bad"}')
     out = tmp_path / "out"
     proc = _cli(EXAMPLES / "crystal_brooch.json", bad, EXAMPLES / "solitaire_ring.json",
-                "--out", out, "--jobs", "2", "--xml")  # --xml: through the workers too
+                "--out", out, "--workers", "2", "--xml")  # --xml: through the workers too
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
     assert any("ok crystal_brooch" in line for line in lines)
@@ -454,7 +454,7 @@ def test_cli_batch_with_one_bad_jewel_still_writes_the_good_ones(tmp_path):
 
 
 def test_cli_gltf_format_writes_gltf_and_bin(tmp_path):
-    proc = _cli(EXAMPLES / "crystal_brooch.json", "--out", tmp_path, "--format", "gltf", "--jobs", "1")
+    proc = _cli(EXAMPLES / "crystal_brooch.json", "--out", tmp_path, "--format", "gltf", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "crystal_brooch.gltf").read_text())
     assert (tmp_path / doc["buffers"][0]["uri"]).is_file()
@@ -594,15 +594,15 @@ def test_cli_blend_of_own_objects_whole_file_and_one_collection(bpy_empty, tmp_p
     blend = tmp_path / "own.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend), check_existing=False)
     out = tmp_path / "out"
-    proc = _cli(blend, "--out", out, "--jobs", "1")
+    proc = _cli(blend, "--out", out, "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     graph = json.loads((out / "own.passgraph.json").read_text())
     assert sorted(b["id"] for b in graph["branches"]) == ["MyRing", "Studs"]
-    proc = _cli(blend, "--out", out, "--collection", "Studs", "--jobs", "1")
+    proc = _cli(blend, "--out", out, "--collection", "Studs", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     graph = json.loads((out / "Studs.passgraph.json").read_text())
     assert sorted(n["id"] for n in graph["nodes"]) == ["Studs/stud_left", "Studs/stud_right"]
-    proc = _cli(blend, "--out", out, "--collection", "Nope", "--jobs", "1")
+    proc = _cli(blend, "--out", out, "--collection", "Nope", "--workers", "1")
     assert proc.returncode == 2
     assert "--collection" in proc.stderr and "Nope" in proc.stderr and "Studs" in proc.stderr
 

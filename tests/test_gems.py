@@ -61,7 +61,7 @@ def stones(tmp_path_factory):
                                  "metal": "gold_18k_yellow", "parts": [part]}))
         files.append(str(f))
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *files, "--out", str(d / "out"),
-                        "--jobs", "1"], capture_output=True, text=True, timeout=900)
+                        "--workers", "1"], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     return {name: d / "out" / f"{name}.glb" for name in STONES}
 
@@ -566,7 +566,7 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     data = json.loads((Path(__file__).resolve().parents[1] / "examples" / "crystal_brooch.json").read_text())
     (tmp_path / "brooch.json").write_text(json.dumps(data))
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(tmp_path / "brooch.json"), "--out",
-                        str(tmp_path), "--jobs", "1", "--quiet"], capture_output=True, text=True, timeout=600)
+                        str(tmp_path), "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     glb = tmp_path / f"{data['name']}.glb"
     env = str(_softbox_environment(tmp_path / "softboxes.png"))

@@ -45,7 +45,7 @@ def exports(tmp_path_factory):
     _executable_or_skip()
     out = tmp_path_factory.mktemp("exports")
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *map(str, EXAMPLES),
-                        "--out", str(out), "--jobs", "1"], capture_output=True, text=True, timeout=600)
+                        "--out", str(out), "--workers", "1"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return out
 
@@ -425,7 +425,7 @@ def pave_1000(tmp_path_factory):
     d = tmp_path_factory.mktemp("pave1000")
     (d / "pave_band_1000.json").write_text(json.dumps(cfg))
     r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(d / "pave_band_1000.json"),
-                        "--out", str(d), "--jobs", "1"], capture_output=True, text=True, timeout=900)
+                        "--out", str(d), "--workers", "1"], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     return d / "pave_band_1000.glb"
 

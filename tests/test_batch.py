@@ -1,0 +1,294 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Batch export on Dask: sweeps and their listing, a real scheduler with two real workers
+beside the embedded cluster (the same bytes), a worker killed mid-batch, a worker without
+bpy, bad input, --resume."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def _sweep_file(tmp_path: Path, example: str, sweep: list, name: str = "") -> Path:
+    data = json.loads((EXAMPLES / f"{example}.json").read_text())
+    data.pop("$schema", None)
+    data["sweep"] = sweep
+    path = tmp_path / f"{name or example}.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+SIGNET_SWEEP = [{"axis": "metal", "values": ["gold_14k_yellow", "silver_925"]},
+                {"axis": "ring_size", "part": "band", "values": [7, 9.5]}]
+"""4 products in 2 files (a metal-only ring: quick to export)."""
+
+
+def _run(*args, timeout=300, env=None, **kwargs):
+    return subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
+                          env=env, **kwargs)
+
+
+# --- sweep --list (nothing built) ----------------------------------------------------------
+def test_sweep_list_names_every_product_its_file_and_variant():
+    proc = _run("sweep", EXAMPLES / "sweeps" / "solitaire_collection.json", "--list", timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split("\t") for line in proc.stdout.splitlines()]
+    assert len(rows) == 3 * 3 * 2 * 4 == len({r[0] for r in rows})
+    assert "72 products in 8 files" in proc.stderr
+    assert ["solitaire_ring--gold_18k_rose--ruby--1ct--us7", "solitaire_ring--1ct--us7",
+            "gold_18k_rose--ruby"] in rows
+    assert len({r[1] for r in rows}) == 8  # metal and gem are variants of one file
+    assert "bpy" not in sys.modules  # (this process) and the command built nothing: no files
+    # a jewel without a sweep is one product, itself
+    proc = _run("sweep", EXAMPLES / "signet_ring.json", timeout=60)
+    assert proc.stdout == "signet_ring\tsignet_ring\t-\n" and "1 product in 1 file" in proc.stderr
+
+
+@pytest.mark.parametrize("example, axis, field, expected", [
+    ("signet_ring", {"axis": "metal", "values": ["gold_18k_purple"]}, "sweep[0].values[0]",
+     "got 'gold_18k_purple', expected one of: gold_14k_rose"),
+    ("solitaire_ring", {"axis": "gem", "part": "centre", "values": ["diamond", "kryptonite"]},
+     "sweep[0].values[1]", "got 'kryptonite', expected one of: amethyst"),
+    ("signet_ring", {"axis": "gem", "part": "band", "values": ["ruby"]}, "sweep[0].part",
+     "a part with a stone"),
+    ("signet_ring", {"axis": "gem", "part": "centre", "values": ["ruby"]}, "sweep[0].part",
+     "a part of signet_ring: band, face"),
+    ("signet_ring", {"axis": "ring_size", "part": "band", "values": []}, "sweep[0].values",
+     "got [], expected a non-empty list"),
+    ("signet_ring", {"axis": "ring_size", "part": "band", "values": [99]}, "sweep[0].values[0]",
+     "expected a us ring size in"),
+    ("signet_ring", {"axis": "colour", "values": ["red"]}, "sweep[0].axis", "one of metal, gem"),
+])
+def test_bad_sweep_axis_one_message_exit_2_nothing_written(tmp_path, example, axis, field, expected):
+    path = _sweep_file(tmp_path, example, [axis])
+    out = tmp_path / "out"
+    for command in (("sweep", path, "--list"), ("export", path, "--out", out)):
+        proc = _run(*command, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert field in proc.stderr and expected in proc.stderr and str(path) in proc.stderr
+        assert "Traceback" not in proc.stderr
+    assert not out.exists() or not list(out.iterdir())
+
+
+def test_more_products_than_the_maximum_need_yes(tmp_path):
+    # 15 metals x 14 gems x 6 sizes = 1260 products > 1000, in 6 files
+    from jewel_mirror.domain import catalogue
+
+    path = _sweep_file(tmp_path, "solitaire_ring", [
+        {"axis": "metal", "values": sorted(catalogue.metals())},
+        {"axis": "gem", "part": "centre", "values": sorted(catalogue.stones())},
+        {"axis": "size", "part": "centre", "values": [0.25, 0.5, 0.75, 1.0, 1.5, 2.0]}])
+    out = tmp_path / "out"
+    proc = _run("export", path, "--out", out, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "sweep: got 1260, expected at most 1000 products" in proc.stderr and "--yes" in proc.stderr
+    assert not out.exists()
+
+
+def test_unreachable_scheduler_is_one_message_naming_the_address(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    proc = _run("export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler", address,
+                timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f"--scheduler: got '{address}'" in proc.stderr and "Traceback" not in proc.stderr
+    assert time.monotonic() - t0 < 60
+    assert not out.exists() or not list(out.iterdir())
+
+
+# --- a real scheduler and real workers -------------------------------------------------------
+class DaskProcesses:
+    """A ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1 (random ports), each in
+    a process group of its own, ended at the end with everything they started."""
+
+    def __init__(self, tmp: Path):
+        self.tmp, self.procs = tmp, []
+        file = tmp / "scheduler.json"
+        self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                    "--scheduler-file", file)
+        deadline = time.monotonic() + 60
+        while not file.exists() or not file.read_text().strip():
+            assert time.monotonic() < deadline, "the scheduler did not start"
+            assert self.procs[0].poll() is None, "the scheduler exited"
+            time.sleep(0.1)
+        self.address = json.loads(file.read_text())["address"]
+
+    def _start(self, *args, env=None):
+        log = open(self.tmp / f"dask-{len(self.procs)}.log", "w")  # noqa: SIM115 - kept open
+        self.procs.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", *map(str, args)], stdout=log, stderr=log,
+            stdin=subprocess.DEVNULL, start_new_session=True, env=env, cwd=self.tmp))
+
+    def worker(self, env=None):
+        self._start("worker", self.address, "--nthreads", "1", "--no-dashboard",
+                    "--host", "127.0.0.1", env=env)
+
+    def worker_pids(self, n: int) -> dict:
+        """{address: pid} of the worker processes (not their nannies), once ``n`` joined."""
+        from distributed import Client
+
+        with Client(self.address, timeout="20s", set_as_default=False) as client:
+            client.wait_for_workers(n, timeout=120)
+            return client.run(os.getpid)
+
+    def close(self):
+        for p in reversed(self.procs):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in reversed(self.procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                pass
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)  # and whatever it left in its group
+            p.wait(timeout=20)
+
+
+@pytest.fixture
+def dask_processes(tmp_path):
+    procs = DaskProcesses(tmp_path)
+    yield procs
+    procs.close()
+    for p in procs.procs:  # no process left behind, children (the workers) included
+        with pytest.raises(ProcessLookupError):
+            os.killpg(p.pid, 0)
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix == ".json"}
+
+
+def _check_whole(out: Path, names) -> None:
+    """Every jewel's three outputs are there and whole: the glb's own length and JSON chunk,
+    the pass graph and report parse."""
+    import struct
+
+    for name in names:
+        glb = (out / f"{name}.glb").read_bytes()
+        magic, _, length = struct.unpack_from("<4sII", glb)
+        assert magic == b"glTF" and length == len(glb), name
+        chunk_len, chunk_type = struct.unpack_from("<I4s", glb, 12)
+        assert chunk_type == b"JSON"
+        json.loads(glb[20:20 + chunk_len])
+        assert json.loads((out / f"{name}.passgraph.json").read_text())["passes"]
+        json.loads((out / f"{name}.report.json").read_text())
+    assert not list(out.glob(".*")), "a half-written temporary left in the output folder"
+
+
+@pytest.mark.slow
+def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_path, dask_processes):
+    path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
+    dask_processes.worker()
+    dask_processes.worker()
+    pids = dask_processes.worker_pids(2)
+    remote, local = tmp_path / "remote", tmp_path / "local"
+    proc = _run("export", path, "--out", remote, "--scheduler", dask_processes.address)
+    assert proc.returncode == 0, proc.stderr
+    assert f"on the scheduler at {dask_processes.address}" in proc.stderr
+    assert "dashboard" in proc.stderr
+    files = ["signet_ring--7", "signet_ring--9_5"]
+    assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
+    assert "exported 2 of 2 jewels" in proc.stderr and "(4 products)" in proc.stderr
+    _check_whole(remote, files)
+    # the products that differ in metal only are variants of one file
+    glb = (remote / "signet_ring--7.glb").read_bytes()
+    doc = json.loads(glb[20:20 + int.from_bytes(glb[12:16], "little")])
+    names = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
+    assert names == ["default", "gold_14k_yellow", "silver_925"]
+    proc = _run("export", path, "--out", local, "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert "on 2 workers on this machine" in proc.stderr
+    assert _outputs(remote) == _outputs(local)  # pass graphs and reports, byte for byte
+    assert dask_processes.worker_pids(2) == pids  # the same warm workers, none restarted
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_batch_its_jobs_are_retried_and_every_output_is_whole(
+        tmp_path, dask_processes):
+    path = _sweep_file(tmp_path, "solitaire_ring",
+                       [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8, 9, 10]}])
+    dask_processes.worker()
+    dask_processes.worker()
+    pids = dask_processes.worker_pids(2)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "export", path, "--out", out,
+                             "--scheduler", dask_processes.address], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL)
+    err_lines = []
+    for line in proc.stderr:
+        err_lines.append(line)
+        if line.startswith("[1/6] ok"):  # both workers busy with the next jobs: kill one
+            os.kill(next(iter(pids.values())), signal.SIGKILL)
+            break
+    stdout, rest = proc.communicate(timeout=300)
+    stderr = "".join(err_lines) + rest
+    assert proc.returncode == 0, stderr
+    files = [f"solitaire_ring--us{n}" for n in range(5, 11)]
+    assert sorted(line.split("\t")[0] for line in stdout.splitlines()) == files
+    summary = next(line for line in stderr.splitlines() if line.startswith("exported"))
+    assert summary.startswith("exported 6 of 6 jewels") and "retried after their worker was lost" in summary
+    retried = summary.split("lost: ")[1].split(", ")
+    assert retried and set(retried) <= set(files)
+    assert sum("[retried: its worker was lost]" in line for line in stderr.splitlines()) == len(retried)
+    _check_whole(out, files)
+    assert len(dask_processes.worker_pids(2)) == 2  # the nanny started a replacement
+
+
+@pytest.mark.slow
+def test_a_worker_that_cannot_import_bpy_is_a_clear_error_not_a_hang(tmp_path, dask_processes):
+    broken = tmp_path / "no_bpy"
+    broken.mkdir()
+    (broken / "bpy.py").write_text('raise ImportError("no Blender in this Python")\n')
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(broken), os.environ.get("PYTHONPATH", "")]))
+    dask_processes.worker(env=env)
+    dask_processes.worker_pids(1)
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    proc = _run("export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler",
+                dask_processes.address, timeout=180)
+    assert proc.returncode == 2, proc.stderr
+    assert "cannot (ImportError: no Blender in this Python)" in proc.stderr
+    assert "dask worker" in proc.stderr and "tcp://127.0.0.1:" in proc.stderr
+    assert time.monotonic() - t0 < 120
+    assert not out.exists() or not list(out.iterdir())
+
+
+# --- resume ------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_resume_skips_what_is_up_to_date_and_redoes_a_changed_input(tmp_path):
+    path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
+    out = tmp_path / "out"
+    assert _run("export", path, "--out", out, "--workers", "1").returncode == 0
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    proc = _run("export", path, "--out", out, "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("skipped (up to date)") == 2 and "2 up to date, skipped" in proc.stderr
+    assert "Dask" not in proc.stderr  # nothing to do: no cluster started
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+    (out / "signet_ring--9_5.report.json").unlink()  # one output missing: that jewel again
+    proc = _run("export", path, "--out", out, "--resume", "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "ok signet_ring--9_5 (" in proc.stderr and "ok signet_ring--7 skipped" in proc.stderr
+    os.utime(path)  # the input changed: everything again
+    proc = _run("export", path, "--out", out, "--resume", "--workers", "1")
+    assert "skipped" not in proc.stderr and "exported 2 of 2" in proc.stderr
