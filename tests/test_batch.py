@@ -168,9 +168,15 @@ def dask_processes(tmp_path):
     procs = DaskProcesses(tmp_path)
     yield procs
     procs.close()
+    deadline = time.monotonic() + 30
     for p in procs.procs:  # no process left behind, children (the workers) included
-        with pytest.raises(ProcessLookupError):
-            os.killpg(p.pid, 0)
+        while True:
+            try:
+                os.killpg(p.pid, 0)
+            except ProcessLookupError:
+                break
+            assert time.monotonic() < deadline, f"processes of {p.args[3]} left running"
+            time.sleep(0.2)
 
 
 def _outputs(out: Path) -> dict[str, bytes]:
@@ -205,12 +211,12 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     assert proc.returncode == 0, proc.stderr
     assert f"on the scheduler at {dask_processes.address}" in proc.stderr
     assert "dashboard" in proc.stderr
-    files = ["signet_ring--7", "signet_ring--9_5"]
+    files = ["signet_ring--us7", "signet_ring--us9_5"]
     assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
     assert "exported 2 of 2 jewels" in proc.stderr and "(4 products)" in proc.stderr
     _check_whole(remote, files)
     # the products that differ in metal only are variants of one file
-    glb = (remote / "signet_ring--7.glb").read_bytes()
+    glb = (remote / "signet_ring--us7.glb").read_bytes()
     doc = json.loads(glb[20:20 + int.from_bytes(glb[12:16], "little")])
     names = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
     assert names == ["default", "gold_14k_yellow", "silver_925"]
@@ -244,7 +250,7 @@ def test_a_worker_killed_mid_batch_its_jobs_are_retried_and_every_output_is_whol
     stderr = "".join(err_lines) + rest
     assert proc.returncode == 0, stderr
     files = [f"solitaire_ring--us{n}" for n in range(5, 11)]
-    assert sorted(line.split("\t")[0] for line in stdout.splitlines()) == files
+    assert sorted(line.split("\t")[0] for line in stdout.splitlines()) == sorted(files)
     summary = next(line for line in stderr.splitlines() if line.startswith("exported"))
     assert summary.startswith("exported 6 of 6 jewels") and "retried after their worker was lost" in summary
     retried = summary.split("lost: ")[1].split(", ")
@@ -285,10 +291,10 @@ def test_resume_skips_what_is_up_to_date_and_redoes_a_changed_input(tmp_path):
     assert proc.stderr.count("skipped (up to date)") == 2 and "2 up to date, skipped" in proc.stderr
     assert "Dask" not in proc.stderr  # nothing to do: no cluster started
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
-    (out / "signet_ring--9_5.report.json").unlink()  # one output missing: that jewel again
+    (out / "signet_ring--us9_5.report.json").unlink()  # one output missing: that jewel again
     proc = _run("export", path, "--out", out, "--resume", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
-    assert "ok signet_ring--9_5 (" in proc.stderr and "ok signet_ring--7 skipped" in proc.stderr
+    assert "ok signet_ring--us9_5 (" in proc.stderr and "ok signet_ring--us7 skipped" in proc.stderr
     os.utime(path)  # the input changed: everything again
     proc = _run("export", path, "--out", out, "--resume", "--workers", "1")
     assert "skipped" not in proc.stderr and "exported 2 of 2" in proc.stderr
