@@ -14,7 +14,7 @@ Per jewel (best of ``--repeat``, the two measurements alternated in the same pro
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
 
-Then two 20-jewel batches through the command line, ``--jobs 1`` against ``--jobs 2``, wall
+Then two 20-jewel batches through the command line, ``--workers 1`` against ``--workers 2``, wall
 clock including Blender's start (goal: parallel <= 60 % of serial): copies of the five examples
 under distinct names (small jobs: each worker's fixed start weighs most), and copies of the
 100-stone ring (the jobs outweigh the start).
@@ -127,14 +127,14 @@ def bench_batch(n: int, kind: str = "examples") -> dict:
             before = os.times()
             t0 = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *files,
-                                   "--out", str(out), "--jobs", str(jobs), "--quiet"],
+                                   "--out", str(out), "--workers", str(jobs), "--quiet"],
                                   cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
             times[jobs] = time.perf_counter() - t0
             after = os.times()
             cpu[jobs] = (after.children_user - before.children_user
                          + after.children_system - before.children_system)
             if proc.returncode != 0:
-                raise SystemExit(f"batch --jobs {jobs} failed: {proc.stderr[-2000:]}")
+                raise SystemExit(f"batch --workers {jobs} failed: {proc.stderr[-2000:]}")
     return {"kind": kind, "jewels": n, "serial_s": times[1], "parallel_s": times[2],
             "fraction": times[2] / times[1], "serial_cpu_s": cpu[1], "parallel_cpu_s": cpu[2]}
 
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
           "apart, the goal is on ratio)")
     for kind in () if args.no_batch else BATCHES:
         b = bench_batch(args.batch, kind)
-        print(f"batch of {b['jewels']} ({', '.join(BATCHES[kind])}): serial (--jobs 1) "
+        print(f"batch of {b['jewels']} ({', '.join(BATCHES[kind])}): serial (--workers 1) "
               f"{b['serial_s']:.2f} s, "
               f"2 workers {b['parallel_s']:.2f} s = {100 * b['fraction']:.0f} % of serial "
               f"(CPU time of the processes: {b['serial_cpu_s']:.2f} s serial, "

@@ -135,6 +135,16 @@ def parse(data: Any, file: str | None = None) -> JewelConfig:
         raise (err.in_file(file) if file else err) from None
 
 
+def check_fields(raw: Any, allowed: set[str], where: str, what: str, fields: str) -> None:
+    """``raw`` is an object (``what``) whose keys are all ``allowed`` (its ``fields``)."""
+    if not isinstance(raw, dict):
+        raise JewelError(where, raw, what)
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise JewelError(f"{where}.{unknown[0]}", raw[unknown[0]],
+                         f"one of the {fields} " + ", ".join(sorted(allowed)))
+
+
 def _require(obj: dict, key: str, field_name: str, expected: str):
     if key not in obj:
         raise JewelError(field_name, None, expected + " (missing)")
@@ -185,12 +195,7 @@ def _vector(value: Any, field_name: str, param: Param) -> tuple[float, float, fl
 def _parse_part(raw: Any, where: str) -> PartConfig:
     from . import catalogue, cuts
 
-    if not isinstance(raw, dict):
-        raise JewelError(where, raw, "a part object")
-    unknown = sorted(set(raw) - _PART_FIELDS)
-    if unknown:
-        raise JewelError(f"{where}.{unknown[0]}", raw[unknown[0]],
-                         "one of the part fields " + ", ".join(sorted(_PART_FIELDS)))
+    check_fields(raw, _PART_FIELDS, where, "a part object", "part fields")
     part_id = _require(raw, "id", f"{where}.id", "a part id")
     if not isinstance(part_id, str) or not _ID.match(part_id):
         raise JewelError(f"{where}.id", part_id, f"an id matching {ID_PATTERN}")
@@ -411,9 +416,11 @@ def _axis_schema(metals: list[str]) -> dict:
         props = {"axis": {"const": kind}, "part": {"type": "string", "pattern": ID_PATTERN,
                                                    "description": part},
                  "values": {"type": "array", "minItems": 1, "items": values}, **more}
+        changes = ("materials: the products differing in it are variants of one file"
+                   if kind in ("metal", "gem") else "geometry: each value a file of its own")
         return {"if": {"properties": {"axis": {"const": kind}}, "required": ["axis"]},
-                "then": {"properties": props, "required": ["axis", "values"]
-                         + ([] if kind == "metal" else ["part"])}}
+                "then": {"description": changes, "properties": props,
+                         "required": ["axis", "values"] + ([] if kind == "metal" else ["part"])}}
 
     return {
         "type": "object", "additionalProperties": False, "required": ["axis", "values"],

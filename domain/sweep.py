@@ -94,12 +94,8 @@ def axes(cfg: config.JewelConfig) -> list[dict]:
     ids = {p.id: p for p in cfg.parts}
     for i, axis in enumerate(raw):
         where = f"sweep[{i}]"
-        if not isinstance(axis, dict):
-            raise JewelError(where, axis, 'an axis object {"axis": ..., "values": [...]}')
-        unknown = sorted(set(axis) - _AXIS_FIELDS)
-        if unknown:
-            raise JewelError(f"{where}.{unknown[0]}", axis[unknown[0]],
-                             "one of the axis fields " + ", ".join(sorted(_AXIS_FIELDS)))
+        config.check_fields(axis, _AXIS_FIELDS, where, 'an axis object {"axis": ..., '
+                            '"values": [...]}', "axis fields")
         kind = axis.get("axis")
         if kind not in AXES:
             raise JewelError(f"{where}.axis", kind, "one of " + ", ".join(AXES))

@@ -293,7 +293,8 @@ def _warm() -> None:
 
 
 _WORKER: dict = {}
-"""This worker process's Blender: ``seconds`` its start took, ``error`` why it failed."""
+"""This worker process's Blender: ``seconds`` its start took, ``error`` why it failed, ``jobs``
+how many jobs it ran."""
 _BLENDER_THREAD = None
 
 
@@ -366,6 +367,7 @@ def export_task(job: Job, out_dir: str, fmt: str, xml: bool, shared: bool) -> di
     on_blender_thread(_noop)
     if _WORKER["error"]:
         return {"unfit": _unfit(get_worker().address)}
+    _WORKER["jobs"] = _WORKER.get("jobs", 0) + 1
     if shared:
         return {"outcomes": on_blender_thread(run_job, job, out_dir, fmt, xml), "files": None}
     tmp = tempfile.mkdtemp(prefix="jewel_mirror-")
@@ -482,7 +484,8 @@ def _folder_is_shared(client, out_dir: Path) -> bool:
 
 def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=None,
                collection: str = "", xml: bool = False, scheduler: str = "",
-               resume: bool = False, yes: bool = False, announce=None) -> list[Outcome]:
+               resume: bool = False, yes: bool = False, announce=None,
+               on: Cluster | None = None) -> list[Outcome]:
     """Export every jewel of ``sources`` into ``out_dir`` on a Dask cluster; returns one
     outcome per jewel (input order; a sweep's files in the order of its combinations).
     ``workers``: the embedded cluster's worker processes (0: one per core, at most one per job);
@@ -491,7 +494,8 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
     ``collection``: for .blend inputs, the collection whose objects are exported as one model.
     ``xml``: also write each jewel's ``NAME.passgraph.xml``. ``resume``: a jewel whose outputs
     are newer than its input is skipped. More than :data:`~jewel_mirror.domain.sweep.MAX_PRODUCTS`
-    products need ``yes``."""
+    products need ``yes``. ``on``: a :func:`cluster` already started (its workers warm), used
+    instead of starting one."""
     from ..domain import sweep
 
     sources = [str(s) for s in sources]
@@ -526,12 +530,12 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
             todo.append((k, job))
     if todo:
         n = max(1, min(workers if workers > 0 else (os.cpu_count() or 1), len(todo)))
-        with cluster(n, scheduler) as c:
+        with contextlib.nullcontext(on) if on is not None else cluster(n, scheduler) as c:
             out_dir.mkdir(parents=True, exist_ok=True)
             if announce:
                 announce(f"exporting {len(todo)} jewel{'s' if len(todo) != 1 else ''} on "
                          f"{c.description}; Dask dashboard: {c.dashboard}")
-            shared = not scheduler or _folder_is_shared(c.client, out_dir)
+            shared = (on is None and not scheduler) or _folder_is_shared(c.client, out_dir)
             _run(c.client, todo, out_dir, fmt, xml, shared, order, report)
     return [o for key in sorted(results) for o in results[key]]
 
