@@ -358,17 +358,18 @@ def _unfit(where: str) -> str:
             "`dask worker` with the Python environment that has Jewel Mirror's requirements")
 
 
-def export_task(job: Job, out_dir: str, fmt: str, xml: bool, shared: bool) -> dict:
-    """One job on a worker: ``{"outcomes", "files"}``; ``files`` (``shared`` False: the
-    output folder is not this worker's) are ``[(name, bytes)]``, the model last, for the
-    client to write. A worker without ``bpy`` returns ``{"unfit": reason}``."""
+def export_task(job: Job, out_dir: str, fmt: str, xml: bool, token: str = "") -> dict:
+    """One job on a worker: ``{"outcomes", "files"}``. ``token``: a file the client keeps in
+    ``out_dir`` during the batch ("": the folder is this worker's); a worker that does not see
+    it does not see the folder and returns ``files``, ``[(name, bytes)]`` with the model last,
+    for the client to write. A worker without ``bpy`` returns ``{"unfit": reason}``."""
     from distributed import get_worker
 
     on_blender_thread(_noop)
     if _WORKER["error"]:
         return {"unfit": _unfit(get_worker().address)}
     _WORKER["jobs"] = _WORKER.get("jobs", 0) + 1
-    if shared:
+    if not token or os.path.exists(token):
         return {"outcomes": on_blender_thread(run_job, job, out_dir, fmt, xml), "files": None}
     tmp = tempfile.mkdtemp(prefix="jewel_mirror-")
     try:
@@ -395,7 +396,6 @@ class Cluster:
     """The Dask dashboard's address, or why there is none."""
     workers: dict
     """Worker address -> :func:`worker_state` (when the batch started)."""
-    shared: bool = True
 
 
 def _dashboard(link: str | None) -> str:
@@ -472,12 +472,14 @@ def _suspicious(dask_scheduler=None, keys=()):
     return {k: dask_scheduler.tasks[k].suspicious for k in keys if k in dask_scheduler.tasks}
 
 
-def _folder_is_shared(client, out_dir: Path) -> bool:
-    """Whether every worker sees the client's ``out_dir`` (a token file the client wrote)."""
+@contextlib.contextmanager
+def _token(client, out_dir: Path):
+    """A token file in ``out_dir`` for the batch (:func:`export_task`) and whether every
+    worker sees it now."""
     token = out_dir / f".jewel_mirror-batch-{uuid.uuid4().hex}"
     token.write_text("")
     try:
-        return all(client.run(os.path.exists, str(token)).values())
+        yield str(token), all(client.run(os.path.exists, str(token)).values())
     finally:
         token.unlink(missing_ok=True)
 
@@ -535,12 +537,17 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
             if announce:
                 announce(f"exporting {len(todo)} jewel{'s' if len(todo) != 1 else ''} on "
                          f"{c.description}; Dask dashboard: {c.dashboard}")
-            shared = (on is None and not scheduler) or _folder_is_shared(c.client, out_dir)
-            _run(c.client, todo, out_dir, fmt, xml, shared, order, report)
+            embedded = on is None and not scheduler
+            with contextlib.nullcontext(("", True)) if embedded else _token(c.client, out_dir) \
+                    as (token, shared):
+                if not shared and announce:
+                    announce(f"{out_dir} is not shared with every worker: those that do not see "
+                             "it return their files and this command writes them")
+                _run(c.client, todo, out_dir, fmt, xml, token, order, report)
     return [o for key in sorted(results) for o in results[key]]
 
 
-def _run(client, todo, out_dir: Path, fmt, xml, shared, order, report) -> None:
+def _run(client, todo, out_dir: Path, fmt, xml, token, order, report) -> None:
     from distributed import as_completed
 
     from ..domain.config import write_atomic
@@ -549,7 +556,7 @@ def _run(client, todo, out_dir: Path, fmt, xml, shared, order, report) -> None:
     for k, job in todo:
         # the longest jobs first (higher priority), so that no worker is left with one long
         # jewel at the end; pure=False: every job runs, even one submitted twice
-        fut = client.submit(export_task, job, str(out_dir), fmt, xml, shared,
+        fut = client.submit(export_task, job, str(out_dir), fmt, xml, token,
                             key=f"export-{k}-{job.name}", priority=int(job.cost * 100),
                             pure=False)
         futures[fut] = (k, job)
@@ -576,9 +583,8 @@ def _run(client, todo, out_dir: Path, fmt, xml, shared, order, report) -> None:
             retried_keys.add(fut.key)
             for o in outs:
                 o.retried = True
-            if shared:  # what the lost worker left half-written (never in place of an output)
-                for o in outs:
-                    for tmp in out_dir.glob(f".{o.name}.*.tmp"):
-                        shutil.rmtree(tmp, ignore_errors=True)
+            for o in outs:  # what the lost worker left half-written (never in place of an output)
+                for tmp in out_dir.glob(f".{o.name}.*.tmp"):
+                    shutil.rmtree(tmp, ignore_errors=True)
         report(key, outs)
         fut.release()

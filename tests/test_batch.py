@@ -131,15 +131,19 @@ class DaskProcesses:
             time.sleep(0.1)
         self.address = json.loads(file.read_text())["address"]
 
-    def _start(self, *args, env=None):
+    def _start(self, *args, env=None, prefix=()):
         log = open(self.tmp / f"dask-{len(self.procs)}.log", "w")  # noqa: SIM115 - kept open
         self.procs.append(subprocess.Popen(
-            [sys.executable, "-m", "dask", *map(str, args)], stdout=log, stderr=log,
-            stdin=subprocess.DEVNULL, start_new_session=True, env=env, cwd=self.tmp))
+            [*map(str, prefix), sys.executable, "-m", "dask", *map(str, args)], stdout=log,
+            stderr=log, stdin=subprocess.DEVNULL, start_new_session=True, env=env, cwd=self.tmp))
 
-    def worker(self, env=None):
+    def worker(self, env=None, hiding: Path | None = None):
+        """A worker; ``hiding``: a folder the worker does not see (an empty one of its own
+        mounted over it: a machine without the client's folder)."""
+        prefix = () if hiding is None else \
+            ("unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0" && exec "$@"', hiding)
         self._start("worker", self.address, "--nthreads", "1", "--no-dashboard",
-                    "--host", "127.0.0.1", env=env)
+                    "--host", "127.0.0.1", env=env, prefix=prefix)
 
     def worker_pids(self, n: int) -> dict:
         """{address: pid} of the worker processes (not their nannies), once ``n`` joined."""
@@ -225,6 +229,29 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     assert "on 2 workers on this machine" in proc.stderr
     assert _outputs(remote) == _outputs(local)  # pass graphs and reports, byte for byte
     assert dask_processes.worker_pids(2) == pids  # the same warm workers, none restarted
+
+
+@pytest.mark.slow
+def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp_path, dask_processes):
+    hidden = tmp_path / "hidden"
+    hidden.mkdir()
+    probe = subprocess.run(["unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0"', hidden],
+                           capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip("no mount namespaces here (unshare -m): cannot hide a folder from a worker")
+    path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
+    dask_processes.worker(hiding=hidden)
+    dask_processes.worker_pids(1)
+    out = hidden / "out"
+    proc = _run("export", path, "--out", out, "--scheduler", dask_processes.address, "--xml")
+    assert proc.returncode == 0, proc.stderr
+    assert f"{out} is not shared with every worker" in proc.stderr
+    files = ["signet_ring--us7", "signet_ring--us9_5"]
+    _check_whole(out, files)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        f"{n}{s}" for n in files for s in (".glb", ".passgraph.json", ".passgraph.xml", ".report.json"))
+    for line in proc.stdout.splitlines():  # the paths printed are the command's own
+        assert all(Path(p).parent == out for p in line.split("\t")[1:])
 
 
 @pytest.mark.slow
