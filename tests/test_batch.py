@@ -56,6 +56,25 @@ def test_sweep_list_names_every_product_its_file_and_variant():
     assert proc.stdout == "signet_ring\tsignet_ring\t-\n" and "1 product in 1 file" in proc.stderr
 
 
+def test_the_sweep_example_is_valid_by_the_schema_and_the_schema_refuses_a_bad_axis():
+    import jsonschema
+
+    from jewel_mirror.domain import config
+
+    schema = json.loads((ROOT / "schemas" / "jewel.schema.json").read_text())
+    path = EXAMPLES / "sweeps" / "solitaire_collection.json"
+    data = json.loads(path.read_text())
+    jsonschema.validate(data, schema)
+    assert config.to_dict(config.load(path))["sweep"] == data["sweep"]  # kept on a round trip
+    data["sweep"][1]["values"].append("kryptonite")
+    with pytest.raises(jsonschema.ValidationError, match="kryptonite"):
+        jsonschema.validate(data, schema)
+    del data["sweep"][1]["part"]  # a gem axis names its part
+    data["sweep"][1]["values"].pop()
+    with pytest.raises(jsonschema.ValidationError, match="part"):
+        jsonschema.validate(data, schema)
+
+
 @pytest.mark.parametrize("example, axis, field, expected", [
     ("signet_ring", {"axis": "metal", "values": ["gold_18k_purple"]}, "sweep[0].values[0]",
      "got 'gold_18k_purple', expected one of: gold_14k_rose"),
