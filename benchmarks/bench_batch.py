@@ -14,8 +14,9 @@ jewels; 236 products in 38 files, ``--quick`` 22 products in 7 files) is exporte
 * ``starts``: Blender starts per worker over the batch (1: the start paid once) and the jobs
   each worker ran;
 * ``overhead ms/task``: 400 no-op tasks through the same cluster, workers x wall / tasks: what
-  the scheduler costs a worker per task (goal <= 5 ms); and the median gap a worker waits
-  between two of them (Dask's task stream).
+  the scheduler costs a worker per task (goal <= 5 ms); the median gap a worker waits
+  between two of them (Dask's task stream); and the CPU time per task of the scheduler with
+  the command, and of the workers (what other work on the machine does not change).
 
     .venv/bin/python benchmarks/bench_batch.py [--quick] [--workers 1 2] [--report-only]
 """
@@ -124,10 +125,12 @@ def bench(workers: int, files: list[str], tmp: Path) -> dict:
         from distributed import get_task_stream
 
         with get_task_stream(client=c.client) as stream:
-            t2 = time.perf_counter()
+            cpu_workers = sum(c.client.run(time.process_time).values())
+            t2, cpu_here = time.perf_counter(), time.process_time()
             futures = c.client.map(_noop, range(NOOP_TASKS, 2 * NOOP_TASKS), pure=False)
             c.client.gather(futures)
-            noop = time.perf_counter() - t2
+            noop, cpu_here = time.perf_counter() - t2, time.process_time() - cpu_here
+            cpu_workers = sum(c.client.run(time.process_time).values()) - cpu_workers
         gap = _median_gap(stream.data)
     busy = sum(o.seconds for o in outcomes)
     written = sum(p.stat().st_size for p in (tmp / f"out{workers}").iterdir())
@@ -142,6 +145,8 @@ def bench(workers: int, files: list[str], tmp: Path) -> dict:
             "starts_per_worker": 1 if pids_kept else 2,
             "jobs_per_worker": sorted(s.get("jobs", 0) for s in after.values()),
             "overhead_ms": 1000 * workers * noop / NOOP_TASKS, "gap_ms": 1000 * gap,
+            "cpu_scheduler_ms": 1000 * cpu_here / NOOP_TASKS,
+            "cpu_worker_ms": 1000 * cpu_workers / NOOP_TASKS,
             "mb_per_file": written / len(outcomes) / 1e6}
 
 
@@ -158,8 +163,9 @@ def render_section(results: dict) -> str:
         "",
         "| workers | start s | bpy s per worker | batch s | products/min | files/min | products/min with start "
         "| busy (goal >= 90 %) | mean job s | Blender starts per worker | jobs per worker "
-        "| scheduler ms/task (goal <= 5) | worker's gap between tasks ms | MB written per file |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scheduler ms/task (goal <= 5) | worker's gap between tasks ms "
+        "| CPU ms/task: scheduler + client, workers | MB written per file |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -167,7 +173,8 @@ def render_section(results: dict) -> str:
             f"| {r['products_per_min']:.0f} | {r['files_per_min']:.1f} "
             f"| {r['products_per_min_with_start']:.0f} | {100 * r['busy']:.1f} % | {r['job_s_mean']:.2f} "
             f"| {r['starts_per_worker']} | {', '.join(map(str, r['jobs_per_worker']))} "
-            f"| {r['overhead_ms']:.2f} | {r['gap_ms']:.2f} | {r['mb_per_file']:.2f} |")
+            f"| {r['overhead_ms']:.2f} | {r['gap_ms']:.2f} "
+            f"| {r['cpu_scheduler_ms']:.2f}, {r['cpu_worker_ms']:.2f} | {r['mb_per_file']:.2f} |")
     one = next((r for r in rows if r["workers"] == 1), None)
     two = next((r for r in rows if r["workers"] == 2), None)
     if one and two:
@@ -179,8 +186,10 @@ def render_section(results: dict) -> str:
               "last job runs). scheduler ms/task = workers x wall / tasks for "
               f"{NOOP_TASKS} no-op tasks through the same cluster (submitted at once, gathered), the "
               "worker's gap = the median time a worker waits between one of them and its next "
-              "(Dask's task stream). What this means for 10 000 products "
-              "on 10 machines: [docs/batch.md](../docs/batch.md)."]
+              "(Dask's task stream); CPU ms/task = the CPU time the scheduler and the command (one "
+              "process: the embedded cluster's scheduler runs in it) and the workers spent on them, "
+              "per task: the cost that does not depend on what else the machine runs. What this "
+              "means for 10 000 products on 10 machines: [docs/batch.md](../docs/batch.md)."]
     return "\n".join(lines)
 
 
