@@ -398,12 +398,16 @@ class Cluster:
     """Worker address -> :func:`worker_state` (when the batch started)."""
 
 
-def _dashboard(link: str | None) -> str:
-    import importlib.util
-
-    if importlib.util.find_spec("bokeh") is None:
+def _dashboard(client, remote: bool) -> str:
+    """The dashboard's address: the scheduler's own (if it serves one), or the embedded
+    cluster's (with bokeh installed)."""
+    if remote:
+        if client.run_on_scheduler(_has_bokeh):
+            return client.dashboard_link
+        return "unavailable (the scheduler's Python has no bokeh, which Dask's dashboard needs)"
+    if not _has_bokeh():
         return "unavailable (Dask's dashboard needs bokeh: pip install bokeh)"
-    return link or "unavailable"
+    return client.dashboard_link
 
 
 @contextlib.contextmanager
@@ -451,9 +455,7 @@ def cluster(workers: int = 0, scheduler: str = ""):
                                  "a worker that can load Blender's bpy; it cannot "
                                  f"({state['error']}): start `dask worker` with the Python "
                                  "environment that has Jewel Mirror's requirements")
-            yield Cluster(client, description, _dashboard(getattr(client, "dashboard_link", None)
-                                                          if local is None or _has_bokeh() else None),
-                          states)
+            yield Cluster(client, description, _dashboard(client, local is None), states)
         finally:
             client.close()
     finally:

@@ -233,7 +233,10 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     proc = _run("export", path, "--out", remote, "--scheduler", dask_processes.address)
     assert proc.returncode == 0, proc.stderr
     assert f"on the scheduler at {dask_processes.address}" in proc.stderr
-    assert "dashboard" in proc.stderr
+    import importlib.util
+
+    assert ("Dask dashboard: http://127.0.0.1:" if importlib.util.find_spec("bokeh")
+            else "Dask dashboard: unavailable (the scheduler's Python has no bokeh") in proc.stderr
     files = ["signet_ring--us7", "signet_ring--us9_5"]
     assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
     assert "exported 2 of 2 jewels" in proc.stderr and "(4 products)" in proc.stderr
@@ -246,6 +249,8 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     proc = _run("export", path, "--out", local, "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     assert "on 2 workers on this machine" in proc.stderr
+    assert ("Dask dashboard: http://127.0.0.1:" if importlib.util.find_spec("bokeh")
+            else "Dask dashboard: unavailable (Dask's dashboard needs bokeh") in proc.stderr
     assert _outputs(remote) == _outputs(local)  # pass graphs and reports, byte for byte
     assert dask_processes.worker_pids(2) == pids  # the same warm workers, none restarted
 
