@@ -96,13 +96,15 @@ def _validate_args(p):
 
 
 def run_validate(args) -> int:
-    from .domain import config
+    from .domain import sweep
 
     failed = 0
     for path in args.configs:
         try:
-            cfg = config.load(path)
-            print(f"ok {path}: {cfg.name}, {len(cfg.parts)} parts")
+            cfg, files = sweep.load(path)  # a sweep: its axes and every design it derives
+            products = sum(len(f.products) for f in files)
+            print(f"ok {path}: {cfg.name}, {len(cfg.parts)} parts"
+                  + (f", a sweep of {products} products in {len(files)} files" if cfg.sweep else ""))
         except JewelError as err:
             failed += 1
             print(f"error: {err}", file=sys.stderr)

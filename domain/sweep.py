@@ -190,7 +190,7 @@ def files(cfg: config.JewelConfig, data: dict, source: str | None = None) -> lis
     ax = axes(cfg)
     base = {k: v for k, v in data.items() if k != "sweep"}
     if not ax:
-        return [SweepFile(cfg.name, base, cfg.options.get("variants"),
+        return [SweepFile(cfg.name, base or config.to_dict(cfg), cfg.options.get("variants"),
                           [Product(cfg.name, cfg.name, "", {})])]
     geometry = [a for a in ax if a["axis"] in GEOMETRY_AXES]
     material = [a for a in ax if a["axis"] in MATERIAL_AXES]
@@ -223,6 +223,20 @@ def files(cfg: config.JewelConfig, data: dict, source: str | None = None) -> lis
         sf.products.append(Product(name, file, variant,
                                    {a["label"]: a["values"][chosen[a["label"]]] for a in ax}))
     return list(by_file.values())
+
+
+def load(path) -> tuple[config.JewelConfig, list[SweepFile]]:
+    """Read a jewel file and its sweep's files (:func:`files`), every error naming the file."""
+    from pathlib import Path
+
+    cfg = config.load(path)
+    if not cfg.sweep:
+        return cfg, files(cfg, {}, str(path))
+    data = config.read_text(Path(path).read_text(encoding="utf-8"), Path(path).suffix, str(path))
+    try:
+        return cfg, files(cfg, data, str(path))
+    except JewelError as err:
+        raise err.in_file(str(path)) from None
 
 
 def _variant(cfg: config.JewelConfig, material: list[dict], chosen: dict) -> dict:

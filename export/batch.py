@@ -122,17 +122,10 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
                 raise JewelError("--collection", collection, "only .blend inputs with --collection")
             if suffix not in CONFIG_SUFFIXES:
                 raise JewelError("input", src, "a jewel file (.json/.toml) or a .blend")
-            cfg = config.load(src)
+            cfg, found = sweep.load(src)
+            files = [None] if not cfg.sweep else found
             if not cfg.sweep:
                 gltf.parse_variants(cfg.options.get("variants"), cfg)
-                files = [None]
-            else:
-                data = config.read_text(Path(src).read_text(encoding="utf-8"), suffix, src)
-                try:
-                    sweep.axes(cfg)
-                except JewelError as err:
-                    raise err.in_file(src) from None
-                files = sweep.files(cfg, data, src)
             new = []
             for f in files:
                 name = cfg.name if f is None else f.name

@@ -29,7 +29,6 @@ import sys
 import time
 from pathlib import Path
 
-from ..domain.errors import JewelError
 from .mapping import FORMATS
 
 
@@ -119,16 +118,11 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
 def run_sweep(args) -> int:
     """Print each product: its name, its file and its material variant (``-`` for none), a tab
     between them; then the counts on stderr."""
-    from ..domain import config, sweep
+    from ..domain import sweep
 
     products = files = 0
     for path in args.configs:
-        cfg = config.load(path)
-        data = config.read_text(path.read_text(encoding="utf-8"), path.suffix, str(path))
-        try:
-            found = sweep.files(cfg, data, str(path))
-        except JewelError as err:
-            raise err.in_file(str(path)) from None
+        _cfg, found = sweep.load(path)
         for f in found:
             for p in f.products:
                 print(f"{p.name}\t{p.file}\t{p.variant or '-'}")

@@ -75,6 +75,26 @@ def test_the_sweep_example_is_valid_by_the_schema_and_the_schema_refuses_a_bad_a
         jsonschema.validate(data, schema)
 
 
+def test_product_names_carry_each_value_with_its_unit_and_stay_within_blenders_limit():
+    from jewel_mirror.domain import config, sweep
+    from jewel_mirror.domain.errors import JewelError
+
+    data = json.loads((EXAMPLES / "pave_band.json").read_text())
+    data["sweep"] = [{"axis": "ring_size", "part": "band", "values": ["M", "N"]},
+                     {"axis": "size", "part": "pave", "values": [1.1, 1.25]},
+                     {"axis": "ring_size", "part": "band", "system": "us", "values": [6.5]}]
+    with pytest.raises(JewelError, match=r"sweep\[2\]\.axis.*sweep\[0\] sweeps the same part"):
+        sweep.files(config.parse(data), data)
+    data["sweep"].pop()
+    names = [p.name for f in sweep.files(config.parse(data), data) for p in f.products]
+    assert names == ["pave_band--ukm--1_1mm", "pave_band--ukm--1_25mm",
+                     "pave_band--ukn--1_1mm", "pave_band--ukn--1_25mm"]
+    data["name"] = "a_very_long_pave_band_name_of_forty_eight_chars_"[:48]
+    data["sweep"].append({"axis": "gem", "part": "pave", "values": ["diamond", "cubic_zirconia"]})
+    with pytest.raises(JewelError, match="at most 63 characters"):
+        sweep.files(config.parse(data), data)
+
+
 @pytest.mark.parametrize("example, axis, field, expected", [
     ("signet_ring", {"axis": "metal", "values": ["gold_18k_purple"]}, "sweep[0].values[0]",
      "got 'gold_18k_purple', expected one of: gold_14k_rose"),
@@ -93,7 +113,7 @@ def test_the_sweep_example_is_valid_by_the_schema_and_the_schema_refuses_a_bad_a
 def test_bad_sweep_axis_one_message_exit_2_nothing_written(tmp_path, example, axis, field, expected):
     path = _sweep_file(tmp_path, example, [axis])
     out = tmp_path / "out"
-    for command in (("sweep", path, "--list"), ("export", path, "--out", out)):
+    for command in (("sweep", path, "--list"), ("validate", path), ("export", path, "--out", out)):
         proc = _run(*command, timeout=120)
         assert proc.returncode == 2, proc.stderr
         assert field in proc.stderr and expected in proc.stderr and str(path) in proc.stderr
