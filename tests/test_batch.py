@@ -244,6 +244,7 @@ def _check_whole(out: Path, names) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
 def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_path, dask_processes):
     path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
     dask_processes.worker()
@@ -276,6 +277,7 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
 
 
 @pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
 def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp_path, dask_processes):
     hidden = tmp_path / "hidden"
     hidden.mkdir()
@@ -299,6 +301,7 @@ def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp
 
 
 @pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
 def test_a_worker_killed_mid_batch_its_jobs_are_retried_and_every_output_is_whole(
         tmp_path, dask_processes):
     path = _sweep_file(tmp_path, "solitaire_ring",
@@ -352,6 +355,7 @@ def test_a_worker_that_cannot_import_bpy_is_a_clear_error_not_a_hang(tmp_path, d
 
 # --- resume ------------------------------------------------------------------------------------
 @pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
 def test_resume_skips_what_is_up_to_date_and_redoes_a_changed_input(tmp_path):
     path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
     out = tmp_path / "out"
