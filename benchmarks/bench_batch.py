@@ -19,6 +19,8 @@ jewels; 236 products in 38 files, ``--quick`` 22 products in 7 files) is exporte
   the command, and of the workers (what other work on the machine does not change).
 
     .venv/bin/python benchmarks/bench_batch.py [--quick] [--workers 1 2] [--report-only]
+
+Its plot: ``benchmarks/out/bench_batch.png``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from readme import publish, report_only  # noqa: E402
+from readme import load_results, publish, report_only  # noqa: E402
 
 SECTION = "bench_batch"
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,6 +152,35 @@ def bench(workers: int, files: list[str], tmp: Path) -> dict:
             "mb_per_file": written / len(outcomes) / 1e6}
 
 
+PLOT = Path(__file__).resolve().parent / "out" / "bench_batch.png"
+
+
+def plot(results: dict, path: Path = PLOT) -> None:
+    """Products per minute (warm, and with the start) and the busy fraction, by workers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = results["rows"]
+    x = [r["workers"] for r in rows]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.2))
+    a.bar([v - 0.18 for v in x], [r["products_per_min"] for r in rows], 0.36, label="warm workers")
+    a.bar([v + 0.18 for v in x], [r["products_per_min_with_start"] for r in rows], 0.36,
+          label="start included")
+    a.set(xlabel="workers", ylabel="products per minute", xticks=x)
+    a.legend(fontsize=8)
+    b.bar(x, [100 * r["busy"] for r in rows], 0.5, color="tab:green")
+    b.axhline(90, color="k", ls="--", lw=1, label="goal 90 %")
+    b.set(xlabel="workers", ylabel="busy in export jobs, %", xticks=x, ylim=(0, 100))
+    b.legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"{rows[0]['products']} products in {rows[0]['files']} files", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def render_section(results: dict) -> str:
     rows = results["rows"]
     lines = [
@@ -180,6 +211,7 @@ def render_section(results: dict) -> str:
     if one and two:
         lines += ["", f"2 workers against 1: {one['batch_s'] / two['batch_s']:.2f}x the products per "
                       "minute on these 2 cores (shared with other work: see the load)."]
+    lines += ["", "![products per minute and busy time by workers](out/bench_batch.png)"]
     lines += ["", "busy = the jobs' own seconds (in the worker: a factory-empty scene, the jewel built, "
               "decomposed and exported, its files written) over workers x batch s; the rest is the "
               "scheduler, the transfer of a job and its outcome, and the tail (a worker idle while the "
@@ -200,7 +232,10 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args(argv)
     if args.report_only:
-        return report_only(SECTION, render_section)
+        code = report_only(SECTION, render_section)
+        if code == 0:
+            plot(load_results(SECTION))
+        return code
     load = os.getloadavg()[0]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -213,6 +248,7 @@ def main(argv=None) -> int:
     command = "benchmarks/bench_batch.py" + (" --quick" if args.quick else "") + \
         ("" if args.workers == [1, 2] else " --workers " + " ".join(map(str, args.workers)))
     print(publish(SECTION, {"rows": rows, "load": load, "command": command}, render_section))
+    plot(load_results(SECTION))
     return 0
 
 
