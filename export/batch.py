@@ -19,6 +19,7 @@ returned to the client, which writes them.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import shutil
@@ -54,9 +55,10 @@ class Job:
     cost: float = 1.0
     """Rough relative export time, to start the longest jobs first."""
     data: dict | None = None
-    """A sweep's file: its jewel document (the design with its geometry values)."""
+    """A config's jewel document (a sweep's file: the design with its geometry values), sent
+    with the job: a worker need not see the input file."""
     variants: dict | None = None
-    """A sweep's file: its ``options.variants`` (one per material combination)."""
+    """A config's ``options.variants`` (a sweep's file: one per material combination)."""
     products: int = 1
     """How many products (sweep combinations) its file holds."""
 
@@ -133,8 +135,9 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
                     raise JewelError("name", name, f"a jewel name not used by {names[name]} "
                                      "in the same batch (its outputs would overwrite each other)",
                                      src)
-                if f is None:
-                    new.append(Job(src, "config", name, cost=_cost(cfg)))
+                if f is None:  # the document travels with the job: a worker need not see it
+                    new.append(Job(src, "config", name, cost=_cost(cfg), data=config.to_dict(cfg),
+                                   variants=cfg.options.get("variants")))
                 else:
                     gltf.parse_variants(f.variants, config.parse(f.data, src))
                     new.append(Job(src, "config", name, cost=_cost(cfg), data=f.data,
@@ -551,7 +554,9 @@ def _run(client, todo, out_dir: Path, fmt, xml, token, order, report) -> None:
     for k, job in todo:
         # the longest jobs first (higher priority), so that no worker is left with one long
         # jewel at the end; pure=False: every job runs, even one submitted twice
-        fut = client.submit(export_task, job, str(out_dir), fmt, xml, token,
+        # paths as the workers see them (a `dask worker` has a working folder of its own)
+        sent = dataclasses.replace(job, source=str(Path(job.source).resolve()))
+        fut = client.submit(export_task, sent, str(out_dir.resolve()), fmt, xml, token,
                             key=f"export-{k}-{job.name}", priority=int(job.cost * 100),
                             pure=False)
         futures[fut] = (k, job)
@@ -571,8 +576,9 @@ def _run(client, todo, out_dir: Path, fmt, xml, token, order, report) -> None:
         if res["files"] is not None:
             for name, data in res["files"]:  # in the worker's order: the model last
                 write_atomic(out_dir / name, data)
-            for o in outs:
-                o.paths = [str(out_dir / Path(p).name) for p in o.paths]
+        for o in outs:  # the inputs' and outputs' paths as given to this command
+            o.source = job.source
+            o.paths = [str(out_dir / Path(p).name) for p in o.paths]
         lost = client.run_on_scheduler(_suspicious, keys=[fut.key]).get(fut.key, 0)
         if lost:
             retried_keys.add(fut.key)

@@ -34,8 +34,8 @@ SIGNET_SWEEP = [{"axis": "metal", "values": ["gold_14k_yellow", "silver_925"]},
 """4 products in 2 files (a metal-only ring: quick to export)."""
 
 
-def _run(*args, timeout=300, env=None, **kwargs):
-    return subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, args)], cwd=ROOT,
+def _run(*args, timeout=300, env=None, cwd=ROOT, **kwargs):
+    return subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
                           env=env, **kwargs)
 
@@ -159,7 +159,9 @@ class DaskProcesses:
     a process group of its own, ended at the end with everything they started."""
 
     def __init__(self, tmp: Path):
-        self.tmp, self.procs = tmp, []
+        self.tmp, self.procs = tmp / "dask", []  # a working folder of their own
+        self.tmp.mkdir()
+        tmp = self.tmp
         file = tmp / "scheduler.json"
         self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                     "--scheduler-file", file)
@@ -251,7 +253,9 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     dask_processes.worker()
     pids = dask_processes.worker_pids(2)
     remote, local = tmp_path / "remote", tmp_path / "local"
-    proc = _run("export", path, "--out", remote, "--scheduler", dask_processes.address)
+    # paths relative to the command's folder, not the workers'
+    proc = _run("export", path.name, "--out", "remote", "--scheduler", dask_processes.address,
+                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert f"on the scheduler at {dask_processes.address}" in proc.stderr
     import importlib.util
@@ -260,6 +264,7 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
             else "Dask dashboard: unavailable (the scheduler's Python has no bokeh") in proc.stderr
     files = ["signet_ring--us7", "signet_ring--us9_5"]
     assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
+    assert all(line.split("\t")[1].startswith("remote/") for line in proc.stdout.splitlines())
     assert "exported 2 of 2 jewels" in proc.stderr and "(4 products)" in proc.stderr
     _check_whole(remote, files)
     # the products that differ in metal only are variants of one file
