@@ -283,6 +283,34 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
 
 @pytest.mark.slow
 @pytest.mark.blender  # in the worker processes
+def test_an_embedded_worker_killed_mid_batch_is_replaced_and_its_job_retried(tmp_path):
+    import psutil
+
+    path = _sweep_file(tmp_path, "solitaire_ring",
+                       [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8]}])
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "export", path, "--out", out,
+                             "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    err_lines = []
+    for line in proc.stderr:
+        err_lines.append(line)
+        if line.startswith("[1/4] ok"):  # a worker of the command's own cluster, mid-job
+            workers = [p for p in psutil.Process(proc.pid).children(recursive=True)
+                       if "spawn_main" in " ".join(p.cmdline())]
+            assert len(workers) == 2
+            workers[0].kill()
+            break
+    stdout, rest = proc.communicate(timeout=300)
+    stderr = "".join(err_lines) + rest
+    assert proc.returncode == 0, stderr
+    summary = next(line for line in stderr.splitlines() if line.startswith("exported"))
+    assert summary.startswith("exported 4 of 4 jewels") and "retried after their worker was lost" in summary
+    _check_whole(out, [f"solitaire_ring--us{n}" for n in range(5, 9)])
+
+
+@pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
 def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp_path, dask_processes):
     hidden = tmp_path / "hidden"
     hidden.mkdir()
