@@ -26,7 +26,7 @@ from jewel_mirror.domain.decomposition import SceneOptions, decompose, pave_band
 from jewel_mirror.domain.passgraph import build_passgraph, to_json  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from readme import publish, report_only  # noqa: E402
+from readme import parse_args, publish  # noqa: E402
 
 SECTION = "bench_decomposition"
 """Its section of benchmarks/README.md and its results, benchmarks/out/bench_decomposition.json."""
@@ -68,11 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--plot", default=str(Path(__file__).parent / "out" / "bench_decomposition.png"),
                     help="write a PNG plot here ('' for none)")
-    ap.add_argument("--report-only", action="store_true",
-                    help="write the README section again from the saved results, measuring nothing")
-    args = ap.parse_args(argv)
-    if args.report_only:
-        return report_only(SECTION, render_section)
+    args = parse_args(ap, argv, SECTION, render_section)
     results = {}
     for name, (options, instances) in CONFIGS.items():
         decompose(pave_band_scene(20, options))  # warm-up

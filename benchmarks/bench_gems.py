@@ -50,7 +50,7 @@ CACHE = OUT / "gems"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_export  # noqa: E402 - the 1034-stone band
 import bench_runtime  # noqa: E402 - the mirror recording, the preview's frames
-from readme import publish, report_only  # noqa: E402
+from readme import parse_args, publish  # noqa: E402
 
 SECTION = "bench_gems"
 """Its section of benchmarks/README.md and its results, benchmarks/out/bench_gems.json."""
@@ -107,27 +107,6 @@ def studio_environment(path: Path) -> Path:
 # ---------------------------------------------------------------------------------------------
 # Blender: Cycles and EEVEE studio renders, the stone's silhouette
 # ---------------------------------------------------------------------------------------------
-def stone_mask(scene, size) -> np.ndarray:
-    """The pixels (H, W bool) at least half covered by a stone: each stone mesh's vertices
-    projected by the scene's camera, their convex hull (a convex stone's silhouette)."""
-    import cv2
-    from bpy_extras.object_utils import world_to_camera_view
-
-    W, H = size
-    n = 4
-    cover = np.zeros((H * n, W * n), np.uint8)
-    for o in scene.objects:
-        if o.type != "MESH" or not any(m is not None and m.jewel_material.kind == "gem" for m in o.data.materials):
-            continue
-        pts = []
-        for v in o.data.vertices:
-            p = world_to_camera_view(scene, scene.camera, o.matrix_world @ v.co)
-            pts.append(((p.x * W - 0.5) * n + (n - 1) / 2, ((1 - p.y) * H - 0.5) * n + (n - 1) / 2))
-        hull = cv2.convexHull(np.round(np.array(pts) * 16).astype(np.int32))
-        cv2.fillConvexPoly(cover, hull, 1, lineType=cv2.LINE_8, shift=4)
-    return cover.reshape(H, n, W, n).mean(axis=(1, 3)) >= 0.5
-
-
 def blender_studio(cfg_data, env, view, size, engine, samples, seed=0):
     """(rgb, mask, seconds) of a studio render by Blender; Cycles with per-channel IORs. Cached."""
     import cv2
@@ -154,7 +133,7 @@ def blender_studio(cfg_data, env, view, size, engine, samples, seed=0):
     t0 = time.perf_counter()
     rgb = studio.render_studio(scene, str(png), dispersion=engine == "cycles")
     seconds = time.perf_counter() - t0
-    mask = stone_mask(scene, size)
+    mask = studio.stone_mask(scene, size)
     cv2.imwrite(str(png), rgb[..., ::-1])
     cv2.imwrite(str(mask_png), mask.astype(np.uint8) * 255)
     meta.write_text(json.dumps({"seconds": seconds}))
@@ -642,11 +621,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-samples", type=int, default=128, help="Cycles samples of the 640x360 sweep reference")
     ap.add_argument("--only", choices=["cuts", "sweep", "mirror", "band", "lod"], action="append",
                     help="run these parts only, keeping the others' last results")
-    ap.add_argument("--report-only", action="store_true",
-                    help="write the README section again from the saved results, measuring nothing")
-    args = ap.parse_args(argv)
-    if args.report_only:
-        return report_only(SECTION, render_section)
+    args = parse_args(ap, argv, SECTION, render_section)
     from jewel_mirror.session import blender_session
 
     blender_session()

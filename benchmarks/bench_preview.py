@@ -65,7 +65,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from readme import load_results, publish, report_only  # noqa: E402
+from readme import load_results, parse_args, publish  # noqa: E402
 
 SECTION = "bench_preview"
 """Its section of benchmarks/README.md and its results, benchmarks/out/bench_preview.json."""
@@ -108,11 +108,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer modes (smoke run)")
     ap.add_argument("--jewel", default=str(ROOT / "examples" / "crystal_brooch.json"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from the last JSON")
-    ap.add_argument("--report-only", action="store_true",
-                    help="write the README section again from the saved results, measuring nothing")
-    args = ap.parse_args(argv)
-    if args.report_only:
-        return report_only(SECTION, render_section)
+    args = parse_args(ap, argv, SECTION, render_section)
     if args.replot:
         d = load_results(SECTION)
         plot(d["rows"], *d["size"], d["reference_samples"])

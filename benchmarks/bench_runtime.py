@@ -43,12 +43,15 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_export  # noqa: E402 - the export benchmark's 100- and 1034-stone jewels
-from readme import publish, report_only  # noqa: E402
+from readme import parse_args, publish  # noqa: E402
 
 EXAMPLES = ROOT / "examples"
 SIZES = ((640, 360), (1280, 720))
 SECTION = "bench_runtime"
 """Its section of benchmarks/README.md and its results, benchmarks/out/bench_runtime.json."""
+BUDGET_MS = 100.0
+"""The budgeted column's frame budget (runtime/src/budget.js): the 1280x720 goal."""
+ENGINE = {"eevee": "EEVEE", "cycles": "Cycles"}
 SHOWN = ("solitaire", "brooch")
 """The jewels whose compared frames are shown side by side (benchmarks/out/runtime_vs_preview.png)."""
 
@@ -87,23 +90,53 @@ def export_all(folder: Path, items) -> dict[str, Path]:
 
 
 def runtime_frames(glb, video, anchors, msaa, gl, keep=None, **session):
-    """The page's ms per frame (median, the first two frames left out), passes executed, and
-    the picture of frame ``keep``; ``session``: more of :class:`Session`'s fields (``stones``)."""
+    """The page's ms per frame (median, the first two frames left out), passes executed, the
+    picture of frame ``keep`` and the last frame's stats; ``session``: more of
+    :class:`Session`'s fields (``stones``, ``budget``, ``page_options``). Under a budget the ms are
+    the median of the second half of the frames (the level settled) and frame ``keep`` is
+    rendered again at the end, at the level reached."""
     from jewel_mirror.mirror.cli import Session
 
     with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=msaa, gl=gl, **session) as s:
-        ms, passes, picture = [], [], None
+        ms, passes, picture, stats = [], [], None, {}
         for i in s.range:
             rgb, stats = s.render(i)
             ms.append(stats["ms"])
             passes.append(stats["executed"])
             if i == keep:
                 picture = rgb
+        if session.get("budget") is not None:
+            ms = ms[len(ms) // 2:]
+            if keep is not None:
+                picture, _ = s.render(keep)
         errors = s.console_errors()
         gpu = next((line.split(";")[0] for line in s.log if line.startswith("WebGL 2 on")), "")
     if errors:
         raise SystemExit(f"the page reported errors: {errors[:3]}")
-    return statistics.median(ms[2:] or ms), statistics.median(passes), picture, gpu
+    return statistics.median(ms[2:] or ms), statistics.median(passes), picture, gpu, stats
+
+
+PASS_GROUPS = ("video upload", "environment", "colour", "mask", "blur", "composite")
+
+
+def pass_profile(glb, video, anchors, gl) -> dict:
+    """Where a frame's time goes: median ms per group of passes (every pass waited for in
+    turn, the page's ``profile``: the sum exceeds the frame's own ms by the waits)."""
+    from jewel_mirror.mirror.cli import Session
+
+    per = {g: [] for g in PASS_GROUPS}
+    with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=0, gl=gl,
+                 page_options={"profile": True}) as s:
+        for i in s.range:
+            _rgb, stats = s.render(i)
+            if i < 2:
+                continue
+            sums = dict.fromkeys(PASS_GROUPS, 0.0)
+            for label, v in stats["passMs"].items():
+                sums[next((g for g in PASS_GROUPS if label.startswith(g)), "composite")] += v
+            for g in PASS_GROUPS:
+                per[g].append(sums[g])
+    return {g: statistics.median(v) for g, v in per.items() if v}
 
 
 def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None):
@@ -159,14 +192,21 @@ def main(argv=None) -> int:
                     help="frames rendered per Blender mode, the first left out of its time (default 2)")
     ap.add_argument("--ref-samples", type=int, default=128)
     ap.add_argument("--gl", default="swiftshader", choices=["swiftshader", "hardware"])
-    ap.add_argument("--report-only", action="store_true",
-                    help="write the README section again from the saved results, measuring nothing")
-    args = ap.parse_args(argv)
-    if args.report_only:
-        return report_only(SECTION, render_section)
+    ap.add_argument("--budget", type=float, default=BUDGET_MS,
+                    help=f"the frame budget of the budgeted column, ms (default {BUDGET_MS:g})")
+    ap.add_argument("--engines", default="eevee,cycles",
+                    help="the Blender preview's engines timed (default eevee,cycles; EEVEE on these CPUs "
+                         "is the slower one by far)")
+    ap.add_argument("--sizes", help="sizes WxH,WxH (default 640x360,1280x720; --quick: 640x360)")
+    args = parse_args(ap, argv, SECTION, render_section)
     if args.quick:
         args.ref_samples = 32
-    sizes = SIZES[:1] if args.quick else SIZES
+    engines = [e for e in args.engines.split(",") if e]
+    if not engines or set(engines) - {"eevee", "cycles"}:
+        raise SystemExit(f"--engines: eevee and/or cycles, not {args.engines!r}")
+    sizes = (tuple(tuple(int(v) for v in t.split("x")) for t in args.sizes.split(",")) if args.sizes
+             else SIZES[:1] if args.quick else SIZES)
+    args.engines = engines
     from jewel_mirror.session import blender_session
 
     items = jewels()
@@ -191,30 +231,36 @@ def main(argv=None) -> int:
             row = {"jewel": label, "held_out": held, "size": f"{w}x{h}"}
             compare = (w, h) == SIZES[0]
             for msaa in (0, 4):
-                ms, passes, pic, gpu = runtime_frames(glbs[label], video, anchors, msaa, args.gl,
-                                                      keep if compare else None)
+                ms, passes, pic, gpu, _ = runtime_frames(glbs[label], video, anchors, msaa, args.gl,
+                                                         keep if compare else None)
                 row[f"runtime{msaa}_ms"], row["passes"], row[f"runtime{msaa}_pic"] = ms, passes, pic
             # the same frames with every stone one refraction (the stones' share of the time)
             row["simple_ms"], *_ = runtime_frames(glbs[label], video, anchors, 0, args.gl, None, stones="simple")
+            # under a frame budget: the level the stones settle at, and its picture
+            row["budget_ms"], _p, row["budget_pic"], _g, last = runtime_frames(
+                glbs[label], video, anchors, 0, args.gl, keep if compare else None, budget=args.budget)
+            row["budget_stones"] = last["quality"]["stones"]
+            row["profile"] = pass_profile(glbs[label], video, anchors, args.gl)
             bframes = range(keep - args.blender_frames + 1, keep + 1)
-            for engine in ("eevee", "cycles"):
+            for engine in args.engines:
                 s, pic = blender_frames(data, video, anchors, engine, 16, bframes, keep if compare else None)
                 row[f"{engine}_s"], row[f"{engine}_pic"] = s, pic
             if compare:
                 _s, ref = blender_frames(data, video, anchors, "cycles", args.ref_samples, [keep], keep)
-                for mode in ("runtime0", "runtime4", "eevee", "cycles"):
+                for mode in ("runtime0", "runtime4", "budget", *args.engines):
                     row[f"{mode}_psnr"], row[f"{mode}_ssim"] = metrics(row[f"{mode}_pic"], ref, video_frames[keep])
                 if label in SHOWN:
-                    shown.append((label, [row["runtime0_pic"], row["eevee_pic"], row["cycles_pic"], ref],
-                                  video_frames[keep]))
-            fastest = min(row["eevee_s"], row["cycles_s"])
+                    shown.append((label, [row["runtime0_pic"], *(row[f"{e}_pic"] for e in args.engines), ref],
+                                  video_frames[keep], args.engines))
+            fastest = min(row[f"{e}_s"] for e in args.engines)
             row["speedup"] = fastest * 1000 / row["runtime0_ms"]
             for k in [k for k in row if k.endswith("_pic")]:
                 del row[k]
             rows.append(row)
+            blender = ", ".join(f"{ENGINE[e]} 16 {row[f'{e}_s']:.2f} s" for e in args.engines)
             print(f"{label} {w}x{h}: runtime {row['runtime0_ms']:.1f} / {row['runtime4_ms']:.1f} ms "
-                  f"(msaa 0 / 4), {row['passes']:g} passes; EEVEE 16 {row['eevee_s']:.2f} s, Cycles 16 "
-                  f"{row['cycles_s']:.2f} s; {row['speedup']:.0f}x", file=sys.stderr, flush=True)
+                  f"(msaa 0 / 4), under {args.budget:g} ms {row['budget_ms']:.1f} ms ({row['budget_stones']}), "
+                  f"{row['passes']:g} passes; {blender}; {row['speedup']:.0f}x", file=sys.stderr, flush=True)
     plot(rows)
     if shown:
         side_by_side(shown, args.ref_samples)
@@ -231,38 +277,70 @@ def render_section(results: dict) -> str:
                    "![the jewels in each](out/runtime_vs_preview.png)")
 
 
+def _cell(r, key, fmt):
+    return format(r[key], fmt) if key in r else "-"
+
+
 def report(rows, args, gpu, machine: str) -> str:
+    engines = getattr(args, "engines", ["eevee", "cycles"])
+    budget = getattr(args, "budget", None)
+    budgeted = budget is not None and any("budget_ms" in r for r in rows)
     lines = [
         "## Runtime mirror against the Blender preview",
         "",
-        f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}` on {machine}; "
+        f"`.venv/bin/python benchmarks/bench_runtime.py{' --quick' if args.quick else ''}"
+        f"{'' if engines == ['eevee', 'cycles'] else ' --engines ' + ','.join(engines)}"
+        f"{' --sizes ' + args.sizes if getattr(args, 'sizes', None) else ''}` on {machine}; "
         f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms (its stones traced, "
-        "runtime/src/gems.js; beside it the same frames with every stone one refraction): the page's own, per frame "
+        "runtime/src/gems.js; beside it the same frames with every stone one refraction"
+        + (f", and the stones under a frame budget of {budget:g} ms, runtime/src/budget.js: the median of "
+           "the second half of the frames, at the level the stones settled at" if budgeted else "")
+        + "): the page's own, per frame "
         f"(median of {args.frames - 2} frames), the frame's GPU work waited for; Blender: seconds per "
-        f"frame (median of {args.blender_frames}), the preview's pass graph (view layers and compositor).",
+        f"frame (median of {args.blender_frames}), the preview's pass graph (view layers and compositor)"
+        + ("" if "eevee" in engines else "; EEVEE not timed in this run (on these CPUs it is the slower "
+           "Blender mode by far: 4-17x Cycles 16 at 640x360)") + ".",
         "",
-        "| jewel | set | size | runtime ms (msaa 0 / 4) | stones one refraction, ms | passes | EEVEE 16 s | "
-        "Cycles 16 s | fastest Blender / runtime |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|",
+        "| jewel | set | size | runtime ms (msaa 0 / 4) | stones one refraction, ms | "
+        + (f"under {budget:g} ms: ms (stones) | " if budgeted else "")
+        + "passes | EEVEE 16 s | Cycles 16 s | fastest Blender / runtime |",
+        "|---|---|---|---:|---:|" + ("---|" if budgeted else "") + "---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {r['size']} | "
-                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {r.get('simple_ms', float('nan')):.1f} | "
-                     f"{r['passes']:g} | {r['eevee_s']:.2f} | {r['cycles_s']:.2f} | {r['speedup']:.0f}x |")
+                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {_cell(r, 'simple_ms', '.1f')} | "
+                     + (f"{_cell(r, 'budget_ms', '.1f')} ({r.get('budget_stones', '-')}) | " if budgeted else "")
+                     + f"{r['passes']:g} | {_cell(r, 'eevee_s', '.2f')} | {_cell(r, 'cycles_s', '.2f')} | "
+                     f"{r['speedup']:.0f}x |")
+    modes = [m for m in ("runtime0", "runtime4", "budget", "eevee", "cycles") if any(f"{m}_psnr" in r for r in rows)]
+    names = {"runtime0": "runtime", "runtime4": "runtime, msaa 4",
+             "budget": f"runtime under {budget:g} ms" if budget else "", "eevee": "EEVEE 16", "cycles": "Cycles 16"}
     lines += [
         "",
-        f"Error on the jewel's region of frame 4 at 640x360 against the preview at Cycles {args.ref_samples} "
-        "samples (the same pass graph, path traced), PSNR dB / SSIM:",
+        f"Error on the jewel's region of frame 4 at {rows[0]['size'] if rows else ''} against the preview at Cycles "
+        f"{args.ref_samples} samples (the same pass graph, path traced), PSNR dB / SSIM:",
         "",
-        "| jewel | set | runtime | runtime, msaa 4 | EEVEE 16 | Cycles 16 |",
-        "|---|---|---:|---:|---:|---:|",
+        "| jewel | set | " + " | ".join(names[m] for m in modes) + " |",
+        "|---|---|" + "---:|" * len(modes),
     ]
     for r in rows:
         if "runtime0_psnr" not in r:
             continue
-        cells = " | ".join(f"{r[f'{m}_psnr']:.2f} / {r[f'{m}_ssim']:.3f}"
-                           for m in ("runtime0", "runtime4", "eevee", "cycles"))
+        cells = " | ".join(f"{r[f'{m}_psnr']:.2f} / {r[f'{m}_ssim']:.3f}" if f"{m}_psnr" in r else "-" for m in modes)
         lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {cells} |")
+    if any("profile" in r for r in rows):
+        lines += [
+            "",
+            "Where a frame's time goes (stones traced, msaa 0): median ms per group of passes, each pass waited "
+            "for in turn (the page's `profile` option; the waits add to the sum):",
+            "",
+            "| jewel | size | " + " | ".join(PASS_GROUPS) + " |",
+            "|---|---|" + "---:|" * len(PASS_GROUPS),
+        ]
+        for r in rows:
+            if "profile" in r:
+                lines.append(f"| {r['jewel']} | {r['size']} | "
+                             + " | ".join(f"{r['profile'].get(g, 0):.1f}" for g in PASS_GROUPS) + " |")
     return "\n".join(lines)
 
 
@@ -270,9 +348,10 @@ def side_by_side(shown, ref_samples):
     """The jewel's region of the compared frame in each renderer, three times its size."""
     import cv2
 
-    titles = ["runtime (browser)", "Blender EEVEE 16", "Blender Cycles 16", f"Cycles {ref_samples} (reference)"]
     strips = []
-    for label, pics, frame in shown:
+    for label, pics, frame, engines in shown:
+        titles = ["runtime (browser)", *(f"Blender {ENGINE[e]} 16" for e in engines),
+                  f"Cycles {ref_samples} (reference)"]
         changed = np.abs(pics[-1].astype(np.int16) - frame).max(axis=2) > 8
         ys, xs = np.nonzero(changed)
         y0, y1 = max(ys.min() - 12, 0), min(ys.max() + 12, frame.shape[0])
@@ -299,10 +378,11 @@ def plot(rows):
     fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5))
     labels = [f"{r['jewel']}\n{r['size']}" for r in rows]
     x = np.arange(len(rows))
-    modes = (("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1),
+    modes = (("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1), ("budget_ms", "runtime, budget", 1),
              ("eevee_s", "Blender EEVEE 16", 1000), ("cycles_s", "Blender Cycles 16", 1000))
+    modes = [m for m in modes if all(m[0] in r for r in rows)]
     for k, (key, name, scale) in enumerate(modes):
-        a.bar(x + (k - 1.5) * 0.2, [r[key] * scale for r in rows], 0.2, label=name)
+        a.bar(x + (k - (len(modes) - 1) / 2) * 0.16, [r[key] * scale for r in rows], 0.16, label=name)
     a.set_yscale("log")
     a.set_ylabel("ms per frame (log)")
     a.set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
@@ -311,9 +391,10 @@ def plot(rows):
     a.set_title("time per frame (SwiftShader on the CPU / Blender on the CPU)")
     marks = (("runtime", "runtime0", "runtime0_ms", 1e-3, "o"),
              ("runtime, msaa 4", "runtime4", "runtime4_ms", 1e-3, "s"),
+             ("runtime, budget", "budget", "budget_ms", 1e-3, "D"),
              ("EEVEE 16", "eevee", "eevee_s", 1, "^"), ("Cycles 16", "cycles", "cycles_s", 1, "v"))
     for mode, pm, key_t, scale, marker in marks:
-        pts = [(r[key_t] * scale, r[f"{pm}_psnr"]) for r in rows if f"{pm}_psnr" in r]
+        pts = [(r[key_t] * scale, r[f"{pm}_psnr"]) for r in rows if f"{pm}_psnr" in r and key_t in r]
         if pts:
             b.scatter(*zip(*pts), marker=marker, label=mode)
     b.set_xscale("log")

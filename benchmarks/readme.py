@@ -107,6 +107,17 @@ def publish(key: str, results: dict, render) -> str:
     return text
 
 
+def parse_args(parser, argv, key: str, render):
+    """The script's arguments, with ``--report-only`` added: given it, section ``key`` is
+    written again from the saved results and the script exits with that status."""
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the README section again from the saved results, measuring nothing")
+    args = parser.parse_args(argv)
+    if args.report_only:
+        raise SystemExit(report_only(key, render))
+    return args
+
+
 def report_only(key: str, render) -> int:
     """``--report-only``: section ``key`` written again from the saved results; exit status."""
     results = load_results(key)

@@ -95,6 +95,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the gems' bounce limit (default 8 in the mirror, with a level of detail by size on "
                         "screen; 32 in a studio render, without)")
     p.add_argument("--no-dispersion", action="store_true", help="stones traced at n_D only")
+    p.add_argument("--budget", metavar="MS|auto",
+                   help="a frame budget: the traced stones step down to fewer bounces and no dispersion "
+                        "while frames take longer (auto: the video's frame interval; default: every frame "
+                        "at full quality here, auto in the page a person opens)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -207,6 +211,8 @@ class Session:
     stones: str | None = None
     bounces: int | None = None
     dispersion: bool | None = None
+    budget: float | str | None = None
+    """A frame budget in ms (or ``"auto"``): the page's stones follow it (runtime/src/budget.js)."""
     page_options: dict = field(default_factory=dict)
     """More of the page's ``open()`` options (e.g. ``{"flagNonFinite": True}`` for tests)."""
     log: list = field(default_factory=list)
@@ -239,7 +245,8 @@ class Session:
                 cfg = page_config(self.server, self.jewels, self.video, self.anchors, frames=self.frames,
                                   size=self.size, extras=self.extras, msaa=self.msaa, env_shots=self.env_shots)
             cfg.update({k: v for k, v in (("stones", self.stones), ("bounces", self.bounces),
-                                          ("dispersion", self.dispersion)) if v is not None})
+                                          ("dispersion", self.dispersion), ("budget", self.budget))
+                        if v is not None})
             cfg.update(self.page_options)
             self.log = self.call("open", cfg)
             self.info = self.page.evaluate("() => window.jewelMirror.info()")
@@ -501,12 +508,28 @@ def run_studio(args, size, step) -> int:
     return 0
 
 
+def parse_budget(text):
+    """``--budget``: ms (> 0) or ``auto``; None when not given."""
+    if text is None or text == "auto":
+        return text
+    try:
+        ms = float(text)
+    except ValueError:
+        ms = float("nan")
+    if not 0 < ms < 1e6:
+        raise JewelError("--budget", text, "a frame budget in ms (> 0) or 'auto' (the video's frame interval)")
+    return ms
+
+
 def run(args) -> int:
     from ..session import step
 
     if args.bounces is not None and not 0 <= args.bounces <= 64:
         raise JewelError("--bounces", args.bounces, "a bounce limit in [0, 64]")
+    args.budget = parse_budget(args.budget)
     if args.environment is not None:
+        if args.budget is not None:
+            raise JewelError("--budget", args.budget, "no frame budget for a studio render (a still)")
         args.msaa = parse_msaa(args.msaa)
         return run_studio(args, parse_size(args.size), step)
     if not args.video or not args.anchors:
@@ -545,7 +568,8 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
     t0 = time.perf_counter()
     with Session(jewels, args.video, anchors, frames=args.frames, size=size, extras=extras,
                  msaa=args.msaa, gl=args.gl, env_shots=args.env_shots, stones=args.stones,
-                 bounces=args.bounces, dispersion=False if args.no_dispersion else None) as s:
+                 bounces=args.bounces, dispersion=False if args.no_dispersion else None,
+                 budget=args.budget) as s:
         for line in s.log:
             step(f"  {line}")
         frames = s.range
@@ -558,8 +582,9 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
                 writer.write(i, rgb)
                 ms.append(stats["ms"])
                 hidden = f", hidden: {', '.join(stats['hidden'])}" if stats["hidden"] else ""
+                quality = f", stones: {stats['quality']['stones']}" if stats.get("quality") else ""
                 step(f"frame {i} ({k + 1}/{len(frames)}): {stats['ms']:.1f} ms in the page, "
-                     f"{stats['executed']} of {stats['total']} passes{hidden}")
+                     f"{stats['executed']} of {stats['total']} passes{hidden}{quality}")
             errors = s.console_errors()
             if errors:
                 raise PageError("the page reported errors: " + "; ".join(errors[:5]), False)

@@ -115,3 +115,24 @@ def render_studio(scene, png: str, dispersion: bool = True) -> np.ndarray:
 
     stones = dispersive_stones(scene, 0.0)[0] if dispersion else {}
     return render_channels(scene, scene.frame_current, png, stones)
+
+
+def stone_mask(scene, size) -> np.ndarray:
+    """The pixels (H, W bool) at least half covered by a stone: each stone mesh's vertices
+    projected by the scene's camera, their convex hull (a convex stone's silhouette)."""
+    import cv2
+    from bpy_extras.object_utils import world_to_camera_view
+
+    W, H = size
+    n = 4
+    cover = np.zeros((H * n, W * n), np.uint8)
+    for o in scene.objects:
+        if o.type != "MESH" or not any(m is not None and m.jewel_material.kind == "gem" for m in o.data.materials):
+            continue
+        pts = []
+        for v in o.data.vertices:
+            p = world_to_camera_view(scene, scene.camera, o.matrix_world @ v.co)
+            pts.append(((p.x * W - 0.5) * n + (n - 1) / 2, ((1 - p.y) * H - 0.5) * n + (n - 1) / 2))
+        hull = cv2.convexHull(np.round(np.array(pts) * 16).astype(np.int32))
+        cv2.fillConvexPoly(cover, hull, 1, lineType=cv2.LINE_8, shift=4)
+    return cover.reshape(H, n, W, n).mean(axis=(1, 3)) >= 0.5

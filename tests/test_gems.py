@@ -472,7 +472,8 @@ def test_page_error_for_an_unreadable_environment(stones, tmp_path):
     (["--environment", "1,1,1", "--view", "0,90,-5"], "--view"),
     (["--environment", "1,1,1", "--fov", "0"], "--fov"),
     (["--environment", "1,1,1", "--supersample", "9"], "--supersample"),
-], ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample"])
+    (["--environment", "1,1,1", "--budget", "30"], "--budget"),
+], ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample", "budget"])
 def test_studio_arguments_are_checked_first(stones, tmp_path, capsys, args, field):
     from jewel_mirror.cli import main
 
@@ -558,8 +559,6 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     than with the plate looked up on the picture behind the crystal (the paper's way), by at least
     0.5 dB (0.9 measured here; 2 dB in the benchmark's studio, 4.7 in its mirror); the log says
     which stone sees its setting so."""
-    from bpy_extras.object_utils import world_to_camera_view
-
     from jewel_mirror.domain import config
     from jewel_mirror.preview import studio as bstudio
 
@@ -573,14 +572,8 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     view, size = {"yaw": 20, "pitch": 55}, (72, 72)
     scene = bstudio.build_studio(config.parse(data), env, view, size, samples=48)
     ref = bstudio.render_studio(scene, str(tmp_path / "cycles.png"))
-    # the crystal's pixels: its vertices' convex hull on the picture (a convex stone)
-    crystal = next(o for o in scene.objects if o.type == "MESH" and any(
-        m is not None and m.jewel_material.kind == "gem" for m in o.data.materials))
-    pts = [world_to_camera_view(scene, scene.camera, crystal.matrix_world @ v.co) for v in crystal.data.vertices]
-    hull = cv2.convexHull(np.array([(p.x * size[0], (1 - p.y) * size[1]) for p in pts], np.float32))
-    mask = np.zeros(size[::-1], np.uint8)
-    cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
-    mask = cv2.erode(mask, np.ones((3, 3), np.uint8)) > 0
+    # the crystal's pixels (its silhouette on the picture), less their outline
+    mask = cv2.erode(bstudio.stone_mask(scene, size).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     psnr = {}
     for probe in (True, False):
         rgb, _stats, log, errors = studio_picture(glb, {"environment": env, "view": view}, size, 3, msaa=0,

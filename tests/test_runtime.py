@@ -516,6 +516,56 @@ def test_video_and_anchors_of_other_lengths_and_frame_rates(exports, tmp_path):
             assert diff(a, b).max() <= 1, (name, k)
 
 
+def test_a_frame_budget_steps_the_stones_down_and_a_met_one_changes_nothing(exports, clip):
+    """A budget no frame meets steps the traced stones down, one level a frame, to their entry
+    alone (the stone's pixels change, nothing outside the jewel); a budget every frame meets
+    keeps them at full quality: the very pictures of no budget."""
+    video, anchors = clip
+    glb = exports / "solitaire_ring.glb"
+    run = dict(frames="0:7", size=(640, 480))
+    with Session([(glb, None)], video, one_anchor(anchors), **run) as s:
+        full = render_all(s)
+    with Session([(glb, None)], video, one_anchor(anchors), budget=1e5, **run) as s:
+        met = render_all(s)
+    with Session([(glb, None)], video, one_anchor(anchors), budget=0.001, **run) as s:
+        missed = render_all(s)
+        log = "\n".join(s.log)
+        errors = s.console_errors()
+    assert not errors, errors
+    assert "frame budget 0.001 ms" in log
+    assert [st["quality"]["level"] for _, st in met] == [0] * 7
+    for (a, _), (b, _) in zip(full, met):
+        assert np.array_equal(a, b)
+    # the first frame compiles the shaders and does not count; then one level down a frame
+    assert [st["quality"]["level"] for _, st in missed] == [0, 0, 1, 2, 3, 4, 5]
+    assert missed[-1][1]["quality"]["stones"] == "no internal bounce, no dispersion"
+    key = next(iter(full[-1][1]["boxes"]))
+    d = diff(full[-1][0], missed[-1][0])
+    out = outside(full[-1][1]["boxes"][key], d.shape)
+    assert d[out].max() == 0
+    assert d[~out].max() > 20  # the centre stone without its internal light
+    assert np.array_equal(full[1][0], missed[1][0])  # full quality until a frame was timed
+
+
+def test_budget_and_profile_arguments(exports, clip, tmp_path, capsys):
+    """--budget takes ms or auto (not a studio still), and the page times each pass when asked."""
+    from jewel_mirror.cli import main
+
+    video, anchors = clip
+    glb = exports / "solitaire_ring.glb"
+    for value in ("0", "-3", "fast"):
+        code = main(["mirror", str(glb), "--video", str(video), "--anchors", str(anchors), "--budget", value,
+                     "--out", str(tmp_path / "out.mp4")])
+        assert code == 2 and "--budget" in capsys.readouterr().err
+        assert not (tmp_path / "out.mp4").exists()
+    with Session([(glb, None)], video, one_anchor(anchors), frames="0:2", budget="auto",
+                 page_options={"profile": True}) as s:
+        _rgb, stats = s.render(1)
+        assert "frame budget 33.333 ms" in "\n".join(s.log)  # the clip's 30 fps
+    assert {"environment", "composite"} <= set(stats["passMs"])
+    assert all(ms >= 0 for ms in stats["passMs"].values())
+
+
 def test_resize_mid_play_and_a_lost_context(exports, clip):
     video, anchors = clip
     with Session([(exports / "stud_earrings.glb", None)], video, one_anchor(anchors)) as s:

@@ -22,7 +22,8 @@ import { MirrorInputError, SHARED } from './formats.js';
 import { loadImageTexture } from './jewel.js';
 import { imageBasedMaterial, opaqueMaterial, reflectiveMaterial } from './materials.js';
 import {
-  accumulateMaterial, backgroundMaterial, bindStudio, blurMaterial, cubeFaceMaterial, layerMaterial,
+  accumulateMaterial, backgroundMaterial, bindStudio, blurMaterial, cubeFaceMaterial, environmentMeanMaterial,
+  layerMaterial,
   maskMaterial, outputMaterial, passViewMaterial, ScreenPass, scissor, shadowMaterial,
 } from './screen.js';
 import { createGemMaterial } from './gems.js';
@@ -49,7 +50,8 @@ export class Executor {
    * [{kind: 'cloth_recolour'|'texture_overlay', anchor, hue_shift, texture}]; `options.studio`:
    * a studio render ({colour | map, camToWorld}: the jewel alone in that environment, on a track
    * whose `pose` is fixed, no video); `options.stones`: 'traced' (default), 'simple', 'threejs';
-   * `options.bounces`: the gems' bounce limit.
+   * `options.bounces`: the gems' bounce limit; `options.profile`: every pass waited for and
+   * timed (the frame's `passMs`).
    */
   constructor(renderer, options = {}) {
     this.renderer = renderer;
@@ -107,10 +109,14 @@ export class Executor {
     for (const inst of this.instances) this.setupInstance(inst);
     if (this.environment) { // mip levels only for a metal rough enough to read them
       const size = this.environment.target.width;
-      const parts = this.instances.flatMap((i) => [...i.units.values()].flatMap((u) => u.parts));
+      const parts = this.parts();
       const lods = parts.map((p) => p.maxLod?.(size) ?? 0);
-      this.environment.mipmaps = Math.max(0, ...lods) > 0.25 || parts.some((p) => p.needsMipmaps);
+      this.environment.mipmaps = Math.max(0, ...lods) > 0.25;
       if (!this.environment.mipmaps) this.environment.target.texture.minFilter = THREE.LinearFilter;
+      if (parts.some((p) => p.needsEnvironmentMean)) { // the stones' light trapped past their bounce limit
+        this.environment.mean = new THREE.WebGLRenderTarget(1, 1, { type: THREE.HalfFloatType, depthBuffer: false });
+        this.materials.mean = environmentMeanMaterial();
+      }
     }
     this.setupComposite();
     this.totalPasses = (this.environment ? 1 : 0) + this.instances.reduce((n, i) => n + i.steps.length, 0) + 1;
@@ -209,6 +215,10 @@ export class Executor {
       this.renderer.state.bindTexture(gl.TEXTURE_CUBE_MAP, tex);
       gl.generateMipmap(gl.TEXTURE_CUBE_MAP);
       this.renderer.state.unbindTexture();
+    }
+    if (env.mean) {
+      this.materials.mean.uniforms.envMap.value = env.target.texture;
+      this.screen.draw(this.renderer, this.materials.mean, env.mean, null);
     }
   }
 
@@ -426,10 +436,35 @@ export class Executor {
     return this.accumulators[k];
   }
 
+  /** Wait for the GPU to finish what it was given: one pixel of a target of its own read back
+   * (gl.finish() does not wait in Chromium). */
+  waitForGpu() {
+    const r = this.renderer;
+    if (!this.sync) {
+      this.sync = new THREE.WebGLRenderTarget(1, 1, { depthBuffer: false });
+      r.setRenderTarget(this.sync);
+      r.clear(true, false, false);
+    }
+    r.setRenderTarget(null); // (three.js binds the current target again after reading: not a cube's face)
+    r.readRenderTargetPixels(this.sync, 0, 0, 1, 1, this.syncPixel ||= new Uint8Array(4));
+  }
+
+  /** Every material made for a unit of every jewel ({material, note, ...}). */
+  parts() {
+    return (this.instances || []).flatMap((i) => [...i.units.values()].flatMap((u) => u.parts));
+  }
+
+  /** The traced stones at a frame budget's level ({bounces, dispersion}, ./budget.js). */
+  setGemQuality(level) {
+    for (const p of this.parts()) p.setQuality?.(level);
+  }
+
   /** Every GPU resource of this execution given back (a page that opens other files). */
   dispose() {
     this.disposeTargets();
     this.environment?.target?.dispose();
+    this.environment?.mean?.dispose();
+    this.sync?.dispose();
     for (const t of Object.values(this.environment?.textures || {})) t?.dispose?.();
     for (const inst of this.instances || []) {
       for (const u of inst.units.values()) {
@@ -493,6 +528,17 @@ export class Executor {
     const boxes = {};
     const bounds = {};
     this.frameIndex = index;
+    // `options.profile`: each pass waited for and timed (stats.passMs), for finding the costly
+    // ones; the waits cost time of their own
+    const passMs = this.options.profile ? {} : null;
+    let t = passMs ? performance.now() : 0;
+    const timed = (label) => {
+      if (!passMs) return;
+      this.waitForGpu();
+      const now = performance.now();
+      passMs[label] = (passMs[label] || 0) + (now - t);
+      t = now;
+    };
     const sx = W / this.videoSize[0];
     const sy = H / this.videoSize[1];
     // poses
@@ -522,6 +568,10 @@ export class Executor {
       // where the jewel's bounds project (pixel centres, unclipped): what tests compare
       bounds[inst.key] = inst.pose && inst.corners ? projectedExtent(this.K, transformCorners(inst.corners, inst.pose)) : null;
     }
+    if (passMs && video) { // the frame's upload, on its own
+      r.initTexture(video);
+      timed('video upload');
+    }
     // the environment
     const env = this.environment;
     if (env) {
@@ -533,12 +583,16 @@ export class Executor {
         this.renderEnvironment(video, true);
         ran.push(env.pass || 'environment');
       }
+      timed('environment');
     }
     // per jewel, in each graph's order
     for (const inst of this.instances) {
       if (!inst.visible) continue;
       for (const s of inst.steps) {
-        if (this.runStep(inst, s)) ran.push(s.label);
+        if (this.runStep(inst, s)) {
+          ran.push(s.label);
+          timed(s.label);
+        }
       }
       for (const u of inst.units.values()) boxes[inst.key] = unionBox(boxes[inst.key], u.outBox || u.box);
     }
@@ -546,8 +600,12 @@ export class Executor {
     const shadowBoxes = this.compose(video);
     for (const [key, box] of Object.entries(shadowBoxes)) boxes[key] = unionBox(boxes[key], box);
     ran.push('composite');
+    timed('composite');
     this.swapHistory();
-    return { passes: ran, executed: ran.length, total: this.totalPasses, boxes, bounds, hidden: this.instances.filter((i) => !i.visible).map((i) => i.key) };
+    return {
+      passes: ran, executed: ran.length, total: this.totalPasses, boxes, bounds, hidden: this.instances.filter((i) => !i.visible).map((i) => i.key),
+      ...(passMs ? { passMs } : {}),
+    };
   }
 
   /**
@@ -582,7 +640,7 @@ export class Executor {
       const bgs = s.inputs.filter((i) => i.role === 'background').map((i) => this.target(inst, i.resource, i.frame).texture);
       const envTex = this.environment ? this.environment.target.texture : null;
       const bound = {
-        env: envTex, envSize: this.environment?.target.width ?? 1, envMipmaps: Boolean(this.environment?.mipmaps),
+        env: envTex, envSize: this.environment?.target.width ?? 1, envMean: this.environment?.mean?.texture ?? null,
         backgrounds: bgs, screen: [W, H], pxPerUnit: this.K[0][0],
       };
       for (const made of u.parts) made.bind(bound);

@@ -44,6 +44,7 @@ uniform float pxPerUnit;
 uniform float stoneRadius;
 uniform float bounceLimit;
 uniform float lod;            // 0: every stone at the bounce limit, with dispersion
+uniform float qualityBounces; // the frame budget's bounce limit (./budget.js), over the rule below
 out vec3 vWorldPos;
 out vec3 vWorldNormal;
 out vec2 vUv;
@@ -74,6 +75,7 @@ void main() {
   float depth = max(-(viewMatrix * m[3]).z, 1e-6);
   vSize = 2.0 * stoneRadius * length(L[0]) * pxPerUnit / depth;
   vBounces = lod > 0.5 ? clamp(ceil(2.0 * log2(max(vSize, 1.0))) - 7.0, 0.0, bounceLimit) : bounceLimit;
+  vBounces = min(vBounces, qualityBounces);
   if (lod < 0.5) vSize = 1e9;
   gl_Position = projectionMatrix * (viewMatrix * wp);
 }
@@ -101,6 +103,7 @@ uniform vec3 sigma;          // absorption per metre of path, per channel
 uniform float thickness;     // metres: how far behind the stone the parts it refracts lie
 uniform float dispersiveStone;
 uniform float dispersionMinPx;
+uniform float qualityDispersion; // 0: the frame budget leaves dispersion out (./budget.js)
 #if BACKGROUNDS > 0
 uniform sampler2D backgrounds[BACKGROUNDS];
 #endif
@@ -111,16 +114,11 @@ ${FRESNEL}
 ${COLOUR}
 const int MAX_BOUNCES = ${maxBounces};
 
-uniform float envTopLod;      // the cube map's last mip level (its mean), 0 without mip levels
+uniform sampler2D envMean;     // the environment's mean radiance (one pixel, the executor's)
 uniform float stoneRadius;    // the farthest plane from the stone's origin (its frame's units)
 vec3 environment(vec3 d) { return textureLod(envMap, d, 0.0).rgb; }
-// what light trapped past the bounce limit shows on average: the environment's mean (the
-// cube map's last mip level, six directions)
-vec3 environmentMean() {
-  return (textureLod(envMap, vec3(1, 0, 0), envTopLod).rgb + textureLod(envMap, vec3(-1, 0, 0), envTopLod).rgb
-        + textureLod(envMap, vec3(0, 1, 0), envTopLod).rgb + textureLod(envMap, vec3(0, -1, 0), envTopLod).rgb
-        + textureLod(envMap, vec3(0, 0, 1), envTopLod).rgb + textureLod(envMap, vec3(0, 0, -1), envTopLod).rgb) / 6.0;
-}
+// what light trapped past the bounce limit shows on average: the environment's mean
+vec3 environmentMean() { return texelFetch(envMean, ivec2(0), 0).rgb; }
 
 // the light arriving along -d at world point p, from what lies in direction d
 vec3 seen(vec3 d, vec3 p) {
@@ -221,7 +219,7 @@ void main() {
   float scale = sqrt(s2);
   int bounces = int(vBounces);
   vec3 colour;
-  if (dispersiveStone > 0.5 && vSize >= dispersionMinPx) {
+  if (dispersiveStone * qualityDispersion > 0.5 && vSize >= dispersionMinPx) {
     colour.r = trace(iors.r, vWorldPos, Dw, Nw, L, Linv, scale, bounces).r;
     colour.g = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces).g;
     colour.b = trace(iors.b, vWorldPos, Dw, Nw, L, Linv, scale, bounces).b;
@@ -278,11 +276,13 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     dispersiveStone: { value: dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1 ? 1 : 0 },
     dispersionMinPx: { value: DISPERSION_MIN_PX },
     backgrounds: { value: new Array(Math.max(count, 1)).fill(null) },
-    envTopLod: { value: 0 },
+    envMean: { value: null },
     pxPerUnit: { value: 1000 },
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
     lod: { value: lod ? 1 : 0 },
+    qualityBounces: { value: 1e9 },
+    qualityDispersion: { value: 1 },
     probe: { value: null },
   };
   const defines = { BACKGROUNDS: count };
@@ -302,16 +302,21 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
   return {
     material,
     note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}${'PROBE' in defines ? ', the parts behind it seen from its centre' : ''}`,
-    /** Reads the cube map's mean: its mip levels are wanted. */
-    needsMipmaps: true,
+    /** Reads the environment's mean (the executor draws it with the cube map). */
+    needsEnvironmentMean: true,
     /** Sees the parts behind it through a probe rendered from its centre (see the executor). */
     probe: 'PROBE' in defines,
+    /** The frame budget's level (./budget.js): {bounces, dispersion}. */
+    setQuality({ bounces, dispersion }) {
+      uniforms.qualityBounces.value = Number.isFinite(bounces) ? bounces : 1e9;
+      uniforms.qualityDispersion.value = dispersion ? 1 : 0;
+    },
     bindProbe(texture) {
       uniforms.probe.value = texture;
     },
-    bind({ env, envSize, envMipmaps, backgrounds: textures, screen, pxPerUnit }) {
+    bind({ env, envMean, backgrounds: textures, screen, pxPerUnit }) {
       uniforms.envMap.value = env;
-      uniforms.envTopLod.value = envMipmaps ? Math.log2(envSize || 1) : 0;
+      uniforms.envMean.value = envMean;
       const kept = (textures || []).slice(-Math.max(count, 1));
       for (let i = 0; i < uniforms.backgrounds.value.length; i++) uniforms.backgrounds.value[i] = kept[i] ?? null;
       if (pxPerUnit) uniforms.pxPerUnit.value = pxPerUnit;

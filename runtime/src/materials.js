@@ -47,11 +47,13 @@ export function reflectiveMaterial(gltfMaterial) {
     roughness: { value: gltfMaterial.roughness ?? 0.1 },
     occluder: { value: new THREE.Vector4(0, 0, 0, 0) },
     occluderTint: { value: new THREE.Vector3(1, 1, 1) },
+    envMean: { value: null },
   };
   const fragment = /* glsl */ `
 ${PART_FRAGMENT}uniform samplerCube envMap;
 uniform vec4 occluder;      // a stone's sphere (centre, radius; radius 0: none) hiding what is behind it
 uniform vec3 occluderTint;  // its base colour: it shows the environment's mean through it
+uniform sampler2D envMean;  // the environment's mean radiance (one pixel, the executor's)
 uniform float envSize;
 uniform vec3 eta;
 uniform vec3 kappa;
@@ -73,7 +75,7 @@ void main() {
     vec3 o = occluder.xyz - vWorldPos;
     float b = dot(o, R);
     if (b > 0.0 && b * b > dot(o, o) - occluder.w * occluder.w) {
-      env = occluderTint * textureLod(envMap, R, log2(max(envSize, 1.0))).rgb;
+      env = occluderTint * texelFetch(envMean, ivec2(0), 0).rgb;
     }
   }
   outColor = vec4(F * env, 1.0);
@@ -85,9 +87,10 @@ void main() {
     note: hasNK ? null : `${gltfMaterial.name}: no conductor n, k in its extras: Schlick from the base colour`,
     /** The mip level this metal reads at most (its roughness on this cube map). */
     maxLod: (envSize) => Math.log2(Math.max((uniforms.roughness.value ** 2) * envSize / (Math.PI / 2), 1)),
-    bind({ env, envSize }) {
+    bind({ env, envSize, envMean }) {
       uniforms.envMap.value = env;
       uniforms.envSize.value = envSize;
+      uniforms.envMean.value = envMean;
     },
     /** While a stone's probe is drawn: the stone's sphere (centre, radius: world) and its colour. */
     occlude(centre, radius, tint) {

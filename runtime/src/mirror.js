@@ -6,6 +6,7 @@ import * as THREE from 'three';
 import {
   alignAnchors, checkAnchorsForVideo, MirrorInputError, parseFrames, parseJson, readAnchors, splitJewel, splitNamed,
 } from './formats.js';
+import { FrameBudget, LEVELS, describeLevel } from './budget.js';
 import { Executor } from './executor.js';
 import { fileName, loadEnvironmentMap, loadJewel } from './jewel.js';
 import { studioCamera } from './studio.js';
@@ -59,6 +60,7 @@ export class Mirror {
     canvas.addEventListener('webglcontextrestored', () => {
       this.lost = false;
       this.executor?.contextRestored();
+      if (this.budget) this.executor?.setGemQuality(LEVELS[this.budget.level]);
       this.options.onContextRestored?.();
     });
     this.fetchBytes = fetcher(options.onProgress);
@@ -86,9 +88,10 @@ export class Mirror {
    * browser plays, or {frameServer: base}), `anchors` ['NAME=URL' | 'URL'], optional `frames`
    * 'A:B', `size` [W, H], `extras` (cloth passes). Everything is checked before the first frame.
    */
-  async open({ jewels, video, anchors, frames = null, size = null, extras = [], studio = null, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe }) {
+  async open(config) {
+    const { jewels, video, anchors, frames = null, size = null, extras = [], studio = null, budget = null } = config;
     if (!jewels?.length) throw new MirrorInputError(null, 'jewel', jewels, 'at least one jewel (its .glb)');
-    if (studio) return this.openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe });
+    if (studio) return this.openStudio(config);
     if (!anchors?.length) throw new MirrorInputError(null, 'anchors', anchors, 'at least one ANCHORS.json');
     const docs = new Map();
     for (const text of anchors) {
@@ -123,12 +126,7 @@ export class Mirror {
     }
     this.range = parseFrames(frames, this.source.frames);
     this.executor = new Executor(this.renderer, {
-      stones,
-      bounces,
-      dispersion,
-      flagNonFinite,
-      gemLod,
-      gemProbe,
+      ...executorOptions(config),
       msaa: this.msaa,
       shots: this.options.shots,
       display: this.options.display,
@@ -137,9 +135,16 @@ export class Mirror {
     });
     await this.executor.setup(loaded, docs, [this.source.width, this.source.height]);
     this.setSize(...(size || [this.source.width, this.source.height]));
+    this.budget = null;
+    if (budget != null && budget !== false) {
+      const ms = budget === 'auto' ? 1000 / this.source.fps : Number(budget);
+      if (!(ms > 0 && ms < 1e6)) throw new MirrorInputError(null, 'budget', budget, "a frame budget in ms (> 0), or 'auto' (the video's frame interval)");
+      this.budget = new FrameBudget(ms);
+    }
     this.log = [
       `video: ${this.source.name}, ${this.source.width}x${this.source.height}, ${this.source.frames} frames at ${round(this.source.fps)} fps; rendering frames ${this.range[0]}:${this.range[1]} at ${this.size[0]}x${this.size[1]}`,
       `WebGL 2 on ${this.gpu}; colour passes ${this.msaa ? `multisampled ${this.msaa}x` : 'not multisampled'}`,
+      ...(this.budget ? [`frame budget ${round(this.budget.ms)} ms: the traced stones step down to fewer bounces and no dispersion while frames take longer, and back up when there is room`] : []),
       ...this.executor.describe(),
       ...[...docs.values()].flatMap((t) => t.notes.map((n) => (docs.size > 1 ? `note: ${t.name}: ${n}` : `note: ${n}`))),
     ];
@@ -151,7 +156,9 @@ export class Mirror {
    * b]} linear radiance, or {url, label} of an equirectangular PNG, HDR or EXR) seen from
    * `studio.view` ({yaw, pitch, distanceMm, fov}); one frame, no video.
    */
-  async openStudio({ jewels, size, studio, stones, bounces, dispersion, flagNonFinite, gemLod, gemProbe }) {
+  async openStudio(config) {
+    const { jewels, size, studio } = config;
+    this.budget = null;
     const [url] = splitJewel(jewels[0]);
     const jewel = await loadJewel(url, { fetchBytes: this.fetchBytes, resolve: this.options.resolve });
     const [W, H] = size || [512, 512];
@@ -168,12 +175,7 @@ export class Mirror {
       msaa: this.options.msaa === 'auto' || this.options.msaa == null ? 4 : Number(this.options.msaa),
       fetchBytes: this.fetchBytes,
       studio: { colour: env.colour || [1, 1, 1], map, camToWorld: cam.camToWorld },
-      stones,
-      bounces,
-      dispersion,
-      flagNonFinite,
-      gemLod,
-      gemProbe,
+      ...executorOptions(config),
     });
     await this.executor.setup([{ jewel, anchor: 'studio' }], new Map([['studio', track]]), [W, H]);
     this.setSize(W, H);
@@ -196,10 +198,14 @@ export class Mirror {
     const texture = await this.source.frame(i);
     const t0 = performance.now();
     const stats = this.executor.render(i, texture);
-    // the GPU done with the frame: one pixel read back waits for it (gl.finish() does not)
-    this.renderer.readRenderTargetPixels(this.executor.picture, 0, 0, 1, 1, this.syncPixel ||= new Uint8Array(4));
+    this.executor.waitForGpu(); // the frame's GPU work done
     stats.ms = performance.now() - t0;
     stats.frame = i;
+    if (this.budget) { // the stones of the next frame at the level this one's time calls for
+      const level = this.budget.level;
+      stats.quality = { level, stones: describeLevel(level), budgetMs: this.budget.ms };
+      if (this.budget.update(stats.ms) !== level) this.executor.setGemQuality(LEVELS[this.budget.level]);
+    }
     return stats;
   }
 
@@ -215,6 +221,10 @@ export class Mirror {
     return out;
   }
 }
+
+/** The options of open() that go to the executor (./executor.js says each). */
+const EXECUTOR_OPTIONS = ['stones', 'bounces', 'dispersion', 'flagNonFinite', 'gemLod', 'gemProbe', 'profile'];
+const executorOptions = (config) => Object.fromEntries(EXECUTOR_OPTIONS.map((k) => [k, config[k]]));
 
 async function openSource(video, fps) {
   if (video && typeof video.frame === 'function') return video;

@@ -63,7 +63,8 @@ function showStats(stats) {
   times.push(now);
   while (times.length > 30 || (times.length && now - times[0] > 2000)) times.shift();
   const fps = times.length > 1 ? (1000 * (times.length - 1)) / (times[times.length - 1] - times[0]) : 0;
-  ui.speed.textContent = `${fps ? fps.toFixed(1) : '-'} fps · ${stats.ms.toFixed(1)} ms/frame`;
+  const q = stats.quality ? ` · stones: ${stats.quality.stones} (budget ${stats.quality.budgetMs.toFixed(0)} ms)` : '';
+  ui.speed.textContent = `${fps ? fps.toFixed(1) : '-'} fps · ${stats.ms.toFixed(1)} ms/frame${q}`;
   ui.passes.textContent = `passes: ${stats.executed} of ${stats.total}${stats.hidden.length ? ` (hidden: ${stats.hidden.join(', ')})` : ''}`;
   ui.passList.textContent = stats.passes.join('\n');
 }
@@ -122,7 +123,10 @@ async function open(config) {
     onContextLost: () => { ui.passes.textContent = 'WebGL context lost: waiting for it to be restored'; },
     onContextRestored: () => { show(current).catch(showError); },
   });
-  const log = await mirror.open(config);
+  // for a person the stones follow the video's frame rate (?budget=MS, or off); the headless
+  // command renders every frame at full quality unless it is given a budget
+  const budget = config.budget ?? (headless ? null : params.get('budget') ?? 'auto');
+  const log = await mirror.open({ ...config, budget: budget === 'off' ? null : budget });
   ui.log.textContent = log.join('\n');
   ui.progress.hidden = true;
   ui.intro.hidden = true;

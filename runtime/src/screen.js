@@ -154,6 +154,33 @@ void main() {
   return screenMaterial('jm_cubemap_compose', fragment, uniforms);
 }
 
+/**
+ * The environment's mean radiance into a target of one pixel: the cube map read at level 0 on a
+ * grid of 16 x 16 points of each face, averaged (what its last mip level holds, without
+ * building the mip levels every frame: on SwiftShader they cost a third of a frame).
+ */
+export function environmentMeanMaterial() {
+  const uniforms = { envMap: { value: null } };
+  const fragment = /* glsl */ `
+uniform samplerCube envMap;
+const int N = 16;
+void main() {
+  vec3 sum = vec3(0.0);
+  for (int j = 0; j < N; j++) {
+    for (int i = 0; i < N; i++) {
+      float s = (2.0 * float(i) + 1.0) / float(N) - 1.0;
+      float t = (2.0 * float(j) + 1.0) / float(N) - 1.0;
+      sum += textureLod(envMap, vec3(1.0, t, s), 0.0).rgb + textureLod(envMap, vec3(-1.0, t, s), 0.0).rgb
+           + textureLod(envMap, vec3(s, 1.0, t), 0.0).rgb + textureLod(envMap, vec3(s, -1.0, t), 0.0).rgb
+           + textureLod(envMap, vec3(s, t, 1.0), 0.0).rgb + textureLod(envMap, vec3(s, t, -1.0), 0.0).rgb;
+    }
+  }
+  outColor = vec4(sum / float(6 * N * N), 1.0);
+}
+`;
+  return screenMaterial('jm_environment_mean', fragment, uniforms);
+}
+
 /** jm_mask_from_alpha: the colour target's coverage, where it exceeds the threshold. */
 export function maskMaterial() {
   const uniforms = { colour: { value: null }, threshold: { value: 0 } };
