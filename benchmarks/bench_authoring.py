@@ -3,14 +3,14 @@
 
     .venv/bin/python benchmarks/bench_authoring.py [--repeat N] [--no-blender] [--plot FILE]
 
-Prints a table of median times (and the spread) for: the solitaire ring; a ring with 100 pavé
-stones; pavé bands of 10, 100 and 1000 stones (to show the growth); regenerating one property of
-the centre stone; the report (exact metal union + spacing checks); then one 6.5 mm stone of
-every cut, and placing 1000 stones around a band and over a surface. "domain" is the
-Blender-free build (config -> meshes and matrices), "blender" the whole build into Blender
-objects, "regenerate" a property edit through the update callback. Goals on a 2-core machine:
-100-stone ring < 0.5 s, one-property regeneration < 100 ms, 1000 stones < 3 s, growing no worse
-than linearly.
+Prints (and writes its section of ``benchmarks/README.md``) a table of median times (and the
+spread) for: the solitaire ring; a ring with 100 pavé stones; pavé bands of 10, 100 and 1000
+stones (to show the growth); regenerating one property of the centre stone; the report (exact
+metal union + spacing checks); then one 6.5 mm stone of every cut, and placing 1000 stones
+around a band and over a surface. "domain" is the Blender-free build (config -> meshes and
+matrices), "blender" the whole build into Blender objects, "regenerate" a property edit through
+the update callback. Goals on a 2-core machine: 100-stone ring < 0.5 s, one-property
+regeneration < 100 ms, 1000 stones < 3 s, growing no worse than linearly.
 """
 
 from __future__ import annotations
@@ -24,6 +24,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme import parse_args, publish  # noqa: E402
+
+SECTION = "bench_authoring"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_authoring.json."""
 
 
 def solitaire() -> dict:
@@ -61,24 +66,25 @@ def timed(fn, repeat: int) -> tuple[float, float, float]:
     return statistics.median(times), min(times), max(times)
 
 
-def print_parts(repeat: int, ms) -> None:
-    """One stone of every cut, and 1000 stones placed, median ms of ``4 * repeat`` runs."""
+def measure_parts(repeat: int) -> dict:
+    """One stone of every cut, and 1000 stones placed: (median, min, max) s of ``4 * repeat``
+    and ``repeat`` runs."""
     from jewel_mirror.domain import cuts, scatter
     from jewel_mirror.domain.mounts import shank
 
     n = 4 * repeat
-    print(f"\nOne 6.5 mm stone per cut (mesh, facets, checks), median ms (min-max) of {n} runs")
+    out = {"cuts": {}, "placed": {}, "cut_runs": n}
     for cut in cuts.CUT_NAMES:
         cuts.build_stone(cut, 6.5)
-        print(f"  {cut:<10}{ms(timed(lambda c=cut: cuts.build_stone(c, 6.5), n)):>22}")
+        out["cuts"][cut] = timed(lambda c=cut: cuts.build_stone(c, 6.5), n)
     band = shank(inner_diameter=30.0, width=15.0, thickness=3.0, profile="flat")
     places = (("around a band", lambda: scatter.around_band(outer_radius=30.0, width=8.0,
                                                             diameter=1.0, gap=0.1, count=1000)),
               ("over a surface", lambda: scatter.over_surface(band, diameter=1.0, gap=0.1,
                                                               count=1000)))
-    print("1000 stones of 1 mm placed with 0.1 mm gaps")
     for name, place in places:
-        print(f"  {name:<16}{ms(timed(place, max(1, repeat))):>22}")
+        out["placed"][name] = timed(place, max(1, repeat))
+    return out
 
 
 def main(argv=None) -> int:
@@ -86,7 +92,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--no-blender", action="store_true")
     parser.add_argument("--plot", type=Path, default=ROOT / "benchmarks" / "out" / "authoring.png")
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv, SECTION, render_section)
 
     from jewel_mirror.domain import build, config, weights
 
@@ -104,6 +110,7 @@ def main(argv=None) -> int:
         rows.append({"case": name, "stones": stones, "domain": domain, "report": report})
         print(f"  measured {name}", file=sys.stderr, flush=True)
 
+    regen = None
     if not args.no_blender:
         import bpy
 
@@ -123,46 +130,69 @@ def main(argv=None) -> int:
         values = iter([1.0 + 0.01 * i for i in range(1, 1000)])
         regen = timed(lambda: setattr(centre.jewel_part.stone, "carat", next(values)), args.repeat * 4)
         assert not centre.jewel_part.error, centre.jewel_part.error
+    results = {"rows": rows, "regenerate": regen, "parts": measure_parts(args.repeat), "repeat": args.repeat}
+    plot(rows, args.plot)
+    print(publish(SECTION, results, render_section))
+    return 0
 
-    def ms(t):
-        return f"{1000 * t[0]:9.1f} ({1000 * t[1]:.0f}-{1000 * t[2]:.0f})"
 
-    print(f"\nAuthoring benchmark, median ms (min-max) of {args.repeat} runs")
-    head = f"{'case':<18}{'stones':>7}  {'domain build':>22}  {'blender build':>22}  {'report':>22}"
-    print(head)
-    print("-" * len(head))
+def _ms(t) -> str:
+    return f"{1000 * t[0]:.1f} ({1000 * t[1]:.0f}-{1000 * t[2]:.0f})"
+
+
+def render_section(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    rows, regen, parts = results["rows"], results["regenerate"], results["parts"]
+    lines = [
+        "## Authoring",
+        "",
+        f"`.venv/bin/python benchmarks/bench_authoring.py` on {results['machine']}. Median ms (min-max) of "
+        f"{results['repeat']} runs: *domain* the Blender-free build (jewel file -> meshes and matrices), "
+        "*Blender* the whole build into Blender objects, *report* the exact metal union and spacing checks. "
+        "Goals on 2 cores: the 100-stone ring under 0.5 s, one property regenerated under 100 ms, 1000 "
+        "stones under 3 s, growing no worse than linearly.",
+        "",
+        "| jewel | stones | domain build | Blender build | report |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        blender = ms(r["blender"]) if "blender" in r else "-"
-        print(f"{r['case']:<18}{r['stones']:>7}  {ms(r['domain']):>22}  {blender:>22}  {ms(r['report']):>22}")
-    if not args.no_blender:
-        print(f"\nregenerate one property of the centre stone (ring + 100 pave): {ms(regen)} ms")
+        lines.append(f"| {r['case']} | {r['stones']} | {_ms(r['domain'])} | "
+                     f"{_ms(r['blender']) if 'blender' in r else '-'} | {_ms(r['report'])} |")
     band = [r for r in rows if r["case"].startswith("pave band")]
     per_stone = [1000 * r["blender" if "blender" in r else "domain"][0] / r["stones"] for r in band]
-    print("ms per stone, pave bands 10/100/1000: " + " / ".join(f"{x:.2f}" for x in per_stone))
-    print_parts(args.repeat, ms)
-    try:
-        import matplotlib
+    lines += ["", "ms per stone, pave bands " + " / ".join(str(r["stones"]) for r in band) + ": "
+              + " / ".join(f"{x:.2f}" for x in per_stone)]
+    if regen is not None:
+        lines += ["", f"One property of the centre stone regenerated (ring + 100 pave): {_ms(regen)} ms."]
+    lines += ["", f"One 6.5 mm stone per cut (mesh, facets, checks), median ms (min-max) of {parts['cut_runs']} runs:",
+              "", "| cut | ms |", "|---|---:|"]
+    lines += [f"| {cut} | {_ms(t)} |" for cut, t in parts["cuts"].items()]
+    lines += ["", "1000 stones of 1 mm placed with 0.1 mm gaps, ms:", "", "| where | ms |", "|---|---:|"]
+    lines += [f"| {name} | {_ms(t)} |" for name, t in parts["placed"].items()]
+    lines += ["", "![build time against stones](out/authoring.png)"]
+    return "\n".join(lines)
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        n = [r["stones"] for r in band]
-        for key, label in (("domain", "domain build"), ("blender", "Blender build"), ("report", "report")):
-            if all(key in r for r in band):
-                ax.loglog(n, [r[key][0] for r in band], "o-", label=label)
-        ax.loglog(n, [band[0]["domain"][0] * x / n[0] for x in n], "k:", label="linear")
-        ax.set_xlabel("stones in the pave band")
-        ax.set_ylabel("seconds (median)")
-        ax.legend()
-        ax.grid(True, which="both", alpha=0.3)
-        args.plot.parent.mkdir(parents=True, exist_ok=True)
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=120)
-        print(f"plot: {args.plot}")
-    except ImportError:
-        pass
-    return 0
+def plot(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    band = [r for r in rows if r["case"].startswith("pave band")]
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    n = [r["stones"] for r in band]
+    for key, label in (("domain", "domain build"), ("blender", "Blender build"), ("report", "report")):
+        if all(key in r for r in band):
+            ax.loglog(n, [r[key][0] for r in band], "o-", label=label)
+    ax.loglog(n, [band[0]["domain"][0] * x / n[0] for x in n], "k:", label="linear")
+    ax.set_xlabel("stones in the pave band")
+    ax.set_ylabel("seconds (median)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 if __name__ == "__main__":

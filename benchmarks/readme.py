@@ -45,7 +45,10 @@ def machine() -> str:
                              capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         gpu = ""
-    return f"{cpu}; {gpu or 'no GPU'}; {platform.system()} {platform.release()}; {date.today().isoformat()}"
+    # other work on the machine slows a run down: its load (runnable processes, 1-minute mean)
+    load = f"load {os.getloadavg()[0]:.1f} at the end of the run" if hasattr(os, "getloadavg") else ""
+    return "; ".join(x for x in (cpu, gpu or "no GPU", f"{platform.system()} {platform.release()}",
+                                 date.today().isoformat(), load) if x)
 
 
 def write_section(key: str, body: str) -> Path:
