@@ -169,6 +169,11 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     graph = from_json((out / node["passgraph"]).read_text())
     p = graph.pass_by_id(node["pass_id"])
     assert p.kind == "image_based" and p.draws == ("jewel",) and p.params["capture_angles"] == node["capture_angles"]
+    # the strip is the material's emissive texture, clamped at its edges as the group reads it
+    (mat,) = gltf["materials"]
+    tex = gltf["textures"][mat["emissiveTexture"]["index"]]
+    assert gltf["images"][tex["source"]]["name"] == "strip"
+    assert gltf["samplers"][tex["sampler"]]["wrapS"] == 33071 == gltf["samplers"][tex["sampler"]]["wrapT"]
     _khronos_valid(out / "jewel.glb")
     assert bpy.ops.jewel.import_capture(directory=str(out), blend="linear", steepness=2.0) == {"FINISHED"}
     obj = bpy.context.view_layer.objects.active
@@ -183,6 +188,12 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     jewel = _jewel_of(obj)
     assert jewel.folder == out.resolve() and jewel.name == obj.name.replace(".", "_")
     assert (jewel.node["blend"], jewel.node["steepness"]) == ("linear", 3.0)
+    # jewel.blend keeps the image-based group on the emission (the exporter's shortcut undone)
+    bpy.ops.wm.open_mainfile(filepath=str(out / "jewel.blend"))
+    tree = next(m for m in bpy.data.materials if m.name.startswith("JM Image-Based")).node_tree
+    emission = next(nd for nd in tree.nodes if nd.type == "EMISSION")
+    assert [lk.from_node.name for lk in emission.inputs["Color"].links] == ["JM Image-Based"]
+    assert not [nd for nd in tree.nodes if nd.type == "TEX_IMAGE"]
 
 
 def _khronos_valid(glb):

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -89,6 +90,35 @@ def image_based_jewel(obj):
     return replace(jewel, node=node)
 
 
+@contextlib.contextmanager
+def _strip_fed_to_emission(mat):
+    """For the glTF exporter: the material's Emission fed by the strip's Image Texture itself.
+
+    The exporter finds the emissive texture by searching back from the Emission's colour through
+    every node and socket, and Blender's ``NodeSocket.links`` scans all the tree's links at each
+    step: through the image-based group (hundreds of math nodes) that search took minutes. What
+    it finds at the end is the strip; linked directly, it finds it at once and writes the same
+    material. The group's link is given back after."""
+    from ...nodes import ibr
+
+    tree = mat.node_tree if mat is not None else None
+    group = ibr.group_node(mat) if tree is not None else None
+    emission = next((n for n in tree.nodes if n.type == "EMISSION"), None) if tree is not None else None
+    strip = next((n for n in group.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None),
+                 None) if group is not None and group.node_tree is not None else None
+    if emission is None or strip is None:
+        yield
+        return
+    tex = tree.nodes.new("ShaderNodeTexImage")
+    tex.image, tex.interpolation, tex.extension = strip.image, strip.interpolation, strip.extension
+    tree.links.new(tex.outputs["Color"], emission.inputs["Color"])
+    try:
+        yield
+    finally:
+        tree.nodes.remove(tex)
+        tree.links.new(group.outputs["Color"], emission.inputs["Color"])
+
+
 def export_glb(obj, path, node: dict | None = None) -> str:
     """Write ``obj`` (an imported image-based jewel) alone to ``path`` (.glb)."""
     import bpy
@@ -101,6 +131,7 @@ def export_glb(obj, path, node: dict | None = None) -> str:
         o.select_set(False)
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
-    bpy.ops.export_scene.gltf(filepath=str(path), export_format="GLB", use_selection=True,
-                              export_extras=True, export_yup=True)
+    with _strip_fed_to_emission(obj.active_material):
+        bpy.ops.export_scene.gltf(filepath=str(path), export_format="GLB", use_selection=True,
+                                  export_extras=True, export_yup=True)
     return str(path)
