@@ -31,10 +31,9 @@ LAYERS = {
 }
 BLENDER_FREE = ("domain", "Blender-free")
 
-# Known exceptions in tracking/, whose modules another change is reworking; each must still be
-# true (the test fails once it is not, so that the entry is removed with it).
-KNOWN_CYCLES = {frozenset({"tracking.cloth", "tracking.local"}):
-                "cloth.py and local.py import each other inside functions"}
+# Known exceptions; each must still be true (the test fails once it is not, so that the entry
+# is removed with it).
+KNOWN_CYCLES: dict[frozenset, str] = {}
 KNOWN_BLENDER = {"tracking.blender_sequence":
                  "renders test sequences with Cycles, importing bpy inside its two render functions"}
 

@@ -46,6 +46,15 @@ from .homography import (
     fit_homography,
     rotation_from_homography,
 )
+from .local import (
+    SPAN,
+    AnchorPatch,
+    PatchLadder,
+    choose_radius,
+    correlation_length,
+    radius_ladder,
+)
+from .sampling import CLIP_TOLERANCE, bilinear, clipped_map, image_stack, mask_occluder, normalized_correlation
 
 MIN_REGION = 8
 """Smallest accepted region side in pixels."""
@@ -57,12 +66,6 @@ TEXTURE_SCALE = 3.0
 HOMOGRAPHY_FLOOR = 0.05
 """Smallest weight of a mesh vertex in the orientation homography (occluded vertices follow
 the smoothness prior and still carry some information)."""
-OCCLUDER_CORE = 6.0
-"""Side (pixels) of the smallest square of rejected pixels taken as an occluder."""
-OCCLUDER_MARGIN = 4.0
-"""Pixels of the first frame within this distance (pixels) of an occluder's rejected pixels
-are rejected too: its rim, where the image is a blend of both, would otherwise push the mesh
-aside as the occluder moves."""
 LK_WINDOW = 21
 """Side in pixels of the Lucas-Kanade window of the prediction."""
 CARRY = 0.01
@@ -388,15 +391,6 @@ class ClothTracker:
         self._orb = None
         self.patch = None
         if self.opt.patch_radius > 0:
-            from .local import (
-                SPAN,
-                AnchorPatch,
-                PatchLadder,
-                choose_radius,
-                correlation_length,
-                radius_ladder,
-            )
-
             largest = max(self.opt.patch_radius, self.opt.patch_radius_max)
             r = choose_radius(g, anchor, region, self.opt.patch_radius, largest)
             # the smallest patch spans several correlation lengths of the texture: on a
@@ -662,7 +656,7 @@ class ClothTracker:
                 inside = (P[:, 0] >= 0) & (P[:, 0] <= rw - 1) & (P[:, 1] >= 0) & (P[:, 1] <= rh - 1)
                 if inside.mean() < 0.2:
                     return V, 0.0, 0.0
-                s = _sample(stack, P).astype(np.float64)
+                s = bilinear(stack, P).astype(np.float64)
                 Iw, Ix, Iy = s[:, 0], s[:, 1], s[:, 2]
                 valid = inside & (np.abs(s[:, 3] - lev.clipped) < CLIP_TOLERANCE)
                 if valid.sum() < 6:  # clipped: the next, finer level may see more
@@ -695,7 +689,7 @@ class ClothTracker:
                 inl = float(rho[valid].sum() / max(valid.sum(), 1)) * float(inside.mean())
                 m = rho > 0.5
                 if m.sum() > 10:
-                    ncc = _ncc(Iw[m], T[m])
+                    ncc = normalized_correlation(Iw[m], T[m])
         self.gain, self.bias = a, b
         return V, inl, ncc
 
@@ -760,7 +754,7 @@ class ClothTracker:
         valid = (P[:, 0] >= 0) & (P[:, 0] <= w - 1) & (P[:, 1] >= 0) & (P[:, 1] <= h - 1)
         g = g.astype(np.float32)
         src = cv2.GaussianBlur(g, (0, 0), lev.sigma) if lev.sigma > 0 else g
-        Iw = _sample(src, P).ravel().astype(float)
+        Iw = bilinear(src, P).ravel().astype(float)
         if valid.sum() < 10:
             return 0.0, 0.0
         A = np.c_[lev.T[valid], np.ones(valid.sum())]
@@ -768,7 +762,7 @@ class ClothTracker:
         r = Iw[valid] - A @ coef
         sc = max(1.4826 * np.median(np.abs(r)), 2.0)
         inl = float(np.mean(np.abs(r) < 3 * sc)) * float(valid.mean())
-        return inl, _ncc(Iw[valid], lev.T[valid])
+        return inl, normalized_correlation(Iw[valid], lev.T[valid])
 
     # ------------------------------------------------------------------ re-detection
     def _redetect(self, g):
@@ -835,59 +829,6 @@ def local_homography(H, P, X) -> np.ndarray:
     return out / out[2, 2]
 
 
-SATURATED = 250.0
-"""Grey level at or above which a pixel is taken as a saturated highlight (clipped by the
-camera's exposure)."""
-CLIP_TOLERANCE = 1e-3
-"""A sample is left out when the saturated share of what reaches it (through the blur and the
-gradient stencil) differs by more than this between the first frame and the current one: a
-highlight that saturates (or stops saturating) as the exposure drifts biases even a sample
-it only touches; one saturated alike in both frames is consistent."""
-
-
-def clipped_map(gray: np.ndarray, sigma: float) -> np.ndarray:
-    """Share (float32) of saturated pixels (:data:`SATURATED`) that reach each pixel through
-    its 3x3 gradient stencil and a blur of ``sigma``: 0 where nothing is saturated."""
-    import cv2
-
-    m = cv2.blur((gray >= SATURATED).astype(np.float32), (3, 3))
-    return cv2.GaussianBlur(m, (0, 0), sigma) if sigma > 0 else m
-
-
-def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:
-    """The image blurred by ``sigma``, its x and y gradients and its saturated share
-    (:func:`clipped_map`), as 4 float32 channels for one bilinear sampling."""
-    import cv2
-
-    raw = np.asarray(gray)
-    f = raw.astype(np.float32)
-    if sigma > 0:
-        f = cv2.GaussianBlur(f, (0, 0), sigma)
-    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
-    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    return cv2.merge([f, gx, gy, clipped_map(raw, sigma)])
-
-
-def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
-    """Weights ``rho`` of template pixels on a regular ``grid`` (rows, columns; ``stride``
-    pixels apart) with the surroundings of every solid group of ``rejected`` pixels (one that
-    holds a square of :data:`OCCLUDER_CORE` pixels: the misfit along an edge is thin, an
-    occluder is not) set to 0, out to :data:`OCCLUDER_MARGIN` pixels beyond it."""
-    import cv2
-
-    ny, nx = grid
-    if ny * nx != len(rho) or ny < 2 or nx < 2 or not rejected.any():
-        return rho
-    k = int(min(max(2, round(OCCLUDER_CORE / stride)), ny, nx))
-    core = cv2.erode(rejected.reshape(ny, nx).astype(np.uint8), np.ones((k, k), np.uint8),
-                     borderType=cv2.BORDER_REPLICATE)
-    if not core.any():
-        return rho
-    reach = max(1, int(round(OCCLUDER_MARGIN / stride)))
-    grown = cv2.dilate(core, np.ones((k + 2 * reach, k + 2 * reach), np.uint8))
-    return np.where(grown.ravel() > 0, 0.0, rho)
-
-
 def _similarity_motion(V, d, w, iterations: int = 3) -> np.ndarray:
     """Displacements at ``V`` of the similarity (rotation, scale, translation) that best fits
     the observed displacements ``d`` (weights ``w``, Huber); the weighted median translation
@@ -919,29 +860,6 @@ def _similarity_motion(V, d, w, iterations: int = 3) -> np.ndarray:
         k = W > 0
         out = np.broadcast_to(np.median(d[k], axis=0) if k.any() else np.zeros(2), V.shape).copy()
     return out
-
-
-def _sample(img, P) -> np.ndarray:
-    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. The map is
-    folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
-    import cv2
-
-    n = len(P)
-    cols = 512
-    rows = max(1, -(-n // cols))
-    m = np.zeros((rows * cols, 2), np.float32)
-    m[:n] = P
-    m = m.reshape(rows, cols, 2)
-    out = cv2.remap(img, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    ch = img.shape[2] if img.ndim == 3 else 1
-    return out.reshape(rows * cols, ch)[:n]
-
-
-def _ncc(a, b) -> float:
-    a = a - a.mean()
-    b = b - b.mean()
-    d = np.sqrt((a * a).sum() * (b * b).sum())
-    return float((a * b).sum() / d) if d > 1e-9 else 0.0
 
 
 def track_frames(frames, region, anchor, K=None, options=None, fps=30.0, progress=None):

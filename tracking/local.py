@@ -40,6 +40,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .sampling import CLIP_TOLERANCE, bilinear, clipped_map, image_stack, mask_occluder, normalized_correlation
+
 BASIS = 6
 WINDOW = 0.6
 """Standard deviation of the patch's Gaussian window, as a fraction of its radius."""
@@ -251,8 +253,6 @@ class AnchorPatch:
         self._crop = np.ascontiguousarray(t[cy0:cy1, cx0:cx1])
         self._crop_at = (cx0, cy0)
         self.T = self._templates(0.0, (1.0, 0.0))
-        from .cloth import clipped_map
-
         yi, xi = (self.P0[:, 1] - cy0).astype(int), (self.P0[:, 0] - cx0).astype(int)
         self.clipped = [clipped_map(self._crop, sg)[yi, xi].astype(np.float64)
                         for sg in self.sigmas]
@@ -367,9 +367,6 @@ class AnchorPatch:
         return A[:2].T
 
     def _refine(self, gray: np.ndarray, V, reset: bool) -> bool:
-
-        from .cloth import CLIP_TOLERANCE, _ncc, _sample, image_stack, mask_occluder
-
         self._starved = True
         if len(self.P0) < 25:
             return False
@@ -401,7 +398,7 @@ class AnchorPatch:
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
                 if valid.mean() < 0.5:
                     return False
-                smp = _sample(stack, X).astype(np.float64)
+                smp = bilinear(stack, X).astype(np.float64)
                 Iw, Ix, Iy = smp[:, 0], smp[:, 1], smp[:, 2]
                 valid &= np.abs(smp[:, 3] - clipped) < CLIP_TOLERANCE
                 if valid.sum() < 25:
@@ -469,7 +466,7 @@ class AnchorPatch:
         if wsum < 0.3 * self.window.sum():
             self.inliers = 0.0
             self._starved = True
-        self.ncc = _ncc(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
+        self.ncc = normalized_correlation(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
         self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
                            + 30.0 * (1.0 - self.inliers))
         # and around the anchor itself: a large patch must not answer for a hidden anchor
@@ -508,8 +505,6 @@ class AnchorPatch:
         the anchor's immediate surroundings."""
         import cv2
 
-        from .cloth import _sample
-
         X, gain = other.predict(self.P0, V)
         sig = self.sigmas[-1]
         m = int(3 * sig + 3)
@@ -522,7 +517,7 @@ class AnchorPatch:
         roi = gray[y0:y1, x0:x1].astype(np.float32)
         if sig > 0:
             roi = cv2.GaussianBlur(roi, (0, 0), sig)
-        Iw = _sample(roi, X - [x0, y0]).ravel().astype(np.float64)
+        Iw = bilinear(roi, X - [x0, y0]).ravel().astype(np.float64)
         r = Iw - (gain * self.T[-1] + other.bias)
         c = 4.685 * max(self._scale, 1.5)
         rho = np.minimum(r * r, c * c) * self.window

@@ -1,0 +1,92 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What the cloth mesh (:mod:`.cloth`) and the anchor patch (:mod:`.local`) sample from a
+frame and how they compare it with the first one: the blurred image with its gradients and its
+saturated share, bilinear samples of it, the mask of an occluder among rejected pixels and the
+normalised correlation of two samplings."""
+
+from __future__ import annotations
+
+import numpy as np
+
+OCCLUDER_CORE = 6.0
+"""Side (pixels) of the smallest square of rejected pixels taken as an occluder."""
+OCCLUDER_MARGIN = 4.0
+"""Pixels of the first frame within this distance (pixels) of an occluder's rejected pixels
+are rejected too: its rim, where the image is a blend of both, would otherwise push the mesh
+aside as the occluder moves."""
+SATURATED = 250.0
+"""Grey level at or above which a pixel is taken as a saturated highlight (clipped by the
+camera's exposure)."""
+CLIP_TOLERANCE = 1e-3
+"""A sample is left out when the saturated share of what reaches it (through the blur and the
+gradient stencil) differs by more than this between the first frame and the current one: a
+highlight that saturates (or stops saturating) as the exposure drifts biases even a sample
+it only touches; one saturated alike in both frames is consistent."""
+
+
+def clipped_map(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """Share (float32) of saturated pixels (:data:`SATURATED`) that reach each pixel through
+    its 3x3 gradient stencil and a blur of ``sigma``: 0 where nothing is saturated."""
+    import cv2
+
+    m = cv2.blur((gray >= SATURATED).astype(np.float32), (3, 3))
+    return cv2.GaussianBlur(m, (0, 0), sigma) if sigma > 0 else m
+
+
+def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:
+    """The image blurred by ``sigma``, its x and y gradients and its saturated share
+    (:func:`clipped_map`), as 4 float32 channels for one bilinear sampling."""
+    import cv2
+
+    raw = np.asarray(gray)
+    f = raw.astype(np.float32)
+    if sigma > 0:
+        f = cv2.GaussianBlur(f, (0, 0), sigma)
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    return cv2.merge([f, gx, gy, clipped_map(raw, sigma)])
+
+
+def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
+    """Weights ``rho`` of template pixels on a regular ``grid`` (rows, columns; ``stride``
+    pixels apart) with the surroundings of every solid group of ``rejected`` pixels (one that
+    holds a square of :data:`OCCLUDER_CORE` pixels: the misfit along an edge is thin, an
+    occluder is not) set to 0, out to :data:`OCCLUDER_MARGIN` pixels beyond it."""
+    import cv2
+
+    ny, nx = grid
+    if ny * nx != len(rho) or ny < 2 or nx < 2 or not rejected.any():
+        return rho
+    k = int(min(max(2, round(OCCLUDER_CORE / stride)), ny, nx))
+    core = cv2.erode(rejected.reshape(ny, nx).astype(np.uint8), np.ones((k, k), np.uint8),
+                     borderType=cv2.BORDER_REPLICATE)
+    if not core.any():
+        return rho
+    reach = max(1, int(round(OCCLUDER_MARGIN / stride)))
+    grown = cv2.dilate(core, np.ones((k + 2 * reach, k + 2 * reach), np.uint8))
+    return np.where(grown.ravel() > 0, 0.0, rho)
+
+
+def bilinear(img, P) -> np.ndarray:
+    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. The map is
+    folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
+    import cv2
+
+    n = len(P)
+    cols = 512
+    rows = max(1, -(-n // cols))
+    m = np.zeros((rows * cols, 2), np.float32)
+    m[:n] = P
+    m = m.reshape(rows, cols, 2)
+    out = cv2.remap(img, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    ch = img.shape[2] if img.ndim == 3 else 1
+    return out.reshape(rows * cols, ch)[:n]
+
+
+def normalized_correlation(a, b) -> float:
+    """Normalised cross-correlation of two samplings of the same points (0 where either is
+    flat)."""
+    a = a - a.mean()
+    b = b - b.mean()
+    d = np.sqrt((a * a).sum() * (b * b).sum())
+    return float((a * b).sum() / d) if d > 1e-9 else 0.0
