@@ -14,12 +14,12 @@ Per jewel (best of ``--repeat``, the two measurements alternated in the same pro
 * ``report``: the product report (metal weight by mesh union), reported apart: it is not part
   of the glTF export's overhead.
 
-Then two 20-jewel batches through the command line, ``--workers 1`` against ``--workers 2``, wall
-clock including Blender's start (goal: parallel <= 60 % of serial): copies of the five examples
-under distinct names (small jobs: each worker's fixed start weighs most), and copies of the
-100-stone ring (the jobs outweigh the start).
+Prints the per-jewel table and writes it as its section of ``benchmarks/README.md``
+(``benchmarks/out/bench_export.json``; ``--report-only`` writes the section again from it).
+Batches of jewels (the Dask workers, their start, throughput and scheduling overhead) are
+measured by ``benchmarks/bench_batch.py``.
 
-    .venv/bin/python benchmarks/bench_export.py [--repeat 5] [--batch 20] [--no-batch]
+    .venv/bin/python benchmarks/bench_export.py [--repeat 5] [--report-only]
 """
 
 from __future__ import annotations
@@ -28,15 +28,16 @@ import argparse
 import copy
 import json
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme import parse_args, publish  # noqa: E402
+
+SECTION = "bench_export"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_export.json."""
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -101,52 +102,14 @@ def bench_jewels(repeat: int) -> list[dict]:
     return rows
 
 
-BATCHES = {"examples": ["crystal_brooch", "solitaire_ring", "pave_band", "halo_pendant",
-                         "stud_earrings"],
-           "rings": ["ring_100"]}
-"""Batch name -> the jewels copied into it, in turn: example files, or :func:`configs` labels."""
-
-
-def bench_batch(n: int, kind: str = "examples") -> dict:
-    names = BATCHES[kind]
-    made = configs()
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        files = []
-        for i in range(n):
-            name = names[i % len(names)]
-            data = copy.deepcopy(made[name]) if name in made else \
-                json.loads((EXAMPLES / f"{name}.json").read_text())
-            data["name"] = f"{data['name']}_{i:02d}"
-            path = tmp / f"{data['name']}.json"
-            path.write_text(json.dumps(data))
-            files.append(str(path))
-        times, cpu = {}, {}
-        for jobs in (1, 2):
-            out = tmp / f"out{jobs}"
-            before = os.times()
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *files,
-                                   "--out", str(out), "--workers", str(jobs), "--quiet"],
-                                  cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
-            times[jobs] = time.perf_counter() - t0
-            after = os.times()
-            cpu[jobs] = (after.children_user - before.children_user
-                         + after.children_system - before.children_system)
-            if proc.returncode != 0:
-                raise SystemExit(f"batch --workers {jobs} failed: {proc.stderr[-2000:]}")
-    return {"kind": kind, "jewels": n, "serial_s": times[1], "parallel_s": times[2],
-            "fraction": times[2] / times[1], "serial_cpu_s": cpu[1], "parallel_cpu_s": cpu[2]}
+GOAL = 1.3
+"""Goal on ``ratio``: the full export at most this many times Blender's exporter alone."""
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--batch", type=int, default=20)
-    ap.add_argument("--no-batch", action="store_true")
-    args = ap.parse_args(argv)
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}")
+    args = parse_args(ap, argv, SECTION, render_section)
     # Blender and its exporter print on file descriptor 1: keep it on stderr while exporting
     sys.stdout.flush()
     saved = os.dup(1)
@@ -157,33 +120,47 @@ def main(argv=None) -> int:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
-    print(f"{'jewel':<11} {'stones':>6} {'nodes':>6} {'passes':>6} {'bare s':>8} {'full s':>8} "
-          f"{'decomp s':>9} {'gltf+hooks s':>12} {'ratio':>6} {'w/o replace':>11} {'report s':>9}")
-    for r in rows:
-        print(f"{r['jewel']:<11} {r['stones']:>6} {r['nodes']:>6} {r['passes']:>6} "
-              f"{r['bare_s']:>8.3f} {r['full_s']:>8.3f} {r['decomp_s']:>9.3f} {r['gltf_s']:>12.3f} "
-              f"{r['ratio']:>6.2f} {r['ratio_unsafe']:>11.2f} {r['report_s']:>9.3f}")
-    print("decomp = domain rebuild from the Blender properties + decomposition + pass graph "
-          "(JSON); gltf+hooks = node ids, glTF forms checked, variants, the exporter with our hooks (bare: the "
-          "exporter alone); the rest of full is the atomic writes (no XML: opt-in); w/o replace = "
-          "the ratio without the writes' moving into place (ext4 writes a replaced file's data out "
-          "then: the price of atomic outputs, not of decomposition, pass graph or hooks; shown "
-          "apart, the goal is on ratio)")
-    for kind in () if args.no_batch else BATCHES:
-        b = bench_batch(args.batch, kind)
-        print(f"batch of {b['jewels']} ({', '.join(BATCHES[kind])}): serial (--workers 1) "
-              f"{b['serial_s']:.2f} s, "
-              f"2 workers {b['parallel_s']:.2f} s = {100 * b['fraction']:.0f} % of serial "
-              f"(CPU time of the processes: {b['serial_cpu_s']:.2f} s serial, "
-              f"{b['parallel_cpu_s']:.2f} s with 2 workers; a machine with another busy process "
-              "cannot give the 2 workers 2 cores: compare with the load above)")
-    print(f"# load after: {os.getloadavg()[0]:.2f}")
+    print(publish(SECTION, {"rows": rows, "repeat": args.repeat}, render_section))
     return 0
 
 
+def render_section(results: dict) -> str:
+    """The README section of saved results (``readme.publish``)."""
+    lines = [
+        "## Export: the product's export against Blender's exporter alone",
+        "",
+        f"`.venv/bin/python benchmarks/bench_export.py` on {results['machine']}. Seconds, best of "
+        f"{results['repeat']} runs of each, the two exports alternated in one process: *bare* Blender's glTF "
+        "exporter alone on the jewel's objects; *full* the product's export without the product report "
+        "(decomposition and pass graph, glTF forms checked, variants, the exporter with its hooks, atomic "
+        f"writes). Goal: *ratio* = full / bare under {GOAL}.",
+        "",
+        "| jewel | stones | nodes | passes | bare s | full s | decomp s | gltf+hooks s | ratio | "
+        "w/o replace | report s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in results["rows"]:
+        lines.append(f"| {r['jewel']} | {r['stones']} | {r['nodes']} | {r['passes']} | {r['bare_s']:.3f} | "
+                     f"{r['full_s']:.3f} | {r['decomp_s']:.3f} | {r['gltf_s']:.3f} | {r['ratio']:.2f} | "
+                     f"{r['ratio_unsafe']:.2f} | {r['report_s']:.3f} |")
+    met = all(r["ratio"] < GOAL for r in results["rows"])
+    lines += [
+        "",
+        f"Goal ratio < {GOAL}: {'met' if met else 'not met'} for "
+        f"{'every jewel' if met else ', '.join(r['jewel'] for r in results['rows'] if r['ratio'] >= GOAL)}.",
+        "",
+        "*decomp*: the domain rebuilt from the Blender properties, the decomposition and the pass graph "
+        "(JSON; the XML is opt-in and not written). *gltf+hooks*: node ids, glTF forms checked, variants, "
+        "the exporter with our hooks. The rest of *full* is the atomic writes; *w/o replace* is the ratio "
+        "without moving the outputs into place (ext4 writes a replaced file's data out then: the price of "
+        "atomic outputs, not of the decomposition, the pass graph or the hooks; shown apart, the goal is on "
+        "*ratio*). *report*: the product report (metal weight by mesh union), not part of the glTF export. "
+        "Batches of jewels are measured by `benchmarks/bench_batch.py` (its own section).",
+    ]
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
-    code = main()
-    # bpy's exit handlers can hang after an export (see session.exit_process): leave without them
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    from jewel_mirror.session import exit_process
+
+    exit_process(main())  # bpy's exit handlers can hang after an export (see session.exit_process)
