@@ -29,6 +29,7 @@ error along the 1280x720 travelling-wave sequence) to ``OUT/bench_tracking.png``
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -58,6 +59,7 @@ from jewel_mirror.tracking.synthetic import (  # noqa: E402
     write_video,
 )
 
+SECTION = "bench_tracking"
 TRACKERS = [("cloth", ClothTracker), ("ECC patch", EccPatchTracker), ("LK point", LkPointTracker)]
 GOAL_MEAN, GOAL_MAX, GOAL_DRIFT = 0.3, 1.5, 1.5
 DRIFT_FLOOR = 0.1
@@ -87,6 +89,7 @@ W3 = (Wrinkle((0.15, 0.1), 110, 12, 45, 3.5, 60), Wrinkle((-0.2, -0.3), 35, 18, 
       Wrinkle((0.45, 0.4), 160, 10, 25, 2.5, 40))
 W5 = (Wrinkle((0.2, 0.25), 40, 14, 40, 3.0, 75), Wrinkle((-0.35, -0.1), 95, 16, 50, 3.5, 110))
 W4 = (Wrinkle((-0.1, 0.15), 75, 15, 45, 3.5, 90), Wrinkle((0.35, -0.25), 130, 13, 35, 3, 55))
+W6 = (Wrinkle((0.3, 0.05), 15, 13, 40, 3.5, 85), Wrinkle((-0.25, -0.2), 120, 15, 45, 3.0, 60))
 # (name, split, what, builder): held-out rows were never run while parameters were chosen
 SEQUENCES = [
     ("sway+bend", "tuning", "astronaut 640x480, tilt/roll/zoom, bend 0.8 region, stretch",
@@ -133,61 +136,79 @@ SEQUENCES = [
     ("Blender cloth B", "held-out (seen)", "simulated cloth 480x360, coffee, harder push and wind",
      lambda n: _blender(3, "coffee", 0.7, 90.0)()),
     # written before the last choices of parameters and never run while they were made
-    ("tissue+hand", "held-out", "immunohistochemistry 640x480, wave 0.7 region 0-5 px, "
+    ("tissue+hand", "held-out (seen)", "immunohistochemistry 640x480, wave 0.7 region 0-5 px, "
      "exposure, noise 2, textured occluder (coins) crossing the anchor diagonally",
      lambda n: make_sequence(640, 480, n, image="immunohistochemistry",
                              motion=wave_motion(5, sway=1.2, speed=0.2), wavelength=0.7,
                              noise=2.0, exposure=0.3,
                              occluder=Occluder(n // 3, n // 3 + 40, (-1.6, -1.4), (1.4, 1.6),
                                                0.4, "coins"), seed=21)),
-    ("page 720p+hand", "held-out", "printed page 1280x720, wave 0.4 region 0-4 px, noise 2, "
+    ("page 720p+hand", "held-out (seen)", "printed page 1280x720, wave 0.4 region 0-4 px, noise 2, "
      "a large flat occluder rising over the region's left half",
      lambda n: make_sequence(1280, 720, n, image="page", motion=wave_motion(4, speed=0.1),
                              wavelength=0.4, noise=2.0,
                              occluder=Occluder(n // 2, n // 2 + 35, (-0.7, 2.0), (-0.7, -2.0),
                                                0.55), seed=22)),
-    ("coins folds", "held-out", "coins 640x480, three shaded folds, stretch, sway",
+    ("coins folds", "held-out (seen)", "coins 640x480, three shaded folds, stretch, sway",
      lambda n: make_sequence(640, 480, n, image="coins", motion=smooth_motion(0.8, bend=1.5),
                              wrinkles=W3, noise=1.5, seed=23)),
-    ("weave camera fast", "held-out", "fine weave over camera 640x480, up to 10 px/frame, "
+    ("weave camera fast", "held-out (seen)", "fine weave over camera 640x480, up to 10 px/frame, "
      "half-frame blur",
      lambda n: make_sequence(640, 480, n, image="weave:camera",
                              motion=fast_motion(10, period=60), blur=0.5, seed=24)),
-    ("low page wave", "held-out", "printed page at 10 % contrast 640x480, wave 0.45 region "
+    ("low page wave", "held-out (seen)", "printed page at 10 % contrast 640x480, wave 0.45 region "
      "0-3 px, noise 1.5",
      lambda n: make_sequence(640, 480, n, image="low:page", motion=wave_motion(3, speed=0.16),
                              wavelength=0.45, noise=1.5, seed=25)),
-    ("cell exposure", "held-out", "cell 640x480, gain +-35 %, noise 2.5, tilts and bend",
+    ("cell exposure", "held-out (seen)", "cell 640x480, gain +-35 %, noise 2.5, tilts and bend",
      lambda n: make_sequence(640, 480, n, image="cell", noise=2.5, exposure=0.35,
                              motion=smooth_motion(1.1, bend=2.5), seed=26)),
-    ("Blender cloth C", "held-out", "simulated cloth 480x360, immunohistochemistry, push "
+    ("Blender cloth C", "held-out (seen)", "simulated cloth 480x360, immunohistochemistry, push "
      "and wind of other strengths, another path",
      lambda n: _blender(7, "immunohistochemistry", 0.6, 75.0)()),
     # three more, written after the last choice of parameters and before any run of them
-    ("chelsea 720p+hand", "held-out", "chelsea 1280x720, wave 0.6 region 0-5 px, exposure, "
+    ("chelsea 720p+hand", "held-out (seen)", "chelsea 1280x720, wave 0.6 region 0-5 px, exposure, "
      "noise 2, a flat occluder crossing below the anchor",
      lambda n: make_sequence(1280, 720, n, image="chelsea", motion=wave_motion(5, speed=0.14),
                              wavelength=0.6, noise=2.0, exposure=0.25,
                              occluder=Occluder(n // 3, n // 3 + 45, (-1.8, 0.5), (1.8, 0.3),
                                                0.4), seed=41)),
-    ("gravel folds fast", "held-out", "gravel 640x480, up to 8 px/frame, half-frame blur, "
+    ("gravel folds fast", "held-out (seen)", "gravel 640x480, up to 8 px/frame, half-frame blur, "
      "two shaded folds",
      lambda n: make_sequence(640, 480, n, image="gravel", motion=fast_motion(8, period=70),
                              blur=0.5, wrinkles=W4, seed=42)),
-    ("retina stretch", "held-out", "retina 640x480, 8 % stretch, tilts, bend, gain +-30 %, "
+    ("retina stretch", "held-out (seen)", "retina 640x480, 8 % stretch, tilts, bend, gain +-30 %, "
      "noise 2",
      lambda n: make_sequence(640, 480, n, image="retina", noise=2.0, exposure=0.3,
                              motion=smooth_motion(1.2, bend=2.0, stretch=0.08), seed=43)),
     # two more, written after the held-out rows above had been run once (Blender cloth C then
     # showed a frame lost in plain view, which led to the search of the same frame before a
     # loss) and before that change was run on anything
-    ("Blender cloth D", "held-out", "simulated cloth 480x360, chelsea, push and wind of other "
+    ("Blender cloth D", "held-out (seen)", "simulated cloth 480x360, chelsea, push and wind of other "
      "strengths, another path",
      lambda n: _blender(11, "chelsea", 0.55, 70.0)()),
-    ("rocket folds exposure", "held-out", "rocket 640x480, two shaded folds, gain +-30 %, "
+    ("rocket folds exposure", "held-out (seen)", "rocket 640x480, two shaded folds, gain +-30 %, "
      "noise 2, tilts and bend",
      lambda n: make_sequence(640, 480, n, image="rocket", motion=smooth_motion(1.0, bend=1.5),
                              wrinkles=W5, exposure=0.3, noise=2.0, seed=51)),
+    # four more, written before any change to the tracker that followed the runs above, and
+    # never run while those changes were made (new textures, wavelength, folds, paths)
+    ("grass wave 0.3", "held-out", "grass 640x480, wave 0.3 region 0-4 px, noise 1.5",
+     lambda n: make_sequence(640, 480, n, image="grass", motion=wave_motion(4, sway=0.9,
+                                                                            speed=0.18),
+                             wavelength=0.3, noise=1.5, seed=61)),
+    ("text folds exposure", "held-out", "printed text 640x480, two shaded folds, gain +-30 %, "
+     "noise 2, tilts and bend",
+     lambda n: make_sequence(640, 480, n, image="text", motion=smooth_motion(0.9, bend=1.2),
+                             wrinkles=W6, exposure=0.3, noise=2.0, seed=62)),
+    ("low chelsea fast", "held-out", "chelsea at 10 % contrast 640x480, up to 9 px/frame, "
+     "half-frame blur",
+     lambda n: make_sequence(640, 480, n, image="low:chelsea", motion=fast_motion(9, period=55),
+                             blur=0.5, seed=63)),
+    ("astronaut 720p exposure", "held-out", "astronaut 1280x720, wave 0.55 region 0-5 px, "
+     "gain +-30 %, noise 2",
+     lambda n: make_sequence(1280, 720, n, image="astronaut", motion=wave_motion(5, speed=0.13),
+                             wavelength=0.55, noise=2.0, exposure=0.3, seed=64)),
 ]
 
 
@@ -321,7 +342,7 @@ def end_to_end(seq):
     t0 = time.perf_counter()
     rc = cli.run(args)
     el = time.perf_counter() - t0
-    return len(seq.frames) / el, rc
+    return len(seq.frames) / el, rc, len(seq.frames)
 
 
 def rigid_rows(n):
@@ -336,9 +357,12 @@ def rigid_rows(n):
              ("wrist 640x480 r35 twist 35", "held-out (seen)",
               dict(width=640, height=480, radius=35.0, twist=35.0, tilt=12.0, noise=2.0,
                    seed=9, depth=450.0)),
-             ("wrist 480x360 r28 twist 30", "held-out",
+             ("wrist 480x360 r28 twist 30", "held-out (seen)",
               dict(width=480, height=360, radius=28.0, twist=30.0, tilt=15.0, noise=2.5,
-                   seed=31, depth=380.0))]
+                   seed=31, depth=380.0)),
+             ("wrist 400x300 r32 twist 40", "held-out",
+              dict(width=400, height=300, radius=32.0, twist=40.0, tilt=10.0, noise=1.5,
+                   seed=71, depth=420.0))]
     for name, split, kw in cases:
         s = make_cylinder_sequence(n_frames=n, **kw)
         for sil in (False, True):
@@ -364,29 +388,15 @@ def _f(v, nd=2):
     return "-" if v is None or not np.isfinite(v) else f"{v:.{nd}f}"
 
 
-def table(rows, real, e2e, rigid):
-    out = ["Anchor error in pixels over the frames where the anchor is visible (mean / max); "
-           "*lost* = frames reported lost while the anchor is visible; *drift* = mean error of "
-           "the last 20 frames / frames 20-40 (not judged below "
-           f"{DRIFT_FLOOR} px); *deg* = local orientation error mean / max; ms = median per "
-           "frame, tracking alone, this run. Goals (cloth): mean <= "
-           f"{GOAL_MEAN}, max <= {GOAL_MAX}, drift <= {GOAL_DRIFT}, no lost visible frame; "
-           "*beats* = lower mean and lower max than both peers (else the peer and the figure that "
-           "is not beaten; why: `docs/tracking.md`, where it fails).", "",
-           "| sequence | split | frames | cloth mean / max | lost | drift | deg | ECC patch "
-           "mean / max | LK point mean / max | ms cloth / ECC / LK | goals | beats peers |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        c, e, k = r["cloth"], r["ECC patch"], r["LK point"]
-        drift_ok = c["drift"] <= GOAL_DRIFT or c["late"] <= DRIFT_FLOOR
-        goals = [c["mean"] <= GOAL_MEAN, c["max"] <= GOAL_MAX, drift_ok,
-                 c["lost_visible"] == 0]
-        worse = [f"{lb} {m}" for lb, p in (("ECC", e), ("LK", k)) for m in ("mean", "max")
-                 if not c[m] < p[m]]
-        miss = [w for w, ok in zip(("mean", "max", "drift", "lost"), goals) if not ok]
-        deg = c.get("deg", (np.nan, np.nan))
-        out.append(
-            f"| {r['name']} ({r['size']}) | {r['split']} | {r['frames']} | "
+def _row(r) -> str:
+    c, e, k = r["cloth"], r["ECC patch"], r["LK point"]
+    drift_ok = c["drift"] <= GOAL_DRIFT or c["late"] <= DRIFT_FLOOR
+    goals = [c["mean"] <= GOAL_MEAN, c["max"] <= GOAL_MAX, drift_ok, c["lost_visible"] == 0]
+    worse = [f"{lb} {m}" for lb, p in (("ECC", e), ("LK", k)) for m in ("mean", "max")
+             if not c[m] < p[m]]
+    miss = [w for w, ok in zip(("mean", "max", "drift", "lost"), goals) if not ok]
+    deg = c.get("deg") or (None, None)
+    return (f"| {r['name']} ({r['size']}) | {r['split']} | {r['frames']} | "
             f"{_f(c['mean'], 3)} / {_f(c['max'])} | {c['lost_visible']} | "
             f"{_f(c['drift'])} | {_f(deg[0], 1)} / {_f(deg[1], 1)} | "
             f"{_f(e['mean'], 3)} / {_f(e['max'])} ({e['lost_visible']} lost) | "
@@ -394,20 +404,52 @@ def table(rows, real, e2e, rigid):
             f"{_f(c['ms'], 1)} / {_f(e['ms'], 1)} / {_f(k['ms'], 1)} | "
             f"{'met' if not miss else 'missed: ' + ', '.join(miss)} | "
             f"{'yes' if not worse else 'no: ' + ', '.join(worse)} |")
-    out += ["", "Real clips (shipped inside scikit-image; no ground truth): forward-backward "
-            "distance in pixels of the clip as tracked (mean over the clip / at its first "
-            "frame), and lost frames over both passes. Goal (cloth): mean <= 0.5, no lost "
-            "frame.", "",
-            "| clip | frames | cloth FB mean / first | lost | ECC patch FB mean / first | lost "
-            "| LK point FB mean / first | lost |", "|---|---|---|---|---|---|---|---|"]
-    for name, nf, res in real:
-        cells = " | ".join(f"{_f(res[lb]['fb'], 3)} / {_f(res[lb]['fb0'], 3)} | {res[lb]['lost']}"
-                           for lb, _ in TRACKERS)
-        out.append(f"| {name} | {nf} | {cells} |")
+
+
+HEAD = ("| sequence | split | frames | cloth mean / max | lost | drift | deg | ECC patch "
+        "mean / max | LK point mean / max | ms cloth / ECC / LK | goals | beats peers |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def render_section(results) -> str:
+    """The README section of a run's results (:func:`publish`): the sequences the tracker was
+    tuned on or that were looked at while it was (``held-out (seen)``), then, in a table of
+    their own, the held-out sequences never run while it was tuned; the real clips, the end
+    to end figure, the rigid wrist."""
+    rows, real = results.get("rows", []), results.get("real", [])
+    e2e, rigid = results.get("e2e"), results.get("rigid", [])
+    fresh = [r for r in rows if r["split"] == "held-out"]
+    out = [f"`{results.get('command', 'benchmarks/bench_tracking.py')}`; "
+           f"{results.get('machine', '')}", "",
+           "Anchor error in pixels over the frames where the anchor is visible (mean / max); "
+           "*lost* = frames reported lost while the anchor is visible; *drift* = mean error of "
+           "the last 20 frames / frames 20-40 (not judged below "
+           f"{DRIFT_FLOOR} px); *deg* = local orientation error mean / max; ms = median per "
+           "frame, tracking alone, this run. Goals (cloth): mean <= "
+           f"{GOAL_MEAN}, max <= {GOAL_MAX}, drift <= {GOAL_DRIFT}, no lost visible frame; "
+           "*beats* = lower mean and lower max than both peers (else the peer and the figure that "
+           "is not beaten; why: `docs/tracking.md`, where it fails). *held-out (seen)*: held out "
+           "once, since looked at while the tracker was changed.", "", HEAD]
+    out += [_row(r) for r in rows if r["split"] != "held-out"]
+    if fresh:
+        out += ["", "Held-out sequences, never run while the tracker was changed (reported "
+                "apart; same columns):", "", HEAD] + [_row(r) for r in fresh]
+    if real:
+        out += ["", "Real clips (shipped inside scikit-image; no ground truth): forward-backward "
+                "distance in pixels of the clip as tracked (mean over the clip / at its first "
+                "frame), and lost frames over both passes. Goal (cloth): mean <= 0.5, no lost "
+                "frame.", "",
+                "| clip | frames | cloth FB mean / first | lost | ECC patch FB mean / first | lost "
+                "| LK point FB mean / first | lost |", "|---|---|---|---|---|---|---|---|"]
+        for name, nf, res in real:
+            res = dict(res)
+            cells = " | ".join(f"{_f(res[lb]['fb'], 3)} / {_f(res[lb]['fb0'], 3)} | {res[lb]['lost']}"
+                               for lb, _ in TRACKERS)
+            out.append(f"| {name} | {nf} | {cells} |")
     if e2e:
         out += ["", f"End to end at 1280x720 (the command line on an mp4 file: decode in a "
                 f"prefetch thread, track, write ANCHORS.json), 2 cores: **{e2e[0]:.1f} "
-                f"frames/s** (goal >= 30; exit code {e2e[1]})."]
+                f"frames/s** (goal >= 30; exit code {e2e[1]}; {e2e[2]} frames)."]
     if rigid:
         out += ["", "Rigid wrist (cylinder tracker), anchor px and rotation deg, mean / max:",
                 "", "| wrist | split | model | anchor mean / max | rotation mean / max | ms "
@@ -460,12 +502,20 @@ def plot(rows, path, wave):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--split", choices=["tuning", "held-out", "all"], default="all")
+    ap.add_argument("--split", choices=["tuning", "held-out (seen)", "held-out", "all"],
+                    default="all", help="only the sequences of this split (held-out: those "
+                    "never run while the tracker was changed)")
     ap.add_argument("--quick", action="store_true", help="fewer frames (no README update)")
     ap.add_argument("--only", default="", help="comma-separated sequence names")
     ap.add_argument("--out", default=os.path.join(HERE, "out"))
     ap.add_argument("--no-readme", action="store_true")
+    ap.add_argument("--report-only", action="store_true",
+                    help="write the README section again from the saved results")
     a = ap.parse_args(argv)
+    if a.report_only:
+        from readme import report_only
+
+        return report_only(SECTION, render_section)
     os.makedirs(a.out, exist_ok=True)
     n = 60 if a.quick else 150
     rows, wave = [], None
@@ -483,9 +533,11 @@ def main(argv=None):
               f"{row['LK point']['mean']:.3f}/{row['LK point']['max']:.2f} | ms "
               f"{c['ms']:.1f}", flush=True)
         if name == "wave 1/2 720p":
-            wave = {lb: row[lb]["err"] for lb, _ in TRACKERS}
+            wave = {lb: [float(v) for v in row[lb]["err"]] for lb, _ in TRACKERS}
             print("end to end at 1280x720", file=sys.stderr, flush=True)
             e2e = end_to_end(seq)
+        for lb, _ in TRACKERS:
+            row[lb].pop("err")
         del seq
     real = []
     if a.split in ("all", "held-out") and not only:
@@ -496,14 +548,17 @@ def main(argv=None):
                                                 f"lost {r['lost']}" for lb, r in res.items()),
                   flush=True)
     rigid = rigid_rows(30 if a.quick else 90) if a.split == "all" and not only else []
-    text = table(rows, real, e2e, rigid)
-    print("\n" + text)
+    results = dict(command="nice -n 10 .venv/bin/python benchmarks/bench_tracking.py",
+                   rows=rows, real=real, e2e=e2e, rigid=rigid, wave=wave)
     plot(rows, os.path.join(a.out, "bench_tracking.png"), wave)
     if a.split == "all" and not a.quick and not only and not a.no_readme:
-        from readme import write_section
+        from readme import publish
 
-        print("table written to", write_section("bench_tracking", text))
+        print("\n" + publish(SECTION, results, render_section))
+    else:
+        print("\n" + render_section(json.loads(json.dumps(results, default=float))))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
