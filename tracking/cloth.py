@@ -850,8 +850,19 @@ def clipped_map(gray: np.ndarray, sigma: float) -> np.ndarray:
     its 3x3 gradient stencil and a blur of ``sigma``: 0 where nothing is saturated."""
     import cv2
 
-    m = cv2.blur((gray >= SATURATED).astype(np.float32), (3, 3))
-    return cv2.GaussianBlur(m, (0, 0), sigma) if sigma > 0 else m
+    sat = np.asarray(gray) >= SATURATED
+    out = np.zeros(sat.shape, np.float32)
+    rows, cols = np.flatnonzero(sat.any(1)), np.flatnonzero(sat.any(0))
+    if not len(rows):
+        return out
+    # only around the saturated pixels: beyond the blur's reach the share is 0 (OpenCV's
+    # Gaussian kernel reaches round(4 sigma) pixels)
+    reach = 2 + (int(round(4 * sigma)) if sigma > 0 else 0)
+    y0, y1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, sat.shape[0])
+    x0, x1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, sat.shape[1])
+    m = cv2.blur(sat[y0:y1, x0:x1].astype(np.float32), (3, 3))
+    out[y0:y1, x0:x1] = cv2.GaussianBlur(m, (0, 0), sigma) if sigma > 0 else m
+    return out
 
 
 def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:

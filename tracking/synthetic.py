@@ -18,7 +18,7 @@ deformations far shorter than the region. Textures (:func:`texture`): scikit-ima
 photographs, fine natural textures (``brick``, ``grass``, ``gravel``), a procedural fine weave
 over a faint photograph (``weave:NAME``), a low-contrast photograph (``low:NAME``) and a flat
 grey (``flat``, nothing to track). Nuisances on top: camera noise, an exposure (gain/offset)
-drift, motion blur (average of sub-frame renders), a passing occluder (flat or textured, on
+drift, motion blur (average of sub-frame renders at most a pixel apart), a passing occluder (flat or textured, on
 any straight path: :class:`Occluder`), black frames and a cut to another scene.
 """
 
@@ -370,7 +370,12 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
     frames, anchors, Hs, Rs, vis = [], [], [], [], []
     for i in range(n_frames):
         if blur > 0 and i > 0:
-            img = np.mean([render(i + blur * (k / 4.0 - 0.5)) for k in range(5)], axis=0)
+            # the exposure integrates the motion: sub-frames at most a pixel apart along it
+            # (5 at least), so that a fast smear is a streak and not a few ghost copies
+            ends = forward([anchor], i - 0.5 * blur)[0], forward([anchor], i + 0.5 * blur)[0]
+            n_sub = int(np.clip(np.ceil(np.hypot(*(ends[1] - ends[0]))) + 1, 5, 48))
+            img = np.mean([render(i + blur * (k / (n_sub - 1) - 0.5)) for k in range(n_sub)],
+                          axis=0)
         else:
             img = render(float(i))
         a = forward([anchor], float(i))[0]
