@@ -21,6 +21,7 @@ from jewel_mirror.tracking.homography import (
     rotation_from_homography,
 )
 from jewel_mirror.tracking.synthetic import (
+    fast_motion,
     make_cylinder_sequence,
     make_sequence,
     roll_motion,
@@ -87,6 +88,26 @@ def test_exposure_noise_blur_do_not_break_it():
     assert_sane(res)
     e = errors(res, s)
     assert np.nanmean(e) < 0.5 and not np.isnan(e).any()
+
+
+def test_synthetic_motion_blur_is_a_streak():
+    # a camera integrates the motion over the exposure: at 12 px/frame a blurred frame is the
+    # mean of the sharp frames at every instant of it, not of a few copies 3 px apart
+    motion = fast_motion(12, width=W, period=40)
+    k = 20  # peak speed
+
+    def sharp(dt):
+        return make_sequence(W, H, k + 1, image="brick", noise=0.0, seed=0,
+                             motion=lambda t: motion(t + dt)).frames[k].astype(float)
+
+    blurred = make_sequence(W, H, k + 1, image="brick", noise=0.0, blur=1.0, seed=0,
+                            motion=motion).frames[k].astype(float)
+    dense = np.mean([sharp(dt) for dt in np.linspace(-0.5, 0.5, 25)], axis=0)
+    ghosts = np.mean([sharp(dt) for dt in np.linspace(-0.5, 0.5, 5)], axis=0)
+    inner = (slice(20, -20), slice(20, -20))
+    err = np.abs(blurred - dense)[inner].mean()
+    assert err < 1.0
+    assert np.abs(ghosts - dense)[inner].mean() > 2 * err
 
 
 @pytest.mark.parametrize("flow", ["dis", "farneback", "none"])
