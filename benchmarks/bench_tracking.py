@@ -2,17 +2,18 @@
 """Benchmark of the cloth tracker against two strong simple peers, on sequences it was and was
 not tuned on, on real clips (forward-backward), end to end at 1280x720; rigid wrist rows.
 
-    .venv/bin/python benchmarks/bench_tracking.py [--split tuning|held-out|all] [--quick]
-        [--out benchmarks/out] [--no-readme]
+    .venv/bin/python benchmarks/bench_tracking.py [--split tuning|"held-out (seen)"|held-out|all]
+        [--only NAME,NAME] [--quick] [--out benchmarks/out] [--no-readme] [--report-only]
 
 Every sequence has exact ground truth (see ``SEQUENCES``): photographs and textures warped by
 known perspective sway, travelling bends of several wavelengths and amplitudes, local
 wrinkles, stretching, fast motion with motion blur, exposure drift, occluders
 (:mod:`jewel_mirror.tracking.synthetic`), and cloths simulated and rendered by Blender
 (:func:`jewel_mirror.tracking.blender_sequence.render_cloth_simulation`). Sequences marked
-``held-out`` were never run while the tracker's parameters were chosen; they are reported in
-their own rows. On every sequence, in the same run: the cloth tracker, the first-frame ECC
-patch (affine, 33 px) and pyramidal LK on the anchor alone (:mod:`jewel_mirror.tracking.peers`).
+``held-out`` were never run while the tracker was changed; they are reported in a table of
+their own. ``held-out (seen)`` ones were held out once and have been looked at since. On
+every sequence, in the same run: the cloth tracker, the first-frame ECC patch (affine, 33 px)
+and pyramidal LK on the anchor alone (:mod:`jewel_mirror.tracking.peers`).
 
 Per tracker: anchor error mean / max (px) over the frames where the anchor is visible (not
 under an occluder, not a black frame or another scene), frames reported lost while the anchor
@@ -21,8 +22,10 @@ orientation error (deg; the rotation of the homography of the anchor's neighbour
 the same construction from exact positions) and the median milliseconds per frame (tracking
 alone, this run). Real clips (no ground truth; shipped inside scikit-image): forward-backward
 consistency (track forward, then backward from the last frame's estimate; mean distance
-between the two passes over the clip, and at its first frame). The table goes to stdout and,
-between its markers, into ``benchmarks/README.md``; the plot (error against ms/frame, and the
+between the two passes over the clip, and at its first frame). The tables go to stdout; a full
+run saves its results as ``benchmarks/out/bench_tracking.json`` and writes its section of
+``benchmarks/README.md`` from them (``benchmarks/readme.py``; ``--report-only`` writes the
+section again from the saved results); the plot (error against ms/frame, and the
 error along the 1280x720 travelling-wave sequence) to ``OUT/bench_tracking.png``.
 """
 
