@@ -45,7 +45,10 @@ def machine() -> str:
                              capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         gpu = ""
-    return f"{cpu}; {gpu or 'no GPU'}; {platform.system()} {platform.release()}; {date.today().isoformat()}"
+    # other work on the machine slows a run down: its load (runnable processes, 1-minute mean)
+    load = f"load {os.getloadavg()[0]:.1f} at the end of the run" if hasattr(os, "getloadavg") else ""
+    return "; ".join(x for x in (cpu, gpu or "no GPU", f"{platform.system()} {platform.release()}",
+                                 date.today().isoformat(), load) if x)
 
 
 def write_section(key: str, body: str) -> Path:
@@ -105,6 +108,17 @@ def publish(key: str, results: dict, render) -> str:
     text = render(load_results(key))
     write_section(key, text)
     return text
+
+
+def parse_args(parser, argv, key: str, render):
+    """The script's arguments, with ``--report-only`` added: given it, section ``key`` is
+    written again from the saved results and the script exits with that status."""
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the README section again from the saved results, measuring nothing")
+    args = parser.parse_args(argv)
+    if args.report_only:
+        raise SystemExit(report_only(key, render))
+    return args
 
 
 def report_only(key: str, render) -> int:
