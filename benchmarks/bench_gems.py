@@ -437,7 +437,7 @@ def band_table(tmp, args):
         for label, mode, opts in (("traced, level of detail", "traced", {}),
                                   ("traced, 8 bounces everywhere", "traced", {"page_options": {"gemLod": False}}),
                                   ("single refraction", "simple", {}), ("three.js transmission", "threejs", {})):
-            ms, _p, pics[label], _g = bench_runtime.runtime_frames(glb, video, anchors, "auto", "swiftshader", keep,
+            ms, _p, pics[label], _g, _s = bench_runtime.runtime_frames(glb, video, anchors, "auto", "swiftshader", keep,
                                                                     stones=mode, **opts)
             rows.append({"size": f"{w}x{h}", "mode": label, "ms": ms})
             print(f"band {w}x{h} {label}: {ms:.1f} ms", file=sys.stderr, flush=True)
@@ -449,28 +449,45 @@ def band_table(tmp, args):
     return rows
 
 
+LOD_STONES = ((("round", "diamond"), "tuning"), (("princess", "diamond"), "seen"), (("oval", "sapphire"), "seen"),
+              (("cushion", "moissanite"), "seen"), (("emerald", "emerald"), "held-out"),
+              (("pear", "diamond"), "held-out"))
+"""The level of detail's stones: its least bounce limit was chosen on the round diamond, the
+next three were looked at while choosing, the last two never."""
+LOD_MIN_BOUNCES = 4
+"""runtime/src/gems.js's least bounce limit of the level of detail."""
+
+
+def lod_bounces(px: float, floor: int = LOD_MIN_BOUNCES, limit: int = 8) -> int:
+    """The level of detail's bounce limit of a stone ``px`` pixels across (runtime/src/gems.js)."""
+    return min(max(math.ceil(2 * math.log2(max(px, 1))) - 7, min(floor, limit)), limit)
+
+
 def lod_table(tmp, env, args):
-    cfg = loose("round", "diamond")
-    glb = export(tmp, [cfg])[cfg["name"]]
     rows = []
-    for px in (4, 8, 16, 32, 64, 128, 256):
-        size = (max(px * 2, 32),) * 2
-        fx = size[0] / (2 * math.tan(math.radians(VIEW["fov"] / 2)))
-        view = dict(VIEW, distanceMm=fx * 6.0 / px)  # the 6 mm girdle px pixels across
-        full, ms_full, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0, bounces=8,
-                                          page_options={"gemLod": False})
-        lod, ms_lod, _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0, bounces=8,
-                                        page_options={"gemLod": True})
-        diff = np.abs(full.astype(int) - lod.astype(int)).max(axis=2) > 0
-        stone = np.zeros(diff.shape, bool)
-        c = size[0] // 2
-        r = max(px // 2, 1)
-        stone[c - r:c + r + 1, c - r:c + r + 1] = True
-        bounce = min(max(math.ceil(2 * math.log2(max(px, 1))) - 7, 0), 8)  # runtime/src/gems.js
-        rows.append({"px": px, "bounces": bounce, "dispersion": px >= 16,
-                     "psnr": metrics(lod, full, stone)["psnr"], "changed": float(diff[stone].mean()),
-                     "ms_full": ms_full, "ms_lod": ms_lod})
-        print(f"LOD {px} px: {rows[-1]['psnr']:.1f} dB against the full limit", file=sys.stderr, flush=True)
+    for (cut, gem), split in LOD_STONES:
+        cfg = loose(cut, gem)
+        glb = export(tmp, [cfg])[cfg["name"]]
+        for px in (4, 8, 16, 32, 64, 128):
+            size = (max(px * 2, 32),) * 2
+            fx = size[0] / (2 * math.tan(math.radians(VIEW["fov"] / 2)))
+            view = dict(VIEW, distanceMm=fx * 6.0 / px)  # the 6 mm girdle px pixels across
+            pics, ms = {}, {}
+            for mode, options in (("full", {"gemLod": False}), ("rule", {"gemLod": True}),
+                                  ("no floor", {"gemLod": True, "gemLodMinBounces": 0})):
+                pics[mode], ms[mode], _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0,
+                                                         bounces=8, page_options=options)
+            stone = np.zeros(pics["full"].shape[:2], bool)
+            c = size[0] // 2
+            r = max(px // 2, 1)
+            stone[c - r:c + r + 1, c - r:c + r + 1] = True
+            rows.append({"stone": f"{cut} {gem}", "split": split, "px": px, "bounces": lod_bounces(px),
+                         "bounces_no_floor": lod_bounces(px, 0), "dispersion": px >= 16,
+                         "psnr": metrics(pics["rule"], pics["full"], stone)["psnr"],
+                         "psnr_no_floor": metrics(pics["no floor"], pics["full"], stone)["psnr"],
+                         "ms_full": ms["full"], "ms_lod": ms["rule"], "ms_no_floor": ms["no floor"]})
+            print(f"LOD {cut} {gem} {px} px: {rows[-1]['psnr']:.1f} dB (no floor {rows[-1]['psnr_no_floor']:.1f}) "
+                  "against the full limit", file=sys.stderr, flush=True)
     return rows
 
 
@@ -545,14 +562,30 @@ def report(cuts, sweep, mirror, band, lod, args, machine: str) -> str:
         base = next(b["ms"] for b in band if b["size"] == r["size"] and b["mode"] == "single refraction")
         lines.append(f"| {r['size']} | {r['mode']} | {r['ms']:.1f} | {r['ms'] / base:.2f}x | "
                      f"{_num(r.get('psnr_vs_full'), 1)} |")
-    lines += ["", "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(8, max(0, "
-              "ceil(2 log2 s) - 7)), none: the environment's mean inside; dispersion from 16 px): its error against "
-              "the mirror's full limit (8 bounces) with dispersion, and the time of each:", "",
-              "| s px | bounces | dispersion | PSNR dB against full | pixels changed | ms full | ms with the rule |",
-              "|---|---|---|---|---|---|---|"]
-    for r in lod:
-        lines.append(f"| {r['px']} | {r['bounces']} | {'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | "
-                     f"{100 * r['changed']:.0f} % | {r['ms_full']:.1f} | {r['ms_lod']:.1f} |")
+    if lod and "stone" in lod[0]:
+        lines += ["", f"**Level of detail** (loose stones s pixels across; the rule: bounce limit min(8, "
+                  f"max({LOD_MIN_BOUNCES}, ceil(2 log2 s) - 7)), dispersion from 16 px; beside it the same rule "
+                  "without its least limit, none below 12 px, the environment's mean inside): the error of each "
+                  "against the mirror's full limit (8 bounces) with dispersion, PSNR dB on the stone, and the time "
+                  "of each frame, ms. The least limit was chosen on the round diamond; *seen*: looked at while "
+                  "choosing; *held-out*: never.", "",
+                  "| stone | split | s px | bounces (no floor) | dispersion | PSNR rule | PSNR no floor | ms full | "
+                  "ms rule | ms no floor |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in lod:
+            lines.append(f"| {r['stone']} | {r['split']} | {r['px']} | {r['bounces']} ({r['bounces_no_floor']}) | "
+                         f"{'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | {r['psnr_no_floor']:.1f} | "
+                         f"{r['ms_full']:.1f} | {r['ms_lod']:.1f} | {r['ms_no_floor']:.1f} |")
+    else:  # results of the rule before its least limit
+        lines += ["", "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(8, max(0, "
+                  "ceil(2 log2 s) - 7)), none: the environment's mean inside; dispersion from 16 px): its error "
+                  "against the mirror's full limit (8 bounces) with dispersion, and the time of each:", "",
+                  "| s px | bounces | dispersion | PSNR dB against full | pixels changed | ms full | "
+                  "ms with the rule |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in lod:
+            lines.append(f"| {r['px']} | {r['bounces']} | {'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | "
+                         f"{100 * r['changed']:.0f} % | {r['ms_full']:.1f} | {r['ms_lod']:.1f} |")
     return "\n".join(lines)
 
 

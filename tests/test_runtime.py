@@ -665,7 +665,9 @@ def _h264(video, out):
 def test_picked_files_play_in_the_page(exports, clip, tmp_path):
     """A person picks the export, an MP4 and the anchors: the page plays them with the video the
     browser decodes (no frame server), shows the frame counter, speed and passes, and the same
-    jewel as the frame server's pictures."""
+    jewel as the frame server's pictures (the page's frame budget off: by default it follows the
+    video's frame rate, and SwiftShader cannot give the stones every bounce at 30 frames a second;
+    the speed line says so)."""
     from jewel_mirror.mirror.chromium import Browser
     from jewel_mirror.mirror.server import MirrorServer
 
@@ -674,6 +676,11 @@ def test_picked_files_play_in_the_page(exports, clip, tmp_path):
     files = [exports / "halo_pendant.glb", exports / "halo_pendant.passgraph.json", mp4, Path(anchors)]
     with MirrorServer() as server, Browser() as b:
         b.page.goto(server.page_url())
+        b.page.set_input_files("#files", [str(f) for f in files])
+        b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3",
+                                 timeout=60_000)
+        assert "(budget 33 ms)" in b.page.text_content("#speed")  # the video's 30 fps
+        b.page.goto(server.page_url({"budget": "off"}))
         assert b.page.is_visible("#intro")
         b.page.set_input_files("#files", [str(f) for f in files])
         b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3",

@@ -270,6 +270,7 @@ export class Executor {
         // a studio render is a still: every stone at 32 bounces, no level of detail, unless asked
         dispersive, backgrounds, bounceLimit: this.options.bounces ?? (this.options.studio ? 32 : 8), flagNonFinite: this.options.flagNonFinite,
         lod: this.options.gemLod ?? !this.options.studio,
+        lodMinBounces: this.options.gemLodMinBounces,
         // asked for (gemProbe), a stone drawn once sees the parts behind it from its own centre
         // (copies of a stone, drawn at once, look them up on the picture); not by default: it
         // gains on the brooch it was made on and not on the held-out jewels (bench_gems.py)

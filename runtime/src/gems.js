@@ -26,10 +26,12 @@
 //   own channel; left out per stone below a B-G threshold, and for stones small on screen.
 //
 // Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
-// bounce limit is min(limit, max(0, ceil(2 log2 s) - 7)) (up to 11 px: none, the environment's
-// mean inside, or for a set stone what lies behind; 16 px: 1; 64 px: 5; 181 px: 8, the mirror's
-// limit; 512 px: 11; a path cut short leaves along its next direction) and dispersion
-// only from 16 pixels up; benchmarks/bench_gems.py measures what it costs in error and time.
+// bounce limit is min(limit, max(4, ceil(2 log2 s) - 7)) (4 up to 45 px; 64 px: 5; 181 px: 8,
+// the mirror's limit; 512 px: 11; a path cut short leaves along its next direction) and
+// dispersion only from 16 pixels up. A small stone's light needs its bounces as much as a big
+// one's (a diamond's returns after 3 or 4: with fewer, its pixels are 7-11 dB further from the
+// full trace, whatever its size) while costing few pixels; benchmarks/bench_gems.py measures
+// what the rule costs in error and time.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
 
@@ -38,12 +40,15 @@ export const MAX_PLANES = 200;
 export const DISPERSION_MIN_BG = 0.02;
 /** Stones below this many pixels across are traced without dispersion. */
 export const DISPERSION_MIN_PX = 16;
+/** The level of detail's least bounce limit, however small the stone (see above). */
+export const LOD_MIN_BOUNCES = 4;
 
 const VERTEX = /* glsl */ `
 uniform float pxPerUnit;
 uniform float stoneRadius;
 uniform float bounceLimit;
 uniform float lod;            // 0: every stone at the bounce limit, with dispersion
+uniform float lodMinBounces;  // the rule's least bounce limit (LOD_MIN_BOUNCES)
 uniform float qualityBounces; // the frame budget's bounce limit (./budget.js), over the rule below
 out vec3 vWorldPos;
 out vec3 vWorldNormal;
@@ -74,7 +79,7 @@ void main() {
   // the stone's size on the picture: its bounding diameter at its centre's depth
   float depth = max(-(viewMatrix * m[3]).z, 1e-6);
   vSize = 2.0 * stoneRadius * length(L[0]) * pxPerUnit / depth;
-  vBounces = lod > 0.5 ? clamp(ceil(2.0 * log2(max(vSize, 1.0))) - 7.0, 0.0, bounceLimit) : bounceLimit;
+  vBounces = lod > 0.5 ? clamp(ceil(2.0 * log2(max(vSize, 1.0))) - 7.0, min(lodMinBounces, bounceLimit), bounceLimit) : bounceLimit;
   vBounces = min(vBounces, qualityBounces);
   if (lod < 0.5) vSize = 1e9;
   gl_Position = projectionMatrix * (viewMatrix * wp);
@@ -245,7 +250,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, probe = false }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, lodMinBounces = LOD_MIN_BOUNCES, probe = false }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -281,6 +286,7 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
     lod: { value: lod ? 1 : 0 },
+    lodMinBounces: { value: Math.max(0, Number(lodMinBounces)) },
     qualityBounces: { value: 1e9 },
     qualityDispersion: { value: 1 },
     probe: { value: null },
