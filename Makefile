@@ -45,6 +45,7 @@ build: setup
 
 lint: setup
 	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 
 schema: setup
 	$(PY) -m jewel_mirror schema --out schemas/jewel.schema.json

@@ -48,8 +48,7 @@ def run_report(args) -> int:
                 step(f"wrote {path}")
         print(report.to_text(rep), end="")
         return 0
-    for message in write_report_with_picture(cfg, args.out, args.size, args.samples,
-                                             source=str(args.config)):
+    for message in write_report_with_picture(cfg, args.out, args.size, args.samples, source=str(args.config)):
         step(message)
     return 0
 
@@ -103,8 +102,10 @@ def run_validate(args) -> int:
         try:
             cfg, files = sweep.load(path)  # a sweep: its axes and every design it derives
             products = sum(len(f.products) for f in files)
-            print(f"ok {path}: {cfg.name}, {len(cfg.parts)} parts"
-                  + (f", a sweep of {products} products in {len(files)} files" if cfg.sweep else ""))
+            print(
+                f"ok {path}: {cfg.name}, {len(cfg.parts)} parts"
+                + (f", a sweep of {products} products in {len(files)} files" if cfg.sweep else "")
+            )
         except JewelError as err:
             failed += 1
             print(f"error: {err}", file=sys.stderr)
@@ -114,10 +115,14 @@ def run_validate(args) -> int:
 def _demo_args(p):
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     p.add_argument("--example", default="solitaire_ring", help="bundled example to build")
-    p.add_argument("--mirror-example", default="crystal_brooch",
-                   help="bundled example worn in the mirror preview (default: the paper's brooch)")
-    p.add_argument("--no-mirror", action="store_true",
-                   help="only the report and picture (no export, tracking or mirror preview)")
+    p.add_argument(
+        "--mirror-example",
+        default="crystal_brooch",
+        help="bundled example worn in the mirror preview (default: the paper's brooch)",
+    )
+    p.add_argument(
+        "--no-mirror", action="store_true", help="only the report and picture (no export, tracking or mirror preview)"
+    )
 
 
 DEMO_VIDEO = {"size": (240, 180), "frames": 12, "fps": 12.0, "samples": 8}
@@ -132,8 +137,7 @@ def _demo_subcommand(*argv, module: str = "jewel_mirror") -> None:
     exit code."""
     import subprocess
 
-    proc = subprocess.run([sys.executable, "-m", module, *map(str, argv)],
-                          stdin=subprocess.DEVNULL)
+    proc = subprocess.run([sys.executable, "-m", module, *map(str, argv)], stdin=subprocess.DEVNULL)
     if proc.returncode != 0:
         raise SystemExit(proc.returncode)
 
@@ -158,15 +162,23 @@ def run_demo(args) -> int:
     config.load(mirror)  # a bad example fails here, before any work
     out = Path(args.out).resolve()
     step("demo: export (glTF + pass graph + report)")
-    _demo_subcommand("export", path, *([mirror] if mirror != path else []),
-                     "--out", out / "export", "--workers", "1")
+    _demo_subcommand("export", path, *([mirror] if mirror != path else []), "--out", out / "export", "--workers", "1")
     cap = DEMO_CAPTURE
     views = len(range(-cap["half_range"], cap["half_range"] + 1, cap["step"]))
-    step(f"demo: a turntable capture of {cfg.name} ({views} views, {cap['size']} px, Cycles) "
-         f"-> {out / 'capture'}")
-    _demo_subcommand(path, out / "capture", "--step", cap["step"], "--half-range", cap["half_range"],
-                     "--size", cap["size"], "--samples", cap["samples"],
-                     module="jewel_mirror.turntable.blender.render_capture")
+    step(f"demo: a turntable capture of {cfg.name} ({views} views, {cap['size']} px, Cycles) " f"-> {out / 'capture'}")
+    _demo_subcommand(
+        path,
+        out / "capture",
+        "--step",
+        cap["step"],
+        "--half-range",
+        cap["half_range"],
+        "--size",
+        cap["size"],
+        "--samples",
+        cap["samples"],
+        module="jewel_mirror.turntable.blender.render_capture",
+    )
     step("demo: the image-based jewel (visual hull, atlas, view strip, glTF + pass graph)")
     _demo_subcommand("turntable", out / "capture", "--out", out / "image_based")
     from .tracking import synthetic
@@ -176,24 +188,49 @@ def run_demo(args) -> int:
     anchor = ((region[0] + region[2]) // 2, (region[1] + region[3]) // 2)
     video = out / "mirror.avi"
     step(f"demo: recording a mirror video ({w}x{h}, {DEMO_VIDEO['frames']} frames) -> {video}")
-    seq = synthetic.make_sequence(w, h, DEMO_VIDEO["frames"], image="coffee", noise=0.5,
-                                  fps=DEMO_VIDEO["fps"], region=region, anchor=anchor)
+    seq = synthetic.make_sequence(
+        w, h, DEMO_VIDEO["frames"], image="coffee", noise=0.5, fps=DEMO_VIDEO["fps"], region=region, anchor=anchor
+    )
     synthetic.write_video(seq.frames, str(video), DEMO_VIDEO["fps"])
     anchors = out / "mirror.ANCHORS.json"
     beside = out / "beside.ANCHORS.json"  # a second anchor on the cloth, for the image-based jewel
     step("demo: tracking two anchors")
     for where, at in ((anchors, anchor), (beside, (region[0] + (region[2] - region[0]) // 8, anchor[1]))):
-        _demo_subcommand("track", video, "--region", ",".join(map(str, region)),
-                         "--anchor", ",".join(map(str, at)), "--out", where)
+        _demo_subcommand(
+            "track", video, "--region", ",".join(map(str, region)), "--anchor", ",".join(map(str, at)), "--out", where
+        )
     step("demo: mirror preview")
-    _demo_subcommand("preview", f"{mirror}@mirror", video, anchors, beside,
-                     "--jewel", f"{out / 'image_based'}@beside", "--out", out / "preview.mp4",
-                     "--engine", "cycles", "--samples", DEMO_VIDEO["samples"],
-                     "--log", out / "preview.log")
+    _demo_subcommand(
+        "preview",
+        f"{mirror}@mirror",
+        video,
+        anchors,
+        beside,
+        "--jewel",
+        f"{out / 'image_based'}@beside",
+        "--out",
+        out / "preview.mp4",
+        "--engine",
+        "cycles",
+        "--samples",
+        DEMO_VIDEO["samples"],
+        "--log",
+        out / "preview.log",
+    )
     step("demo: the runtime mirror (the same export, video and anchors in headless Chromium)")
-    _demo_subcommand("mirror", f"{out / 'export' / mirror.stem}.glb@mirror", f"{out / 'image_based'}@beside",
-                     "--video", video, "--anchors", anchors, "--anchors", beside,
-                     "--out", out / "runtime.mp4")
+    _demo_subcommand(
+        "mirror",
+        f"{out / 'export' / mirror.stem}.glb@mirror",
+        f"{out / 'image_based'}@beside",
+        "--video",
+        video,
+        "--anchors",
+        anchors,
+        "--anchors",
+        beside,
+        "--out",
+        out / "runtime.mp4",
+    )
     step(f"demo: done, see {out}")
     return 0
 
@@ -204,16 +241,31 @@ COMMANDS = {
     "schema": (_schema_args, run_schema, "print the JSON Schema of jewel files"),
     "demo": (_demo_args, run_demo, "the whole product on bundled samples: report, export, tracking, mirror preview"),
     "track": (tracking_cli.add_arguments, tracking_cli.run, "track jewel anchors in a mirror video"),
-    "turntable": (turntable_cli.add_arguments, turntable_cli.run,
-                  "reconstruct an image-based jewel from a turntable capture"),
-    "export": (export_cli.add_arguments, export_cli.run,
-               "export jewels as glTF + pass graph + report (on Dask workers, headless)"),
-    "sweep": (export_cli.add_sweep_arguments, export_cli.run_sweep,
-              "list a jewel file's sweep: its products and files, nothing built"),
-    "preview": (preview_cli.add_arguments, preview_cli.run,
-                "render the mirror preview of a jewel over a tracked video"),
-    "mirror": (mirror_cli.add_arguments, mirror_cli.run,
-               "the runtime mirror in a real browser: frames rendered headless, or --serve"),
+    "turntable": (
+        turntable_cli.add_arguments,
+        turntable_cli.run,
+        "reconstruct an image-based jewel from a turntable capture",
+    ),
+    "export": (
+        export_cli.add_arguments,
+        export_cli.run,
+        "export jewels as glTF + pass graph + report (on Dask workers, headless)",
+    ),
+    "sweep": (
+        export_cli.add_sweep_arguments,
+        export_cli.run_sweep,
+        "list a jewel file's sweep: its products and files, nothing built",
+    ),
+    "preview": (
+        preview_cli.add_arguments,
+        preview_cli.run,
+        "render the mirror preview of a jewel over a tracked video",
+    ),
+    "mirror": (
+        mirror_cli.add_arguments,
+        mirror_cli.run,
+        "the runtime mirror in a real browser: frames rendered headless, or --serve",
+    ),
 }
 """Every subcommand: (add its arguments, run it, its one-line help)."""
 

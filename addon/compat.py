@@ -50,23 +50,37 @@ class Feature:
     """What the extension does on a Blender without it, for the user ("" when nothing shows)."""
 
 
-FEATURES = {f.name: f for f in (
-    Feature("metallic_bsdf", (4, 3), "the Metallic BSDF's physical conductor Fresnel for metals",
+FEATURES = {
+    f.name: f
+    for f in (
+        Feature(
+            "metallic_bsdf",
+            (4, 3),
+            "the Metallic BSDF's physical conductor Fresnel for metals",
             "metals render with the Principled BSDF's F82 tint from the catalogue's colours, an "
-            "approximation of the conductor's complex IOR (the export is the same)"),
-    Feature("blur_size_pixels", (4, 5), "the Blur node's Size input in pixels"),
-    Feature("transform_of_blur", (4, 5), "a compositor Transform of a blurred image without "
-            "garbage along the picture's border (4.2 has it; 4.3 and 4.4 are not tested)"),
-    Feature("layered_actions", (4, 4), "layered actions (F-curves in channel bags)"),
-    Feature("eevee_next_renamed", (5, 0), "EEVEE Next under its engine id BLENDER_EEVEE"),
-    Feature("nodes_always", (5, 0), "materials and worlds always node trees (use_nodes deprecated)"),
-    Feature("compositor_node_group", (5, 0), "the compositor as a node group of the scene"),
-    Feature("compositor_shared_nodes", (5, 0),
-            "compositor Math and Mix as the shader nodes, node options as input sockets"),
-    Feature("exporter_pre_export_hook", (4, 3), "the glTF exporter's pre_export_hook"),
-    Feature("exporter_dispersion", (5, 2), "KHR_materials_dispersion written by the glTF exporter"),
-    Feature("principled_dispersion", None, "a Dispersion input on the Principled BSDF"),
-)}
+            "approximation of the conductor's complex IOR (the export is the same)",
+        ),
+        Feature("blur_size_pixels", (4, 5), "the Blur node's Size input in pixels"),
+        Feature(
+            "transform_of_blur",
+            (4, 5),
+            "a compositor Transform of a blurred image without "
+            "garbage along the picture's border (4.2 has it; 4.3 and 4.4 are not tested)",
+        ),
+        Feature("layered_actions", (4, 4), "layered actions (F-curves in channel bags)"),
+        Feature("eevee_next_renamed", (5, 0), "EEVEE Next under its engine id BLENDER_EEVEE"),
+        Feature("nodes_always", (5, 0), "materials and worlds always node trees (use_nodes deprecated)"),
+        Feature("compositor_node_group", (5, 0), "the compositor as a node group of the scene"),
+        Feature(
+            "compositor_shared_nodes",
+            (5, 0),
+            "compositor Math and Mix as the shader nodes, node options as input sockets",
+        ),
+        Feature("exporter_pre_export_hook", (4, 3), "the glTF exporter's pre_export_hook"),
+        Feature("exporter_dispersion", (5, 2), "KHR_materials_dispersion written by the glTF exporter"),
+        Feature("principled_dispersion", None, "a Dispersion input on the Principled BSDF"),
+    )
+}
 
 
 def _module_exists(name: str) -> bool:
@@ -104,15 +118,14 @@ def _principled_input(name: str) -> bool:
 _PROBES = {
     "metallic_bsdf": lambda: hasattr(bpy.types, "ShaderNodeBsdfMetallic"),
     "layered_actions": lambda: _rna(bpy.types.Action, "layers"),
-    "eevee_next_renamed": lambda: "BLENDER_EEVEE_NEXT" not in {
-        e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items},
+    "eevee_next_renamed": lambda: "BLENDER_EEVEE_NEXT"
+    not in {e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items},
     "compositor_node_group": lambda: _rna(bpy.types.Scene, "compositing_node_group"),
     "nodes_always": lambda: not _rna(bpy.types.Material, "use_nodes")
     or getattr(bpy.types.Material.bl_rna.properties["use_nodes"], "is_deprecated", False),
     "compositor_shared_nodes": lambda: not hasattr(bpy.types, "CompositorNodeMath"),
     "exporter_pre_export_hook": lambda: "pre_export_hook" in _exporter_source(),
-    "exporter_dispersion": lambda: _module_exists(
-        "io_scene_gltf2.blender.exp.material.extensions.dispersion"),
+    "exporter_dispersion": lambda: _module_exists("io_scene_gltf2.blender.exp.material.extensions.dispersion"),
     "principled_dispersion": lambda: _principled_input("Dispersion"),
 }
 """How a feature is found in the running Blender; one without a probe is known by its
@@ -226,8 +239,13 @@ def action_fcurves(action) -> list:
     channel bags of its layers' strips (4.4 and 4.5 have both, 5.0 only the bags)."""
     if not has("layered_actions") or len(getattr(action, "fcurves", ())):
         return list(action.fcurves)
-    return [fc for layer in action.layers for strip in layer.strips
-            for bag in getattr(strip, "channelbags", ()) for fc in bag.fcurves]
+    return [
+        fc
+        for layer in action.layers
+        for strip in layer.strips
+        for bag in getattr(strip, "channelbags", ())
+        for fc in bag.fcurves
+    ]
 
 
 def use_nodes(idblock) -> None:

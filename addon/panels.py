@@ -163,8 +163,10 @@ class JEWEL_PT_report(_Sidebar, bpy.types.Panel):
         col = layout.column(align=True)
         for s in report["stones"]:
             size = size_text(s)
-            col.label(text=f"{s['quantity']} x {s['cut']} {s['gem']} {size} mm: "
-                           f"{s['carat_total']:.3f} ct", icon="SHADING_RENDERED")
+            col.label(
+                text=f"{s['quantity']} x {s['cut']} {s['gem']} {size} mm: " f"{s['carat_total']:.3f} ct",
+                icon="SHADING_RENDERED",
+            )
         for m in report["metals"]:
             col.label(text=f"{m['name']}: {m['grams']:.2f} g", icon="MATERIAL")
         for r in report.get("rings", []):
@@ -205,14 +207,23 @@ class JEWEL_PT_mirror(_Sidebar, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         col = layout.column(align=True)
-        for idname, text, icon in (("jewel.track_clip", "Track Movie Clip", "TRACKER"),
-                                   ("jewel.import_anchors", "Import Anchors", "EMPTY_AXIS"),
-                                   ("jewel.mirror_preview", "Mirror Preview", "CAMERA_DATA"),
-                                   ("jewel.open_in_mirror", "Open in Mirror", "URL"),
-                                   ("jewel.import_capture", "Import Turntable Capture", "IMAGE_DATA")):
+        for idname, text, icon in (
+            ("jewel.track_clip", "Track Movie Clip", "TRACKER"),
+            ("jewel.import_anchors", "Import Anchors", "EMPTY_AXIS"),
+            ("jewel.mirror_preview", "Mirror Preview", "CAMERA_DATA"),
+            ("jewel.open_in_mirror", "Open in Mirror", "URL"),
+            ("jewel.import_capture", "Import Turntable Capture", "IMAGE_DATA"),
+        ):
             if hasattr(bpy.types, "JEWEL_OT_" + idname.split(".")[1]):
                 col.operator(idname, text=text, icon=icon)
 
 
-CLASSES = (JEWEL_MT_add_part, JEWEL_MT_new_jewel, JEWEL_PT_jewel, JEWEL_PT_part, JEWEL_PT_report,
-           JEWEL_PT_export, JEWEL_PT_mirror)
+CLASSES = (
+    JEWEL_MT_add_part,
+    JEWEL_MT_new_jewel,
+    JEWEL_PT_jewel,
+    JEWEL_PT_part,
+    JEWEL_PT_report,
+    JEWEL_PT_export,
+    JEWEL_PT_mirror,
+)

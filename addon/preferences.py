@@ -16,14 +16,23 @@ def _metals(self, context):
 class JEWEL_AP_preferences(bpy.types.AddonPreferences):
     bl_idname = ADDON_PACKAGE
 
-    default_metal: EnumProperty(name="Default Metal", items=_metals,
-                                description="Metal of new jewels")
-    report_size: IntProperty(name="Report Picture Size", default=384, min=64, max=4096,
-                             description="Width and height of the report's rendered picture [px]")
-    report_samples: IntProperty(name="Report Picture Samples", default=32, min=1, max=4096,
-                                description="Cycles samples of the report's picture")
-    output_dir: StringProperty(name="Output Folder", subtype="DIR_PATH", default="//jewel_mirror",
-                               description="Default folder for reports and exports")
+    default_metal: EnumProperty(name="Default Metal", items=_metals, description="Metal of new jewels")
+    report_size: IntProperty(
+        name="Report Picture Size",
+        default=384,
+        min=64,
+        max=4096,
+        description="Width and height of the report's rendered picture [px]",
+    )
+    report_samples: IntProperty(
+        name="Report Picture Samples", default=32, min=1, max=4096, description="Cycles samples of the report's picture"
+    )
+    output_dir: StringProperty(
+        name="Output Folder",
+        subtype="DIR_PATH",
+        default="//jewel_mirror",
+        description="Default folder for reports and exports",
+    )
 
     def draw(self, context):
         layout = self.layout

@@ -18,8 +18,15 @@ def _ui_classes() -> list[type]:
     from ..operators import turntable as turntable_ops
     from . import panels, preferences
 
-    return [*preferences.CLASSES, *jewel_ops.CLASSES, *panels.CLASSES, *tracking_ops.CLASSES,
-            *preview_ops.CLASSES, *turntable_ops.CLASSES, *export_ops.CLASSES]
+    return [
+        *preferences.CLASSES,
+        *jewel_ops.CLASSES,
+        *panels.CLASSES,
+        *tracking_ops.CLASSES,
+        *preview_ops.CLASSES,
+        *turntable_ops.CLASSES,
+        *export_ops.CLASSES,
+    ]
 
 
 def _export_menus() -> tuple:

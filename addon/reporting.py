@@ -91,9 +91,20 @@ def cycles_still(scene, size: int, samples: int, bounces: int = 16) -> None:
 STUDIO_LENS_MM = 85.0
 
 
-def studio_rig(scene, prefix: str, centre, radius: float, direction, lights, energy: float,
-               light_size: float, light_distance: float, lens: float = STUDIO_LENS_MM,
-               sensor: float | None = None, fill: float = 1 / 1.05) -> list:
+def studio_rig(
+    scene,
+    prefix: str,
+    centre,
+    radius: float,
+    direction,
+    lights,
+    energy: float,
+    light_size: float,
+    light_distance: float,
+    lens: float = STUDIO_LENS_MM,
+    sensor: float | None = None,
+    fill: float = 1 / 1.05,
+) -> list:
     """An 85 mm camera looking at ``centre`` along ``-direction``, framing a sphere of ``radius``
     (m) to ``fill`` of the half field of view, and area lights ``((offset, weight), ...)`` at
     ``centre + offset * radius * light_distance`` aimed at ``centre``, of power
@@ -149,9 +160,17 @@ def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
         world.node_tree.nodes["Background"].inputs["Strength"].default_value = 1.0
         studio.world = world
         direction = Vector((0.35, -1.0, 0.75)).normalized()
-        made += studio_rig(studio, "JM Report", centre, radius, direction,
-                           (((1.0, -1.0, 1.5), 1.0), ((-1.5, -0.5, 1.0), 0.5), ((0.0, 1.5, 2.0), 0.7)),
-                           energy=60.0, light_size=2.0, light_distance=3.0)
+        made += studio_rig(
+            studio,
+            "JM Report",
+            centre,
+            radius,
+            direction,
+            (((1.0, -1.0, 1.5), 1.0), ((-1.5, -0.5, 1.0), 0.5), ((0.0, 1.5, 2.0), 0.7)),
+            energy=60.0,
+            light_size=2.0,
+            light_distance=3.0,
+        )
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "picture.png"
             studio.render.filepath = str(path)
@@ -164,8 +183,9 @@ def render_picture(root, size: int = 384, samples: int = 32) -> bytes:
             data.remove(block)
 
 
-def write_report(root, directory: str | Path, size: int = 384, samples: int = 32, wm=None,
-                 picture: bool = True) -> list[Path]:
+def write_report(
+    root, directory: str | Path, size: int = 384, samples: int = 32, wm=None, picture: bool = True
+) -> list[Path]:
     """NAME.report.json, .csv, .html (with the picture) and NAME.png in ``directory``."""
     progress = _Progress(wm, 3)
     try:

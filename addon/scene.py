@@ -97,8 +97,7 @@ def part_objects(root) -> list:
 
     def walk(o):
         # parts first, then their order: a pave's thousand stones are children too
-        for c in sorted((c for c in o.children if c.jewel_part.is_part),
-                        key=lambda c: c.get("jewel_order", 0)):
+        for c in sorted((c for c in o.children if c.jewel_part.is_part), key=lambda c: c.get("jewel_order", 0)):
             out.append(c)
             walk(c)
 
@@ -135,8 +134,7 @@ def write_part_properties(obj, part: jconfig.PartConfig) -> None:
             _set_params(props.stone, part.stone, jconfig.stone_params())
             _set_params(props.proportions, part.proportions, cuts.cut_params(part.stone["cut"]))
         if part.kind != "stone":
-            _set_params(getattr(props, f"params_{part.kind}"), part.params,
-                        jconfig.kind_params(part.kind))
+            _set_params(getattr(props, f"params_{part.kind}"), part.params, jconfig.kind_params(part.kind))
 
 
 def read_part_properties(obj) -> dict:
@@ -182,8 +180,10 @@ def _plain(value):
 def config_from_blender(root) -> jconfig.JewelConfig:
     """The validated configuration that the jewel's properties describe."""
     data = {
-        "format": jconfig.FORMAT, "version": jconfig.VERSION,
-        "name": root.name, "metal": root.jewel.metal,
+        "format": jconfig.FORMAT,
+        "version": jconfig.VERSION,
+        "name": root.name,
+        "metal": root.jewel.metal,
         "parts": [read_part_properties(o) for o in part_objects(root)],
         "options": {"min_gap": _plain(root.jewel.min_gap)},
     }
@@ -262,8 +262,7 @@ def _apply_instances(root, bp: jbuild.BuiltPart, objects: dict, mat, rebuilt: bo
         me.materials[0] = mat
     else:
         me.materials.append(mat)
-    existing = sorted((c for c in owner.children if c.jewel_part.instance_of == bp.source),
-                      key=lambda c: c.name)
+    existing = sorted((c for c in owner.children if c.jewel_part.instance_of == bp.source), key=lambda c: c.name)
     n = len(bp.instances)
     for extra in existing[n:]:
         bpy.data.objects.remove(extra)

@@ -39,21 +39,40 @@ def ring_with_pave(count: int) -> dict:
     cfg = solitaire()
     cfg["name"] = f"ring_pave_{count}"
     cfg["parts"][0]["params"].update(width=3.0, bottom_width=2.5)
-    cfg["parts"].append({"id": "shoulders", "kind": "pave", "parent": "band",
-                         "stone": {"cut": "round", "gem": "diamond", "width": 1.0},
-                         "params": {"count": count, "rows": 2, "gap": 0.1,
-                                    "start_angle": -170, "end_angle": 170, "margin": 0.2}})
+    cfg["parts"].append(
+        {
+            "id": "shoulders",
+            "kind": "pave",
+            "parent": "band",
+            "stone": {"cut": "round", "gem": "diamond", "width": 1.0},
+            "params": {"count": count, "rows": 2, "gap": 0.1, "start_angle": -170, "end_angle": 170, "margin": 0.2},
+        }
+    )
     return cfg
 
 
 def pave_band(count: int) -> dict:
-    return {"format": "jewel_mirror.jewel", "version": 1, "name": f"pave_band_{count}",
-            "metal": "platinum_950", "parts": [
-                {"id": "band", "kind": "shank", "ring_size": {"system": "us", "size": 8},
-                 "params": {"width": 15.0, "thickness": 2.0, "profile": "court"}},
-                {"id": "pave", "kind": "pave", "parent": "band",
-                 "stone": {"cut": "round", "gem": "diamond", "width": 0.8},
-                 "params": {"count": count, "gap": 0.08, "margin": 0.2}}]}
+    return {
+        "format": "jewel_mirror.jewel",
+        "version": 1,
+        "name": f"pave_band_{count}",
+        "metal": "platinum_950",
+        "parts": [
+            {
+                "id": "band",
+                "kind": "shank",
+                "ring_size": {"system": "us", "size": 8},
+                "params": {"width": 15.0, "thickness": 2.0, "profile": "court"},
+            },
+            {
+                "id": "pave",
+                "kind": "pave",
+                "parent": "band",
+                "stone": {"cut": "round", "gem": "diamond", "width": 0.8},
+                "params": {"count": count, "gap": 0.08, "margin": 0.2},
+            },
+        ],
+    }
 
 
 def timed(fn, repeat: int) -> tuple[float, float, float]:
@@ -78,10 +97,10 @@ def measure_parts(repeat: int) -> dict:
         cuts.build_stone(cut, 6.5)
         out["cuts"][cut] = timed(lambda c=cut: cuts.build_stone(c, 6.5), n)
     band = shank(inner_diameter=30.0, width=15.0, thickness=3.0, profile="flat")
-    places = (("around a band", lambda: scatter.around_band(outer_radius=30.0, width=8.0,
-                                                            diameter=1.0, gap=0.1, count=1000)),
-              ("over a surface", lambda: scatter.over_surface(band, diameter=1.0, gap=0.1,
-                                                              count=1000)))
+    places = (
+        ("around a band", lambda: scatter.around_band(outer_radius=30.0, width=8.0, diameter=1.0, gap=0.1, count=1000)),
+        ("over a surface", lambda: scatter.over_surface(band, diameter=1.0, gap=0.1, count=1000)),
+    )
     for name, place in places:
         out["placed"][name] = timed(place, max(1, repeat))
     return out
@@ -120,9 +139,11 @@ def main(argv=None) -> int:
         bpy.ops.wm.read_factory_settings(use_empty=True)
         jewel_mirror.register()
         for row, (name, _) in zip(rows, cases):
+
             def blender_build():
                 bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
                 scene.create_jewel(parsed[name])
+
             row["blender"] = timed(blender_build, args.repeat)
         bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
         root = scene.create_jewel(parsed["ring + 100 pave"])
@@ -156,16 +177,28 @@ def render_section(results: dict) -> str:
         "|---|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['case']} | {r['stones']} | {_ms(r['domain'])} | "
-                     f"{_ms(r['blender']) if 'blender' in r else '-'} | {_ms(r['report'])} |")
+        lines.append(
+            f"| {r['case']} | {r['stones']} | {_ms(r['domain'])} | "
+            f"{_ms(r['blender']) if 'blender' in r else '-'} | {_ms(r['report'])} |"
+        )
     band = [r for r in rows if r["case"].startswith("pave band")]
     per_stone = [1000 * r["blender" if "blender" in r else "domain"][0] / r["stones"] for r in band]
-    lines += ["", "ms per stone, pave bands " + " / ".join(str(r["stones"]) for r in band) + ": "
-              + " / ".join(f"{x:.2f}" for x in per_stone)]
+    lines += [
+        "",
+        "ms per stone, pave bands "
+        + " / ".join(str(r["stones"]) for r in band)
+        + ": "
+        + " / ".join(f"{x:.2f}" for x in per_stone),
+    ]
     if regen is not None:
         lines += ["", f"One property of the centre stone regenerated (ring + 100 pave): {_ms(regen)} ms."]
-    lines += ["", f"One 6.5 mm stone per cut (mesh, facets, checks), median ms (min-max) of {parts['cut_runs']} runs:",
-              "", "| cut | ms |", "|---|---:|"]
+    lines += [
+        "",
+        f"One 6.5 mm stone per cut (mesh, facets, checks), median ms (min-max) of {parts['cut_runs']} runs:",
+        "",
+        "| cut | ms |",
+        "|---|---:|",
+    ]
     lines += [f"| {cut} | {_ms(t)} |" for cut, t in parts["cuts"].items()]
     lines += ["", "1000 stones of 1 mm placed with 0.1 mm gaps, ms:", "", "| where | ms |", "|---|---:|"]
     lines += [f"| {name} | {_ms(t)} |" for name, t in parts["placed"].items()]

@@ -50,30 +50,48 @@ def sweeps(quick: bool) -> dict[str, list]:
     """Example -> its sweep axes."""
     metals3 = ["gold_18k_yellow", "gold_18k_rose", "platinum_950"]
     if quick:
-        return {"solitaire_ring": [{"axis": "metal", "values": metals3[:2]},
-                                   {"axis": "gem", "part": "centre", "values": ["diamond", "ruby"]},
-                                   {"axis": "ring_size", "part": "band", "values": [6, 7]}],
-                "signet_ring": [{"axis": "metal", "values": metals3},
-                                {"axis": "ring_size", "part": "band", "values": [8, 9, 10, 11]}],
-                "crystal_brooch": [{"axis": "gem", "part": "crystal", "values": ["topaz", "citrine"]}]}
+        return {
+            "solitaire_ring": [
+                {"axis": "metal", "values": metals3[:2]},
+                {"axis": "gem", "part": "centre", "values": ["diamond", "ruby"]},
+                {"axis": "ring_size", "part": "band", "values": [6, 7]},
+            ],
+            "signet_ring": [
+                {"axis": "metal", "values": metals3},
+                {"axis": "ring_size", "part": "band", "values": [8, 9, 10, 11]},
+            ],
+            "crystal_brooch": [{"axis": "gem", "part": "crystal", "values": ["topaz", "citrine"]}],
+        }
     return {
-        "solitaire_ring": [{"axis": "metal", "values": metals3 + ["gold_18k_white"]},
-                           {"axis": "gem", "part": "centre", "values": ["diamond", "ruby", "sapphire"]},
-                           {"axis": "size", "part": "centre", "values": [0.5, 1.0]},
-                           {"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8, 9, 10]}],
-        "signet_ring": [{"axis": "metal", "values": metals3 + ["silver_925"]},
-                        {"axis": "ring_size", "part": "band", "values": [7, 8, 9, 10, 11, 12, 13, 14]}],
-        "pave_band": [{"axis": "metal", "values": ["platinum_950", "gold_18k_white"]},
-                      {"axis": "ring_size", "part": "band", "values": ["L", "N", "P"]}],
-        "halo_pendant": [{"axis": "metal", "values": ["gold_18k_white", "platinum_950"]},
-                         {"axis": "gem", "part": "centre", "values": ["sapphire", "ruby", "emerald"]},
-                         {"axis": "cut", "part": "centre", "values": ["round", "oval", "cushion"]}],
-        "stud_earrings": [{"axis": "metal", "values": ["gold_14k_white", "gold_14k_yellow"]},
-                          {"axis": "size", "part": "left_stone", "values": [0.25, 0.5, 0.75]},
-                          {"axis": "size", "part": "right_stone", "values": [0.25, 0.5, 0.75]}],
-        "crystal_brooch": [{"axis": "metal", "values": ["silver_925", "gold_18k_yellow"]},
-                           {"axis": "gem", "part": "crystal", "values": ["topaz", "citrine", "amethyst"]},
-                           {"axis": "size", "part": "crystal", "values": [14.0, 16.0, 18.0]}],
+        "solitaire_ring": [
+            {"axis": "metal", "values": metals3 + ["gold_18k_white"]},
+            {"axis": "gem", "part": "centre", "values": ["diamond", "ruby", "sapphire"]},
+            {"axis": "size", "part": "centre", "values": [0.5, 1.0]},
+            {"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8, 9, 10]},
+        ],
+        "signet_ring": [
+            {"axis": "metal", "values": metals3 + ["silver_925"]},
+            {"axis": "ring_size", "part": "band", "values": [7, 8, 9, 10, 11, 12, 13, 14]},
+        ],
+        "pave_band": [
+            {"axis": "metal", "values": ["platinum_950", "gold_18k_white"]},
+            {"axis": "ring_size", "part": "band", "values": ["L", "N", "P"]},
+        ],
+        "halo_pendant": [
+            {"axis": "metal", "values": ["gold_18k_white", "platinum_950"]},
+            {"axis": "gem", "part": "centre", "values": ["sapphire", "ruby", "emerald"]},
+            {"axis": "cut", "part": "centre", "values": ["round", "oval", "cushion"]},
+        ],
+        "stud_earrings": [
+            {"axis": "metal", "values": ["gold_14k_white", "gold_14k_yellow"]},
+            {"axis": "size", "part": "left_stone", "values": [0.25, 0.5, 0.75]},
+            {"axis": "size", "part": "right_stone", "values": [0.25, 0.5, 0.75]},
+        ],
+        "crystal_brooch": [
+            {"axis": "metal", "values": ["silver_925", "gold_18k_yellow"]},
+            {"axis": "gem", "part": "crystal", "values": ["topaz", "citrine", "amethyst"]},
+            {"axis": "size", "part": "crystal", "values": [14.0, 16.0, 18.0]},
+        ],
     }
 
 
@@ -103,8 +121,7 @@ def _median_gap(records) -> float:
         for s in r["startstops"]:
             if s["action"] == "compute":
                 by_worker.setdefault(r["worker"], []).append((s["start"], s["stop"]))
-    gaps = [b[0] - a[1] for spans in by_worker.values()
-            for a, b in zip(sorted(spans), sorted(spans)[1:])]
+    gaps = [b[0] - a[1] for spans in by_worker.values() for a, b in zip(sorted(spans), sorted(spans)[1:])]
     return statistics.median(gaps) if gaps else float("nan")
 
 
@@ -138,18 +155,26 @@ def bench(workers: int, files: list[str], tmp: Path) -> dict:
     written = sum(p.stat().st_size for p in (tmp / f"out{workers}").iterdir())
     products = sum(o.products for o in outcomes)
     pids_kept = {a: s["pid"] for a, s in before.items()} == {a: s["pid"] for a, s in after.items()}
-    return {"workers": workers, "files": len(outcomes), "products": products,
-            "start_s": start, "bpy_s": max(s["seconds"] for s in before.values()),
-            "batch_s": span, "products_per_min": 60 * products / span,
-            "files_per_min": 60 * len(outcomes) / span,
-            "products_per_min_with_start": 60 * products / (span + start),
-            "busy": busy / (workers * span), "job_s_mean": busy / len(outcomes),
-            "starts_per_worker": 1 if pids_kept else 2,
-            "jobs_per_worker": sorted(s.get("jobs", 0) for s in after.values()),
-            "overhead_ms": 1000 * workers * noop / NOOP_TASKS, "gap_ms": 1000 * gap,
-            "cpu_scheduler_ms": 1000 * cpu_here / NOOP_TASKS,
-            "cpu_worker_ms": 1000 * cpu_workers / NOOP_TASKS,
-            "mb_per_file": written / len(outcomes) / 1e6}
+    return {
+        "workers": workers,
+        "files": len(outcomes),
+        "products": products,
+        "start_s": start,
+        "bpy_s": max(s["seconds"] for s in before.values()),
+        "batch_s": span,
+        "products_per_min": 60 * products / span,
+        "files_per_min": 60 * len(outcomes) / span,
+        "products_per_min_with_start": 60 * products / (span + start),
+        "busy": busy / (workers * span),
+        "job_s_mean": busy / len(outcomes),
+        "starts_per_worker": 1 if pids_kept else 2,
+        "jobs_per_worker": sorted(s.get("jobs", 0) for s in after.values()),
+        "overhead_ms": 1000 * workers * noop / NOOP_TASKS,
+        "gap_ms": 1000 * gap,
+        "cpu_scheduler_ms": 1000 * cpu_here / NOOP_TASKS,
+        "cpu_worker_ms": 1000 * cpu_workers / NOOP_TASKS,
+        "mb_per_file": written / len(outcomes) / 1e6,
+    }
 
 
 PLOT = Path(__file__).resolve().parent / "out" / "bench_batch.png"
@@ -166,8 +191,7 @@ def plot(results: dict, path: Path = PLOT) -> None:
     x = [r["workers"] for r in rows]
     fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.2))
     a.bar([v - 0.18 for v in x], [r["products_per_min"] for r in rows], 0.36, label="warm workers")
-    a.bar([v + 0.18 for v in x], [r["products_per_min_with_start"] for r in rows], 0.36,
-          label="start included")
+    a.bar([v + 0.18 for v in x], [r["products_per_min_with_start"] for r in rows], 0.36, label="start included")
     a.set(xlabel="workers", ylabel="products per minute", xticks=x)
     a.legend(fontsize=8)
     b.bar(x, [100 * r["busy"] for r in rows], 0.5, color="tab:green")
@@ -205,23 +229,30 @@ def render_section(results: dict) -> str:
             f"| {r['products_per_min_with_start']:.0f} | {100 * r['busy']:.1f} % | {r['job_s_mean']:.2f} "
             f"| {r['starts_per_worker']} | {', '.join(map(str, r['jobs_per_worker']))} "
             f"| {r['overhead_ms']:.2f} | {r['gap_ms']:.2f} "
-            f"| {r['cpu_scheduler_ms']:.2f}, {r['cpu_worker_ms']:.2f} | {r['mb_per_file']:.2f} |")
+            f"| {r['cpu_scheduler_ms']:.2f}, {r['cpu_worker_ms']:.2f} | {r['mb_per_file']:.2f} |"
+        )
     one = next((r for r in rows if r["workers"] == 1), None)
     two = next((r for r in rows if r["workers"] == 2), None)
     if one and two:
-        lines += ["", f"2 workers against 1: {one['batch_s'] / two['batch_s']:.2f}x the products per "
-                      "minute on these 2 cores (shared with other work: see the load)."]
+        lines += [
+            "",
+            f"2 workers against 1: {one['batch_s'] / two['batch_s']:.2f}x the products per "
+            "minute on these 2 cores (shared with other work: see the load).",
+        ]
     lines += ["", "![products per minute and busy time by workers](out/bench_batch.png)"]
-    lines += ["", "busy = the jobs' own seconds (in the worker: a factory-empty scene, the jewel built, "
-              "decomposed and exported, its files written) over workers x batch s; the rest is the "
-              "scheduler, the transfer of a job and its outcome, and the tail (a worker idle while the "
-              "last job runs). scheduler ms/task = workers x wall / tasks for "
-              f"{NOOP_TASKS} no-op tasks through the same cluster (submitted at once, gathered), the "
-              "worker's gap = the median time a worker waits between one of them and its next "
-              "(Dask's task stream); CPU ms/task = the CPU time the scheduler and the command (one "
-              "process: the embedded cluster's scheduler runs in it) and the workers spent on them, "
-              "per task: the cost that does not depend on what else the machine runs. What this "
-              "means for 10 000 products on 10 machines: [docs/batch.md](../docs/batch.md)."]
+    lines += [
+        "",
+        "busy = the jobs' own seconds (in the worker: a factory-empty scene, the jewel built, "
+        "decomposed and exported, its files written) over workers x batch s; the rest is the "
+        "scheduler, the transfer of a job and its outcome, and the tail (a worker idle while the "
+        "last job runs). scheduler ms/task = workers x wall / tasks for "
+        f"{NOOP_TASKS} no-op tasks through the same cluster (submitted at once, gathered), the "
+        "worker's gap = the median time a worker waits between one of them and its next "
+        "(Dask's task stream); CPU ms/task = the CPU time the scheduler and the command (one "
+        "process: the embedded cluster's scheduler runs in it) and the workers spent on them, "
+        "per task: the cost that does not depend on what else the machine runs. What this "
+        "means for 10 000 products on 10 machines: [docs/batch.md](../docs/batch.md).",
+    ]
     return "\n".join(lines)
 
 
@@ -245,8 +276,11 @@ def main(argv=None) -> int:
             r = bench(n, files, tmp)
             rows.append(r)
             print(json.dumps(r), flush=True)
-    command = "benchmarks/bench_batch.py" + (" --quick" if args.quick else "") + \
-        ("" if args.workers == [1, 2] else " --workers " + " ".join(map(str, args.workers)))
+    command = (
+        "benchmarks/bench_batch.py"
+        + (" --quick" if args.quick else "")
+        + ("" if args.workers == [1, 2] else " --workers " + " ".join(map(str, args.workers)))
+    )
     print(publish(SECTION, {"rows": rows, "load": load, "command": command}, render_section))
     plot(load_results(SECTION))
     return 0

@@ -57,17 +57,28 @@ def run(n: int, options: SceneOptions, repeat: int, instances: bool = True) -> d
         t3 = time.perf_counter()
         sample = (t1 - t0, t2 - t1, t3 - t2)
         best = sample if best is None or sum(sample) < sum(best) else best
-    return {"n": n, "decompose": best[0] * 1e3, "graph": best[1] * 1e3, "json": best[2] * 1e3,
-            "pairs": dec.stats["candidate_pairs"], "behind": dec.stats["behind_relations"],
-            "units": len(dec.units), "passes": len(graph.passes), "bytes": len(text)}
+    return {
+        "n": n,
+        "decompose": best[0] * 1e3,
+        "graph": best[1] * 1e3,
+        "json": best[2] * 1e3,
+        "pairs": dec.stats["candidate_pairs"],
+        "behind": dec.stats["behind_relations"],
+        "units": len(dec.units),
+        "passes": len(graph.passes),
+        "bytes": len(text),
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000])
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--plot", default=str(Path(__file__).parent / "out" / "bench_decomposition.png"),
-                    help="write a PNG plot here ('' for none)")
+    ap.add_argument(
+        "--plot",
+        default=str(Path(__file__).parent / "out" / "bench_decomposition.png"),
+        help="write a PNG plot here ('' for none)",
+    )
     args = parse_args(ap, argv, SECTION, render_section)
     results = {}
     for name, (options, instances) in CONFIGS.items():
@@ -104,26 +115,35 @@ def main(argv=None) -> int:
 def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     args = results["args"]
-    lines = ["## Decomposition and pass graph", "",
-             f"`.venv/bin/python benchmarks/bench_decomposition.py` on {results['machine']}; a pave band of n "
-             f"parts (`pave_band_scene`), best of {args['repeat']} runs (one at 10000 parts). total = "
-             "decomposition + pass-graph build (JSON apart), ms; growth = exponent between consecutive "
-             "sizes (2 would be all-pairs); pairs = pairs given to the per-direction test after the "
-             "broad phase. Plot: `benchmarks/out/bench_decomposition.png`."]
+    lines = [
+        "## Decomposition and pass graph",
+        "",
+        f"`.venv/bin/python benchmarks/bench_decomposition.py` on {results['machine']}; a pave band of n "
+        f"parts (`pave_band_scene`), best of {args['repeat']} runs (one at 10000 parts). total = "
+        "decomposition + pass-graph build (JSON apart), ms; growth = exponent between consecutive "
+        "sizes (2 would be all-pairs); pairs = pairs given to the per-direction test after the "
+        "broad phase. Plot: `benchmarks/out/bench_decomposition.png`.",
+    ]
     configs = results["configs"]
     for name in sorted(configs, key=lambda n: (list(CONFIGS).index(n) if n in CONFIGS else len(CONFIGS), n)):
         rows = configs[name]
-        lines += ["", f"**{name}**", "",
-                  "| parts | decompose ms | graph ms | json ms | total ms | ms/part | growth | pairs | "
-                  "behind | units | passes | json kB |",
-                  "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"**{name}**",
+            "",
+            "| parts | decompose ms | graph ms | json ms | total ms | ms/part | growth | pairs | "
+            "behind | units | passes | json kB |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
         prev = None
         for r in rows:
             total = r["decompose"] + r["graph"]
             growth = "" if prev is None else f"{math.log(total / prev[1]) / math.log(r['n'] / prev[0]):.2f}"
-            lines.append(f"| {r['n']} | {r['decompose']:.1f} | {r['graph']:.1f} | {r['json']:.1f} | {total:.1f} | "
-                         f"{total / r['n']:.3f} | {growth} | {r['pairs']} | {r['behind']} | {r['units']} | "
-                         f"{r['passes']} | {r['bytes'] / 1e3:.1f} |")
+            lines.append(
+                f"| {r['n']} | {r['decompose']:.1f} | {r['graph']:.1f} | {r['json']:.1f} | {total:.1f} | "
+                f"{total / r['n']:.3f} | {growth} | {r['pairs']} | {r['behind']} | {r['units']} | "
+                f"{r['passes']} | {r['bytes'] / 1e3:.1f} |"
+            )
             prev = (r["n"], total)
     return "\n".join(lines)
 

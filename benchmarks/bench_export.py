@@ -74,8 +74,11 @@ def bench_jewels(repeat: int) -> list[dict]:
             cfg = config.parse(data)
             root = scene.create_jewel(cfg)
             objects = gltf.jewel_objects(root)
-            stones = sum(1 for o in objects if o.type == "MESH"
-                         and o.active_material and o.active_material.jewel_material.kind == "gem")
+            stones = sum(
+                1
+                for o in objects
+                if o.type == "MESH" and o.active_material and o.active_material.jewel_material.kind == "gem"
+            )
             bare, full, decomp, gltf_s, unsafe = [], [], [], [], []
             gltf.export_jewel(root, tmp, report=False)  # warm-up (imports, caches)
             for _ in range(repeat):
@@ -94,11 +97,21 @@ def bench_jewels(repeat: int) -> list[dict]:
             built = scene.built_jewel(root)
             report.product_report(built, weights.jewel_weights(built))
             rep = time.perf_counter() - t0
-            rows.append({"jewel": label, "stones": stones, "nodes": len(objects),
-                         "passes": len(result.graph.passes), "bare_s": min(bare),
-                         "full_s": min(full), "decomp_s": min(decomp), "gltf_s": min(gltf_s),
-                         "ratio": min(full) / min(bare), "ratio_unsafe": min(unsafe) / min(bare),
-                         "report_s": rep})
+            rows.append(
+                {
+                    "jewel": label,
+                    "stones": stones,
+                    "nodes": len(objects),
+                    "passes": len(result.graph.passes),
+                    "bare_s": min(bare),
+                    "full_s": min(full),
+                    "decomp_s": min(decomp),
+                    "gltf_s": min(gltf_s),
+                    "ratio": min(full) / min(bare),
+                    "ratio_unsafe": min(unsafe) / min(bare),
+                    "report_s": rep,
+                }
+            )
     return rows
 
 
@@ -140,9 +153,11 @@ def render_section(results: dict) -> str:
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results["rows"]:
-        lines.append(f"| {r['jewel']} | {r['stones']} | {r['nodes']} | {r['passes']} | {r['bare_s']:.3f} | "
-                     f"{r['full_s']:.3f} | {r['decomp_s']:.3f} | {r['gltf_s']:.3f} | {r['ratio']:.2f} | "
-                     f"{r['ratio_unsafe']:.2f} | {r['report_s']:.3f} |")
+        lines.append(
+            f"| {r['jewel']} | {r['stones']} | {r['nodes']} | {r['passes']} | {r['bare_s']:.3f} | "
+            f"{r['full_s']:.3f} | {r['decomp_s']:.3f} | {r['gltf_s']:.3f} | {r['ratio']:.2f} | "
+            f"{r['ratio_unsafe']:.2f} | {r['report_s']:.3f} |"
+        )
     met = all(r["ratio"] < GOAL for r in results["rows"])
     lines += [
         "",

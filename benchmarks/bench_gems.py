@@ -57,8 +57,16 @@ SECTION = "bench_gems"
 GEMS = ("diamond", "sapphire", "emerald", "moissanite")
 TUNED = ("round", "emerald", "baguette")
 VIEW = {"yaw": 12.0, "pitch": 62.0, "fov": 30.0}
-EEVEE_CASES = {("round", "diamond"), ("round", "sapphire"), ("cushion", "moissanite"), ("princess", "diamond"),
-               ("pear", "emerald"), ("asscher", "diamond"), ("emerald", "emerald"), ("oval", "sapphire")}
+EEVEE_CASES = {
+    ("round", "diamond"),
+    ("round", "sapphire"),
+    ("cushion", "moissanite"),
+    ("princess", "diamond"),
+    ("pear", "emerald"),
+    ("asscher", "diamond"),
+    ("emerald", "emerald"),
+    ("oval", "sapphire"),
+}
 SWEEP = (("round", "diamond", False), ("cushion", "moissanite", True))
 BOUNCES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 16, 24, 32)
 
@@ -76,9 +84,15 @@ def convex_cuts() -> list[str]:
 
 
 def loose(cut: str, gem: str, width: float = 6.0) -> dict:
-    return {"format": "jewel_mirror.jewel", "version": 1, "name": f"{cut}_{gem}", "metal": "gold_18k_yellow",
-            "parts": [{"id": "stone", "kind": "stone", "stone": {"cut": cut, "gem": gem, "size_by": "width",
-                                                                  "width": width}}]}
+    return {
+        "format": "jewel_mirror.jewel",
+        "version": 1,
+        "name": f"{cut}_{gem}",
+        "metal": "gold_18k_yellow",
+        "parts": [
+            {"id": "stone", "kind": "stone", "stone": {"cut": cut, "gem": gem, "size_by": "width", "width": width}}
+        ],
+    }
 
 
 def studio_environment(path: Path) -> Path:
@@ -93,9 +107,13 @@ def studio_environment(path: Path) -> Path:
     img = (0.04 + 0.10 * (np.sin(LAT) + 1) / 2)[..., None] * np.array([1.0, 1.0, 1.05])
     img = np.broadcast_to(img, (h, w, 3)).copy()
     img[LAT < -0.05] = [0.12, 0.09, 0.06]
-    for lon0, lat0, dl, dh, level in ((-2.4, 0.25, 0.35, 0.30, 1.0), (-0.9, 0.45, 0.30, 0.22, 0.9),
-                                      (0.7, 0.15, 0.25, 0.40, 0.8), (2.2, 0.35, 0.40, 0.25, 1.0),
-                                      (0.0, 1.35, 3.2, 0.18, 0.95)):
+    for lon0, lat0, dl, dh, level in (
+        (-2.4, 0.25, 0.35, 0.30, 1.0),
+        (-0.9, 0.45, 0.30, 0.22, 0.9),
+        (0.7, 0.15, 0.25, 0.40, 0.8),
+        (2.2, 0.35, 0.40, 0.25, 1.0),
+        (0.0, 1.35, 3.2, 0.18, 0.95),
+    ):
         d_lon = np.angle(np.exp(1j * (LON - lon0)))
         box = (np.abs(d_lon) < dl) & (np.abs(LAT - lat0) < dh)
         img[box] = level
@@ -111,12 +129,16 @@ def blender_studio(cfg_data, env, view, size, engine, samples, seed=0):
     """(rgb, mask, seconds) of a studio render by Blender; Cycles with per-channel IORs. Cached."""
     import cv2
 
-    key = hashlib.sha1(json.dumps([cfg_data, str(env), view, size, engine, samples, seed, _env_stamp(env)],
-                                  sort_keys=True).encode()).hexdigest()[:16]
+    key = hashlib.sha1(
+        json.dumps([cfg_data, str(env), view, size, engine, samples, seed, _env_stamp(env)], sort_keys=True).encode()
+    ).hexdigest()[:16]
     png, mask_png, meta = CACHE / f"{key}.png", CACHE / f"{key}.mask.png", CACHE / f"{key}.json"
     if png.exists() and mask_png.exists() and meta.exists():
-        return (cv2.imread(str(png))[..., ::-1].copy(), cv2.imread(str(mask_png), 0) > 0,
-                json.loads(meta.read_text())["seconds"])
+        return (
+            cv2.imread(str(png))[..., ::-1].copy(),
+            cv2.imread(str(mask_png), 0) > 0,
+            json.loads(meta.read_text())["seconds"],
+        )
     import bpy
 
     from jewel_mirror.addon import scene as jscene
@@ -125,8 +147,9 @@ def blender_studio(cfg_data, env, view, size, engine, samples, seed=0):
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     jscene.clear_caches()
-    scene = studio.build_studio(config.parse(cfg_data), str(env), view, size, engine=engine, samples=samples,
-                                scene=bpy.context.scene)
+    scene = studio.build_studio(
+        config.parse(cfg_data), str(env), view, size, engine=engine, samples=samples, scene=bpy.context.scene
+    )
     if engine == "cycles":
         scene.cycles.seed = seed
     CACHE.mkdir(parents=True, exist_ok=True)
@@ -176,8 +199,20 @@ class StudioPage:
     def __init__(self):
         self.session = None
 
-    def render(self, glb, env, view, size, supersample=3, repeat=1, msaa="auto", stones=None, bounces=None,
-               dispersion=None, page_options=None):
+    def render(
+        self,
+        glb,
+        env,
+        view,
+        size,
+        supersample=3,
+        repeat=1,
+        msaa="auto",
+        stones=None,
+        bounces=None,
+        dispersion=None,
+        page_options=None,
+    ):
         """(rgb, ms, log): the runtime's studio render, ms the median of ``repeat`` frames
         after the first."""
         from jewel_mirror.mirror.cli import Session, supersampled
@@ -185,12 +220,14 @@ class StudioPage:
         W, H = size
         n = max(supersample, 1)
         studio = {"environment": str(env), "view": view}
-        options = {k: v for k, v in (("stones", stones), ("bounces", bounces), ("dispersion", dispersion))
-                   if v is not None}
+        options = {
+            k: v for k, v in (("stones", stones), ("bounces", bounces), ("dispersion", dispersion)) if v is not None
+        }
         options.update(page_options or {})
         if self.session is None:
-            self.session = Session([(Path(glb), None)], "", [], size=(W * n, H * n), studio=studio, msaa=msaa,
-                                   page_options=options).__enter__()
+            self.session = Session(
+                [(Path(glb), None)], "", [], size=(W * n, H * n), studio=studio, msaa=msaa, page_options=options
+            ).__enter__()
         else:
             self.session.msaa = msaa
             self.session.reopen(glb, studio, (W * n, H * n), **options)
@@ -253,9 +290,12 @@ def cuts_table(tmp, env, args):
         if (cut, gem) == ("round", "diamond"):
             row["cycles_pic"], row["mask_pic"] = ref, mask
         rows.append(row)
-        print(f"{cut} {gem}: traced {row['traced']['psnr']:.1f} dB, three.js {row['threejs']['psnr']:.1f}, "
-              f"single {row['simple']['psnr']:.1f}" + (f", EEVEE {row['eevee']['psnr']:.1f}" if "eevee" in row else ""),
-              file=sys.stderr, flush=True)
+        print(
+            f"{cut} {gem}: traced {row['traced']['psnr']:.1f} dB, three.js {row['threejs']['psnr']:.1f}, "
+            f"single {row['simple']['psnr']:.1f}" + (f", EEVEE {row['eevee']['psnr']:.1f}" if "eevee" in row else ""),
+            file=sys.stderr,
+            flush=True,
+        )
     return rows
 
 
@@ -273,6 +313,7 @@ def sweep_table(tmp, env, args):
         eevee, _m, eevee_s = blender_studio(cfg, env, view, sizes[0], "eevee", 16)
         peers = {"EEVEE 16": (metrics(eevee, ref, mask)["psnr"], eevee_s * 1000)}
         for w, h in sizes:
+
             def error(rgb):
                 import cv2
 
@@ -281,31 +322,86 @@ def sweep_table(tmp, env, args):
 
             for mode in ("threejs", "simple"):
                 rgb, ms, _log = runtime_studio(glb, env, view, (w, h), supersample=1, repeat=3, stones=mode, msaa=0)
-                rows.append({"stone": f"{cut} {gem}", "held_out": held, "size": f"{w}x{h}", "mode": mode,
-                             "dispersion": True, "bounces": None, "ms": ms, "psnr": error(rgb)})
+                rows.append(
+                    {
+                        "stone": f"{cut} {gem}",
+                        "held_out": held,
+                        "size": f"{w}x{h}",
+                        "mode": mode,
+                        "dispersion": True,
+                        "bounces": None,
+                        "ms": ms,
+                        "psnr": error(rgb),
+                    }
+                )
             for dispersion in (True, False):
                 for b in bounces:
-                    rgb, ms, _log = runtime_studio(glb, env, view, (w, h), supersample=1, repeat=3, msaa=0,
-                                                   bounces=b, dispersion=dispersion, page_options={"gemLod": False})
-                    rows.append({"stone": f"{cut} {gem}", "held_out": held, "size": f"{w}x{h}", "mode": "traced",
-                                 "dispersion": dispersion, "bounces": b, "ms": ms, "psnr": error(rgb)})
-                    print(f"{cut} {gem} {w}x{h} dispersion {dispersion} bounces {b}: {ms:.1f} ms, "
-                          f"{rows[-1]['psnr']:.2f} dB", file=sys.stderr, flush=True)
+                    rgb, ms, _log = runtime_studio(
+                        glb,
+                        env,
+                        view,
+                        (w, h),
+                        supersample=1,
+                        repeat=3,
+                        msaa=0,
+                        bounces=b,
+                        dispersion=dispersion,
+                        page_options={"gemLod": False},
+                    )
+                    rows.append(
+                        {
+                            "stone": f"{cut} {gem}",
+                            "held_out": held,
+                            "size": f"{w}x{h}",
+                            "mode": "traced",
+                            "dispersion": dispersion,
+                            "bounces": b,
+                            "ms": ms,
+                            "psnr": error(rgb),
+                        }
+                    )
+                    print(
+                        f"{cut} {gem} {w}x{h} dispersion {dispersion} bounces {b}: {ms:.1f} ms, "
+                        f"{rows[-1]['psnr']:.2f} dB",
+                        file=sys.stderr,
+                        flush=True,
+                    )
             first = (w, h) == sizes[0]
-            rows.append({"stone": f"{cut} {gem}", "held_out": held, "size": f"{w}x{h}", "mode": "EEVEE 16",
-                         "dispersion": False, "bounces": None, "ms": peers["EEVEE 16"][1] if first else None,
-                         "psnr": peers["EEVEE 16"][0] if first else None})
-        rows.append({"stone": f"{cut} {gem}", "held_out": held, "size": f"{sizes[0][0]}x{sizes[0][1]}",
-                     "mode": f"Cycles {args.sweep_samples} (reference)", "dispersion": True, "bounces": None,
-                     "ms": ref_s * 1000, "psnr": None})
+            rows.append(
+                {
+                    "stone": f"{cut} {gem}",
+                    "held_out": held,
+                    "size": f"{w}x{h}",
+                    "mode": "EEVEE 16",
+                    "dispersion": False,
+                    "bounces": None,
+                    "ms": peers["EEVEE 16"][1] if first else None,
+                    "psnr": peers["EEVEE 16"][0] if first else None,
+                }
+            )
+        rows.append(
+            {
+                "stone": f"{cut} {gem}",
+                "held_out": held,
+                "size": f"{sizes[0][0]}x{sizes[0][1]}",
+                "mode": f"Cycles {args.sweep_samples} (reference)",
+                "dispersion": True,
+                "bounces": None,
+                "ms": ref_s * 1000,
+                "psnr": None,
+            }
+        )
     return rows
 
 
 def mirror_reference(cfg_data, video, anchors, samples, frame) -> np.ndarray:
     """The Blender preview's frame path traced with the stones at their per-channel IORs (three
     Cycles renders combined, ``preview.reference``): the mirror's reference. Cached."""
-    key = hashlib.sha1(json.dumps([cfg_data, samples, frame], sort_keys=True).encode()
-                       + Path(video).read_bytes() + Path(anchors).read_bytes()).hexdigest()[:16]
+    key = hashlib.sha1(
+        json.dumps([cfg_data, samples, frame], sort_keys=True).encode()
+        + Path(video).read_bytes()
+        + Path(anchors).read_bytes()
+    ).hexdigest()[:16]
     cached = CACHE / f"mirror-{key}.npy"
     if cached.exists():
         return np.load(cached)
@@ -318,8 +414,9 @@ def mirror_reference(cfg_data, video, anchors, samples, frame) -> np.ndarray:
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     jscene.clear_caches()
     inputs, _rng = media.load_inputs(str(video), str(anchors))
-    scn, state = setup.build_preview(config.parse(cfg_data), inputs, engine="cycles", samples=samples,
-                                     scene=bpy.context.scene)
+    scn, state = setup.build_preview(
+        config.parse(cfg_data), inputs, engine="cycles", samples=samples, scene=bpy.context.scene
+    )
     fd, png = tempfile.mkstemp(suffix=".png")
     os.close(fd)
     try:
@@ -336,10 +433,16 @@ def mask_resources(glb) -> list[str]:
     """The mask resources of the colour passes that draw only refractive parts."""
     graph = json.loads(Path(glb).with_suffix(".passgraph.json").read_text())
     shading = {n["id"]: n["shading"] for n in graph["nodes"]}
-    colour = {p["output"] for p in graph["passes"] if p["kind"] == "colour" and p["draws"]
-              and all(shading.get(d) == "refractive" for d in p["draws"])}
-    return [p["output"] for p in graph["passes"] if p["kind"] == "mask"
-            and any(i["resource"] in colour for i in p["inputs"])]
+    colour = {
+        p["output"]
+        for p in graph["passes"]
+        if p["kind"] == "colour" and p["draws"] and all(shading.get(d) == "refractive" for d in p["draws"])
+    }
+    return [
+        p["output"]
+        for p in graph["passes"]
+        if p["kind"] == "mask" and any(i["resource"] in colour for i in p["inputs"])
+    ]
 
 
 def mirror_table(tmp, args):
@@ -348,9 +451,13 @@ def mirror_table(tmp, args):
     PAGE.close()  # one playwright at a time
 
     load = lambda name: json.loads((ROOT / "examples" / f"{name}.json").read_text())  # noqa: E731
-    items = [("crystal brooch", load("crystal_brooch"), False), ("solitaire ring", load("solitaire_ring"), False),
-             ("pave band", load("pave_band"), False), ("halo pendant", load("halo_pendant"), True),
-             ("stud earrings", load("stud_earrings"), True)]
+    items = [
+        ("crystal brooch", load("crystal_brooch"), False),
+        ("solitaire ring", load("solitaire_ring"), False),
+        ("pave band", load("pave_band"), False),
+        ("halo pendant", load("halo_pendant"), True),
+        ("stud earrings", load("stud_earrings"), True),
+    ]
     glbs = bench_runtime.export_all(tmp, items)
     w, h = 640, 360
     video, anchors = bench_runtime.make_clip(tmp, w, h, 8)
@@ -373,17 +480,28 @@ def mirror_table(tmp, args):
         region = np.zeros((h, w), bool)
         changed = np.abs(ref.astype(np.int16) - frames[keep]).max(axis=2) > 8
         ys, xs = np.nonzero(changed)
-        region[max(ys.min() - 3, 0):ys.max() + 4, max(xs.min() - 3, 0):xs.max() + 4] = True
+        region[max(ys.min() - 3, 0) : ys.max() + 4, max(xs.min() - 3, 0) : xs.max() + 4] = True
         for mode, pic, secs in [("EEVEE 16", eevee, eevee_s)] + [
-                (name, *_mirror_frame(glbs[label], video, anchors, keep, (w, h), native, *how))
-                for name, how in MIRROR_MODES]:
-            rows.append({"jewel": label, "held_out": held, "mode": mode,
-                         "ms": secs * 1000 if mode == "EEVEE 16" else secs,
-                         "stones": metrics(pic, ref, mask), "jewel_region": metrics(pic, ref, region),
-                         "pixels": int(mask.sum())})
-            print(f"{label} {mode}: stones {rows[-1]['stones']['psnr']:.1f} dB, "
-                  f"jewel {rows[-1]['jewel_region']['psnr']:.1f} dB",
-                  file=sys.stderr, flush=True)
+            (name, *_mirror_frame(glbs[label], video, anchors, keep, (w, h), native, *how))
+            for name, how in MIRROR_MODES
+        ]:
+            rows.append(
+                {
+                    "jewel": label,
+                    "held_out": held,
+                    "mode": mode,
+                    "ms": secs * 1000 if mode == "EEVEE 16" else secs,
+                    "stones": metrics(pic, ref, mask),
+                    "jewel_region": metrics(pic, ref, region),
+                    "pixels": int(mask.sum()),
+                }
+            )
+            print(
+                f"{label} {mode}: stones {rows[-1]['stones']['psnr']:.1f} dB, "
+                f"jewel {rows[-1]['jewel_region']['psnr']:.1f} dB",
+                file=sys.stderr,
+                flush=True,
+            )
     return rows
 
 
@@ -406,13 +524,22 @@ def _mirror_frame(glb, video, anchors, keep, size, native, stones, n=1, page_opt
     w, h = size
     key = (stones, json.dumps(page_options or {}, sort_keys=True))
     if key not in native:
-        native[key] = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep, stones=stones,
-                                                   page_options=page_options or {})
+        native[key] = bench_runtime.runtime_frames(
+            glb, video, anchors, 4, "swiftshader", keep, stones=stones, page_options=page_options or {}
+        )
     ms, _passes, pic, _gpu = native[key]
     if n > 1:
-        _ms, _passes, big, _gpu = bench_runtime.runtime_frames(glb, video, anchors, 4, "swiftshader", keep,
-                                                               stones=stones, size=(w * n, h * n),
-                                                               page_options=page_options or {})
+        _ms, _passes, big, _gpu = bench_runtime.runtime_frames(
+            glb,
+            video,
+            anchors,
+            4,
+            "swiftshader",
+            keep,
+            stones=stones,
+            size=(w * n, h * n),
+            page_options=page_options or {},
+        )
         pic = supersampled(big, n)
     return pic, ms
 
@@ -434,24 +561,34 @@ def band_table(tmp, args):
             for res in mask_resources(glb):
                 mask |= s.pass_pixels(res, keep)[..., 0] > 127
         pics = {}
-        for label, mode, opts in (("traced, level of detail", "traced", {}),
-                                  ("traced, 8 bounces everywhere", "traced", {"page_options": {"gemLod": False}}),
-                                  ("single refraction", "simple", {}), ("three.js transmission", "threejs", {})):
-            ms, _p, pics[label], _g, _s = bench_runtime.runtime_frames(glb, video, anchors, "auto", "swiftshader", keep,
-                                                                    stones=mode, **opts)
+        for label, mode, opts in (
+            ("traced, level of detail", "traced", {}),
+            ("traced, 8 bounces everywhere", "traced", {"page_options": {"gemLod": False}}),
+            ("single refraction", "simple", {}),
+            ("three.js transmission", "threejs", {}),
+        ):
+            ms, _p, pics[label], _g, _s = bench_runtime.runtime_frames(
+                glb, video, anchors, "auto", "swiftshader", keep, stones=mode, **opts
+            )
             rows.append({"size": f"{w}x{h}", "mode": label, "ms": ms})
             print(f"band {w}x{h} {label}: {ms:.1f} ms", file=sys.stderr, flush=True)
         full = pics["traced, 8 bounces everywhere"]
         for r in rows[-4:]:
-            r["psnr_vs_full"] = metrics(pics[r["mode"]], full, mask)["psnr"] if r["mode"] != \
-                "traced, 8 bounces everywhere" else None
+            r["psnr_vs_full"] = (
+                metrics(pics[r["mode"]], full, mask)["psnr"] if r["mode"] != "traced, 8 bounces everywhere" else None
+            )
             r["pixels"] = int(mask.sum())
     return rows
 
 
-LOD_STONES = ((("round", "diamond"), "tuning"), (("princess", "diamond"), "seen"), (("oval", "sapphire"), "seen"),
-              (("cushion", "moissanite"), "seen"), (("emerald", "emerald"), "held-out"),
-              (("pear", "diamond"), "held-out"))
+LOD_STONES = (
+    (("round", "diamond"), "tuning"),
+    (("princess", "diamond"), "seen"),
+    (("oval", "sapphire"), "seen"),
+    (("cushion", "moissanite"), "seen"),
+    (("emerald", "emerald"), "held-out"),
+    (("pear", "diamond"), "held-out"),
+)
 """The level of detail's stones: its least bounce limit was chosen on the round diamond, the
 next three were looked at while choosing, the last two never."""
 LOD_MIN_BOUNCES = 4
@@ -473,21 +610,39 @@ def lod_table(tmp, env, args):
             fx = size[0] / (2 * math.tan(math.radians(VIEW["fov"] / 2)))
             view = dict(VIEW, distanceMm=fx * 6.0 / px)  # the 6 mm girdle px pixels across
             pics, ms = {}, {}
-            for mode, options in (("full", {"gemLod": False}), ("rule", {"gemLod": True}),
-                                  ("no floor", {"gemLod": True, "gemLodMinBounces": 0})):
-                pics[mode], ms[mode], _ = runtime_studio(glb, env, view, size, supersample=1, repeat=3, msaa=0,
-                                                         bounces=8, page_options=options)
+            for mode, options in (
+                ("full", {"gemLod": False}),
+                ("rule", {"gemLod": True}),
+                ("no floor", {"gemLod": True, "gemLodMinBounces": 0}),
+            ):
+                pics[mode], ms[mode], _ = runtime_studio(
+                    glb, env, view, size, supersample=1, repeat=3, msaa=0, bounces=8, page_options=options
+                )
             stone = np.zeros(pics["full"].shape[:2], bool)
             c = size[0] // 2
             r = max(px // 2, 1)
-            stone[c - r:c + r + 1, c - r:c + r + 1] = True
-            rows.append({"stone": f"{cut} {gem}", "split": split, "px": px, "bounces": lod_bounces(px),
-                         "bounces_no_floor": lod_bounces(px, 0), "dispersion": px >= 16,
-                         "psnr": metrics(pics["rule"], pics["full"], stone)["psnr"],
-                         "psnr_no_floor": metrics(pics["no floor"], pics["full"], stone)["psnr"],
-                         "ms_full": ms["full"], "ms_lod": ms["rule"], "ms_no_floor": ms["no floor"]})
-            print(f"LOD {cut} {gem} {px} px: {rows[-1]['psnr']:.1f} dB (no floor {rows[-1]['psnr_no_floor']:.1f}) "
-                  "against the full limit", file=sys.stderr, flush=True)
+            stone[c - r : c + r + 1, c - r : c + r + 1] = True
+            rows.append(
+                {
+                    "stone": f"{cut} {gem}",
+                    "split": split,
+                    "px": px,
+                    "bounces": lod_bounces(px),
+                    "bounces_no_floor": lod_bounces(px, 0),
+                    "dispersion": px >= 16,
+                    "psnr": metrics(pics["rule"], pics["full"], stone)["psnr"],
+                    "psnr_no_floor": metrics(pics["no floor"], pics["full"], stone)["psnr"],
+                    "ms_full": ms["full"],
+                    "ms_lod": ms["rule"],
+                    "ms_no_floor": ms["no floor"],
+                }
+            )
+            print(
+                f"LOD {cut} {gem} {px} px: {rows[-1]['psnr']:.1f} dB (no floor {rows[-1]['psnr_no_floor']:.1f}) "
+                "against the full limit",
+                file=sys.stderr,
+                flush=True,
+            )
     return rows
 
 
@@ -499,93 +654,143 @@ def report(cuts, sweep, mirror, band, lod, args, machine: str) -> str:
         v = r.get(k)
         return "" if v is None else f"{v['psnr']:.1f} / {v['ssim']:.3f} / {v['flip']:.3f}"
 
-    lines = [f"Machine: {machine}. Command: `.venv/bin/python benchmarks/bench_gems.py"
-             f"{' --quick' if args.quick else ''} --ref-samples {args.ref_samples} --size {args.size} "
-             f"--sweep-samples {args.sweep_samples}`. "
-             "The runtime in headless Chromium on SwiftShader (WebGL 2 on the CPU cores).", "",
-             f"**Loose stones in the studio** ({args.size}x{args.size}, the view yaw {VIEW['yaw']:g}, pitch "
-             f"{VIEW['pitch']:g}; the runtime's studio render supersampled 3x; Cycles {args.ref_samples} samples "
-             "per channel at the per-channel IORs is the reference). PSNR dB / SSIM / FLIP on the stone's "
-             "pixels; EEVEE 16 samples and the reference's own noise (a second seed) on a subset.", "",
-             "| cut | gem | held out | traced | three.js transmission | single refraction | EEVEE 16 | "
-             "Cycles, 2nd seed |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Machine: {machine}. Command: `.venv/bin/python benchmarks/bench_gems.py"
+        f"{' --quick' if args.quick else ''} --ref-samples {args.ref_samples} --size {args.size} "
+        f"--sweep-samples {args.sweep_samples}`. "
+        "The runtime in headless Chromium on SwiftShader (WebGL 2 on the CPU cores).",
+        "",
+        f"**Loose stones in the studio** ({args.size}x{args.size}, the view yaw {VIEW['yaw']:g}, pitch "
+        f"{VIEW['pitch']:g}; the runtime's studio render supersampled 3x; Cycles {args.ref_samples} samples "
+        "per channel at the per-channel IORs is the reference). PSNR dB / SSIM / FLIP on the stone's "
+        "pixels; EEVEE 16 samples and the reference's own noise (a second seed) on a subset.",
+        "",
+        "| cut | gem | held out | traced | three.js transmission | single refraction | EEVEE 16 | "
+        "Cycles, 2nd seed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in cuts:
-        lines.append(f"| {r['cut']} | {r['gem']} | {'yes' if r['held_out'] else ''} | {m(r, 'traced')} | "
-                     f"{m(r, 'threejs')} | {m(r, 'simple')} | {m(r, 'eevee')} | {m(r, 'ref_noise')} |")
-    lines += ["", "| cases | traced: mean PSNR (min) | three.js | single refraction | EEVEE 16 (subset) | "
-              "cases >= 30 dB |", "|---|---|---|---|---|---|"]
-    for label, sel in (("tuned cuts", [r for r in cuts if not r["held_out"]]),
-                       ("held-out cuts", [r for r in cuts if r["held_out"]])):
+        lines.append(
+            f"| {r['cut']} | {r['gem']} | {'yes' if r['held_out'] else ''} | {m(r, 'traced')} | "
+            f"{m(r, 'threejs')} | {m(r, 'simple')} | {m(r, 'eevee')} | {m(r, 'ref_noise')} |"
+        )
+    lines += [
+        "",
+        "| cases | traced: mean PSNR (min) | three.js | single refraction | EEVEE 16 (subset) | " "cases >= 30 dB |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, sel in (
+        ("tuned cuts", [r for r in cuts if not r["held_out"]]),
+        ("held-out cuts", [r for r in cuts if r["held_out"]]),
+    ):
         if not sel:
             continue
         mean = lambda k: statistics.fmean(r[k]["psnr"] for r in sel if k in r)  # noqa: E731
         ev = [r for r in sel if "eevee" in r]
-        lines.append(f"| {label} ({len(sel)}) | {mean('traced'):.1f} ({min(r['traced']['psnr'] for r in sel):.1f}) | "
-                     f"{mean('threejs'):.1f} | {mean('simple'):.1f} | "
-                     f"{statistics.fmean(r['eevee']['psnr'] for r in ev):.1f} |" if ev else " |")
+        lines.append(
+            f"| {label} ({len(sel)}) | {mean('traced'):.1f} ({min(r['traced']['psnr'] for r in sel):.1f}) | "
+            f"{mean('threejs'):.1f} | {mean('simple'):.1f} | "
+            f"{statistics.fmean(r['eevee']['psnr'] for r in ev):.1f} |"
+            if ev
+            else " |"
+        )
         lines[-1] += f" {sum(r['traced']['psnr'] >= 30 for r in sel)} of {len(sel)} |"
-    lines += ["", "**Bounce limit, dispersion, picture size** (the stone filling the frame; one render, ms per "
-              f"frame the page's median of 3; PSNR on the stone's pixels against Cycles {args.sweep_samples} at "
-              "640x360, a 1280x720 frame compared downsampled; no level of detail):", "",
-              "| stone | size | mode | dispersion | bounces | ms per frame | PSNR dB |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "**Bounce limit, dispersion, picture size** (the stone filling the frame; one render, ms per "
+        f"frame the page's median of 3; PSNR on the stone's pixels against Cycles {args.sweep_samples} at "
+        "640x360, a 1280x720 frame compared downsampled; no level of detail):",
+        "",
+        "| stone | size | mode | dispersion | bounces | ms per frame | PSNR dB |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in sweep:
-        lines.append(f"| {r['stone']}{' (held out)' if r['held_out'] else ''} | {r['size']} | {r['mode']} | "
-                     f"{'yes' if r['dispersion'] else 'no'} | {'' if r['bounces'] is None else r['bounces']} | "
-                     f"{_num(r['ms'], 1)} | {_num(r['psnr'], 2)} |")
+        lines.append(
+            f"| {r['stone']}{' (held out)' if r['held_out'] else ''} | {r['size']} | {r['mode']} | "
+            f"{'yes' if r['dispersion'] else 'no'} | {'' if r['bounces'] is None else r['bounces']} | "
+            f"{_num(r['ms'], 1)} | {_num(r['psnr'], 2)} |"
+        )
     lines += ["", f"Where the curve flattens (the smallest bounce limit within 0.1 dB of {BOUNCES[-1]} bounces):", ""]
     for stone in dict.fromkeys(r["stone"] for r in sweep):
         for size in dict.fromkeys(r["size"] for r in sweep if r["stone"] == stone):
             for disp in (True, False):
-                sel = [r for r in sweep if r["stone"] == stone and r["size"] == size and r["mode"] == "traced"
-                       and r["dispersion"] == disp]
+                sel = [
+                    r
+                    for r in sweep
+                    if r["stone"] == stone and r["size"] == size and r["mode"] == "traced" and r["dispersion"] == disp
+                ]
                 if not sel:
                     continue
                 top = sel[-1]["psnr"]
                 flat = next(r["bounces"] for r in sel if r["psnr"] >= top - 0.1)
-                lines.append(f"- {stone}, {size}, dispersion {'on' if disp else 'off'}: {flat} bounces "
-                             f"({top:.2f} dB at {BOUNCES[-1]})")
-    lines += ["", "**In the mirror** (640x360, the jewel worn on a generated recording; against the Cycles "
-              f"preview at {args.ref_samples} samples, the stones at their per-channel IORs): PSNR dB / SSIM / "
-              "FLIP on the stones' pixels (their mask passes) and on the jewel's region; ms per frame (EEVEE: "
-              "Blender's render).", "",
-              "| jewel | mode | stones' pixels | stones | jewel region | ms per frame |",
-              "|---|---|---|---|---|---|"]
+                lines.append(
+                    f"- {stone}, {size}, dispersion {'on' if disp else 'off'}: {flat} bounces "
+                    f"({top:.2f} dB at {BOUNCES[-1]})"
+                )
+    lines += [
+        "",
+        "**In the mirror** (640x360, the jewel worn on a generated recording; against the Cycles "
+        f"preview at {args.ref_samples} samples, the stones at their per-channel IORs): PSNR dB / SSIM / "
+        "FLIP on the stones' pixels (their mask passes) and on the jewel's region; ms per frame (EEVEE: "
+        "Blender's render).",
+        "",
+        "| jewel | mode | stones' pixels | stones | jewel region | ms per frame |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in mirror:
-        lines.append(f"| {r['jewel']}{' (held out)' if r['held_out'] else ''} | {r['mode']} | {r['pixels']} | "
-                     f"{m(r, 'stones')} | {m(r, 'jewel_region')} | {r['ms']:.0f} |")
-    lines += ["", "**The 1034-stone band in the mirror** (ms per frame, median; PSNR on the stones' pixels "
-              "against every stone traced at 8 bounces with dispersion):", "",
-              "| size | stones | ms per frame | against the single refraction | PSNR dB against 8 bounces |",
-              "|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['jewel']}{' (held out)' if r['held_out'] else ''} | {r['mode']} | {r['pixels']} | "
+            f"{m(r, 'stones')} | {m(r, 'jewel_region')} | {r['ms']:.0f} |"
+        )
+    lines += [
+        "",
+        "**The 1034-stone band in the mirror** (ms per frame, median; PSNR on the stones' pixels "
+        "against every stone traced at 8 bounces with dispersion):",
+        "",
+        "| size | stones | ms per frame | against the single refraction | PSNR dB against 8 bounces |",
+        "|---|---|---|---|---|",
+    ]
     for r in band:
         base = next(b["ms"] for b in band if b["size"] == r["size"] and b["mode"] == "single refraction")
-        lines.append(f"| {r['size']} | {r['mode']} | {r['ms']:.1f} | {r['ms'] / base:.2f}x | "
-                     f"{_num(r.get('psnr_vs_full'), 1)} |")
+        lines.append(
+            f"| {r['size']} | {r['mode']} | {r['ms']:.1f} | {r['ms'] / base:.2f}x | "
+            f"{_num(r.get('psnr_vs_full'), 1)} |"
+        )
     if lod and "stone" in lod[0]:
-        lines += ["", f"**Level of detail** (loose stones s pixels across; the rule: bounce limit min(8, "
-                  f"max({LOD_MIN_BOUNCES}, ceil(2 log2 s) - 7)), dispersion from 16 px; beside it the same rule "
-                  "without its least limit, none below 12 px, the environment's mean inside): the error of each "
-                  "against the mirror's full limit (8 bounces) with dispersion, PSNR dB on the stone, and the time "
-                  "of each frame, ms. The least limit was chosen on the round diamond; *seen*: looked at while "
-                  "choosing; *held-out*: never.", "",
-                  "| stone | split | s px | bounces (no floor) | dispersion | PSNR rule | PSNR no floor | ms full | "
-                  "ms rule | ms no floor |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"**Level of detail** (loose stones s pixels across; the rule: bounce limit min(8, "
+            f"max({LOD_MIN_BOUNCES}, ceil(2 log2 s) - 7)), dispersion from 16 px; beside it the same rule "
+            "without its least limit, none below 12 px, the environment's mean inside): the error of each "
+            "against the mirror's full limit (8 bounces) with dispersion, PSNR dB on the stone, and the time "
+            "of each frame, ms. The least limit was chosen on the round diamond; *seen*: looked at while "
+            "choosing; *held-out*: never.",
+            "",
+            "| stone | split | s px | bounces (no floor) | dispersion | PSNR rule | PSNR no floor | ms full | "
+            "ms rule | ms no floor |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in lod:
-            lines.append(f"| {r['stone']} | {r['split']} | {r['px']} | {r['bounces']} ({r['bounces_no_floor']}) | "
-                         f"{'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | {r['psnr_no_floor']:.1f} | "
-                         f"{r['ms_full']:.1f} | {r['ms_lod']:.1f} | {r['ms_no_floor']:.1f} |")
+            lines.append(
+                f"| {r['stone']} | {r['split']} | {r['px']} | {r['bounces']} ({r['bounces_no_floor']}) | "
+                f"{'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | {r['psnr_no_floor']:.1f} | "
+                f"{r['ms_full']:.1f} | {r['ms_lod']:.1f} | {r['ms_no_floor']:.1f} |"
+            )
     else:  # results of the rule before its least limit
-        lines += ["", "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(8, max(0, "
-                  "ceil(2 log2 s) - 7)), none: the environment's mean inside; dispersion from 16 px): its error "
-                  "against the mirror's full limit (8 bounces) with dispersion, and the time of each:", "",
-                  "| s px | bounces | dispersion | PSNR dB against full | pixels changed | ms full | "
-                  "ms with the rule |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "**Level of detail** (a round diamond s pixels across; the rule: bounce limit min(8, max(0, "
+            "ceil(2 log2 s) - 7)), none: the environment's mean inside; dispersion from 16 px): its error "
+            "against the mirror's full limit (8 bounces) with dispersion, and the time of each:",
+            "",
+            "| s px | bounces | dispersion | PSNR dB against full | pixels changed | ms full | " "ms with the rule |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for r in lod:
-            lines.append(f"| {r['px']} | {r['bounces']} | {'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | "
-                         f"{100 * r['changed']:.0f} % | {r['ms_full']:.1f} | {r['ms_lod']:.1f} |")
+            lines.append(
+                f"| {r['px']} | {r['bounces']} | {'yes' if r['dispersion'] else 'no'} | {r['psnr']:.1f} | "
+                f"{100 * r['changed']:.0f} % | {r['ms_full']:.1f} | {r['ms_lod']:.1f} |"
+            )
     return "\n".join(lines)
 
 
@@ -604,20 +809,38 @@ def plot(sweep, path):
     for ax, stone in zip(axes[0], stones):
         for size, marker in (("640x360", "o"), ("1280x720", "s")):
             for disp, colour in ((True, "C0"), (False, "C1")):
-                sel = [r for r in sweep if r["stone"] == stone and r["size"] == size and r["mode"] == "traced"
-                       and r["dispersion"] == disp]
+                sel = [
+                    r
+                    for r in sweep
+                    if r["stone"] == stone and r["size"] == size and r["mode"] == "traced" and r["dispersion"] == disp
+                ]
                 if sel:
-                    ax.plot([r["ms"] for r in sel], [r["psnr"] for r in sel], marker=marker, color=colour,
-                            ls="-" if size == "640x360" else "--",
-                            label=f"traced {size}, dispersion {'on' if disp else 'off'}")
+                    ax.plot(
+                        [r["ms"] for r in sel],
+                        [r["psnr"] for r in sel],
+                        marker=marker,
+                        color=colour,
+                        ls="-" if size == "640x360" else "--",
+                        label=f"traced {size}, dispersion {'on' if disp else 'off'}",
+                    )
                     for r in sel:
-                        ax.annotate(str(r["bounces"]), (r["ms"], r["psnr"]), fontsize=7, xytext=(2, 2),
-                                    textcoords="offset points")
+                        ax.annotate(
+                            str(r["bounces"]),
+                            (r["ms"], r["psnr"]),
+                            fontsize=7,
+                            xytext=(2, 2),
+                            textcoords="offset points",
+                        )
         for mode, colour in (("threejs", "C2"), ("simple", "C3"), ("EEVEE 16", "C4")):
             sel = [r for r in sweep if r["stone"] == stone and r["mode"] == mode and r["psnr"] is not None]
             if sel:
-                ax.scatter([r["ms"] for r in sel], [r["psnr"] for r in sel], color=colour, marker="x",
-                           label={"threejs": "three.js transmission", "simple": "single refraction"}.get(mode, mode))
+                ax.scatter(
+                    [r["ms"] for r in sel],
+                    [r["psnr"] for r in sel],
+                    color=colour,
+                    marker="x",
+                    label={"threejs": "three.js transmission", "simple": "single refraction"}.get(mode, mode),
+                )
         ax.set_xscale("log")
         ax.set_xlabel("ms per frame (SwiftShader; EEVEE: Blender's render)")
         ax.set_ylabel("PSNR on the stone's pixels, dB")
@@ -633,8 +856,12 @@ def diamond_picture(row, path):
     """The round diamond: the runtime, Cycles, EEVEE, three.js's transmission, side by side."""
     import cv2
 
-    tiles = [("runtime (traced)", row["traced_pic"]), (f"Cycles {row.get('ref_samples', '')}", row["cycles_pic"]),
-             ("EEVEE 16", row.get("eevee_pic")), ("three.js transmission", row["threejs_pic"])]
+    tiles = [
+        ("runtime (traced)", row["traced_pic"]),
+        (f"Cycles {row.get('ref_samples', '')}", row["cycles_pic"]),
+        ("EEVEE 16", row.get("eevee_pic")),
+        ("three.js transmission", row["threejs_pic"]),
+    ]
     tiles = [(t, p) for t, p in tiles if p is not None]
     scale = max(1, 256 // row["cycles_pic"].shape[0])
     out = []
@@ -652,8 +879,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-samples", type=int, default=256)
     ap.add_argument("--size", type=int, default=96, help="studio picture size for the cuts (square)")
     ap.add_argument("--sweep-samples", type=int, default=128, help="Cycles samples of the 640x360 sweep reference")
-    ap.add_argument("--only", choices=["cuts", "sweep", "mirror", "band", "lod"], action="append",
-                    help="run these parts only, keeping the others' last results")
+    ap.add_argument(
+        "--only",
+        choices=["cuts", "sweep", "mirror", "band", "lod"],
+        action="append",
+        help="run these parts only, keeping the others' last results",
+    )
     args = parse_args(ap, argv, SECTION, render_section)
     from jewel_mirror.session import blender_session
 
@@ -668,8 +899,11 @@ def main(argv=None) -> int:
     try:
         for part in parts:
             print(f"== {part}", file=sys.stderr, flush=True)
-            results[part] = {"cuts": cuts_table, "sweep": sweep_table, "lod": lod_table}[part](tmp, env, args) \
-                if part in ("cuts", "sweep", "lod") else {"mirror": mirror_table, "band": band_table}[part](tmp, args)
+            results[part] = (
+                {"cuts": cuts_table, "sweep": sweep_table, "lod": lod_table}[part](tmp, env, args)
+                if part in ("cuts", "sweep", "lod")
+                else {"mirror": mirror_table, "band": band_table}[part](tmp, args)
+            )
             if part == "cuts":
                 shown = next((r for r in results["cuts"] if (r["cut"], r["gem"]) == ("round", "diamond")), None)
                 if shown is not None and "traced_pic" in shown:
@@ -692,10 +926,19 @@ def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     from types import SimpleNamespace
 
-    text = report(results["cuts"], results["sweep"], results["mirror"], results["band"], results["lod"],
-                  SimpleNamespace(**results["args"]), results["machine"])
-    return text + ("\n\n![stone error against frame time](out/bench_gems.png)\n\n"
-                   "![a round diamond: the runtime, Cycles, EEVEE, three.js](out/gems_diamond.png)")
+    text = report(
+        results["cuts"],
+        results["sweep"],
+        results["mirror"],
+        results["band"],
+        results["lod"],
+        SimpleNamespace(**results["args"]),
+        results["machine"],
+    )
+    return text + (
+        "\n\n![stone error against frame time](out/bench_gems.png)\n\n"
+        "![a round diamond: the runtime, Cycles, EEVEE, three.js](out/gems_diamond.png)"
+    )
 
 
 if __name__ == "__main__":

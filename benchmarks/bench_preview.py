@@ -74,8 +74,9 @@ SECTION = "bench_preview"
 def make_clip(folder, w, h, n=3):
     from jewel_mirror.tracking import synthetic
 
-    seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5,
-                                  region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
+    seq = synthetic.make_sequence(
+        w, h, n, image="coffee", noise=0.5, region=(int(w * 0.3), int(h * 0.3), int(w * 0.7), int(h * 0.7))
+    )
     video = os.path.join(folder, "clip.avi")
     seq.save(video)
     return video, seq.write_anchors(os.path.join(folder, "ANCHORS.json"), video)
@@ -89,8 +90,9 @@ def metrics(img, ref, box):
     b = ref[y0:y1, x0:x1].astype(np.float64) / 255
     mse = float(np.mean((a - b) ** 2))
     psnr = 99.0 if mse == 0 else 10 * np.log10(1 / mse)
-    ssim = float(structural_similarity(a, b, channel_axis=2, data_range=1.0,
-                                       win_size=min(7, (min(a.shape[:2]) // 2) * 2 - 1)))
+    ssim = float(
+        structural_similarity(a, b, channel_axis=2, data_range=1.0, win_size=min(7, (min(a.shape[:2]) // 2) * 2 - 1))
+    )
     flip = None
     try:
         import flip_evaluator as flip_mod
@@ -145,8 +147,7 @@ def main(argv=None):
     results = []
     # direct scene: reference, Cycles, EEVEE
     bpy = blender_session()
-    scene, state = setup.build_preview(cfg, inputs, engine="cycles", samples=16, mode="direct",
-                                       scene=bpy.context.scene)
+    scene, state = setup.build_preview(cfg, inputs, engine="cycles", samples=16, mode="direct", scene=bpy.context.scene)
     t = time.perf_counter()
     ref = reference.render_dispersive(scene, state.frame_start + frame, png, args.ref_samples)
     t_ref = time.perf_counter() - t
@@ -157,15 +158,13 @@ def main(argv=None):
     for rt in (True, False):
         for n in eevee_samples:
             results.append(timed(f"EEVEE {n}{' RT' if rt else ''}", scene, state, "eevee", n, rt))
-    results.append(timed("EEVEE 16 RT dispersion", scene, state, "eevee", 16, True,
-                         dispersion=True))
+    results.append(timed("EEVEE 16 RT dispersion", scene, state, "eevee", 16, True, dispersion=True))
     video_img = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(h, w, 4)[::-1, :, :3]
     video_img = (video_img * 255 + 0.5).astype(np.uint8)
     # decomposed pass-graph preview
     bpy = blender_session()
-    scene, state = setup.build_preview(cfg, inputs, engine="eevee", samples=16,
-                                       scene=bpy.context.scene)
-    for n in ([4] if args.quick else [4, 16]):
+    scene, state = setup.build_preview(cfg, inputs, engine="eevee", samples=16, scene=bpy.context.scene)
+    for n in [4] if args.quick else [4, 16]:
         results.append(timed(f"pass graph EEVEE {n} RT", scene, state, "eevee", n, True))
     results.append(timed("pass graph Cycles 16", scene, state, "cycles", 16))
 
@@ -177,20 +176,33 @@ def main(argv=None):
         box = (0, h, 0, w)
     for label, engine, samples, dt, img in results:
         psnr, ssim, flip = metrics(img, ref, box)
-        rows.append({"mode": label, "engine": engine, "samples": samples, "seconds": dt,
-                     "psnr": psnr, "ssim": ssim, "flip": flip,
-                     "nan": bool(not np.all(np.isfinite(img)))})
+        rows.append(
+            {
+                "mode": label,
+                "engine": engine,
+                "samples": samples,
+                "seconds": dt,
+                "psnr": psnr,
+                "ssim": ssim,
+                "flip": flip,
+                "nan": bool(not np.all(np.isfinite(img))),
+            }
+        )
     header = f"{'mode':<24} {'s/frame':>8} {'PSNR dB':>8} {'SSIM':>6} {'FLIP':>6}"
-    print(f"\nMirror preview, {w}x{h}, 1 frame, jewel region {box[3]-box[2]}x{box[1]-box[0]} px; "
-          f"reference Cycles {args.ref_samples} spp x3 (dispersion) {t_ref:.1f} s")
+    print(
+        f"\nMirror preview, {w}x{h}, 1 frame, jewel region {box[3]-box[2]}x{box[1]-box[0]} px; "
+        f"reference Cycles {args.ref_samples} spp x3 (dispersion) {t_ref:.1f} s"
+    )
     print(header)
     for r in sorted(rows, key=lambda r: r["seconds"]):
         fl = f"{r['flip']:.3f}" if r["flip"] is not None else "  n/a"
         print(f"{r['mode']:<24} {r['seconds']:8.2f} {r['psnr']:8.2f} {r['ssim']:6.3f} {fl:>6}")
     print("\ncrossover (fastest mode reaching each error level):")
     crossover = {}
-    for name, key, levels, better in (("PSNR", "psnr", (18, 20, 25, 30, 35), 1),
-                                      ("FLIP", "flip", (0.2, 0.1, 0.05, 0.03), -1)):
+    for name, key, levels, better in (
+        ("PSNR", "psnr", (18, 20, 25, 30, 35), 1),
+        ("FLIP", "flip", (0.2, 0.1, 0.05, 0.03), -1),
+    ):
         for level in levels:
             ok = [r for r in rows if r[key] is not None and better * (r[key] - level) >= 0]
             best = min(ok, key=lambda r: r["seconds"]) if ok else None
@@ -202,12 +214,25 @@ def main(argv=None):
     by = {r["mode"]: r for r in rows}
     for a, b in (("Cycles 64", "Cycles 64 dispersion"), ("EEVEE 16 RT", "EEVEE 16 RT dispersion")):
         if a in by and b in by:
-            print(f"  dispersion pass on {a}: {by[a]['psnr']:.2f} -> {by[b]['psnr']:.2f} dB, "
-                  f"{by[a]['seconds']:.2f} -> {by[b]['seconds']:.2f} s")
+            print(
+                f"  dispersion pass on {a}: {by[a]['psnr']:.2f} -> {by[b]['psnr']:.2f} dB, "
+                f"{by[a]['seconds']:.2f} -> {by[b]['seconds']:.2f} s"
+            )
     OUT.mkdir(parents=True, exist_ok=True)
-    publish(SECTION, {"size": [w, h], "box": list(map(int, box)), "reference_seconds": t_ref,
-                      "reference_samples": args.ref_samples, "rows": rows, "crossover": crossover,
-                      "machine": _machine(), "quick": bool(args.quick)}, render_section)
+    publish(
+        SECTION,
+        {
+            "size": [w, h],
+            "box": list(map(int, box)),
+            "reference_seconds": t_ref,
+            "reference_samples": args.ref_samples,
+            "rows": rows,
+            "crossover": crossover,
+            "machine": _machine(),
+            "quick": bool(args.quick),
+        },
+        render_section,
+    )
     plot(rows, w, h, args.ref_samples)
     import cv2
 
@@ -221,7 +246,7 @@ def main(argv=None):
         sheet.append(t)
     while len(sheet) % 4:
         sheet.append(np.zeros_like(sheet[0]))
-    rows_img = [np.concatenate(sheet[i:i + 4], 1) for i in range(0, len(sheet), 4)]
+    rows_img = [np.concatenate(sheet[i : i + 4], 1) for i in range(0, len(sheet), 4)]
     cv2.imwrite(str(OUT / "preview_modes.png"), np.concatenate(rows_img, 0))
     print(f"wrote {OUT / 'preview_error_time.png'}")
     return 0
@@ -231,13 +256,18 @@ def render_section(results: dict) -> str:
     """The README section of saved results (``readme.publish``)."""
     w, h = results["size"]
     y0, y1, x0, x1 = results["box"]
-    lines = ["## Mirror preview: error against run time", "",
-             f"`.venv/bin/python benchmarks/bench_preview.py{' --quick' if results.get('quick') else ''}` on "
-             f"{results['machine']}. One frame of a synthetic mirror clip with the crystal brooch on the tracked "
-             f"cloth, {w}x{h}; error on the jewel's region ({x1 - x0}x{y1 - y0} px) against Cycles at "
-             f"{results['reference_samples']} samples per channel at the per-channel IORs "
-             f"({results['reference_seconds']:.1f} s). Plots: `out/preview_error_time.png`, `out/preview_modes.png`.",
-             "", "| mode | s/frame | PSNR dB | SSIM | FLIP |", "|---|---:|---:|---:|---:|"]
+    lines = [
+        "## Mirror preview: error against run time",
+        "",
+        f"`.venv/bin/python benchmarks/bench_preview.py{' --quick' if results.get('quick') else ''}` on "
+        f"{results['machine']}. One frame of a synthetic mirror clip with the crystal brooch on the tracked "
+        f"cloth, {w}x{h}; error on the jewel's region ({x1 - x0}x{y1 - y0} px) against Cycles at "
+        f"{results['reference_samples']} samples per channel at the per-channel IORs "
+        f"({results['reference_seconds']:.1f} s). Plots: `out/preview_error_time.png`, `out/preview_modes.png`.",
+        "",
+        "| mode | s/frame | PSNR dB | SSIM | FLIP |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in sorted(results["rows"], key=lambda r: r["seconds"]):
         flip = "n/a" if r.get("flip") is None else f"{r['flip']:.3f}"
         lines.append(f"| {r['mode']} | {r['seconds']:.2f} | {r['psnr']:.2f} | {r['ssim']:.3f} | {flip} |")
@@ -256,8 +286,10 @@ def _machine() -> str:
         blender = bpy.app.version_string
     except ImportError:  # pragma: no cover
         blender = "?"
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, " \
-           f"Blender {blender} (EEVEE through Mesa on the CPU)"
+    return (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Blender {blender} (EEVEE through Mesa on the CPU)"
+    )
 
 
 def plot(rows, w, h, ref_samples):
@@ -267,13 +299,14 @@ def plot(rows, w, h, ref_samples):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
-    families = (("Cycles", "o", lambda m: m.startswith("Cycles") and "dispersion" not in m),
-                ("+ dispersion pass", "*", lambda m: "dispersion" in m),
-                ("EEVEE RT", "s", lambda m: m.startswith("EEVEE") and m.endswith("RT")),
-                ("EEVEE", "D", lambda m: m.startswith("EEVEE") and not m.endswith("RT")
-                 and "dispersion" not in m),
-                ("pass graph EEVEE RT", "^", lambda m: m.startswith("pass graph EEVEE")),
-                ("pass graph Cycles", "v", lambda m: m.startswith("pass graph Cycles")))
+    families = (
+        ("Cycles", "o", lambda m: m.startswith("Cycles") and "dispersion" not in m),
+        ("+ dispersion pass", "*", lambda m: "dispersion" in m),
+        ("EEVEE RT", "s", lambda m: m.startswith("EEVEE") and m.endswith("RT")),
+        ("EEVEE", "D", lambda m: m.startswith("EEVEE") and not m.endswith("RT") and "dispersion" not in m),
+        ("pass graph EEVEE RT", "^", lambda m: m.startswith("pass graph EEVEE")),
+        ("pass graph Cycles", "v", lambda m: m.startswith("pass graph Cycles")),
+    )
     for lab, marker, sel in families:
         s2 = sorted((r for r in rows if sel(r["mode"])), key=lambda r: r["seconds"])
         if not s2:
@@ -288,7 +321,7 @@ def plot(rows, w, h, ref_samples):
         a.set_xscale("log")
         a.set_xlabel("seconds per frame (this CPU, EEVEE via Mesa)")
         a.set_ylabel(name + " on the jewel region")
-        a.grid(True, alpha=.3)
+        a.grid(True, alpha=0.3)
     ax[0].legend(fontsize=8)
     fig.suptitle(f"Mirror preview error vs time, {w}x{h}, ref Cycles {ref_samples} spp x3")
     fig.tight_layout()

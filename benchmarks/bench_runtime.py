@@ -60,17 +60,23 @@ def jewels() -> list[tuple[str, dict, bool]]:
     """(label, jewel file data, held out)."""
     cfg = bench_export.configs()
     load = lambda name: json.loads((EXAMPLES / f"{name}.json").read_text())  # noqa: E731
-    return [("solitaire", cfg["solitaire"], False), ("brooch", load("crystal_brooch"), False),
-            ("ring, 100 pave", cfg["ring_100"], False), ("band, 1034 pave", cfg["band_1000"], False),
-            ("halo pendant", load("halo_pendant"), True), ("stud earrings", load("stud_earrings"), True)]
+    return [
+        ("solitaire", cfg["solitaire"], False),
+        ("brooch", load("crystal_brooch"), False),
+        ("ring, 100 pave", cfg["ring_100"], False),
+        ("band, 1034 pave", cfg["band_1000"], False),
+        ("halo pendant", load("halo_pendant"), True),
+        ("stud earrings", load("stud_earrings"), True),
+    ]
 
 
 def make_clip(folder: Path, w: int, h: int, n: int):
     """A generated mirror recording and its ANCHORS.json from the ground truth."""
     from jewel_mirror.tracking import synthetic
 
-    seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5,
-                                  region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
+    seq = synthetic.make_sequence(
+        w, h, n, image="coffee", noise=0.5, region=(int(w * 0.3), int(h * 0.3), int(w * 0.7), int(h * 0.7))
+    )
     video = folder / f"clip_{w}x{h}.avi"
     synthetic.write_video(seq.frames, str(video), seq.fps)
     return video, Path(seq.write_anchors(str(folder / f"clip_{w}x{h}.ANCHORS.json"), str(video)))
@@ -82,8 +88,22 @@ def export_all(folder: Path, items) -> dict[str, Path]:
         path = folder / f"{data['name']}.json"
         path.write_text(json.dumps(data))
         files.append(path)
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *map(str, files), "--out", str(folder),
-                        "--jobs", "1", "--quiet"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "export",
+            *map(str, files),
+            "--out",
+            str(folder),
+            "--jobs",
+            "1",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode:
         raise SystemExit(r.stderr[-3000:])
     return {label: folder / f"{data['name']}.glb" for label, data, _ in items}
@@ -106,7 +126,7 @@ def runtime_frames(glb, video, anchors, msaa, gl, keep=None, **session):
             if i == keep:
                 picture = rgb
         if session.get("budget") is not None:
-            ms = ms[len(ms) // 2:]
+            ms = ms[len(ms) // 2 :]
             if keep is not None:
                 picture, _ = s.render(keep)
         errors = s.console_errors()
@@ -125,8 +145,9 @@ def pass_profile(glb, video, anchors, gl) -> dict:
     from jewel_mirror.mirror.cli import Session
 
     per = {g: [] for g in PASS_GROUPS}
-    with Session([(glb, None)], str(video), [("clip", Path(anchors))], msaa=0, gl=gl,
-                 page_options={"profile": True}) as s:
+    with Session(
+        [(glb, None)], str(video), [("clip", Path(anchors))], msaa=0, gl=gl, page_options={"profile": True}
+    ) as s:
         for i in s.range:
             _rgb, stats = s.render(i)
             if i < 2:
@@ -151,8 +172,9 @@ def blender_frames(cfg_data, video, anchors, engine, samples, frames, keep=None)
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     jscene.clear_caches()
     inputs, rng = media.load_inputs(str(video), str(anchors))
-    scn, state = setup.build_preview(config.parse(cfg_data), inputs, engine=engine, samples=samples,
-                                     scene=bpy.context.scene)
+    scn, state = setup.build_preview(
+        config.parse(cfg_data), inputs, engine=engine, samples=samples, scene=bpy.context.scene
+    )
     fd, png = tempfile.mkstemp(suffix=".png")
     os.close(fd)
     times, picture = [], None
@@ -188,15 +210,26 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="640x360 only, reference at 32 samples")
     ap.add_argument("--frames", type=int, default=16, help="frames rendered by the runtime (default 16)")
-    ap.add_argument("--blender-frames", type=int, default=2,
-                    help="frames rendered per Blender mode, the first left out of its time (default 2)")
+    ap.add_argument(
+        "--blender-frames",
+        type=int,
+        default=2,
+        help="frames rendered per Blender mode, the first left out of its time (default 2)",
+    )
     ap.add_argument("--ref-samples", type=int, default=128)
     ap.add_argument("--gl", default="swiftshader", choices=["swiftshader", "hardware"])
-    ap.add_argument("--budget", type=float, default=BUDGET_MS,
-                    help=f"the frame budget of the budgeted column, ms (default {BUDGET_MS:g})")
-    ap.add_argument("--engines", default="eevee,cycles",
-                    help="the Blender preview's engines timed (default eevee,cycles; EEVEE on these CPUs "
-                         "is the slower one by far)")
+    ap.add_argument(
+        "--budget",
+        type=float,
+        default=BUDGET_MS,
+        help=f"the frame budget of the budgeted column, ms (default {BUDGET_MS:g})",
+    )
+    ap.add_argument(
+        "--engines",
+        default="eevee,cycles",
+        help="the Blender preview's engines timed (default eevee,cycles; EEVEE on these CPUs "
+        "is the slower one by far)",
+    )
     ap.add_argument("--sizes", help="sizes WxH,WxH (default 640x360,1280x720; --quick: 640x360)")
     args = parse_args(ap, argv, SECTION, render_section)
     if args.quick:
@@ -204,8 +237,13 @@ def main(argv=None) -> int:
     engines = [e for e in args.engines.split(",") if e]
     if not engines or set(engines) - {"eevee", "cycles"}:
         raise SystemExit(f"--engines: eevee and/or cycles, not {args.engines!r}")
-    sizes = (tuple(tuple(int(v) for v in t.split("x")) for t in args.sizes.split(",")) if args.sizes
-             else SIZES[:1] if args.quick else SIZES)
+    sizes = (
+        tuple(tuple(int(v) for v in t.split("x")) for t in args.sizes.split(","))
+        if args.sizes
+        else SIZES[:1]
+        if args.quick
+        else SIZES
+    )
     args.engines = engines
     from jewel_mirror.session import blender_session
 
@@ -231,14 +269,16 @@ def main(argv=None) -> int:
             row = {"jewel": label, "held_out": held, "size": f"{w}x{h}"}
             compare = (w, h) == SIZES[0]
             for msaa in (0, 4):
-                ms, passes, pic, gpu, _ = runtime_frames(glbs[label], video, anchors, msaa, args.gl,
-                                                         keep if compare else None)
+                ms, passes, pic, gpu, _ = runtime_frames(
+                    glbs[label], video, anchors, msaa, args.gl, keep if compare else None
+                )
                 row[f"runtime{msaa}_ms"], row["passes"], row[f"runtime{msaa}_pic"] = ms, passes, pic
             # the same frames with every stone one refraction (the stones' share of the time)
             row["simple_ms"], *_ = runtime_frames(glbs[label], video, anchors, 0, args.gl, None, stones="simple")
             # under a frame budget: the level the stones settle at, and its picture
             row["budget_ms"], _p, row["budget_pic"], _g, last = runtime_frames(
-                glbs[label], video, anchors, 0, args.gl, keep if compare else None, budget=args.budget)
+                glbs[label], video, anchors, 0, args.gl, keep if compare else None, budget=args.budget
+            )
             row["budget_stones"] = last["quality"]["stones"]
             row["profile"] = pass_profile(glbs[label], video, anchors, args.gl)
             bframes = range(keep - args.blender_frames + 1, keep + 1)
@@ -250,17 +290,27 @@ def main(argv=None) -> int:
                 for mode in ("runtime0", "runtime4", "budget", *args.engines):
                     row[f"{mode}_psnr"], row[f"{mode}_ssim"] = metrics(row[f"{mode}_pic"], ref, video_frames[keep])
                 if label in SHOWN:
-                    shown.append((label, [row["runtime0_pic"], *(row[f"{e}_pic"] for e in args.engines), ref],
-                                  video_frames[keep], args.engines))
+                    shown.append(
+                        (
+                            label,
+                            [row["runtime0_pic"], *(row[f"{e}_pic"] for e in args.engines), ref],
+                            video_frames[keep],
+                            args.engines,
+                        )
+                    )
             fastest = min(row[f"{e}_s"] for e in args.engines)
             row["speedup"] = fastest * 1000 / row["runtime0_ms"]
             for k in [k for k in row if k.endswith("_pic")]:
                 del row[k]
             rows.append(row)
             blender = ", ".join(f"{ENGINE[e]} 16 {row[f'{e}_s']:.2f} s" for e in args.engines)
-            print(f"{label} {w}x{h}: runtime {row['runtime0_ms']:.1f} / {row['runtime4_ms']:.1f} ms "
-                  f"(msaa 0 / 4), under {args.budget:g} ms {row['budget_ms']:.1f} ms ({row['budget_stones']}), "
-                  f"{row['passes']:g} passes; {blender}; {row['speedup']:.0f}x", file=sys.stderr, flush=True)
+            print(
+                f"{label} {w}x{h}: runtime {row['runtime0_ms']:.1f} / {row['runtime4_ms']:.1f} ms "
+                f"(msaa 0 / 4), under {args.budget:g} ms {row['budget_ms']:.1f} ms ({row['budget_stones']}), "
+                f"{row['passes']:g} passes; {blender}; {row['speedup']:.0f}x",
+                file=sys.stderr,
+                flush=True,
+            )
     plot(rows)
     if shown:
         side_by_side(shown, args.ref_samples)
@@ -273,8 +323,10 @@ def render_section(results: dict) -> str:
     from types import SimpleNamespace
 
     text = report(results["rows"], SimpleNamespace(**results["args"]), results["gpu"], results["machine"])
-    return text + ("\n\n![runtime against the preview](out/bench_runtime.png)\n\n"
-                   "![the jewels in each](out/runtime_vs_preview.png)")
+    return text + (
+        "\n\n![runtime against the preview](out/bench_runtime.png)\n\n"
+        "![the jewels in each](out/runtime_vs_preview.png)"
+    )
 
 
 def _cell(r, key, fmt):
@@ -293,13 +345,22 @@ def report(rows, args, gpu, machine: str) -> str:
         f"{' --sizes ' + args.sizes if getattr(args, 'sizes', None) else ''}` on {machine}; "
         f"{gpu.replace('WebGL 2 on ', 'WebGL 2 on ')}. The runtime's ms (its stones traced, "
         "runtime/src/gems.js; beside it the same frames with every stone one refraction"
-        + (f", and the stones under a frame budget of {budget:g} ms, runtime/src/budget.js: the median of "
-           "the second half of the frames, at the level the stones settled at" if budgeted else "")
+        + (
+            f", and the stones under a frame budget of {budget:g} ms, runtime/src/budget.js: the median of "
+            "the second half of the frames, at the level the stones settled at"
+            if budgeted
+            else ""
+        )
         + "): the page's own, per frame "
         f"(median of {args.frames - 2} frames), the frame's GPU work waited for; Blender: seconds per "
         f"frame (median of {args.blender_frames}), the preview's pass graph (view layers and compositor)"
-        + ("" if "eevee" in engines else "; EEVEE not timed in this run (on these CPUs it is the slower "
-           "Blender mode by far: 4-17x Cycles 16 at 640x360)") + ".",
+        + (
+            ""
+            if "eevee" in engines
+            else "; EEVEE not timed in this run (on these CPUs it is the slower "
+            "Blender mode by far: 4-17x Cycles 16 at 640x360)"
+        )
+        + ".",
         "",
         "| jewel | set | size | runtime ms (msaa 0 / 4) | stones one refraction, ms | "
         + (f"under {budget:g} ms: ms (stones) | " if budgeted else "")
@@ -307,14 +368,21 @@ def report(rows, args, gpu, machine: str) -> str:
         "|---|---|---|---:|---:|" + ("---|" if budgeted else "") + "---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {r['size']} | "
-                     f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {_cell(r, 'simple_ms', '.1f')} | "
-                     + (f"{_cell(r, 'budget_ms', '.1f')} ({r.get('budget_stones', '-')}) | " if budgeted else "")
-                     + f"{r['passes']:g} | {_cell(r, 'eevee_s', '.2f')} | {_cell(r, 'cycles_s', '.2f')} | "
-                     f"{r['speedup']:.0f}x |")
+        lines.append(
+            f"| {r['jewel']} | {'held-out' if r['held_out'] else 'dev'} | {r['size']} | "
+            f"{r['runtime0_ms']:.1f} / {r['runtime4_ms']:.1f} | {_cell(r, 'simple_ms', '.1f')} | "
+            + (f"{_cell(r, 'budget_ms', '.1f')} ({r.get('budget_stones', '-')}) | " if budgeted else "")
+            + f"{r['passes']:g} | {_cell(r, 'eevee_s', '.2f')} | {_cell(r, 'cycles_s', '.2f')} | "
+            f"{r['speedup']:.0f}x |"
+        )
     modes = [m for m in ("runtime0", "runtime4", "budget", "eevee", "cycles") if any(f"{m}_psnr" in r for r in rows)]
-    names = {"runtime0": "runtime", "runtime4": "runtime, msaa 4",
-             "budget": f"runtime under {budget:g} ms" if budget else "", "eevee": "EEVEE 16", "cycles": "Cycles 16"}
+    names = {
+        "runtime0": "runtime",
+        "runtime4": "runtime, msaa 4",
+        "budget": f"runtime under {budget:g} ms" if budget else "",
+        "eevee": "EEVEE 16",
+        "cycles": "Cycles 16",
+    }
     lines += [
         "",
         f"Error on the jewel's region of frame 4 at {rows[0]['size'] if rows else ''} against the preview at Cycles "
@@ -339,8 +407,11 @@ def report(rows, args, gpu, machine: str) -> str:
         ]
         for r in rows:
             if "profile" in r:
-                lines.append(f"| {r['jewel']} | {r['size']} | "
-                             + " | ".join(f"{r['profile'].get(g, 0):.1f}" for g in PASS_GROUPS) + " |")
+                lines.append(
+                    f"| {r['jewel']} | {r['size']} | "
+                    + " | ".join(f"{r['profile'].get(g, 0):.1f}" for g in PASS_GROUPS)
+                    + " |"
+                )
     return "\n".join(lines)
 
 
@@ -350,18 +421,23 @@ def side_by_side(shown, ref_samples):
 
     strips = []
     for label, pics, frame, engines in shown:
-        titles = ["runtime (browser)", *(f"Blender {ENGINE[e]} 16" for e in engines),
-                  f"Cycles {ref_samples} (reference)"]
+        titles = [
+            "runtime (browser)",
+            *(f"Blender {ENGINE[e]} 16" for e in engines),
+            f"Cycles {ref_samples} (reference)",
+        ]
         changed = np.abs(pics[-1].astype(np.int16) - frame).max(axis=2) > 8
         ys, xs = np.nonzero(changed)
         y0, y1 = max(ys.min() - 12, 0), min(ys.max() + 12, frame.shape[0])
         x0, x1 = max(xs.min() - 12, 0), min(xs.max() + 12, frame.shape[1])
         tiles = []
         for title, pic in zip(titles, pics):
-            tile = cv2.resize(np.ascontiguousarray(pic[y0:y1, x0:x1, ::-1]), None, fx=3, fy=3,
-                              interpolation=cv2.INTER_NEAREST)
-            cv2.putText(tile, f"{label}: {title}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                        cv2.LINE_AA)
+            tile = cv2.resize(
+                np.ascontiguousarray(pic[y0:y1, x0:x1, ::-1]), None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST
+            )
+            cv2.putText(
+                tile, f"{label}: {title}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+            )
             tiles.append(tile)
         strips.append(np.concatenate(tiles, axis=1))
     width = max(s.shape[1] for s in strips)
@@ -378,8 +454,13 @@ def plot(rows):
     fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5))
     labels = [f"{r['jewel']}\n{r['size']}" for r in rows]
     x = np.arange(len(rows))
-    modes = (("runtime0_ms", "runtime", 1), ("runtime4_ms", "runtime, msaa 4", 1), ("budget_ms", "runtime, budget", 1),
-             ("eevee_s", "Blender EEVEE 16", 1000), ("cycles_s", "Blender Cycles 16", 1000))
+    modes = (
+        ("runtime0_ms", "runtime", 1),
+        ("runtime4_ms", "runtime, msaa 4", 1),
+        ("budget_ms", "runtime, budget", 1),
+        ("eevee_s", "Blender EEVEE 16", 1000),
+        ("cycles_s", "Blender Cycles 16", 1000),
+    )
     modes = [m for m in modes if all(m[0] in r for r in rows)]
     for k, (key, name, scale) in enumerate(modes):
         a.bar(x + (k - (len(modes) - 1) / 2) * 0.16, [r[key] * scale for r in rows], 0.16, label=name)
@@ -389,10 +470,13 @@ def plot(rows):
     a.axhline(100, color="grey", lw=0.8, ls="--")
     a.legend(fontsize=8)
     a.set_title("time per frame (SwiftShader on the CPU / Blender on the CPU)")
-    marks = (("runtime", "runtime0", "runtime0_ms", 1e-3, "o"),
-             ("runtime, msaa 4", "runtime4", "runtime4_ms", 1e-3, "s"),
-             ("runtime, budget", "budget", "budget_ms", 1e-3, "D"),
-             ("EEVEE 16", "eevee", "eevee_s", 1, "^"), ("Cycles 16", "cycles", "cycles_s", 1, "v"))
+    marks = (
+        ("runtime", "runtime0", "runtime0_ms", 1e-3, "o"),
+        ("runtime, msaa 4", "runtime4", "runtime4_ms", 1e-3, "s"),
+        ("runtime, budget", "budget", "budget_ms", 1e-3, "D"),
+        ("EEVEE 16", "eevee", "eevee_s", 1, "^"),
+        ("Cycles 16", "cycles", "cycles_s", 1, "v"),
+    )
     for mode, pm, key_t, scale, marker in marks:
         pts = [(r[key_t] * scale, r[f"{pm}_psnr"]) for r in rows if f"{pm}_psnr" in r and key_t in r]
         if pts:

@@ -50,17 +50,28 @@ from jewel_mirror.turntable import blending, capture, evaluate, pipeline  # noqa
 HELDOUT_ODD = [-83.0, -61.0, -37.0, -13.0, 3.0, 21.0, 45.0, 67.0, 85.0]
 HELDOUT_BETWEEN = [-74.5, -52.5, -29.5, -8.5, 9.5, 30.5, 51.5, 72.5, 88.5]
 HELDOUT = HELDOUT_ODD + HELDOUT_BETWEEN
-RIGS = {"the ring + full turns tilted -60 and 60 deg": [(0.0, 90), (-60.0, 180), (60.0, 180)],
-        "the ring + full turns tilted -60, -30, 30, 60 deg":
-            [(0.0, 90)] + [(t, 180) for t in (-60.0, -30.0, 30.0, 60.0)]}
+RIGS = {
+    "the ring + full turns tilted -60 and 60 deg": [(0.0, 90), (-60.0, 180), (60.0, 180)],
+    "the ring + full turns tilted -60, -30, 30, 60 deg": [(0.0, 90)] + [(t, 180) for t in (-60.0, -30.0, 30.0, 60.0)],
+}
 """Capture rigs for the visual hull bound: (tilt of the second axis, half range of the turn)."""
 TILTED = [(float(a), t) for t in (-60.0, 60.0) for a in range(-180, 180, 8)]
 """The tilted views rendered for the hull with a second axis (full turns at 8 deg)."""
 STEEPNESS = (0.5, 1.0, 2.0, 4.0, 8.0)
 """Bezier steepness values compared (4, the default, included)."""
 SETS = {"odd": set(HELDOUT_ODD), "between": set(HELDOUT_BETWEEN), "all": set(HELDOUT)}
-METHODS = ("naive-nearest", "naive-linear", "naive-bezier", "ours-nearest", "ours-linear", "ours-bezier",
-           "tilted-linear", "warp-linear", "hull-linear", "flow-linear")
+METHODS = (
+    "naive-nearest",
+    "naive-linear",
+    "naive-bezier",
+    "ours-nearest",
+    "ours-linear",
+    "ours-bezier",
+    "tilted-linear",
+    "warp-linear",
+    "hull-linear",
+    "flow-linear",
+)
 """``tilted``: ours with the hull carved with the tilted views too (the ring's images blended)."""
 
 
@@ -71,12 +82,13 @@ def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> Non
         return
     t = time.perf_counter()
     args = ", ".join(f"{k}={v!r}" for k, v in kw.items())
-    code = ("import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
-            f"r.render({os.path.join(os.path.dirname(HERE), 'examples', a.jewel + '.json')!r}, {folder!r}, "
-            f"{step}, {half_range}, {a.size}, {a.samples}, {args}, progress=lambda m: None); "
-            "sys.stdout.flush(); os._exit(0)")
-    subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
+    code = (
+        "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
+        f"r.render({os.path.join(os.path.dirname(HERE), 'examples', a.jewel + '.json')!r}, {folder!r}, "
+        f"{step}, {half_range}, {a.size}, {a.samples}, {args}, progress=lambda m: None); "
+        "sys.stdout.flush(); os._exit(0)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
 
 
@@ -92,8 +104,11 @@ def _noise_floor(a, folder: str, full) -> None:
     for name in ("odd", "between"):
         values = [evaluate.psnr(img, second[ang]) for ang, img, _ in full.heldout if ang in SETS[name]]
         cells.append(f"{name} {np.mean(values):.2f} dB ({min(values):.2f}-{max(values):.2f})")
-    print("\nnoise floor: each held-out view against a render of it with other seeds, full frame: "
-          + ", ".join(cells) + " (a noise-free prediction would score about 3 dB more)")
+    print(
+        "\nnoise floor: each held-out view against a render of it with other seeds, full frame: "
+        + ", ".join(cells)
+        + " (a noise-free prediction would score about 3 dB more)"
+    )
 
 
 def _where_the_iou_goes(cap, tilted, truth) -> None:
@@ -107,25 +122,29 @@ def _where_the_iou_goes(cap, tilted, truth) -> None:
     angles = list(cap.angles) + [t[0] for t in tilted]
     tilts = [0.0] * len(cap.angles) + [t[1] for t in tilted]
     w, h = cap.size
-    seg = silhouettes.segment_all(list(cap.images) + [t[2] for t in tilted], cap.background,
-                                  pipeline.Options().segment)
-    volume = hull.auto_volume(seg[:len(cap.angles)], K, cap.camera, cap.angles)
+    seg = silhouettes.segment_all(list(cap.images) + [t[2] for t in tilted], cap.background, pipeline.Options().segment)
+    volume = hull.auto_volume(seg[: len(cap.angles)], K, cap.camera, cap.angles)
     print("\nwhere the tilted hull's IoU goes (46 + tilted views, 64 voxels, the true rig)")
 
     def rig_at(scale):  # the projections of every view with ``scale`` times the pixels
-        return calibration.projections(calibration.scaled_intrinsics(K, scale), cap.camera,
-                                       angles, tilts)
+        return calibration.projections(calibration.scaled_intrinsics(K, scale), cap.camera, angles, tilts)
 
     steps = [("segmented silhouettes (the pipeline's)", seg, rig_at(1))]
     for scale in (1, 2):
         Ps = rig_at(scale)
-        steps.append((f"true silhouettes, {scale}x the pixels",
-                      [raster.mesh_mask(v, f, P, (h * scale, w * scale)) for P in Ps], Ps))
+        steps.append(
+            (
+                f"true silhouettes, {scale}x the pixels",
+                [raster.mesh_mask(v, f, P, (h * scale, w * scale)) for P in Ps],
+                Ps,
+            )
+        )
     for label, sils, Ps in steps:
         r = hull.reconstruct(sils, Ps, volume, 64)
         print(f"  {label:<44} IoU {evaluate.iou(r.vertices, r.faces, v, f):.3f}")
     rig = [(cap.camera, cap.angles)] + [
-        (cap.camera, [t[0] for t in tilted if t[1] == tilt], tilt) for tilt in sorted({t[1] for t in tilted})]
+        (cap.camera, [t[0] for t in tilted if t[1] == tilt], tilt) for tilt in sorted({t[1] for t in tilted})
+    ]
     vb = evaluate.exact_visual_hull_of_rigs(cap.K, rig, cap.size, v, f)
     print(f"  {'exact visual hull of this rig (the bound)':<44} IoU {evaluate.iou(*vb, v, f):.3f}")
 
@@ -137,8 +156,11 @@ def main(argv=None):
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--out", default=os.path.join(HERE, "out"))
     p.add_argument("--resolutions", default="32,48,64,96,128")
-    p.add_argument("--views-only", action="store_true",
-                   help="held-out views and noise floor only (no tilted capture, hull or plot)")
+    p.add_argument(
+        "--views-only",
+        action="store_true",
+        help="held-out views and noise floor only (no tilted capture, hull or plot)",
+    )
     a = p.parse_args(argv)
     methods = [m for m in METHODS if not (a.views_only and m.startswith("tilted"))]
     # "_n": every shot rendered with its own seed (independent noise, as photographs)
@@ -148,10 +170,14 @@ def main(argv=None):
     truth = np.load(os.path.join(folder, "truth.npz"))
     rows = []
     models = {}
-    print(f"\nheld-out views: odd {HELDOUT_ODD} deg, between {HELDOUT_BETWEEN} deg; {a.jewel}, "
-          f"{a.size} px; PSNR of the full frame, the jewel region (jw) and its highlights (hl)")
-    print(f"{'views':>5} {'method':>14} {'set':>7} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} "
-          f"{'ms/view':>8} {'vs naive':>8}")
+    print(
+        f"\nheld-out views: odd {HELDOUT_ODD} deg, between {HELDOUT_BETWEEN} deg; {a.jewel}, "
+        f"{a.size} px; PSNR of the full frame, the jewel region (jw) and its highlights (hl)"
+    )
+    print(
+        f"{'views':>5} {'method':>14} {'set':>7} {'PSNR':>6} {'PSNRjw':>6} {'PSNRhl':>6} {'SSIM':>6} "
+        f"{'ms/view':>8} {'vs naive':>8}"
+    )
     tilted = None
     if not a.views_only:
         tilted_folder = folder + "_tilted"
@@ -163,8 +189,11 @@ def main(argv=None):
         model = pipeline.reconstruct(cap, pipeline.Options(textures=False))
         models[len(keep)] = model
         # the same warp through the hull carved with the tilted views too (a better hull)
-        model_tilted = None if tilted is None else pipeline.reconstruct(
-            dataclasses.replace(cap, tilted=tilted), pipeline.Options(textures=False))
+        model_tilted = (
+            None
+            if tilted is None
+            else pipeline.reconstruct(dataclasses.replace(cap, tilted=tilted), pipeline.Options(textures=False))
+        )
         for method in methods:
             each = []
             for ang, img, _ in full.heldout:
@@ -179,64 +208,98 @@ def main(argv=None):
                 ms = 1000 * (time.perf_counter() - t)
                 jw = np.abs(img.astype(float) - full.background).max(axis=2) > 20
                 hl = evaluate.highlight_mask(img, full.background)
-                each.append(dict(angle=ang, psnr=evaluate.psnr(out, img), psnr_jewel=evaluate.psnr(out, img, jw),
-                                 psnr_hl=evaluate.psnr(out, img, hl), ssim=evaluate.ssim(out, img), ms=ms))
+                each.append(
+                    dict(
+                        angle=ang,
+                        psnr=evaluate.psnr(out, img),
+                        psnr_jewel=evaluate.psnr(out, img, jw),
+                        psnr_hl=evaluate.psnr(out, img, hl),
+                        ssim=evaluate.ssim(out, img),
+                        ms=ms,
+                    )
+                )
             for name, angles in SETS.items():
                 sel = [e for e in each if e["angle"] in angles]
-                r = dict(views=len(keep), method=method, set=name,
-                         **{k: float(np.mean([e[k] for e in sel])) for k in ("psnr", "psnr_jewel", "psnr_hl", "ssim")},
-                         ms=float(np.median([e["ms"] for e in sel])), psnr_hl_each=[e["psnr_hl"] for e in sel],
-                         psnr_each=[e["psnr"] for e in sel])
+                r = dict(
+                    views=len(keep),
+                    method=method,
+                    set=name,
+                    **{k: float(np.mean([e[k] for e in sel])) for k in ("psnr", "psnr_jewel", "psnr_hl", "ssim")},
+                    ms=float(np.median([e["ms"] for e in sel])),
+                    psnr_hl_each=[e["psnr_hl"] for e in sel],
+                    psnr_each=[e["psnr"] for e in sel],
+                )
                 rows.append(r)
-                ref = next((q for q in rows if q["views"] == r["views"] and q["set"] == name
-                            and q["method"] == "naive-" + mode), r)
-                print(f"{r['views']:>5} {method:>14} {name:>7} {r['psnr']:6.2f} {r['psnr_jewel']:6.2f} "
-                      f"{r['psnr_hl']:6.2f} {r['ssim']:6.3f} {r['ms']:8.1f} {r['psnr'] - ref['psnr']:+8.2f}")
+                ref = next(
+                    (
+                        q
+                        for q in rows
+                        if q["views"] == r["views"] and q["set"] == name and q["method"] == "naive-" + mode
+                    ),
+                    r,
+                )
+                print(
+                    f"{r['views']:>5} {method:>14} {name:>7} {r['psnr']:6.2f} {r['psnr_jewel']:6.2f} "
+                    f"{r['psnr_hl']:6.2f} {r['ssim']:6.3f} {r['ms']:8.1f} {r['psnr'] - ref['psnr']:+8.2f}"
+                )
     _noise_floor(a, folder, full)
     print("\nBezier vs linear on highlights (dB per held-out view, + = Bezier better):")
     for v in (91, 46, 23, 12):
         for how in ("ours", "naive"):
             for name in ("odd", "between"):
-                lin = next(r for r in rows if r["views"] == v and r["set"] == name
-                           and r["method"] == how + "-linear")["psnr_hl_each"]
-                bez = next(r for r in rows if r["views"] == v and r["set"] == name
-                           and r["method"] == how + "-bezier")["psnr_hl_each"]
+                lin = next(r for r in rows if r["views"] == v and r["set"] == name and r["method"] == how + "-linear")[
+                    "psnr_hl_each"
+                ]
+                bez = next(r for r in rows if r["views"] == v and r["set"] == name and r["method"] == how + "-bezier")[
+                    "psnr_hl_each"
+                ]
                 d = np.array(bez) - np.array(lin)
-                print(f"  {v:>3} views {how:>5} {name:>7}: mean {d.mean():+.3f}, min {d.min():+.3f}: "
-                      + " ".join(f"{x:+.2f}" for x in d))
-    print("\nBezier steepness (ours, every held-out view): highlight PSNR minus the linear blend's, "
-          "mean / worst view")
+                print(
+                    f"  {v:>3} views {how:>5} {name:>7}: mean {d.mean():+.3f}, min {d.min():+.3f}: "
+                    + " ".join(f"{x:+.2f}" for x in d)
+                )
+    print(
+        "\nBezier steepness (ours, every held-out view): highlight PSNR minus the linear blend's, " "mean / worst view"
+    )
     print(f"{'steepness':>9} " + " ".join(f"{str(v) + ' views':>16}" for v in models))
     highlights = [evaluate.highlight_mask(img, full.background) for _, img, _ in full.heldout]
     for steep in STEEPNESS:
         cells = []
         for v, model in models.items():
             # the linear blend's, per held-out view in order, from the table above
-            lin = next(r for r in rows if r["views"] == v and r["set"] == "all"
-                       and r["method"] == "ours-linear")["psnr_hl_each"]
-            d = [evaluate.psnr(blending.render_view(model, ang, "bezier", steepness=steep), img, hl) - ref
-                 for (ang, img, _), hl, ref in zip(full.heldout, highlights, lin)]
+            lin = next(r for r in rows if r["views"] == v and r["set"] == "all" and r["method"] == "ours-linear")[
+                "psnr_hl_each"
+            ]
+            d = [
+                evaluate.psnr(blending.render_view(model, ang, "bezier", steepness=steep), img, hl) - ref
+                for (ang, img, _), hl, ref in zip(full.heldout, highlights, lin)
+            ]
             cells.append(f"{np.mean(d):+7.3f} / {np.min(d):+6.3f}")
         print(f"{steep:>9g} " + " ".join(f"{c:>16}" for c in cells))
     if a.views_only:
         return 0
     cap = capture.subset(full, np.arange(0, len(full.angles), 2))
-    exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, truth["vertices"],
-                                       truth["faces"])
-    print(f"\nexact visual hull of the true mesh (46 views): IoU with the true mesh "
-          f"{evaluate.iou(exact[0], exact[1], truth['vertices'], truth['faces']):.3f} (the bound)")
+    exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, truth["vertices"], truth["faces"])
+    print(
+        f"\nexact visual hull of the true mesh (46 views): IoU with the true mesh "
+        f"{evaluate.iou(exact[0], exact[1], truth['vertices'], truth['faces']):.3f} (the bound)"
+    )
     print("the same bound for richer rigs (a second rotation axis: the jewel tilted; 4 deg steps):")
     for label, rigs in RIGS.items():
-        rr = [(cap.camera, cap.angles if span == 90 else np.arange(-180.0, 180.0, 4.0), tilt)
-              for tilt, span in rigs]
+        rr = [(cap.camera, cap.angles if span == 90 else np.arange(-180.0, 180.0, 4.0), tilt) for tilt, span in rigs]
         vb = evaluate.exact_visual_hull_of_rigs(cap.K, rr, cap.size, truth["vertices"], truth["faces"])
         print(f"  {label:<44} IoU {evaluate.iou(*vb, truth['vertices'], truth['faces']):.3f}")
     print("visual hull vs the true mesh (46 views)")
-    print(f"{'res':>4} {'carving':>9} {'voxel mm':>8} {'IoU':>6} {'IoU exVH':>8} {'Chamfer mm':>10} {'time s':>7} "
-          f"{'cover':>6}")
+    print(
+        f"{'res':>4} {'carving':>9} {'voxel mm':>8} {'IoU':>6} {'IoU exVH':>8} {'Chamfer mm':>10} {'time s':>7} "
+        f"{'cover':>6}"
+    )
     hull_rows = []
-    for carving, resolutions in (("subpixel", [int(x) for x in a.resolutions.split(",")]),
-                                 ("footprint", [64, 128]), ("centre", [64, 128])):
+    for carving, resolutions in (
+        ("subpixel", [int(x) for x in a.resolutions.split(",")]),
+        ("footprint", [64, 128]),
+        ("centre", [64, 128]),
+    ):
         for res in resolutions:
             t = time.perf_counter()
             model = pipeline.reconstruct(cap, pipeline.Options(resolution=res, textures=False, carving=carving))
@@ -247,13 +310,16 @@ def main(argv=None):
             h = float(np.max(model.volume["size"])) / res
             if carving == "subpixel":
                 hull_rows.append((res, h, i, c, dt, ix))
-            print(f"{res:>4} {carving:>9} {h:8.3f} {i:6.3f} {ix:8.3f} {c:10.3f} {dt:7.2f} {model.coverage.min():6.3f}"
-                  + ("  (not covering)" if carving == "centre" else ""))
+            print(
+                f"{res:>4} {carving:>9} {h:8.3f} {i:6.3f} {ix:8.3f} {c:10.3f} {dt:7.2f} {model.coverage.min():6.3f}"
+                + ("  (not covering)" if carving == "centre" else "")
+            )
     print(f"\nthe 46 views + {len(tilted)} tilted views (full turns at 8 deg, tilts -60 and 60 deg)")
     for res in (64, 128):
         t = time.perf_counter()
-        model = pipeline.reconstruct(dataclasses.replace(cap, tilted=tilted),
-                                     pipeline.Options(resolution=res, textures=False))
+        model = pipeline.reconstruct(
+            dataclasses.replace(cap, tilted=tilted), pipeline.Options(resolution=res, textures=False)
+        )
         dt = time.perf_counter() - t
         i = evaluate.iou(model.vertices, model.faces, truth["vertices"], truth["faces"])
         c = evaluate.chamfer(model.vertices, model.faces, truth["vertices"], truth["faces"])
@@ -285,8 +351,9 @@ def main(argv=None):
         ax[2].set_ylabel("IoU")
         ax2.set_ylabel("Chamfer (mm)")
         fig.tight_layout()
-        path = os.path.join(a.out, "bench_turntable.png" if a.jewel == "crystal_brooch"
-                            else f"bench_turntable_{a.jewel}.png")
+        path = os.path.join(
+            a.out, "bench_turntable.png" if a.jewel == "crystal_brooch" else f"bench_turntable_{a.jewel}.png"
+        )
         fig.savefig(path, dpi=90)
         print(f"\nplot: {path}")
     except ImportError:

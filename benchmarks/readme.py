@@ -41,14 +41,18 @@ def machine() -> str:
     except OSError:
         pass
     try:
-        gpu = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
-                             capture_output=True, text=True, timeout=10).stdout.strip()
+        gpu = subprocess.run(
+            ["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True, text=True, timeout=10
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         gpu = ""
     # other work on the machine slows a run down: its load (runnable processes, 1-minute mean)
     load = f"load {os.getloadavg()[0]:.1f} at the end of the run" if hasattr(os, "getloadavg") else ""
-    return "; ".join(x for x in (cpu, gpu or "no GPU", f"{platform.system()} {platform.release()}",
-                                 date.today().isoformat(), load) if x)
+    return "; ".join(
+        x
+        for x in (cpu, gpu or "no GPU", f"{platform.system()} {platform.release()}", date.today().isoformat(), load)
+        if x
+    )
 
 
 def write_section(key: str, body: str) -> Path:
@@ -75,7 +79,7 @@ def section(key: str, text: str | None = None) -> str | None:
     start, end = f"<!-- {key}:start -->", f"<!-- {key}:end -->"
     if start not in text or end not in text:
         return None
-    return text[text.index(start) + len(start):text.index(end)].strip()
+    return text[text.index(start) + len(start) : text.index(end)].strip()
 
 
 def results_path(key: str) -> Path:
@@ -113,8 +117,11 @@ def publish(key: str, results: dict, render) -> str:
 def parse_args(parser, argv, key: str, render):
     """The script's arguments, with ``--report-only`` added: given it, section ``key`` is
     written again from the saved results and the script exits with that status."""
-    parser.add_argument("--report-only", action="store_true",
-                        help="write the README section again from the saved results, measuring nothing")
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="write the README section again from the saved results, measuring nothing",
+    )
     args = parser.parse_args(argv)
     if args.report_only:
         raise SystemExit(report_only(key, render))

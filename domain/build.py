@@ -101,8 +101,7 @@ def stone_for(part: PartConfig, where: str, cache: BuildCache | None = None):
     width = s["width"]
     if s["size_by"] == "carat":
         density = catalogue.stone(s["gem"]).density
-        width = cuts.width_for_carat(s["cut"], s["carat"], density, part.proportions,
-                                     field=f"{where}.stone")
+        width = cuts.width_for_carat(s["cut"], s["carat"], density, part.proportions, field=f"{where}.stone")
     key = (s["cut"], round(width, 9), tuple(sorted(part.proportions.items())))
     if cache is not None and key in cache.stones:
         return cache.stones[key]
@@ -119,8 +118,9 @@ def seat_of(stone):
     return Seat(stone.outline, stone.girdle_top, stone.girdle_bottom, stone.table_z, stone.culet_z)
 
 
-def _part_geometry(cfg: JewelConfig, part: PartConfig, where: str, stones: dict, geometry: dict,
-                   cache: BuildCache) -> Geometry:
+def _part_geometry(
+    cfg: JewelConfig, part: PartConfig, where: str, stones: dict, geometry: dict, cache: BuildCache
+) -> Geometry:
     """Geometry of one part in its own frame (parents' geometry already built)."""
     if part.kind == "stone":
         stone = stones[part.id]
@@ -152,8 +152,7 @@ def _stone_key(part: PartConfig, where: str, cache: BuildCache) -> tuple:
     return (stone.cut, round(stone.width, 9), tuple(sorted(part.proportions.items())))
 
 
-def _signature(cfg: JewelConfig, p: PartConfig, where: str, cache: BuildCache,
-               signatures: dict[str, str]) -> str:
+def _signature(cfg: JewelConfig, p: PartConfig, where: str, cache: BuildCache, signatures: dict[str, str]) -> str:
     """Everything the geometry of ``p`` is made from (placement excluded)."""
     kind = KINDS[p.kind]
     inputs: list = [p.kind, sorted(p.params.items())]
@@ -206,8 +205,7 @@ def build(cfg: JewelConfig, cache: BuildCache | None = None, progress=None) -> B
             anchors = {"origin": np.eye(4), "default": np.eye(4), **geometry[parent_id].anchors}
             name = p.at or (KINDS[p.kind].attach if p.parent is not None else "origin")
             if name not in anchors:
-                raise JewelError(f"{where[p.id]}.at", p.at,
-                                 "an anchor of the parent: " + ", ".join(sorted(anchors)))
+                raise JewelError(f"{where[p.id]}.at", p.at, "an anchor of the parent: " + ", ".join(sorted(anchors)))
             base = matrices[parent_id] @ anchors[name]
         local = translation(p.location) @ euler_matrix(p.rotation)
         if p.parent is not None and KINDS[p.kind].holds:
@@ -218,17 +216,43 @@ def build(cfg: JewelConfig, cache: BuildCache | None = None, progress=None) -> B
             local = local @ translation((0.0, 0.0, -float(geo.stone.culet_z)))
         matrices[p.id] = base @ local
         if p.kind == "stone":
-            built.append(BuiltPart(p.id, p.id, p.kind, "stone", p.stone["gem"], geo.mesh,
-                                   matrices[p.id], parent_id, stone=geo.stone,
-                                   setting=holder.get(p.id)))
+            built.append(
+                BuiltPart(
+                    p.id,
+                    p.id,
+                    p.kind,
+                    "stone",
+                    p.stone["gem"],
+                    geo.mesh,
+                    matrices[p.id],
+                    parent_id,
+                    stone=geo.stone,
+                    setting=holder.get(p.id),
+                )
+            )
             continue
         role = KINDS[p.kind].role
-        built.append(BuiltPart(p.id, p.id, p.kind, role, cfg.metal_of(p), geo.mesh,
-                               matrices[p.id], parent_id, anchors=geo.anchors))
+        built.append(
+            BuiltPart(
+                p.id, p.id, p.kind, role, cfg.metal_of(p), geo.mesh, matrices[p.id], parent_id, anchors=geo.anchors
+            )
+        )
         if geo.placements is not None:
-            built.append(BuiltPart(f"{p.id}.stones", p.id, "stone", "stone", p.stone["gem"],
-                                   geo.stone.mesh, matrices[p.id], p.id, instances=geo.placements,
-                                   stone=geo.stone, setting=p.id))
+            built.append(
+                BuiltPart(
+                    f"{p.id}.stones",
+                    p.id,
+                    "stone",
+                    "stone",
+                    p.stone["gem"],
+                    geo.stone.mesh,
+                    matrices[p.id],
+                    p.id,
+                    instances=geo.placements,
+                    stone=geo.stone,
+                    setting=p.id,
+                )
+            )
     if progress:
         progress(len(order), len(order), "done")
     return BuiltJewel(cfg, built, float(cfg.options.get("min_gap", 0.1)), rebuilt)

@@ -57,12 +57,21 @@ def stone_params(cut: str | None = None) -> dict[str, Param]:
 
     return {
         "cut": Param("cut", "round", choices=tuple(cuts.CUT_NAMES), description="cut of the stone"),
-        "gem": Param("gem", "diamond", choices=tuple(sorted(catalogue.stones())),
-                     description="stone material from the stone catalogue"),
-        "size_by": Param("size_by", "width", choices=("width", "carat"),
-                         description="size the stone by its width or by a target carat weight"),
-        "width": Param("width", 6.5, 0.5, 30.0, "mm",
-                       "girdle width (diameter of a round stone; length = width x ratio)"),
+        "gem": Param(
+            "gem",
+            "diamond",
+            choices=tuple(sorted(catalogue.stones())),
+            description="stone material from the stone catalogue",
+        ),
+        "size_by": Param(
+            "size_by",
+            "width",
+            choices=("width", "carat"),
+            description="size the stone by its width or by a target carat weight",
+        ),
+        "width": Param(
+            "width", 6.5, 0.5, 30.0, "mm", "girdle width (diameter of a round stone; length = width x ratio)"
+        ),
         "carat": Param("carat", 1.0, 0.001, 500.0, "ct", "target carat weight when size_by is carat"),
     }
 
@@ -121,10 +130,22 @@ class JewelConfig:
 
 
 # --- reading ------------------------------------------------------------------------------
-_TOP_FIELDS = {"$schema", "format", "version", "name", "metal", "description", "parts", "options",
-               "sweep"}
-_PART_FIELDS = {"id", "kind", "parent", "at", "location", "rotation", "metal", "holds", "stone",
-                "proportions", "params", "ring_size", "label"}
+_TOP_FIELDS = {"$schema", "format", "version", "name", "metal", "description", "parts", "options", "sweep"}
+_PART_FIELDS = {
+    "id",
+    "kind",
+    "parent",
+    "at",
+    "location",
+    "rotation",
+    "metal",
+    "holds",
+    "stone",
+    "proportions",
+    "params",
+    "ring_size",
+    "label",
+}
 
 
 def parse(data: Any, file: str | None = None) -> JewelConfig:
@@ -141,8 +162,7 @@ def check_fields(raw: Any, allowed: set[str], where: str, what: str, fields: str
         raise JewelError(where, raw, what)
     unknown = sorted(set(raw) - allowed)
     if unknown:
-        raise JewelError(f"{where}.{unknown[0]}", raw[unknown[0]],
-                         f"one of the {fields} " + ", ".join(sorted(allowed)))
+        raise JewelError(f"{where}.{unknown[0]}", raw[unknown[0]], f"one of the {fields} " + ", ".join(sorted(allowed)))
 
 
 def _require(obj: dict, key: str, field_name: str, expected: str):
@@ -218,8 +238,7 @@ def _parse_part(raw: Any, where: str) -> PartConfig:
     if has_stone:
         part.stone = validate_params(raw.get("stone"), stone_params(), f"{where}.stone")
         cut = part.stone["cut"]
-        part.proportions = validate_params(raw.get("proportions"), cuts.cut_params(cut),
-                                           f"{where}.proportions")
+        part.proportions = validate_params(raw.get("proportions"), cuts.cut_params(cut), f"{where}.proportions")
     else:
         for key in ("stone", "proportions"):
             if key in raw:
@@ -234,8 +253,11 @@ def _parse_part(raw: Any, where: str) -> PartConfig:
             raise JewelError(f"{where}.ring_size", raw["ring_size"], "no ring_size on a " + kind)
         part.ring_size, diameter = _ring_size(raw["ring_size"], f"{where}.ring_size")
         if isinstance(params, dict) and "inner_diameter" in params:
-            raise JewelError(f"{where}.params.inner_diameter", params["inner_diameter"],
-                             "no inner_diameter when ring_size is given (one size, not two)")
+            raise JewelError(
+                f"{where}.params.inner_diameter",
+                params["inner_diameter"],
+                "no inner_diameter when ring_size is given (one size, not two)",
+            )
         params = {**(params or {}), "inner_diameter": diameter}
     if kind != "stone":
         part.params = validate_params(params, kind_params(kind), f"{where}.params")
@@ -248,8 +270,7 @@ def _ring_size(raw: Any, where: str) -> tuple[dict, float]:
     from . import ringsize
 
     if not isinstance(raw, dict) or set(raw) != {"system", "size"}:
-        raise JewelError(where, raw, 'an object {"system": ..., "size": ...}, e.g. '
-                                     '{"system": "us", "size": 6.5}')
+        raise JewelError(where, raw, 'an object {"system": ..., "size": ...}, e.g. ' '{"system": "us", "size": 6.5}')
     try:
         system = ringsize.resolve_system(raw["system"])
         return {"system": system, "size": raw["size"]}, ringsize.inner_diameter(system, raw["size"])
@@ -277,20 +298,24 @@ def _check_references(cfg: JewelConfig) -> None:
     for i, p in enumerate(cfg.parts):
         allowed = KINDS[p.kind].parent_kinds
         if allowed and (p.parent is None or cfg.parts[ids[p.parent]].kind not in allowed):
-            raise JewelError(f"parts[{i}].parent", p.parent,
-                             f"the id of a {' or '.join(allowed)} part (a {p.kind} needs one)")
+            raise JewelError(
+                f"parts[{i}].parent", p.parent, f"the id of a {' or '.join(allowed)} part (a {p.kind} needs one)"
+            )
     holders: dict[str, str] = {}
     for i, p in enumerate(cfg.parts):
         if p.holds is not None:
             if p.holds in holders:
-                raise JewelError(f"parts[{i}].holds", p.holds,
-                                 f"a stone no other setting holds ({holders[p.holds]} does)")
+                raise JewelError(
+                    f"parts[{i}].holds", p.holds, f"a stone no other setting holds ({holders[p.holds]} does)"
+                )
             holders[p.holds] = p.id
     for i, p in enumerate(cfg.parts):
         if p.id in holders and p.parent not in (None, holders[p.id]):
-            raise JewelError(f"parts[{i}].parent", p.parent,
-                             f"no parent, or its setting {holders[p.id]!r}: a held stone sits in "
-                             "its setting")
+            raise JewelError(
+                f"parts[{i}].parent",
+                p.parent,
+                f"no parent, or its setting {holders[p.id]!r}: a held stone sits in " "its setting",
+            )
     for i, p in enumerate(cfg.parts):  # parent chains end at a root
         seen, q = {p.id}, p
         while q.parent is not None:
@@ -312,8 +337,7 @@ def read_text(text: str, suffix: str, file: str | None = None) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
-        raise JewelError("(syntax)", f"line {err.lineno} column {err.colno}",
-                         f"valid JSON ({err.msg})", file) from None
+        raise JewelError("(syntax)", f"line {err.lineno} column {err.colno}", f"valid JSON ({err.msg})", file) from None
 
 
 def load(path: str | os.PathLike) -> JewelConfig:
@@ -351,8 +375,7 @@ def to_dict(cfg: JewelConfig) -> dict[str, Any]:
         if p.ring_size is not None:
             d["ring_size"] = dict(p.ring_size)
         if p.params:
-            d["params"] = {k: v for k, v in p.params.items()
-                           if not (p.ring_size is not None and k == "inner_diameter")}
+            d["params"] = {k: v for k, v in p.params.items() if not (p.ring_size is not None and k == "inner_diameter")}
         parts.append(d)
     out: dict[str, Any] = {"format": FORMAT, "version": VERSION, "name": cfg.name, "metal": cfg.metal}
     if cfg.description:
@@ -404,8 +427,11 @@ def save(cfg: JewelConfig, path: str | os.PathLike) -> None:
 
 # --- schema -------------------------------------------------------------------------------
 def _params_schema(params: dict[str, Param]) -> dict:
-    return {"type": "object", "additionalProperties": False,
-            "properties": {name: p.json_schema() for name, p in params.items()}}
+    return {
+        "type": "object",
+        "additionalProperties": False,
+        "properties": {name: p.json_schema() for name, p in params.items()},
+    }
 
 
 def _axis_schema(metals: list[str]) -> dict:
@@ -413,17 +439,30 @@ def _axis_schema(metals: list[str]) -> dict:
     from . import catalogue, cuts
 
     def axis(kind: str, values: dict, part: str, **more) -> dict:
-        props = {"axis": {"const": kind}, "part": {"type": "string", "pattern": ID_PATTERN,
-                                                   "description": part},
-                 "values": {"type": "array", "minItems": 1, "items": values}, **more}
-        changes = ("materials: the products differing in it are variants of one file"
-                   if kind in ("metal", "gem") else "geometry: each value a file of its own")
-        return {"if": {"properties": {"axis": {"const": kind}}, "required": ["axis"]},
-                "then": {"description": changes, "properties": props,
-                         "required": ["axis", "values"] + ([] if kind == "metal" else ["part"])}}
+        props = {
+            "axis": {"const": kind},
+            "part": {"type": "string", "pattern": ID_PATTERN, "description": part},
+            "values": {"type": "array", "minItems": 1, "items": values},
+            **more,
+        }
+        changes = (
+            "materials: the products differing in it are variants of one file"
+            if kind in ("metal", "gem")
+            else "geometry: each value a file of its own"
+        )
+        return {
+            "if": {"properties": {"axis": {"const": kind}}, "required": ["axis"]},
+            "then": {
+                "description": changes,
+                "properties": props,
+                "required": ["axis", "values"] + ([] if kind == "metal" else ["part"]),
+            },
+        }
 
     return {
-        "type": "object", "additionalProperties": False, "required": ["axis", "values"],
+        "type": "object",
+        "additionalProperties": False,
+        "required": ["axis", "values"],
         "properties": {
             "axis": {"enum": ["metal", "gem", "size", "cut", "ring_size"]},
             "part": {"type": "string", "pattern": ID_PATTERN, "description": "the part it changes"},
@@ -431,11 +470,11 @@ def _axis_schema(metals: list[str]) -> dict:
             "system": {"type": "string", "description": "ring_size: the sizes' system"},
         },
         "allOf": [
-            axis("metal", {"enum": metals}, "a metal part (default: every part wearing the jewel's metal)",
-                 system=False),
+            axis(
+                "metal", {"enum": metals}, "a metal part (default: every part wearing the jewel's metal)", system=False
+            ),
             axis("gem", {"enum": sorted(catalogue.stones())}, "a part with a stone", system=False),
-            axis("size", {"type": "number"}, "a part with a stone: its size_by unit (carat or mm)",
-                 system=False),
+            axis("size", {"type": "number"}, "a part with a stone: its size_by unit (carat or mm)", system=False),
             axis("cut", {"enum": list(cuts.CUT_NAMES)}, "a part with a stone", system=False),
             axis("ring_size", {"type": ["number", "string"]}, "a shank"),
         ],
@@ -456,17 +495,21 @@ def json_schema() -> dict:
         "kind": {"enum": list(ROLE_OF_KIND)},
         "parent": ref | {"description": "id of the part this one is attached to"},
         "at": {"type": "string", "description": "anchor of the parent to attach to"},
-        "location": loc, "rotation": rot,
+        "location": loc,
+        "rotation": rot,
         "metal": {"enum": metals},
         "holds": ref | {"description": "id of the stone this setting holds"},
         "stone": _params_schema(stone_params()),
         "proportions": {"type": "object"},
         "params": {"type": "object"},
         "label": {"type": "string"},
-        "ring_size": {"type": "object", "additionalProperties": False, "required": ["system", "size"],
-                      "properties": {"system": {"type": "string"},
-                                     "size": {"type": ["number", "string"]}},
-                      "description": "ring size in a national system (iso, us, uk, swiss, jp, hk)"},
+        "ring_size": {
+            "type": "object",
+            "additionalProperties": False,
+            "required": ["system", "size"],
+            "properties": {"system": {"type": "string"}, "size": {"type": ["number", "string"]}},
+            "description": "ring size in a national system (iso, us, uk, swiss, jp, hk)",
+        },
     }
     rules: list[dict] = []
     for kind in ROLE_OF_KIND:
@@ -489,21 +532,27 @@ def json_schema() -> dict:
             then["properties"]["holds"] = False
         rules.append({"if": {"properties": {"kind": {"const": kind}}, "required": ["kind"]}, "then": then})
     for cut in cuts.CUT_NAMES:
-        rules.append({
-            "if": {"properties": {"stone": {"properties": {"cut": {"const": cut}}, "required": ["cut"]}},
-                   "required": ["stone"]},
-            "then": {"properties": {"proportions": _params_schema(cuts.cut_params(cut))}},
-        })
-    rules.append({  # a stone without an explicit cut is a round
-        "if": {"properties": {"stone": {"not": {"required": ["cut"]}}}, "required": ["stone"]},
-        "then": {"properties": {"proportions": _params_schema(cuts.cut_params("round"))}},
-    })
+        rules.append(
+            {
+                "if": {
+                    "properties": {"stone": {"properties": {"cut": {"const": cut}}, "required": ["cut"]}},
+                    "required": ["stone"],
+                },
+                "then": {"properties": {"proportions": _params_schema(cuts.cut_params(cut))}},
+            }
+        )
+    rules.append(
+        {  # a stone without an explicit cut is a round
+            "if": {"properties": {"stone": {"not": {"required": ["cut"]}}}, "required": ["stone"]},
+            "then": {"properties": {"proportions": _params_schema(cuts.cut_params("round"))}},
+        }
+    )
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": SCHEMA_ID,
         "title": "Jewel Mirror jewel",
         "description": "A configurable jewel: a tree of parts (stones, settings, mounts) with "
-                       "their materials and parameters. Lengths in millimetres, angles in degrees.",
+        "their materials and parameters. Lengths in millimetres, angles in degrees.",
         "type": "object",
         "additionalProperties": False,
         "required": ["format", "version", "name", "metal", "parts"],
@@ -516,14 +565,23 @@ def json_schema() -> dict:
             "description": {"type": "string"},
             "options": {"type": "object"},
             "parts": {"type": "array", "minItems": 1, "items": {"$ref": "#/$defs/part"}},
-            "sweep": {"type": "array", "items": {"$ref": "#/$defs/axis"},
-                      "description": "configurator axes: every combination of their values is "
-                                     "one product of the batch export (docs/batch.md)"},
+            "sweep": {
+                "type": "array",
+                "items": {"$ref": "#/$defs/axis"},
+                "description": "configurator axes: every combination of their values is "
+                "one product of the batch export (docs/batch.md)",
+            },
         },
-        "$defs": {"axis": _axis_schema(metals), "part": {
-            "type": "object", "additionalProperties": False, "required": ["id", "kind"],
-            "properties": part_props, "allOf": rules,
-        }},
+        "$defs": {
+            "axis": _axis_schema(metals),
+            "part": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": ["id", "kind"],
+                "properties": part_props,
+                "allOf": rules,
+            },
+        },
     }
 
 

@@ -100,21 +100,32 @@ def _p(name, default, lo, hi, unit, text):
     return Param(name, float(default), float(lo), float(hi), unit, text)
 
 
-def _brilliant_params(table=0.56, crown=34.5, pavilion=40.8, girdle=0.03, star=0.5,
-                      lower=0.77, culet=0.0):
+def _brilliant_params(table=0.56, crown=34.5, pavilion=40.8, girdle=0.03, star=0.5, lower=0.77, culet=0.0):
     return [
         _p("table", table, 0.20, 0.85, "fraction", "table size across its corners / width"),
         _p("crown_angle", crown, 10.0, 55.0, "deg", "bezel angle, measured across the width"),
         _p("pavilion_angle", pavilion, 30.0, 60.0, "deg", "main angle, measured across the width"),
         _p("girdle", girdle, 0.0, 0.15, "fraction", "girdle thickness at the mains / width"),
-        _p("star", star, 0.10, 0.90, "fraction",
-           "star length (GIA): how far the star points reach from the table edge toward the "
-           "girdle, as a fraction of that distance along the horizontal projection of the "
-           "bezel-bezel edge"),
-        _p("lower_half", lower, 0.30, 0.95, "fraction",
-           "lower-half length (GIA): how far the lower girdle facets reach from the girdle "
-           "toward the culet, as a fraction of that distance along the horizontal projection "
-           "of the main-main edge (a ray from the culet point)"),
+        _p(
+            "star",
+            star,
+            0.10,
+            0.90,
+            "fraction",
+            "star length (GIA): how far the star points reach from the table edge toward the "
+            "girdle, as a fraction of that distance along the horizontal projection of the "
+            "bezel-bezel edge",
+        ),
+        _p(
+            "lower_half",
+            lower,
+            0.30,
+            0.95,
+            "fraction",
+            "lower-half length (GIA): how far the lower girdle facets reach from the girdle "
+            "toward the culet, as a fraction of that distance along the horizontal projection "
+            "of the main-main edge (a ray from the culet point)",
+        ),
         _p("culet", culet, 0.0, 0.10, "fraction", "culet size / width (0 = pointed)"),
     ]
 
@@ -138,60 +149,108 @@ def _ratio(default, lo, hi):
 # name -> (family, outline, mains or rows, parameter list)
 _SPECS: dict[str, tuple[str, dict, list[Param]]] = {
     "round": ("brilliant", {"outline": "round", "mains": 8}, _brilliant_params()),
-    "oval": ("brilliant", {"outline": "oval", "mains": 8},
-             _brilliant_params(table=0.58, crown=34.0, pavilion=41.0) + [_ratio(1.35, 1.0, 2.5)]),
-    "cushion": ("brilliant", {"outline": "cushion", "mains": 8},
-                _brilliant_params(table=0.60, crown=34.0, pavilion=41.0)
-                + [_ratio(1.0, 1.0, 1.5),
-                   _p("squareness", 3.0, 2.2, 6.0, "", "superellipse exponent of the outline")]),
-    "pear": ("brilliant", {"outline": "pear", "mains": 8},
-             _brilliant_params(table=0.58, crown=34.0, pavilion=41.0) + [_ratio(1.6, 1.2, 2.5)]),
-    "marquise": ("brilliant", {"outline": "marquise", "mains": 8},
-                 _brilliant_params(table=0.58, crown=34.0, pavilion=41.0)
-                 + [_ratio(2.0, 1.4, 3.0)]),
-    "heart": ("brilliant", {"outline": "heart", "mains": 8},
-              _brilliant_params(table=0.58, crown=34.0, pavilion=41.0)
-              + [_ratio(1.0, 0.85, 1.25),
-                 _p("cleft_depth", 0.15, 0.05, 0.30, "fraction", "cleft depth / length"),
-                 _p("cleft_angle", 110.0, 70.0, 150.0, "deg", "opening angle of the cleft")]),
-    "princess": ("brilliant", {"outline": "princess", "mains": 8},
-                 _brilliant_params(table=0.68, crown=34.0, pavilion=41.0)
-                 + [_p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")]),
-    "radiant": ("brilliant", {"outline": "radiant", "mains": 8,
-                              "tiers": ((0, 1, 2, 3, 4, 5, 6, 7), (1, 3, 5, 7))},
-                # a small culet by default: 70 facets, the trade count (69 when pointed)
-                _brilliant_params(table=0.64, crown=34.0, pavilion=41.0, culet=0.01)
-                + [_ratio(1.2, 1.0, 2.0),
-                   _p("corner", 0.15, 0.04, 0.30, "fraction", "corner cut leg / width"),
-                   _p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")]),
-    "flanders": ("brilliant", {"outline": "flanders", "mains": 8, "tiers": ((1, 3, 5, 7),)},
-                 _brilliant_params(table=0.62, crown=34.0, pavilion=41.0)
-                 + [_p("corner", 0.20, 0.04, 0.30, "fraction", "corner cut leg / width"),
-                    _p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")]),
-    "trillion": ("brilliant", {"outline": "triangle", "mains": 6},
-                 _brilliant_params(table=0.60, crown=34.0, pavilion=42.0)
-                 + [_p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")]),
-    "trilliant": ("brilliant", {"outline": "triangle", "mains": 6},
-                  _brilliant_params(table=0.60, crown=34.0, pavilion=42.0)
-                  + [_p("bulge", 0.06, 0.005, 0.2, "fraction", "side bow: sagitta / side")]),
-    "baguette": ("step", {"outline": "rectangle", "crown_rows": 1, "pavilion_rows": 1},
-                 _step_params(0.70, 40.0, 5.0, 45.0, 10.0, culet=0.04)
-                 + [_ratio(2.5, 1.5, 5.0)]),
-    "square": ("step", {"outline": "rectangle", "crown_rows": 2, "pavilion_rows": 3},
-               _step_params(0.64, 42.0, 10.0, 55.0, 8.0)),
-    "emerald": ("step", {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 4},
-                _step_params(0.62, 50.0, 8.0, 56.0, 5.0)
-                + [_ratio(1.4, 1.0, 2.5),
-                   _p("corner", 0.14, 0.03, 0.40, "fraction", "corner cut leg / width")]),
-    "asscher": ("step", {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 4},
-                _step_params(0.60, 50.0, 8.0, 56.0, 5.0, culet=0.02)
-                + [_p("corner", 0.25, 0.03, 0.40, "fraction", "corner cut leg / width")]),
-    "octagon": ("step", {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 3},
-                _step_params(0.62, 48.0, 8.0, 54.0, 6.0)
-                + [_p("corner", 0.2929, 0.03, 0.40, "fraction", "corner cut leg / width")]),
-    "triangle": ("step", {"outline": "triangle", "crown_rows": 2, "pavilion_rows": 3},
-                 _step_params(0.60, 45.0, 10.0, 55.0, 8.0)
-                 + [_p("corner", 0.08, 0.02, 0.25, "fraction", "corner cut / side")]),
+    "oval": (
+        "brilliant",
+        {"outline": "oval", "mains": 8},
+        _brilliant_params(table=0.58, crown=34.0, pavilion=41.0) + [_ratio(1.35, 1.0, 2.5)],
+    ),
+    "cushion": (
+        "brilliant",
+        {"outline": "cushion", "mains": 8},
+        _brilliant_params(table=0.60, crown=34.0, pavilion=41.0)
+        + [_ratio(1.0, 1.0, 1.5), _p("squareness", 3.0, 2.2, 6.0, "", "superellipse exponent of the outline")],
+    ),
+    "pear": (
+        "brilliant",
+        {"outline": "pear", "mains": 8},
+        _brilliant_params(table=0.58, crown=34.0, pavilion=41.0) + [_ratio(1.6, 1.2, 2.5)],
+    ),
+    "marquise": (
+        "brilliant",
+        {"outline": "marquise", "mains": 8},
+        _brilliant_params(table=0.58, crown=34.0, pavilion=41.0) + [_ratio(2.0, 1.4, 3.0)],
+    ),
+    "heart": (
+        "brilliant",
+        {"outline": "heart", "mains": 8},
+        _brilliant_params(table=0.58, crown=34.0, pavilion=41.0)
+        + [
+            _ratio(1.0, 0.85, 1.25),
+            _p("cleft_depth", 0.15, 0.05, 0.30, "fraction", "cleft depth / length"),
+            _p("cleft_angle", 110.0, 70.0, 150.0, "deg", "opening angle of the cleft"),
+        ],
+    ),
+    "princess": (
+        "brilliant",
+        {"outline": "princess", "mains": 8},
+        _brilliant_params(table=0.68, crown=34.0, pavilion=41.0)
+        + [_p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")],
+    ),
+    "radiant": (
+        "brilliant",
+        {"outline": "radiant", "mains": 8, "tiers": ((0, 1, 2, 3, 4, 5, 6, 7), (1, 3, 5, 7))},
+        # a small culet by default: 70 facets, the trade count (69 when pointed)
+        _brilliant_params(table=0.64, crown=34.0, pavilion=41.0, culet=0.01)
+        + [
+            _ratio(1.2, 1.0, 2.0),
+            _p("corner", 0.15, 0.04, 0.30, "fraction", "corner cut leg / width"),
+            _p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side"),
+        ],
+    ),
+    "flanders": (
+        "brilliant",
+        {"outline": "flanders", "mains": 8, "tiers": ((1, 3, 5, 7),)},
+        _brilliant_params(table=0.62, crown=34.0, pavilion=41.0)
+        + [
+            _p("corner", 0.20, 0.04, 0.30, "fraction", "corner cut leg / width"),
+            _p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side"),
+        ],
+    ),
+    "trillion": (
+        "brilliant",
+        {"outline": "triangle", "mains": 6},
+        _brilliant_params(table=0.60, crown=34.0, pavilion=42.0)
+        + [_p("bulge", 0.01, 0.005, 0.2, "fraction", "side bow: sagitta / side")],
+    ),
+    "trilliant": (
+        "brilliant",
+        {"outline": "triangle", "mains": 6},
+        _brilliant_params(table=0.60, crown=34.0, pavilion=42.0)
+        + [_p("bulge", 0.06, 0.005, 0.2, "fraction", "side bow: sagitta / side")],
+    ),
+    "baguette": (
+        "step",
+        {"outline": "rectangle", "crown_rows": 1, "pavilion_rows": 1},
+        _step_params(0.70, 40.0, 5.0, 45.0, 10.0, culet=0.04) + [_ratio(2.5, 1.5, 5.0)],
+    ),
+    "square": (
+        "step",
+        {"outline": "rectangle", "crown_rows": 2, "pavilion_rows": 3},
+        _step_params(0.64, 42.0, 10.0, 55.0, 8.0),
+    ),
+    "emerald": (
+        "step",
+        {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 4},
+        _step_params(0.62, 50.0, 8.0, 56.0, 5.0)
+        + [_ratio(1.4, 1.0, 2.5), _p("corner", 0.14, 0.03, 0.40, "fraction", "corner cut leg / width")],
+    ),
+    "asscher": (
+        "step",
+        {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 4},
+        _step_params(0.60, 50.0, 8.0, 56.0, 5.0, culet=0.02)
+        + [_p("corner", 0.25, 0.03, 0.40, "fraction", "corner cut leg / width")],
+    ),
+    "octagon": (
+        "step",
+        {"outline": "octagon", "crown_rows": 3, "pavilion_rows": 3},
+        _step_params(0.62, 48.0, 8.0, 54.0, 6.0)
+        + [_p("corner", 0.2929, 0.03, 0.40, "fraction", "corner cut leg / width")],
+    ),
+    "triangle": (
+        "step",
+        {"outline": "triangle", "crown_rows": 2, "pavilion_rows": 3},
+        _step_params(0.60, 45.0, 10.0, 55.0, 8.0) + [_p("corner", 0.08, 0.02, 0.25, "fraction", "corner cut / side")],
+    ),
 }
 
 CUT_NAMES: tuple[str, ...] = tuple(_SPECS)
@@ -250,8 +309,7 @@ class _Refused(Exception):
         self.expected = expected
 
 
-def build_stone(cut: str, width: float, proportions: dict | None = None, *,
-                field: str = "stone") -> Stone:
+def build_stone(cut: str, width: float, proportions: dict | None = None, *, field: str = "stone") -> Stone:
     """The stone of ``cut`` with girdle width ``width`` mm and the given proportions."""
     family, layout, _ = _spec(cut, f"{field}.cut")
     width = require_range(f"{field}.width", width, *WIDTH_RANGE, "mm")
@@ -270,10 +328,18 @@ def build_stone(cut: str, width: float, proportions: dict | None = None, *,
     stone_mesh = Mesh(vertices, stone_mesh.faces, stone_mesh.facets, stone_mesh.facet_kinds)
     bounds = stone_mesh.bounds()
     return Stone(
-        mesh=stone_mesh, cut=cut, width=width, length=float(bounds[1, 1] - bounds[0, 1]),
-        outline=_section(stone_mesh), girdle_top=info["girdle_top"] * scale,
-        girdle_bottom=-info["girdle_top"] * scale, table_z=float(bounds[1, 2]),
-        culet_z=float(bounds[0, 2]), depth=float(bounds[1, 2] - bounds[0, 2]), proportions=props)
+        mesh=stone_mesh,
+        cut=cut,
+        width=width,
+        length=float(bounds[1, 1] - bounds[0, 1]),
+        outline=_section(stone_mesh),
+        girdle_top=info["girdle_top"] * scale,
+        girdle_bottom=-info["girdle_top"] * scale,
+        table_z=float(bounds[1, 2]),
+        culet_z=float(bounds[0, 2]),
+        depth=float(bounds[1, 2] - bounds[0, 2]),
+        proportions=props,
+    )
 
 
 def _geometry(family, layout, props, where):
@@ -296,8 +362,7 @@ def _blame(cut, props, refusal, where):
     family, layout, _ = _SPECS[cut]
     params = cut_params(cut)
     changed = [k for k, v in props.items() if v != params[k].default]
-    changed.sort(key=lambda k: -abs(props[k] - params[k].default)
-                 / (params[k].maximum - params[k].minimum))
+    changed.sort(key=lambda k: -abs(props[k] - params[k].default) / (params[k].maximum - params[k].minimum))
     name = refusal.name
     for candidate in changed:
         try:
@@ -307,8 +372,9 @@ def _blame(cut, props, refusal, where):
         name = candidate
         break
     p = params[name]
-    return name, (f"{refusal.expected}, given the other proportions "
-                  f"(hard range [{p.minimum:g}, {p.maximum:g}] {p.unit})")
+    return name, (
+        f"{refusal.expected}, given the other proportions " f"(hard range [{p.minimum:g}, {p.maximum:g}] {p.unit})"
+    )
 
 
 def _solid(planes, kinds, points, expected, where, interior) -> Mesh:
@@ -320,15 +386,15 @@ def _solid(planes, kinds, points, expected, where, interior) -> Mesh:
     for blame, pts in points:
         excess = pts @ normals.T - offsets[None, :]
         if not np.isfinite(excess).all() or excess.max() > 1e-9:
-            raise _Refused(blame, "a value at which every facet still meets its neighbours "
-                                  "at the designed meetpoints")
+            raise _Refused(
+                blame, "a value at which every facet still meets its neighbours " "at the designed meetpoints"
+            )
     result = _fast_polytope(normals, offsets, kinds, interior)
     if result is None:  # degenerate input for the fast path: the general (slower) construction
         try:
             result = _mesh.polytope(normals, offsets, kinds, where)
         except JewelError:
-            raise _Refused(next(iter(expected.values()))[1],
-                           "proportions that enclose a solid") from None
+            raise _Refused(next(iter(expected.values()))[1], "proportions that enclose a solid") from None
     present = _kind_counts(result)
     for kind, (count, blame) in expected.items():
         if present.get(kind, 0) != count:
@@ -337,11 +403,19 @@ def _solid(planes, kinds, points, expected, where, interior) -> Mesh:
     return result
 
 
-_BLAME_BY_KIND = {"table": "table", "star": "star", "bezel": "crown_angle",
-                  "upper_girdle": "star", "pavilion_main": "pavilion_angle",
-                  "lower_girdle": "lower_half", "culet": "culet", "girdle": "girdle",
-                  "pavilion_tier_1": "lower_half", "pavilion_tier_2": "lower_half",
-                  "cleft": "cleft_depth"}
+_BLAME_BY_KIND = {
+    "table": "table",
+    "star": "star",
+    "bezel": "crown_angle",
+    "upper_girdle": "star",
+    "pavilion_main": "pavilion_angle",
+    "lower_girdle": "lower_half",
+    "culet": "culet",
+    "girdle": "girdle",
+    "pavilion_tier_1": "lower_half",
+    "pavilion_tier_2": "lower_half",
+    "cleft": "cleft_depth",
+}
 
 
 def _require_sizeable(m: Mesh) -> None:
@@ -352,8 +426,7 @@ def _require_sizeable(m: Mesh) -> None:
     small = np.flatnonzero(doubled <= 1e-10 * size * size)
     if len(small):
         kind = m.facet_kinds[m.facets[small[0]]]
-        blame = _BLAME_BY_KIND.get(kind) or (
-            "crown_step" if kind.startswith("crown") else "pavilion_step")
+        blame = _BLAME_BY_KIND.get(kind) or ("crown_step" if kind.startswith("crown") else "pavilion_step")
         raise _Refused(blame, f"a value that leaves every {kind} facet a measurable size")
 
 
@@ -483,6 +556,7 @@ def _outline(kind: str, props: dict):
         def cushion(t):
             c, s = np.cos(2 * np.pi * t), np.sin(2 * np.pi * t)
             return np.stack([a * np.sign(c) * np.abs(c) ** e, b * np.sign(s) * np.abs(s) ** e], -1)
+
         return cushion
     if kind == "marquise":
         return _bowed([(0.0, -b), (0.0, b)], [a, a], start=0.25)
@@ -507,8 +581,9 @@ def _outline(kind: str, props: dict):
 
 def _octagon(a, b, c):
     """Rectangle of half sizes a, b with 45-degree corner legs c, counter-clockwise, (8, 2)."""
-    return np.array([(a, -b + c), (a, b - c), (a - c, b), (-a + c, b), (-a, b - c),
-                     (-a, -b + c), (-a + c, -b), (a - c, -b)])
+    return np.array(
+        [(a, -b + c), (a, b - c), (a - c, b), (-a + c, b), (-a, b - c), (-a, -b + c), (-a + c, -b), (a - c, -b)]
+    )
 
 
 def _bowed(vertices, sagittas, start=0.0):
@@ -521,7 +596,7 @@ def _bowed(vertices, sagittas, start=0.0):
     length = np.linalg.norm(chords, axis=1)
     s = np.maximum(np.asarray(sagittas, float), 1e-12)
     outward = np.stack([chords[:, 1], -chords[:, 0]], -1) / length[:, None]
-    radius = (length ** 2 / 4 + s ** 2) / (2 * s)
+    radius = (length**2 / 4 + s**2) / (2 * s)
     centre = (verts + np.roll(verts, -1, axis=0)) / 2 - outward * (radius - s)[:, None]
     half = np.arcsin(np.clip(length / (2 * radius), -1.0, 1.0))
     base = np.arctan2(outward[:, 1], outward[:, 0])
@@ -531,6 +606,7 @@ def _bowed(vertices, sagittas, start=0.0):
         i = np.minimum(u.astype(np.int64), m - 1)
         ang = base[i] + half[i] * (2 * (u - i) - 1)
         return centre[i] + radius[i][..., None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+
     return curve
 
 
@@ -539,10 +615,10 @@ def _pear(ratio, heart=False):
 
     The heart's hull is the pear flipped (point at -Y) with flattened lobes."""
     w = 0.5
-    cap = 0.34 if heart else w          # half-height of the round (lobe) half-ellipse
-    h = ratio - cap                      # equator to point
-    radius = (w * w + h * h) / (2 * w)   # side arcs through the point, tangent at the equator
-    yc = (cap - h) / 2                   # equator height that centres the bounding box
+    cap = 0.34 if heart else w  # half-height of the round (lobe) half-ellipse
+    h = ratio - cap  # equator to point
+    radius = (w * w + h * h) / (2 * w)  # side arcs through the point, tangent at the equator
+    yc = (cap - h) / 2  # equator height that centres the bounding box
     tip_angle = math.atan2(h, radius - w)
 
     def pear(t):
@@ -555,6 +631,7 @@ def _pear(ratio, heart=False):
         rx, ry = w * np.cos(phi), yc + cap * np.sin(phi)
         pointed = t < 0.5
         return np.stack([np.where(pointed, px, rx), np.where(pointed, py, ry)], -1)
+
     if heart:
         return lambda t: pear(-np.asarray(t, float)) * np.array([1.0, -1.0])
     return pear
@@ -606,7 +683,7 @@ def _edge_z_at_chord(a, b, p0, p1, blame):
         raise _Refused(blame, "a value at which the facets meet at their meetpoints")
     p, s = line
     chord = p1[:, :2] - p0[:, :2]
-    m = np.stack([s, -chord], -1)                     # p + z s = p0 + u chord
+    m = np.stack([s, -chord], -1)  # p + z s = p0 + u chord
     det = np.linalg.det(m)
     if not np.isfinite(det).all() or (np.abs(det) < 1e-12).any():
         raise _Refused(blame, "a value at which the facets meet at their meetpoints")
@@ -684,8 +761,7 @@ def _brilliant(layout, props):
     lower_pts = _meet(main, main[nxt], lower_end + props["lower_half"] * (apex_z - lower_end))
     lower_a = _plane(lower_pts, bottom[even], bottom[odd], up=False)
     lower_b = _plane(lower_pts, bottom[odd], bottom[even][nxt], up=False)
-    tier_groups, tier_pts, bottom_pt = _pavilion_tiers(layout.get("tiers", ()), lower_pts,
-                                                       apex[0], n)
+    tier_groups, tier_pts, bottom_pt = _pavilion_tiers(layout.get("tiers", ()), lower_pts, apex[0], n)
 
     sub = 4
     t_girdle = np.arange(2 * n * sub) / (2 * n * sub)
@@ -694,10 +770,16 @@ def _brilliant(layout, props):
     gn = np.stack([gt[:, 1], -gt[:, 0], np.zeros(len(gt))], 1)
     girdle = np.concatenate([gn, np.einsum("ij,ij->i", gn[:, :2], gp)[:, None]], 1)
 
-    groups = [("table", np.array([[0.0, 0.0, 1.0, table_z]])), ("star", star), ("bezel", bezel),
-              ("upper_girdle", np.concatenate([upper_a, upper_b])), ("pavilion_main", main),
-              ("lower_girdle", np.concatenate([lower_a, lower_b])), *tier_groups,
-              ("girdle", girdle)]
+    groups = [
+        ("table", np.array([[0.0, 0.0, 1.0, table_z]])),
+        ("star", star),
+        ("bezel", bezel),
+        ("upper_girdle", np.concatenate([upper_a, upper_b])),
+        ("pavilion_main", main),
+        ("lower_girdle", np.concatenate([lower_a, lower_b])),
+        *tier_groups,
+        ("girdle", girdle),
+    ]
     culet = props["culet"]
     bottom_z = float(bottom_pt[2])
     culet_z = bottom_z
@@ -714,14 +796,23 @@ def _brilliant(layout, props):
         bottom_pt = bottom_pt - s3
         top, bottom = top - s3, bottom - s3
     # Star and lower-half points must fall between their neighbours (else facets turn over).
-    points = [("table", table_pts), ("star", star_pts), ("lower_half", lower_pts),
-              ("girdle", np.concatenate([top, bottom]))]
+    points = [
+        ("table", table_pts),
+        ("star", star_pts),
+        ("lower_half", lower_pts),
+        ("girdle", np.concatenate([top, bottom])),
+    ]
     points += [("lower_half", pts) for pts in tier_pts]
     if culet == 0:
         points.append(("pavilion_angle", bottom_pt[None, :]))
-    expected = {"table": (1, "table"), "star": (n, "star"), "bezel": (n, "crown_angle"),
-                "upper_girdle": (2 * n, "star"), "pavilion_main": (n, "pavilion_angle"),
-                "lower_girdle": (2 * n, "lower_half")}
+    expected = {
+        "table": (1, "table"),
+        "star": (n, "star"),
+        "bezel": (n, "crown_angle"),
+        "upper_girdle": (2 * n, "star"),
+        "pavilion_main": (n, "pavilion_angle"),
+        "lower_girdle": (2 * n, "lower_half"),
+    }
     for kind, tier_planes in tier_groups:
         expected[kind] = (len(tier_planes), "lower_half")
     if culet > 0:
@@ -762,8 +853,7 @@ def _pavilion_tiers(tiers, lower_pts, apex, n):
             raise AssertionError("only the last pavilion tier may be partial")
         brk = top + _TIER_BREAK * (bottom - top)
         meet = bottom + np.array([0.0, 0.0, _TIER_RISE * (float(brk[0, 2]) - bottom[2])])
-        planes = _plane(brk[prv[columns]], brk[columns],
-                        np.tile(meet, (len(columns), 1)), up=False)
+        planes = _plane(brk[prv[columns]], brk[columns], np.tile(meet, (len(columns), 1)), up=False)
         groups.append((f"pavilion_tier_{i + 1}", planes))
         points.append(brk)
         top, bottom = brk, meet
@@ -777,9 +867,11 @@ def _step_ring_family(layout, props):
     kind = layout["outline"]
     ratio = props.get("ratio", 1.0)
     if kind == "rectangle":
+
         def ring(d):
             a, b = 0.5 - d, 0.5 * ratio - d
             return np.array([(a, -b), (a, b), (-a, b), (-a, -b)])
+
         return ring, 0.5
     if kind == "octagon":
         corner = props["corner"]
@@ -787,13 +879,13 @@ def _step_ring_family(layout, props):
         def ring(d):
             a, b = 0.5 - d, 0.5 * ratio - d
             return _octagon(a, b, corner * 2 * a)
+
         return ring, 0.5
     if kind == "triangle":
         corner = props["corner"]
-        r_in = 0.5 / math.sqrt(3.0)          # inradius of the unit-side triangle
+        r_in = 0.5 / math.sqrt(3.0)  # inradius of the unit-side triangle
         r = 2 * r_in
-        tri = np.array([(r * math.cos(q), r * math.sin(q))
-                        for q in np.radians([-30.0, 90.0, 210.0])])
+        tri = np.array([(r * math.cos(q), r * math.sin(q)) for q in np.radians([-30.0, 90.0, 210.0])])
         hexagon = []
         for i in range(3):
             p, q = tri[i], tri[(i + 1) % 3]
@@ -802,6 +894,7 @@ def _step_ring_family(layout, props):
 
         def ring(d):
             return hexagon * max(1.0 - d / r_in, 0.0)
+
         return ring, r_in
     raise AssertionError(kind)
 
@@ -839,8 +932,7 @@ def _step(layout, props):
         prings.append(ring(d))
         pheights.append(z)
     for i in range(npv):
-        rows.append((f"pavilion_{i + 1}", prings[i], pheights[i], prings[i + 1],
-                     pheights[i + 1], False))
+        rows.append((f"pavilion_{i + 1}", prings[i], pheights[i], prings[i + 1], pheights[i + 1], False))
     expected = {"table": (1, "table")}
     for name, r0, z0, r1, z1, up in rows:
         k = len(r0)
@@ -869,10 +961,16 @@ def _step(layout, props):
     kinds = [kk for kk, p in groups for _ in range(len(p))]
     s3 = np.array([shift[0], shift[1], 0.0])
     planes[:, 3] -= planes[:, :3] @ s3
-    crown_pts = np.concatenate([np.concatenate([r, np.full((len(r), 1), z)], 1)
-                                for r, z in zip(rings, heights, strict=True)]) - s3
-    pav_pts = np.concatenate([np.concatenate([r, np.full((len(r), 1), z)], 1)
-                              for r, z in zip(prings[:-1], pheights[:-1], strict=True)]) - s3
+    crown_pts = (
+        np.concatenate([np.concatenate([r, np.full((len(r), 1), z)], 1) for r, z in zip(rings, heights, strict=True)])
+        - s3
+    )
+    pav_pts = (
+        np.concatenate(
+            [np.concatenate([r, np.full((len(r), 1), z)], 1) for r, z in zip(prings[:-1], pheights[:-1], strict=True)]
+        )
+        - s3
+    )
     points = [("crown_step", crown_pts), ("pavilion_step", pav_pts)]
     if props["culet"] == 0:
         keel = np.concatenate([prings[-1], np.full((len(prings[-1]), 1), pheights[-1])], 1)
@@ -900,14 +998,18 @@ def _cut_cleft(stone: Mesh, props, info) -> Mesh:
     # wedge faces: walls get cleft ids, caps a throwaway id (they lie outside the stone)
     normals = wedge.face_normals()
     ids = np.full(len(wedge.faces), n_kinds + 2, dtype=np.int64)
-    ids[(np.abs(normals[:, 2]) < 0.5) & (normals[:, 0] < 0)] = n_kinds       # right wall
-    ids[(np.abs(normals[:, 2]) < 0.5) & (normals[:, 0] > 0)] = n_kinds + 1   # left wall
+    ids[(np.abs(normals[:, 2]) < 0.5) & (normals[:, 0] < 0)] = n_kinds  # right wall
+    ids[(np.abs(normals[:, 2]) < 0.5) & (normals[:, 0] > 0)] = n_kinds + 1  # left wall
     ids[(np.abs(normals[:, 2]) < 0.5) & (normals[:, 0] == 0)] = n_kinds + 2
 
     def to_manifold(m, face_ids):
-        return mf.Manifold(mf.Mesh64(vert_properties=np.ascontiguousarray(m.vertices),
-                                     tri_verts=np.ascontiguousarray(m.faces, dtype=np.uint64),
-                                     face_id=np.ascontiguousarray(face_ids, dtype=np.uint64)))
+        return mf.Manifold(
+            mf.Mesh64(
+                vert_properties=np.ascontiguousarray(m.vertices),
+                tri_verts=np.ascontiguousarray(m.faces, dtype=np.uint64),
+                face_id=np.ascontiguousarray(face_ids, dtype=np.uint64),
+            )
+        )
 
     try:
         result = to_manifold(stone, stone.facets) - to_manifold(wedge, ids)
@@ -935,8 +1037,9 @@ def _cut_cleft(stone: Mesh, props, info) -> Mesh:
 
 
 # --- weight ---------------------------------------------------------------------------------
-def width_for_carat(cut: str, carat: float, density: float, proportions: dict | None = None,
-                    *, field: str = "stone") -> float:
+def width_for_carat(
+    cut: str, carat: float, density: float, proportions: dict | None = None, *, field: str = "stone"
+) -> float:
     """Width (mm) at which ``cut`` with ``proportions`` weighs ``carat`` at ``density`` g/cm3.
 
     Volume scales with width^3 at fixed proportions, so one unit stone solves it exactly.

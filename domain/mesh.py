@@ -121,8 +121,7 @@ class MeshReport:
 
     @property
     def ok(self) -> bool:
-        return (self.finite and self.closed and self.vertex_manifold and self.degenerate_faces == 0
-                and self.volume > 0)
+        return self.finite and self.closed and self.vertex_manifold and self.degenerate_faces == 0 and self.volume > 0
 
     def problems(self) -> list[str]:
         out = []
@@ -311,8 +310,15 @@ def _points_in_triangle(p, a, b, c):
     return (side(a, b) >= 0) & (side(b, c) >= 0) & (side(c, a) >= 0)
 
 
-def sweep(profile: np.ndarray, origins: np.ndarray, u_axes: np.ndarray, v_axes: np.ndarray,
-          closed: bool, scales: np.ndarray | None = None, fan_caps: bool = False) -> Mesh:
+def sweep(
+    profile: np.ndarray,
+    origins: np.ndarray,
+    u_axes: np.ndarray,
+    v_axes: np.ndarray,
+    closed: bool,
+    scales: np.ndarray | None = None,
+    fan_caps: bool = False,
+) -> Mesh:
     """Sweep a closed 2D ``profile`` (k, 2) along a path of frames.
 
     Profile point (s, t) at path station i sits at ``origins[i] + s*u_axes[i] + t*v_axes[i]``
@@ -347,16 +353,20 @@ def sweep(profile: np.ndarray, origins: np.ndarray, u_axes: np.ndarray, v_axes: 
         n = len(vertices)
         s0 = 1.0 if scales is None else float(np.asarray(scales, float)[0])
         s1 = 1.0 if scales is None else float(np.asarray(scales, float)[-1])
-        caps = [origins[0] + s0 * (centre[0] * u_axes[0] + centre[1] * v_axes[0]),
-                origins[-1] + s1 * (centre[0] * u_axes[-1] + centre[1] * v_axes[-1])]
+        caps = [
+            origins[0] + s0 * (centre[0] * u_axes[0] + centre[1] * v_axes[0]),
+            origins[-1] + s1 * (centre[0] * u_axes[-1] + centre[1] * v_axes[-1]),
+        ]
         vertices = np.vstack([vertices, caps])
         last = (stations - 1) * k
-        faces += [np.stack([np.full(k, n), (j + 1) % k, j], axis=1),
-                  np.stack([np.full(k, n + 1), last + j, last + (j + 1) % k], axis=1)]
+        faces += [
+            np.stack([np.full(k, n), (j + 1) % k, j], axis=1),
+            np.stack([np.full(k, n + 1), last + j, last + (j + 1) % k], axis=1),
+        ]
     elif not closed:
         cap = triangulate_polygon(profile)
-        faces.append(cap[:, ::-1])                     # start cap
-        faces.append(cap + (stations - 1) * k)         # end cap
+        faces.append(cap[:, ::-1])  # start cap
+        faces.append(cap + (stations - 1) * k)  # end cap
     mesh = Mesh(vertices, np.concatenate(faces))
     if mesh.volume() < 0:
         mesh.faces = mesh.faces[:, ::-1].copy()
@@ -398,8 +408,9 @@ def convex_hull(points: np.ndarray) -> Mesh:
     return mesh
 
 
-def polytope(normals: np.ndarray, offsets: np.ndarray, kinds: list[str], what: str = "stone",
-             tolerance: float = 1e-7) -> Mesh:
+def polytope(
+    normals: np.ndarray, offsets: np.ndarray, kinds: list[str], what: str = "stone", tolerance: float = 1e-7
+) -> Mesh:
     """The convex solid ``{x : normals[i] . x <= offsets[i]}`` with one facet id per plane.
 
     Every face of the result lies on one of the planes; ``kinds[i]`` names plane i. Planes that
@@ -417,8 +428,7 @@ def polytope(normals: np.ndarray, offsets: np.ndarray, kinds: list[str], what: s
     c = np.zeros(4)
     c[3] = -1.0
     a_ub = np.hstack([normals, np.ones((len(normals), 1))])
-    res = linprog(c, A_ub=a_ub, b_ub=offsets, bounds=[(None, None)] * 3 + [(0, None)],
-                  method="highs")
+    res = linprog(c, A_ub=a_ub, b_ub=offsets, bounds=[(None, None)] * 3 + [(0, None)], method="highs")
     if res.status != 0 or res.x[3] <= 0:
         raise JewelError(what, "proportions", "proportions that enclose a solid")
     centre, radius = res.x[:3], res.x[3]

@@ -53,33 +53,66 @@ def _register(kind: str, *params: Param) -> None:
 
 _register(
     "shank",
-    _f("inner_diameter", 17.32, 10.0, 30.0, "mm",
-       "Inner diameter of the band at its narrowest point (US 7 = 17.32 mm; see ringsize)"),
+    _f(
+        "inner_diameter",
+        17.32,
+        10.0,
+        30.0,
+        "mm",
+        "Inner diameter of the band at its narrowest point (US 7 = 17.32 mm; see ringsize)",
+    ),
     _f("width", 2.5, 1.0, 15.0, "mm", "Band width along the finger axis (Y) at the top"),
     _f("thickness", 1.8, 0.6, 6.0, "mm", "Radial thickness of the band at the top"),
-    _c("profile", "comfort", SHANK_PROFILES,
-       "Cross-section: flat (rectangle), comfort (flat outside, domed inside), d_shape (flat "
-       "inside, domed outside), court (domed both sides), knife_edge (ridge outside), "
-       "round_wire (ellipse)"),
-    _f("bottom_width", None, 1.0, 15.0, "mm",
-       "Band width at the bottom of the ring (taper toward the palm); None = same as width",
-       optional=True),
-    _f("bottom_thickness", None, 0.6, 6.0, "mm",
-       "Radial thickness at the bottom of the ring; None = same as thickness", optional=True),
+    _c(
+        "profile",
+        "comfort",
+        SHANK_PROFILES,
+        "Cross-section: flat (rectangle), comfort (flat outside, domed inside), d_shape (flat "
+        "inside, domed outside), court (domed both sides), knife_edge (ridge outside), "
+        "round_wire (ellipse)",
+    ),
+    _f(
+        "bottom_width",
+        None,
+        1.0,
+        15.0,
+        "mm",
+        "Band width at the bottom of the ring (taper toward the palm); None = same as width",
+        optional=True,
+    ),
+    _f(
+        "bottom_thickness",
+        None,
+        0.6,
+        6.0,
+        "mm",
+        "Radial thickness at the bottom of the ring; None = same as thickness",
+        optional=True,
+    ),
     _i("segments", 96, 24, 720, "Stations around the ring"),
     _i("profile_segments", 12, 4, 64, "Points along each curved side of the cross-section"),
 )
 
 _register(
     "prong_head",
-    _i("prongs", 4, 3, 8, "Number of prongs, spread around the girdle outline (4: at the "
-                          "corners of square and rectangular stones)"),
+    _i(
+        "prongs",
+        4,
+        3,
+        8,
+        "Number of prongs, spread around the girdle outline (4: at the " "corners of square and rectangular stones)",
+    ),
     _f("prong_diameter", 0.8, 0.3, 3.0, "mm", "Prong wire diameter (width of flat / V prongs)"),
-    _f("height", 2.0, 0.3, 15.0, "mm", "Length of the head below the girdle (girdle bottom to "
-                                        "the base of the head)"),
+    _f(
+        "height", 2.0, 0.3, 15.0, "mm", "Length of the head below the girdle (girdle bottom to " "the base of the head)"
+    ),
     _f("tip_height", 0.6, 0.1, 3.0, "mm", "How far the prong tips rise above the girdle top"),
-    _c("claw", "round", CLAWS, "Tip shape: round (domed bead), claw (tapered hook), v (chevron "
-                                "for points and corners), flat (flat tab)"),
+    _c(
+        "claw",
+        "round",
+        CLAWS,
+        "Tip shape: round (domed bead), claw (tapered hook), v (chevron " "for points and corners), flat (flat tab)",
+    ),
     _f("rake", 20.0, 0.0, 60.0, "deg", "Inward lean of the prongs over the crown, from vertical"),
     _f("base_scale", 0.75, 0.3, 1.2, "", "Size of the head's base relative to the girdle"),
     _b("gallery", True, "Add a gallery ring halfway down and a base ring joining the prongs"),
@@ -93,12 +126,25 @@ _register(
     "bezel",
     _f("wall", 0.5, 0.2, 3.0, "mm", "Wall thickness of the collar"),
     _f("height", 1.0, 0.1, 8.0, "mm", "Height of the wall above the girdle top"),
-    _f("lip", 0.1, 0.0, 1.0, "mm", "Inward overhang of the top edge over the crown (burnished "
-                                    "lip, modelled as a chamfer; under 0.01 mm = none)"),
+    _f(
+        "lip",
+        0.1,
+        0.0,
+        1.0,
+        "mm",
+        "Inward overhang of the top edge over the crown (burnished "
+        "lip, modelled as a chamfer; under 0.01 mm = none)",
+    ),
     _f("depth", 1.0, 0.2, 15.0, "mm", "Extent of the collar below the girdle bottom"),
-    _f("ledge", 0.1, 0.02, 0.25, "",
-       "Width of the seat ledge inward of the girdle outline, as a fraction of the stone's "
-       "smaller half-width (so it fits melee and large stones alike)"),
+    _f(
+        "ledge",
+        0.1,
+        0.02,
+        0.25,
+        "",
+        "Width of the seat ledge inward of the girdle outline, as a fraction of the stone's "
+        "smaller half-width (so it fits melee and large stones alike)",
+    ),
     _f("clearance", 0.05, 0.0, 0.5, "mm", "Gap between the girdle and the inner wall"),
 )
 
@@ -109,14 +155,25 @@ _register(
     _f("wall", 0.6, 0.3, 3.0, "mm", "Rail thickness"),
     _f("wall_height", 0.5, 0.1, 5.0, "mm", "Rail height above the girdle top"),
     _f("depth", 1.2, 0.3, 10.0, "mm", "Rail depth below the girdle bottom"),
-    _f("overlap", 0.1, 0.02, 0.5, "",
-       "How far the rails reach over and under the stone edge (slot depth), as a fraction of "
-       "the stone's half-width across the row"),
+    _f(
+        "overlap",
+        0.1,
+        0.02,
+        0.5,
+        "",
+        "How far the rails reach over and under the stone edge (slot depth), as a fraction of "
+        "the stone's half-width across the row",
+    ),
     _b("bars", True, "Bars under the gaps and at both ends, joining the rails"),
     _f("bar_width", 0.5, 0.2, 3.0, "mm", "Width of the bars along the row"),
-    _f("arc_radius", 0.0, 0.0, 200.0, "mm",
-       "Bend radius of the row about the Y axis (girdle plane), e.g. a ring's outer radius; "
-       "0 = straight"),
+    _f(
+        "arc_radius",
+        0.0,
+        0.0,
+        200.0,
+        "mm",
+        "Bend radius of the row about the Y axis (girdle plane), e.g. a ring's outer radius; " "0 = straight",
+    ),
     _f("clearance", 0.05, 0.0, 0.5, "mm", "Gap between the stones' sides and the rails"),
 )
 
@@ -130,12 +187,17 @@ _register(
 
 _register(
     "pendant",
-    _c("style", "bezel", ("bezel", "plate"), "bezel: open-backed collar; plate: collar closed by "
-                                              "a back plate"),
+    _c("style", "bezel", ("bezel", "plate"), "bezel: open-backed collar; plate: collar closed by " "a back plate"),
     _f("wall", 0.6, 0.2, 3.0, "mm", "Frame (collar) wall thickness"),
     _f("height", 0.8, 0.1, 8.0, "mm", "Frame height above the girdle top"),
-    _f("depth", 1.0, 0.2, 15.0, "mm", "Frame extent below the girdle bottom (a plate back "
-                                       "extends it below the culet)"),
+    _f(
+        "depth",
+        1.0,
+        0.2,
+        15.0,
+        "mm",
+        "Frame extent below the girdle bottom (a plate back " "extends it below the culet)",
+    ),
     _f("plate_thickness", 0.8, 0.3, 4.0, "mm", "Back plate thickness (style plate)"),
     _f("clearance", 0.05, 0.0, 0.5, "mm", "Gap between the girdle and the frame"),
     _f("loop_diameter", 3.0, 1.5, 15.0, "mm", "Bail loop inner diameter"),
@@ -149,8 +211,14 @@ _register(
     _f("width", 30.0, 8.0, 80.0, "mm", "Plate size along X (the pin's direction)"),
     _f("length", 20.0, 8.0, 80.0, "mm", "Plate size along Y (ignored for round)"),
     _f("thickness", 1.2, 0.5, 4.0, "mm", "Plate thickness (front face at z = 0)"),
-    _f("corner_radius", 2.0, 0.0, 20.0, "mm", "Corner radius of a rectangle (at most half the "
-                                               "smaller side; under 0.01 mm = sharp)"),
+    _f(
+        "corner_radius",
+        2.0,
+        0.0,
+        20.0,
+        "mm",
+        "Corner radius of a rectangle (at most half the " "smaller side; under 0.01 mm = sharp)",
+    ),
     _f("pin_length", 25.0, 5.0, 75.0, "mm", "Pin length, hinge to tip (at most width - 4 mm)"),
     _f("pin_diameter", 0.9, 0.6, 1.5, "mm", "Pin wire diameter"),
     _i("segments", 64, 16, 256, "Points around a round or oval outline / per rounded corner x4"),
@@ -176,13 +244,27 @@ _register(
     _f("width", 12.0, 4.0, 30.0, "mm", "Face size along Y (across the finger)"),
     _f("length", 10.0, 4.0, 30.0, "mm", "Face size along X (around the finger)"),
     _f("thickness", 1.6, 0.5, 6.0, "mm", "Height of the flat face above the band's top (z = 0)"),
-    _f("corner_radius", 1.5, 0.0, 15.0, "mm", "Corner radius of a rectangle (cushion: fixed "
-                                               "superellipse; under 0.01 mm = sharp)"),
-    _f("bevel", 0.3, 0.0, 2.0, "mm", "Chamfer around the top edge (at most a quarter of the "
-                                      "face's smaller half-size and of the thickness; under "
-                                      "0.01 mm = none)"),
-    _f("band_radius", 10.5, 5.0, 40.0, "mm",
-       "Outer radius of the band under the face: the face's underside follows it"),
+    _f(
+        "corner_radius",
+        1.5,
+        0.0,
+        15.0,
+        "mm",
+        "Corner radius of a rectangle (cushion: fixed " "superellipse; under 0.01 mm = sharp)",
+    ),
+    _f(
+        "bevel",
+        0.3,
+        0.0,
+        2.0,
+        "mm",
+        "Chamfer around the top edge (at most a quarter of the "
+        "face's smaller half-size and of the thickness; under "
+        "0.01 mm = none)",
+    ),
+    _f(
+        "band_radius", 10.5, 5.0, 40.0, "mm", "Outer radius of the band under the face: the face's underside follows it"
+    ),
     _f("embed", 0.3, 0.0, 3.0, "mm", "How far the underside sinks into the band"),
     _i("segments", 64, 16, 256, "Points around the face outline"),
 )
@@ -222,8 +304,13 @@ class Seat:
     @classmethod
     def of(cls, stone) -> Seat:
         """The seat of anything with the five fields (e.g. a cut ``Stone``)."""
-        return cls(np.asarray(stone.outline, float), float(stone.girdle_top),
-                   float(stone.girdle_bottom), float(stone.table_z), float(stone.culet_z))
+        return cls(
+            np.asarray(stone.outline, float),
+            float(stone.girdle_top),
+            float(stone.girdle_bottom),
+            float(stone.table_z),
+            float(stone.culet_z),
+        )
 
     @classmethod
     def round(cls, diameter: float, segments: int = 64) -> Seat:
@@ -234,11 +321,11 @@ class Seat:
 
 @dataclass
 class _Outline:
-    points: np.ndarray   # (k, 2) CCW, cleaned
+    points: np.ndarray  # (k, 2) CCW, cleaned
     normals: np.ndarray  # (k, 2) unit outward vertex normals
-    miter: np.ndarray    # (k,) offset scale along the normal for a uniform offset
-    half: np.ndarray     # (2,) half extents along X and Y
-    r_eq: float          # radius of the circle of equal area
+    miter: np.ndarray  # (k,) offset scale along the normal for a uniform offset
+    half: np.ndarray  # (2,) half extents along X and Y
+    r_eq: float  # radius of the circle of equal area
     seat: Seat
 
     @property
@@ -269,8 +356,7 @@ class _Outline:
         import manifold3d
 
         angles = np.arctan2(self.points[:, 1], self.points[:, 0])
-        angles = np.unique(np.concatenate([angles, np.linspace(-np.pi, np.pi, 256,
-                                                               endpoint=False)]))
+        angles = np.unique(np.concatenate([angles, np.linspace(-np.pi, np.pi, 256, endpoint=False)]))
         keep = np.r_[True, np.diff(angles) > 1e-4]
         angles = angles[keep]
         if angles[-1] - angles[0] > 2 * np.pi - 1e-4:
@@ -283,8 +369,7 @@ class _Outline:
             else:
                 polys = cs.offset(float(d), manifold3d.JoinType.Miter, 2.0).to_polygons()
                 if not polys:
-                    raise JewelError("seat.outline", "too small", "an outline that survives an "
-                                                                  f"offset of {d:g} mm")
+                    raise JewelError("seat.outline", "too small", "an outline that survives an " f"offset of {d:g} mm")
                 poly = max((np.asarray(q, float) for q in polys), key=lambda q: abs(signed_area(q)))
             out.append(_ray_points(poly, angles))
         return out
@@ -292,9 +377,9 @@ class _Outline:
 
 def _ray_points(poly: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """Farthest crossing of each ray from the origin at ``angles`` with polygon ``poly``."""
-    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]   # (A, 1, 2)
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]  # (A, 1, 2)
     a = poly[None, :, :]
-    e = (np.roll(poly, -1, axis=0) - poly)[None, :, :]                   # (1, E, 2)
+    e = (np.roll(poly, -1, axis=0) - poly)[None, :, :]  # (1, E, 2)
     det = d[..., 0] * (-e[..., 1]) + d[..., 1] * e[..., 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (a[..., 0] * (-e[..., 1]) + a[..., 1] * e[..., 0]) / det
@@ -330,8 +415,9 @@ def _check_seat(seat) -> _Outline:
         try:
             seat = Seat.of(seat)
         except (AttributeError, TypeError, ValueError):
-            raise JewelError("seat", type(seat).__name__, "a Seat (outline, girdle_top, "
-                                                          "girdle_bottom, table_z, culet_z)") from None
+            raise JewelError(
+                "seat", type(seat).__name__, "a Seat (outline, girdle_top, " "girdle_bottom, table_z, culet_z)"
+            ) from None
     try:
         pts = np.asarray(seat.outline, dtype=np.float64)
     except (TypeError, ValueError):
@@ -349,8 +435,9 @@ def _check_seat(seat) -> _Outline:
         pts = pts[::-1]
         area = -area
     if not (0.3 <= 2 * half.min() and 2 * half.max() <= 100.0) or area < 0.05:
-        raise JewelError("seat.outline", f"extent {2 * half[0]:.3g} x {2 * half[1]:.3g} mm",
-                         "a girdle between 0.3 and 100 mm across")
+        raise JewelError(
+            "seat.outline", f"extent {2 * half[0]:.3g} x {2 * half[1]:.3g} mm", "a girdle between 0.3 and 100 mm across"
+        )
     fields = {}
     for name in ("girdle_top", "girdle_bottom", "table_z", "culet_z"):
         value = getattr(seat, name)
@@ -362,8 +449,9 @@ def _check_seat(seat) -> _Outline:
             raise JewelError(f"seat.{name}", value, "a finite number in mm")
         fields[name] = value
     if not fields["girdle_bottom"] <= 0.0 <= fields["girdle_top"]:
-        raise JewelError("seat.girdle_top", fields["girdle_top"],
-                         "girdle_bottom <= 0 <= girdle_top (girdle centred on z = 0)")
+        raise JewelError(
+            "seat.girdle_top", fields["girdle_top"], "girdle_bottom <= 0 <= girdle_top (girdle centred on z = 0)"
+        )
     if fields["table_z"] <= fields["girdle_top"]:
         raise JewelError("seat.table_z", fields["table_z"], "above girdle_top")
     if fields["culet_z"] >= fields["girdle_bottom"]:
@@ -373,9 +461,11 @@ def _check_seat(seat) -> _Outline:
     # outward vertex normals and miter factors
     e_next = np.roll(pts, -1, axis=0) - pts
     e_prev = pts - np.roll(pts, 1, axis=0)
+
     def perp(e):
         n = np.stack([e[:, 1], -e[:, 0]], axis=1)
         return n / np.linalg.norm(n, axis=1, keepdims=True)
+
     n_next, n_prev = perp(e_next), perp(e_prev)
     normals = n_next + n_prev
     length = np.linalg.norm(normals, axis=1)
@@ -383,20 +473,17 @@ def _check_seat(seat) -> _Outline:
     normals[bad] = pts[bad]
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     if (length < 1e-9).any():  # a hairpin at the stone's axis: no outward direction there
-        raise JewelError("seat.outline", "folds back on the stone's axis",
-                         "an outline around the stone's axis (z)")
+        raise JewelError("seat.outline", "folds back on the stone's axis", "an outline around the stone's axis (z)")
     normals /= length
     cos_half = np.einsum("ij,ij->i", normals, n_next)
     miter = 1.0 / np.clip(cos_half, 0.4, 1.0)
     # the origin must be inside: every point seen counter-clockwise
-    seat = Seat(pts, fields["girdle_top"], fields["girdle_bottom"], fields["table_z"],
-                fields["culet_z"])
+    seat = Seat(pts, fields["girdle_top"], fields["girdle_bottom"], fields["table_z"], fields["culet_z"])
     return _Outline(pts, normals, miter, half, math.sqrt(area / math.pi), seat)
 
 
 # --- construction helpers -------------------------------------------------------------------
-def _tube(path: np.ndarray, profile: np.ndarray, reference: np.ndarray,
-          scales: np.ndarray | None = None) -> Mesh:
+def _tube(path: np.ndarray, profile: np.ndarray, reference: np.ndarray, scales: np.ndarray | None = None) -> Mesh:
     """Capped sweep of ``profile`` (s along ``reference`` made normal to the path, t across)."""
     path = np.asarray(path, float)
     tangent = np.gradient(path, axis=0)
@@ -425,8 +512,12 @@ def _rounded_rect(a: float, b: float, r: float, n: int) -> np.ndarray:
     if r < 0.01:  # corners rounder than 0.01 mm are modelled sharp
         return np.array([[-a, -b], [a, -b], [a, b], [-a, b]], float)
     pts = []
-    for cx, cy, start in ((a - r, -b + r, -0.5 * np.pi), (a - r, b - r, 0.0),
-                          (-a + r, b - r, 0.5 * np.pi), (-a + r, -b + r, np.pi)):
+    for cx, cy, start in (
+        (a - r, -b + r, -0.5 * np.pi),
+        (a - r, b - r, 0.0),
+        (-a + r, b - r, 0.5 * np.pi),
+        (-a + r, -b + r, np.pi),
+    ):
         ang = start + np.linspace(0.0, 0.5 * np.pi, n + 1)
         pts.extend(zip(cx + r * np.cos(ang), cy + r * np.sin(ang)))
     pts = np.array(pts)
@@ -472,10 +563,16 @@ def _shank_profile(kind: str, n: int) -> np.ndarray:
     raise JewelError("profile", kind, f"one of {', '.join(SHANK_PROFILES)}")
 
 
-def shank(inner_diameter: float = 17.32, width: float = 2.5, thickness: float = 1.8,
-          profile: str = "comfort", bottom_width: float | None = None,
-          bottom_thickness: float | None = None, segments: int = 96,
-          profile_segments: int = 12) -> Mesh:
+def shank(
+    inner_diameter: float = 17.32,
+    width: float = 2.5,
+    thickness: float = 1.8,
+    profile: str = "comfort",
+    bottom_width: float | None = None,
+    bottom_thickness: float | None = None,
+    segments: int = 96,
+    profile_segments: int = 12,
+) -> Mesh:
     """A ring band around the Y (finger) axis.
 
     The band's inner surface, at its narrowest point across the width, is a circle of diameter
@@ -483,10 +580,19 @@ def shank(inner_diameter: float = 17.32, width: float = 2.5, thickness: float = 
     the outer surface is at ``z = inner_diameter / 2 + thickness``. Width and thickness taper
     smoothly (cosine blend) to ``bottom_width`` / ``bottom_thickness`` at -Z.
     """
-    p = validate("shank", dict(inner_diameter=inner_diameter, width=width, thickness=thickness,
-                               profile=profile, bottom_width=bottom_width,
-                               bottom_thickness=bottom_thickness, segments=segments,
-                               profile_segments=profile_segments))
+    p = validate(
+        "shank",
+        dict(
+            inner_diameter=inner_diameter,
+            width=width,
+            thickness=thickness,
+            profile=profile,
+            bottom_width=bottom_width,
+            bottom_thickness=bottom_thickness,
+            segments=segments,
+            profile_segments=profile_segments,
+        ),
+    )
     r = p["inner_diameter"] / 2.0
     wb = p["width"] if p["bottom_width"] is None else p["bottom_width"]
     tb = p["thickness"] if p["bottom_thickness"] is None else p["bottom_thickness"]
@@ -526,8 +632,7 @@ def prong_positions(outline: _Outline, prongs: int, rotation_deg: float = 0.0):
     pts = outline.points
     half = outline.half
     norm_pts = pts / half
-    angles = (0.5 * np.pi + np.pi / prongs + 2 * np.pi * np.arange(prongs) / prongs
-              + math.radians(rotation_deg))
+    angles = 0.5 * np.pi + np.pi / prongs + 2 * np.pi * np.arange(prongs) / prongs + math.radians(rotation_deg)
     positions, normals = [], []
     size = float(half.max())
     for a in angles:
@@ -564,10 +669,21 @@ def _prong_profile(claw: str, r: float, n: int) -> np.ndarray:
     return circle(r, n)
 
 
-def prong_head(seat, prongs: int = 4, prong_diameter: float = 0.8, height: float = 2.0,
-               tip_height: float = 0.6, claw: str = "round", rake: float = 20.0,
-               base_scale: float = 0.75, gallery: bool = True, gallery_wire: float = 0.6,
-               clearance: float = 0.05, rotation: float = 0.0, segments: int = 12) -> Mesh:
+def prong_head(
+    seat,
+    prongs: int = 4,
+    prong_diameter: float = 0.8,
+    height: float = 2.0,
+    tip_height: float = 0.6,
+    claw: str = "round",
+    rake: float = 20.0,
+    base_scale: float = 0.75,
+    gallery: bool = True,
+    gallery_wire: float = 0.6,
+    clearance: float = 0.05,
+    rotation: float = 0.0,
+    segments: int = 12,
+) -> Mesh:
     """A prong head for ``seat``: one closed swept tube per prong plus gallery and base rings.
 
     Prongs stand on the girdle outline (axis ``clearance + 0.6 * radius`` outside it, so the seat
@@ -575,11 +691,23 @@ def prong_head(seat, prongs: int = 4, prong_diameter: float = 0.8, height: float
     (where the head is ``base_scale`` times the girdle's size) up past the girdle and lean
     ``rake`` degrees inward over the crown to ``tip_height`` above the girdle top.
     """
-    p = validate("prong_head", dict(prongs=prongs, prong_diameter=prong_diameter, height=height,
-                                    tip_height=tip_height, claw=claw, rake=rake,
-                                    base_scale=base_scale, gallery=gallery,
-                                    gallery_wire=gallery_wire, clearance=clearance,
-                                    rotation=rotation, segments=segments))
+    p = validate(
+        "prong_head",
+        dict(
+            prongs=prongs,
+            prong_diameter=prong_diameter,
+            height=height,
+            tip_height=tip_height,
+            claw=claw,
+            rake=rake,
+            base_scale=base_scale,
+            gallery=gallery,
+            gallery_wire=gallery_wire,
+            clearance=clearance,
+            rotation=rotation,
+            segments=segments,
+        ),
+    )
     ol = _check_seat(seat)
     s = ol.seat
     r = p["prong_diameter"] / 2.0
@@ -592,14 +720,14 @@ def prong_head(seat, prongs: int = 4, prong_diameter: float = 0.8, height: float
         g = q + n * (p["clearance"] + 0.6 * r)
         base = p["base_scale"] * g
         pts, scales = [], []
-        for f in np.linspace(0.0, 1.0, 6):          # base -> girdle bottom
+        for f in np.linspace(0.0, 1.0, 6):  # base -> girdle bottom
             pts.append(np.r_[base + (g - base) * f, z_base + (s.girdle_bottom - z_base) * f])
         if s.girdle_top - s.girdle_bottom > 1e-6:
             pts.append(np.r_[g, s.girdle_top])
         # above the girdle: bend inward (parabolic), vertical at the girdle
         hook = 1.6 if p["claw"] == "claw" else 1.0
         for f in np.linspace(0.0, 1.0, 7)[1:]:
-            inward = p["tip_height"] * lean * f * f * hook + (0.25 * r * f ** 3 if hook > 1 else 0)
+            inward = p["tip_height"] * lean * f * f * hook + (0.25 * r * f**3 if hook > 1 else 0)
             pts.append(np.r_[g - n * inward, s.girdle_top + p["tip_height"] * f])
         pts = np.array(pts)
         scales = np.ones(len(pts))
@@ -608,7 +736,7 @@ def prong_head(seat, prongs: int = 4, prong_diameter: float = 0.8, height: float
             tangent /= np.linalg.norm(tangent)
             xs = np.array([0.35, 0.65, 0.85, 0.97])
             pts = np.vstack([pts, pts[-1] + np.outer(xs * r, tangent)])
-            scales = np.r_[scales, np.sqrt(1.0 - xs ** 2)]
+            scales = np.r_[scales, np.sqrt(1.0 - xs**2)]
         elif p["claw"] == "claw":  # tapered hook
             taper = np.clip(np.linspace(1.4, -0.3, len(pts)), 0.0, 1.0)
             scales = 0.3 + 0.7 * taper
@@ -629,8 +757,7 @@ def prong_head(seat, prongs: int = 4, prong_diameter: float = 0.8, height: float
 
 
 # --- bezel ----------------------------------------------------------------------------------
-def _collar(ol: _Outline, wall: float, height: float, lip: float, depth: float, ledge: float,
-            clearance: float) -> Mesh:
+def _collar(ol: _Outline, wall: float, height: float, lip: float, depth: float, ledge: float, clearance: float) -> Mesh:
     s = ol.seat
     c, w = clearance, wall
     zt = s.girdle_top + height
@@ -648,14 +775,20 @@ def _collar(ol: _Outline, wall: float, height: float, lip: float, depth: float, 
     return _loft([ring_of[float(o)] for o in prof[:, 0]], prof[:, 1])
 
 
-def bezel(seat, wall: float = 0.5, height: float = 1.0, lip: float = 0.1, depth: float = 1.0,
-          ledge: float = 0.1, clearance: float = 0.05) -> Mesh:
+def bezel(
+    seat,
+    wall: float = 0.5,
+    height: float = 1.0,
+    lip: float = 0.1,
+    depth: float = 1.0,
+    ledge: float = 0.1,
+    clearance: float = 0.05,
+) -> Mesh:
     """A collar around ``seat``: inner wall ``clearance`` outside the girdle outline, outer wall
     ``clearance + wall`` outside it, from ``depth`` below the girdle bottom to ``height`` above
     the girdle top, with a seat ledge ``ledge`` inward of the outline sloping like the pavilion.
     """
-    p = validate("bezel", dict(wall=wall, height=height, lip=lip, depth=depth, ledge=ledge,
-                               clearance=clearance))
+    p = validate("bezel", dict(wall=wall, height=height, lip=lip, depth=depth, ledge=ledge, clearance=clearance))
     ol = _check_seat(seat)
     ledge = p["ledge"] * float(ol.half.min())
     return _collar(ol, p["wall"], p["height"], p["lip"], p["depth"], ledge, p["clearance"])
@@ -670,8 +803,7 @@ def _row_layout(ol: _Outline, count: int, gap: float, arc_radius: float):
         xs = (np.arange(count) - (count - 1) / 2.0) * pitch
         return [_frame_y_rotation(0.0, (x, 0.0, 0.0)) for x in xs], pitch
     if arc_radius < 2 * hx + gap:
-        raise JewelError("arc_radius", arc_radius, f"0 (straight) or at least {2 * hx + gap:.3g} "
-                                                   f"mm for this stone")
+        raise JewelError("arc_radius", arc_radius, f"0 (straight) or at least {2 * hx + gap:.3g} " f"mm for this stone")
     step = 2 * math.asin(min(pitch / (2 * arc_radius), 1.0))
     fit = int(math.floor(1.9 * math.pi / step)) + 1
     if count > fit:
@@ -684,8 +816,7 @@ def _row_layout(ol: _Outline, count: int, gap: float, arc_radius: float):
     return frames, step
 
 
-def channel_placements(seat, count: int = 5, gap: float = 0.2, arc_radius: float = 0.0,
-                       **_ignored) -> np.ndarray:
+def channel_placements(seat, count: int = 5, gap: float = 0.2, arc_radius: float = 0.0, **_ignored) -> np.ndarray:
     """(count, 4, 4) stone frames of the row that :func:`channel` holds."""
     ol = _check_seat(seat)
     p = validate("channel", dict(count=count, gap=gap, arc_radius=arc_radius))
@@ -693,16 +824,38 @@ def channel_placements(seat, count: int = 5, gap: float = 0.2, arc_radius: float
     return np.array(frames)
 
 
-def channel(seat, count: int = 5, gap: float = 0.2, wall: float = 0.6, wall_height: float = 0.5,
-            depth: float = 1.2, overlap: float = 0.1, bars: bool = True, bar_width: float = 0.5,
-            arc_radius: float = 0.0, clearance: float = 0.05) -> Mesh:
+def channel(
+    seat,
+    count: int = 5,
+    gap: float = 0.2,
+    wall: float = 0.6,
+    wall_height: float = 0.5,
+    depth: float = 1.2,
+    overlap: float = 0.1,
+    bars: bool = True,
+    bar_width: float = 0.5,
+    arc_radius: float = 0.0,
+    clearance: float = 0.05,
+) -> Mesh:
     """Two rails holding a row of ``count`` stones along X (straight, or bent over an arc of
     ``arc_radius`` about the Y axis with its top at the origin), with slots for the girdles and
     bars under the gaps and at both ends. Stone frames: :func:`channel_placements`.
     """
-    p = validate("channel", dict(count=count, gap=gap, wall=wall, wall_height=wall_height,
-                                 depth=depth, overlap=overlap, bars=bars, bar_width=bar_width,
-                                 arc_radius=arc_radius, clearance=clearance))
+    p = validate(
+        "channel",
+        dict(
+            count=count,
+            gap=gap,
+            wall=wall,
+            wall_height=wall_height,
+            depth=depth,
+            overlap=overlap,
+            bars=bars,
+            bar_width=bar_width,
+            arc_radius=arc_radius,
+            clearance=clearance,
+        ),
+    )
     ol = _check_seat(seat)
     s = ol.seat
     hx, hy = float(ol.half[0]), float(ol.half[1])
@@ -713,8 +866,18 @@ def channel(seat, count: int = 5, gap: float = 0.2, wall: float = 0.6, wall_heig
     zb = s.girdle_bottom - p["depth"]
     zc = s.girdle_top + min(ov * ol.crown_slope, 0.8 * p["wall_height"])
     zp = s.girdle_bottom - min(ov * ol.pavilion_slope, 0.8 * p["depth"])
-    prof = np.array([(ls + w, zb), (ls + w, zt), (ls - ov, zt), (ls - ov, zc),
-                     (ls, s.girdle_top), (ls, s.girdle_bottom), (ls - ov, zp), (ls - ov, zb)])
+    prof = np.array(
+        [
+            (ls + w, zb),
+            (ls + w, zt),
+            (ls - ov, zt),
+            (ls - ov, zc),
+            (ls, s.girdle_top),
+            (ls, s.girdle_bottom),
+            (ls - ov, zp),
+            (ls - ov, zb),
+        ]
+    )
     if s.girdle_top - s.girdle_bottom < 1e-6:
         prof = np.delete(prof, 5, axis=0)
     margin = w + 0.5 * p["gap"]
@@ -733,8 +896,10 @@ def channel(seat, count: int = 5, gap: float = 0.2, wall: float = 0.6, wall_heig
         ups = np.stack([np.sin(angles), np.zeros(n), np.cos(angles)], axis=1)
         origins = big_r * ups - np.array([0.0, 0.0, big_r])
     side = np.tile([0.0, 1.0, 0.0], (len(origins), 1))
-    parts = [sweep(prof, origins, side, ups, closed=False, fan_caps=True),
-             sweep(prof * [-1.0, 1.0], origins, side, ups, closed=False, fan_caps=True)]
+    parts = [
+        sweep(prof, origins, side, ups, closed=False, fan_caps=True),
+        sweep(prof * [-1.0, 1.0], origins, side, ups, closed=False, fan_caps=True),
+    ]
     bw = p["bar_width"]
     if p["bars"]:
         bar_top = s.girdle_bottom - max(0.05, 0.5 * (bw - p["gap"]) * ol.pavilion_slope + 0.05)
@@ -748,15 +913,15 @@ def channel(seat, count: int = 5, gap: float = 0.2, wall: float = 0.6, wall_heig
                 frame = frames[-1] @ _frame_y_rotation(0.0, (half_pitch, 0, 0))
             if p["arc_radius"] > 0:  # place the bar on the arc between the stones
                 a = math.atan2(frame[0, 3], frame[2, 3] + p["arc_radius"])
-                frame = _frame_y_rotation(a, (p["arc_radius"] * math.sin(a), 0.0,
-                                              p["arc_radius"] * (math.cos(a) - 1.0)))
+                frame = _frame_y_rotation(
+                    a, (p["arc_radius"] * math.sin(a), 0.0, p["arc_radius"] * (math.cos(a) - 1.0))
+                )
             parts.append(local.transformed(frame))
     return concatenate(parts)
 
 
 # --- bail, pendant --------------------------------------------------------------------------
-def _bail(loop_diameter: float, wire: float, width: float, segments: int,
-          centre=(0.0, 0.0, 0.0)) -> Mesh:
+def _bail(loop_diameter: float, wire: float, width: float, segments: int, centre=(0.0, 0.0, 0.0)) -> Mesh:
     phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
     radial = np.stack([np.zeros_like(phi), np.cos(phi), np.sin(phi)], axis=1)
     origins = (loop_diameter / 2.0) * radial + np.asarray(centre, float)
@@ -765,12 +930,10 @@ def _bail(loop_diameter: float, wire: float, width: float, segments: int,
     return sweep(prof, origins, radial, x, closed=True)
 
 
-def bail(loop_diameter: float = 4.0, wire: float = 1.0, width: float = 2.0,
-         segments: int = 48) -> Mesh:
+def bail(loop_diameter: float = 4.0, wire: float = 1.0, width: float = 2.0, segments: int = 48) -> Mesh:
     """A bail loop in the YZ plane around the X axis (the chain runs along X): inner diameter
     ``loop_diameter`` centred on the origin, ``wire`` thick radially, ``width`` along X."""
-    p = validate("bail", dict(loop_diameter=loop_diameter, wire=wire, width=width,
-                              segments=segments))
+    p = validate("bail", dict(loop_diameter=loop_diameter, wire=wire, width=width, segments=segments))
     return _bail(p["loop_diameter"], p["wire"], p["width"], p["segments"])
 
 
@@ -778,15 +941,35 @@ def _back_plate(ol: _Outline, distance: float, z0: float, z1: float) -> Mesh:
     return prism(ol.offset(distance), z0, z1, fan_caps=True)
 
 
-def pendant(seat, style: str = "bezel", wall: float = 0.6, height: float = 0.8,
-            depth: float = 1.0, plate_thickness: float = 0.8, clearance: float = 0.05,
-            loop_diameter: float = 3.0, wire: float = 0.8, bail_width: float = 1.5) -> Mesh:
+def pendant(
+    seat,
+    style: str = "bezel",
+    wall: float = 0.6,
+    height: float = 0.8,
+    depth: float = 1.0,
+    plate_thickness: float = 0.8,
+    clearance: float = 0.05,
+    loop_diameter: float = 3.0,
+    wire: float = 0.8,
+    bail_width: float = 1.5,
+) -> Mesh:
     """A pendant for ``seat``: a bezel frame, optionally closed by a back plate under the culet,
     and a bail above the top (+Y) of the frame overlapping it by half the wire. The pendant hangs
     along -Y, its front faces +Z."""
-    p = validate("pendant", dict(style=style, wall=wall, height=height, depth=depth,
-                                 plate_thickness=plate_thickness, clearance=clearance,
-                                 loop_diameter=loop_diameter, wire=wire, bail_width=bail_width))
+    p = validate(
+        "pendant",
+        dict(
+            style=style,
+            wall=wall,
+            height=height,
+            depth=depth,
+            plate_thickness=plate_thickness,
+            clearance=clearance,
+            loop_diameter=loop_diameter,
+            wire=wire,
+            bail_width=bail_width,
+        ),
+    )
     ol = _check_seat(seat)
     s = ol.seat
     depth_eff = p["depth"]
@@ -797,8 +980,7 @@ def pendant(seat, style: str = "bezel", wall: float = 0.6, height: float = 0.8,
     zb = s.girdle_bottom - depth_eff
     zt = s.girdle_top + p["height"]
     if p["style"] == "plate":
-        parts.append(_back_plate(ol, p["clearance"] + 0.5 * p["wall"],
-                                 zb - p["plate_thickness"], zb + 0.05))
+        parts.append(_back_plate(ol, p["clearance"] + 0.5 * p["wall"], zb - p["plate_thickness"], zb + 0.05))
     outer = ol.offset(p["clearance"] + p["wall"])
     top = float(outer[:, 1].max())
     radius = p["loop_diameter"] / 2.0
@@ -808,24 +990,38 @@ def pendant(seat, style: str = "bezel", wall: float = 0.6, height: float = 0.8,
 
 
 # --- brooch ---------------------------------------------------------------------------------
-def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
-                thickness: float = 1.2, corner_radius: float = 2.0, pin_length: float = 25.0,
-                pin_diameter: float = 0.9, segments: int = 64) -> Mesh:
+def brooch_base(
+    shape: str = "oval",
+    width: float = 30.0,
+    length: float = 20.0,
+    thickness: float = 1.2,
+    corner_radius: float = 2.0,
+    pin_length: float = 25.0,
+    pin_diameter: float = 0.9,
+    segments: int = 64,
+) -> Mesh:
     """A brooch back: plate (front face z = 0, back at ``-thickness``), with a hinge, a pin
     along X (tapered to a point) and a C-catch on the back, the pin above the centre (+Y)."""
-    p = validate("brooch_base", dict(shape=shape, width=width, length=length,
-                                     thickness=thickness, corner_radius=corner_radius,
-                                     pin_length=pin_length, pin_diameter=pin_diameter,
-                                     segments=segments))
+    p = validate(
+        "brooch_base",
+        dict(
+            shape=shape,
+            width=width,
+            length=length,
+            thickness=thickness,
+            corner_radius=corner_radius,
+            pin_length=pin_length,
+            pin_diameter=pin_diameter,
+            segments=segments,
+        ),
+    )
     a = p["width"] / 2.0
     b = a if p["shape"] == "round" else p["length"] / 2.0
     if p["pin_length"] > 2 * a - 4.0:
-        raise JewelError("pin_length", p["pin_length"],
-                         f"at most {2 * a - 4.0:g} mm for a {2 * a:g} mm wide brooch")
+        raise JewelError("pin_length", p["pin_length"], f"at most {2 * a - 4.0:g} mm for a {2 * a:g} mm wide brooch")
     if p["shape"] == "rectangle":
         if p["corner_radius"] > min(a, b):
-            raise JewelError("corner_radius", p["corner_radius"],
-                             f"at most {min(a, b):g} mm (half the smaller side)")
+            raise JewelError("corner_radius", p["corner_radius"], f"at most {min(a, b):g} mm (half the smaller side)")
         outline = _rounded_rect(a, b, p["corner_radius"], max(2, p["segments"] // 4))
     else:
         ang = np.linspace(0.0, 2 * np.pi, p["segments"], endpoint=False)
@@ -835,18 +1031,17 @@ def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
     r = p["pin_diameter"] / 2.0
     y_pin = 0.2 * b
     # keep the pin's furniture inside the plate at this height
-    x_room = a * math.sqrt(max(1.0 - (y_pin + 1.5) ** 2 / b ** 2, 0.0)) if p["shape"] != \
-        "rectangle" else a
+    x_room = a * math.sqrt(max(1.0 - (y_pin + 1.5) ** 2 / b**2, 0.0)) if p["shape"] != "rectangle" else a
     if p["pin_length"] > 2 * x_room - 3.0:
-        raise JewelError("pin_length", p["pin_length"],
-                         f"at most {max(2 * x_room - 3.0, 0):.3g} mm for this brooch")
+        raise JewelError("pin_length", p["pin_length"], f"at most {max(2 * x_room - 3.0, 0):.3g} mm for this brooch")
     z_pin = -t - (r + 0.5)
     x_h = -p["pin_length"] / 2.0
     # hinge block, pin axis through it
     parts.append(_box(x_h - 1.0, x_h + 1.0, y_pin - 1.2, y_pin + 1.2, z_pin - r - 0.6, -t + 0.2))
     # pin: from inside the hinge, tapering to a point over its last 1.5 mm
-    xs = np.r_[np.linspace(x_h - 0.5, x_h + p["pin_length"] - 1.5, 2),
-               x_h + p["pin_length"] - 1.5 + np.array([0.5, 1.0, 1.5])]
+    xs = np.r_[
+        np.linspace(x_h - 0.5, x_h + p["pin_length"] - 1.5, 2), x_h + p["pin_length"] - 1.5 + np.array([0.5, 1.0, 1.5])
+    ]
     path = np.column_stack([xs, np.full(len(xs), y_pin), np.full(len(xs), z_pin)])
     scales = np.array([1.0, 1.0, 0.7, 0.4, 0.12])
     parts.append(_tube(path, circle(r, 12), np.tile([0.0, 0.0, 1.0], (len(xs), 1)), scales))
@@ -854,8 +1049,10 @@ def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
     x_c = x_h + p["pin_length"] - 2.0
     z_low, z_s0, z_s1, z_top = z_pin - r - 0.7, z_pin - r - 0.1, z_pin + r + 0.1, -t + 0.2
     yb = -r - 0.1
-    u_poly = np.array([(-1.5, z_low), (1.5, z_low), (1.5, z_s0), (yb, z_s0), (yb, z_s1),
-                       (1.5, z_s1), (1.5, z_top), (-1.5, z_top)], float) + [y_pin, 0.0]
+    u_poly = np.array(
+        [(-1.5, z_low), (1.5, z_low), (1.5, z_s0), (yb, z_s0), (yb, z_s1), (1.5, z_s1), (1.5, z_top), (-1.5, z_top)],
+        float,
+    ) + [y_pin, 0.0]
     origins = np.array([[x_c - 1.0, 0, 0], [x_c + 1.0, 0, 0]], float)
     ey, ez = np.tile([0.0, 1.0, 0.0], (2, 1)), np.tile([0.0, 0.0, 1.0], (2, 1))
     parts.append(sweep(u_poly, origins, ey, ez, closed=False, fan_caps=True))
@@ -863,18 +1060,35 @@ def brooch_base(shape: str = "oval", width: float = 30.0, length: float = 20.0,
 
 
 # --- earring stud ---------------------------------------------------------------------------
-def earring_stud(seat, post_length: float = 11.0, post_diameter: float = 0.8,
-                 cup_wall: float = 0.4, cup_height: float = 0.6, cup_floor: float = 0.4,
-                 clearance: float = 0.05, butterfly: bool = False, butterfly_size: float = 5.0,
-                 butterfly_thickness: float = 0.5) -> Mesh:
+def earring_stud(
+    seat,
+    post_length: float = 11.0,
+    post_diameter: float = 0.8,
+    cup_wall: float = 0.4,
+    cup_height: float = 0.6,
+    cup_floor: float = 0.4,
+    clearance: float = 0.05,
+    butterfly: bool = False,
+    butterfly_size: float = 5.0,
+    butterfly_thickness: float = 0.5,
+) -> Mesh:
     """A stud earring for ``seat``: a setting cup (collar reaching 0.15 mm below the culet and a
     floor), a post along -Z from the floor, and optionally a butterfly back (a plate with a hole
     0.1 mm wider than the post, lobes along X) halfway down the post, free of it."""
-    p = validate("earring_stud", dict(post_length=post_length, post_diameter=post_diameter,
-                                      cup_wall=cup_wall, cup_height=cup_height,
-                                      cup_floor=cup_floor, clearance=clearance,
-                                      butterfly=butterfly, butterfly_size=butterfly_size,
-                                      butterfly_thickness=butterfly_thickness))
+    p = validate(
+        "earring_stud",
+        dict(
+            post_length=post_length,
+            post_diameter=post_diameter,
+            cup_wall=cup_wall,
+            cup_height=cup_height,
+            cup_floor=cup_floor,
+            clearance=clearance,
+            butterfly=butterfly,
+            butterfly_size=butterfly_size,
+            butterfly_thickness=butterfly_thickness,
+        ),
+    )
     ol = _check_seat(seat)
     s = ol.seat
     depth = max(s.girdle_bottom - s.culet_z + 0.15, 0.3)
@@ -903,20 +1117,38 @@ def earring_stud(seat, post_length: float = 11.0, post_diameter: float = 0.8,
 
 
 # --- signet face ----------------------------------------------------------------------------
-def signet(shape: str = "oval", width: float = 12.0, length: float = 10.0,
-           thickness: float = 1.6, corner_radius: float = 1.5, bevel: float = 0.3,
-           band_radius: float = 10.5, embed: float = 0.3, segments: int = 64) -> Mesh:
+def signet(
+    shape: str = "oval",
+    width: float = 12.0,
+    length: float = 10.0,
+    thickness: float = 1.6,
+    corner_radius: float = 1.5,
+    bevel: float = 0.3,
+    band_radius: float = 10.5,
+    embed: float = 0.3,
+    segments: int = 64,
+) -> Mesh:
     """A signet face for the top of a band (frame: the band's top at the origin, finger axis
     Y): flat top at ``z = thickness`` with a chamfer, underside following the band's outer
     cylinder of ``band_radius`` (axis at ``z = -band_radius``) sunk ``embed`` into it."""
-    p = validate("signet", dict(shape=shape, width=width, length=length, thickness=thickness,
-                                corner_radius=corner_radius, bevel=bevel,
-                                band_radius=band_radius, embed=embed, segments=segments))
+    p = validate(
+        "signet",
+        dict(
+            shape=shape,
+            width=width,
+            length=length,
+            thickness=thickness,
+            corner_radius=corner_radius,
+            bevel=bevel,
+            band_radius=band_radius,
+            embed=embed,
+            segments=segments,
+        ),
+    )
     a, b = p["length"] / 2.0, p["width"] / 2.0
     big_r = p["band_radius"]
     if a >= 0.95 * big_r:
-        raise JewelError("length", p["length"], f"at most {1.9 * big_r:.3g} mm on a band of "
-                                                f"radius {big_r:g} mm")
+        raise JewelError("length", p["length"], f"at most {1.9 * big_r:.3g} mm on a band of " f"radius {big_r:g} mm")
     n = p["segments"]
     if p["shape"] == "rectangle":
         outline = _rounded_rect(a, b, p["corner_radius"], max(2, n // 4))
@@ -924,22 +1156,26 @@ def signet(shape: str = "oval", width: float = 12.0, length: float = 10.0,
         ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
         e = 2.0 if p["shape"] == "oval" else 4.0  # cushion: superellipse
         c, s_ = np.cos(ang), np.sin(ang)
-        outline = np.stack([a * np.sign(c) * np.abs(c) ** (2 / e),
-                            b * np.sign(s_) * np.abs(s_) ** (2 / e)], axis=1)
+        outline = np.stack([a * np.sign(c) * np.abs(c) ** (2 / e), b * np.sign(s_) * np.abs(s_) ** (2 / e)], axis=1)
     limit = min(0.25 * min(a, b), 0.25 * p["thickness"])
     if p["bevel"] > limit:
-        raise JewelError("bevel", p["bevel"], f"at most {limit:.3g} mm for this face (a quarter "
-                                              "of its smaller half-size and of its thickness)")
+        raise JewelError(
+            "bevel",
+            p["bevel"],
+            f"at most {limit:.3g} mm for this face (a quarter " "of its smaller half-size and of its thickness)",
+        )
     bevel = p["bevel"]
     ol = _check_seat(Seat(outline, 0.0, 0.0, 1.0, -1.0))
     rings = ol.rings([0.0, -bevel]) if bevel >= 0.01 else ol.rings([0.0])
     base = rings[0]
-    z_under = -(big_r - np.sqrt(big_r ** 2 - base[:, 0] ** 2)) - p["embed"]
+    z_under = -(big_r - np.sqrt(big_r**2 - base[:, 0] ** 2)) - p["embed"]
     t = p["thickness"]
     layers = [np.column_stack([base, z_under])]
     if len(rings) == 2:
-        layers += [np.column_stack([base, np.full(len(base), t - bevel)]),
-                   np.column_stack([rings[1], np.full(len(base), t)])]
+        layers += [
+            np.column_stack([base, np.full(len(base), t - bevel)]),
+            np.column_stack([rings[1], np.full(len(base), t)]),
+        ]
     else:
         layers.append(np.column_stack([base, np.full(len(base), t)]))
     k = len(base)
@@ -952,8 +1188,10 @@ def signet(shape: str = "oval", width: float = 12.0, length: float = 10.0,
         faces += [np.stack([a0, a1, b1], axis=1), np.stack([a0, b1, b0], axis=1)]
     bottom, top = len(vertices) - 2, len(vertices) - 1
     last = (len(layers) - 1) * k
-    faces += [np.stack([np.full(k, bottom), (j + 1) % k, j], axis=1),
-              np.stack([np.full(k, top), last + j, last + (j + 1) % k], axis=1)]
+    faces += [
+        np.stack([np.full(k, bottom), (j + 1) % k, j], axis=1),
+        np.stack([np.full(k, top), last + j, last + (j + 1) % k], axis=1),
+    ]
     m = Mesh(vertices, np.concatenate(faces))
     if m.volume() < 0:
         m.faces = m.faces[:, ::-1].copy()

@@ -180,9 +180,7 @@ def interpolate_table(rows: Sequence[tuple[float, float, float]], wavelength_nm:
 # --------------------------------------------------------------------------- dispersion
 
 
-def cauchy_coefficients(
-    n_d: float, spread: float, lines: tuple[str, str] = ("B", "G")
-) -> tuple[float, float]:
+def cauchy_coefficients(n_d: float, spread: float, lines: tuple[str, str] = ("B", "G")) -> tuple[float, float]:
     """Cauchy ``(A, B)`` with ``B`` in nm^2 such that ``n(D) = n_d`` and ``n(line2) - n(line1) = spread``.
 
     ``lines`` names the two Fraunhofer lines of the spread, longer wavelength first: ``("B", "G")``

@@ -40,8 +40,10 @@ class Param:
 
     def expected(self) -> str:
         if self.optional:
-            return Param(self.name, 0, self.minimum, self.maximum, self.unit, "", self.choices,
-                         self.type).expected() + " or null"
+            return (
+                Param(self.name, 0, self.minimum, self.maximum, self.unit, "", self.choices, self.type).expected()
+                + " or null"
+            )
         if self.kind == "enum":
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.kind == "bool":
@@ -74,8 +76,7 @@ class Param:
             raise JewelError(field, value, self.expected())
         if kind == "int" and not float(value).is_integer():
             raise JewelError(field, value, self.expected())
-        if (self.minimum is not None and value < self.minimum) or (
-                self.maximum is not None and value > self.maximum):
+        if (self.minimum is not None and value < self.minimum) or (self.maximum is not None and value > self.maximum):
             raise JewelError(field, value, self.expected())
         return int(value) if kind == "int" else float(value)
 
@@ -105,6 +106,7 @@ def validate_params(values: Any, params: dict[str, Param], field: str = "") -> d
     """Check a mapping of values against ``params``; return it completed with defaults.
 
     Errors name ``field.name`` (just ``name`` when ``field`` is empty)."""
+
     def where(name: str) -> str:
         return f"{field}.{name}" if field else name
 
@@ -114,7 +116,5 @@ def validate_params(values: Any, params: dict[str, Param], field: str = "") -> d
         raise JewelError(field or "(parameters)", values, "an object of parameters")
     unknown = sorted(set(values) - set(params))
     if unknown:
-        raise JewelError(where(unknown[0]), values[unknown[0]],
-                         "one of the parameters " + ", ".join(sorted(params)))
-    return {name: p.validate(values[name], where(name)) if name in values else p.default
-            for name, p in params.items()}
+        raise JewelError(where(unknown[0]), values[unknown[0]], "one of the parameters " + ", ".join(sorted(params)))
+    return {name: p.validate(values[name], where(name)) if name in values else p.default for name, p in params.items()}

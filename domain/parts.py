@@ -124,8 +124,7 @@ def _channel(params: dict, ctx: Context) -> Geometry:
 # --- pave and halo ------------------------------------------------------------------------
 def _beads() -> dict[str, Param]:
     return {
-        "beads": Param("beads", True, description="Shared prongs (beads) between neighbouring stones",
-                       type="bool"),
+        "beads": Param("beads", True, description="Shared prongs (beads) between neighbouring stones", type="bool"),
         "bead_diameter": Param("bead_diameter", 0.5, 0.2, 2.0, "mm", "Bead diameter"),
         "bead_height": Param("bead_height", 0.4, 0.05, 3.0, "mm", "Bead height above the girdle"),
         "bead_depth": Param("bead_depth", 0.6, 0.05, 5.0, "mm", "Bead length below the girdle"),
@@ -145,8 +144,9 @@ def _halo_params() -> dict[str, Param]:
 
     curve = scatter.PARAMS["pave_curve"]
     return {
-        "offset": Param("offset", 0.15, 0.0, 5.0, "mm",
-                        "Gap between the centre stone's girdle and the halo stones' girdles"),
+        "offset": Param(
+            "offset", 0.15, 0.0, 5.0, "mm", "Gap between the centre stone's girdle and the halo stones' girdles"
+        ),
         **{k: curve[k] for k in ("gap", "count", "lift")},
         "rail": Param("rail", 0.6, 0.2, 3.0, "mm", "Width and height of the rail under the halo"),
         **_beads(),
@@ -159,9 +159,15 @@ def _scatter_params() -> dict[str, Param]:
     surface = scatter.PARAMS["pave_surface"]
     return {
         **{k: surface[k] for k in ("gap", "count", "seed", "lift", "candidates")},
-        "facing": Param("facing", 0.7, -1.0, 1.0, "",
-                        "Scatter over the parent's faces whose normal has at least this +Z "
-                        "component (1: only faces looking straight up; -1: everywhere)"),
+        "facing": Param(
+            "facing",
+            0.7,
+            -1.0,
+            1.0,
+            "",
+            "Scatter over the parent's faces whose normal has at least this +Z "
+            "component (1: only faces looking straight up; -1: everywhere)",
+        ),
         **_beads(),
     }
 
@@ -174,8 +180,9 @@ def _scatter(params: dict, ctx: Context) -> Geometry:
         raise JewelError("parent", ctx.parent_kind, "a part with a surface to scatter stones over")
     faces = parent.mesh.face_normals()[:, 2] >= params["facing"]
     if not faces.any():
-        raise JewelError("params.facing", params["facing"],
-                         "a value the parent's faces reach (no face looks that far up)")
+        raise JewelError(
+            "params.facing", params["facing"], "a value the parent's faces reach (no face looks that far up)"
+        )
     lay = {k: params[k] for k in ("gap", "count", "seed", "lift", "candidates")}
     try:
         placements = scatter.over_surface(parent.mesh, ctx.stone.width, faces=faces, **lay)
@@ -196,8 +203,11 @@ def _bead_mesh(params: dict, placements: np.ndarray, stone) -> list[Mesh]:
 
     if not params["beads"] or len(placements) < 2:
         return []
-    return [scatter.shared_prongs(placements, stone.width, params["gap"], params["bead_diameter"],
-                                  params["bead_height"], params["bead_depth"])]
+    return [
+        scatter.shared_prongs(
+            placements, stone.width, params["gap"], params["bead_diameter"], params["bead_height"], params["bead_depth"]
+        )
+    ]
 
 
 def _pave(params: dict, ctx: Context) -> Geometry:
@@ -207,11 +217,11 @@ def _pave(params: dict, ctx: Context) -> Geometry:
         raise JewelError("parent", ctx.parent_kind, "a shank: a pave runs around its band")
     band = ctx.parent_params
     stone = ctx.stone
-    lay = {k: params[k] for k in ("gap", "count", "rows", "start_angle", "end_angle", "margin",
-                                  "stagger", "lift")}
+    lay = {k: params[k] for k in ("gap", "count", "rows", "start_angle", "end_angle", "margin", "stagger", "lift")}
     try:
-        placements = scatter.around_band(band["inner_diameter"] / 2.0 + band["thickness"],
-                                         band["width"], stone.width, **lay)
+        placements = scatter.around_band(
+            band["inner_diameter"] / 2.0 + band["thickness"], band["width"], stone.width, **lay
+        )
     except JewelError as err:
         raise _stone_width_error(err) from None
     meshes = _bead_mesh(params, placements, stone)
@@ -265,35 +275,102 @@ def _stone_params() -> dict[str, Param]:
     return {}
 
 
-KINDS: dict[str, Kind] = {k.name: k for k in (
-    Kind("stone", "stone", "A cut stone (its cut, size and gem in `stone`, its proportions in "
-                           "`proportions`)", _stone_params, None),
-    Kind("prong_head", "metal", "Prongs holding one stone", _mount_params("prong_head"),
-         _mount("prong_head"), holds=True),
-    Kind("bezel", "metal", "A collar holding one stone", _mount_params("bezel"), _mount("bezel"),
-         holds=True),
-    Kind("earring_stud", "metal", "A stud earring: cup, post and optional butterfly",
-         _mount_params("earring_stud"), _mount("earring_stud"), holds=True),
-    Kind("pendant", "metal", "A pendant frame with bail around one stone",
-         _mount_params("pendant"), _mount("pendant"), holds=True),
-    Kind("channel", "metal", "Two rails holding a row of stones", _mount_params("channel"),
-         _channel, row=True),
-    Kind("pave", "metal", "Stones around a ring band with shared beads", _pave_params, _pave,
-         row=True, parent_kinds=("shank",), attach="origin", reads_parent=True),
-    Kind("scatter", "metal", "Stones scattered over the upward faces of their parent, with a minimum "
-                             "gap (Poisson disk), with shared beads", _scatter_params, _scatter,
-         row=True, parent_kinds=("brooch_base", "pendant", "signet", "shank", "bezel", "bail"),
-         attach="origin", reads_parent=True),
-    Kind("halo", "metal", "A ring of stones around a centre stone, on a rail with beads",
-         _halo_params, _halo, row=True, parent_kinds=("stone",), attach="origin", reads_parent=True),
-    Kind("shank", "metal", "A ring band sized by inner diameter (see ring_size)",
-         _mount_params("shank"), _mount("shank", _shank_anchors)),
-    Kind("signet", "metal", "A signet face on top of its band", _mount_params("signet"), _signet,
-         parent_kinds=("shank",), reads_parent=True),
-    Kind("bail", "metal", "A loop for a chain", _mount_params("bail"), _mount("bail")),
-    Kind("brooch_base", "metal", "A brooch plate with pin and catch (front face at z = 0)",
-         _mount_params("brooch_base"), _mount("brooch_base")),
-)}
+KINDS: dict[str, Kind] = {
+    k.name: k
+    for k in (
+        Kind(
+            "stone",
+            "stone",
+            "A cut stone (its cut, size and gem in `stone`, its proportions in " "`proportions`)",
+            _stone_params,
+            None,
+        ),
+        Kind(
+            "prong_head",
+            "metal",
+            "Prongs holding one stone",
+            _mount_params("prong_head"),
+            _mount("prong_head"),
+            holds=True,
+        ),
+        Kind("bezel", "metal", "A collar holding one stone", _mount_params("bezel"), _mount("bezel"), holds=True),
+        Kind(
+            "earring_stud",
+            "metal",
+            "A stud earring: cup, post and optional butterfly",
+            _mount_params("earring_stud"),
+            _mount("earring_stud"),
+            holds=True,
+        ),
+        Kind(
+            "pendant",
+            "metal",
+            "A pendant frame with bail around one stone",
+            _mount_params("pendant"),
+            _mount("pendant"),
+            holds=True,
+        ),
+        Kind("channel", "metal", "Two rails holding a row of stones", _mount_params("channel"), _channel, row=True),
+        Kind(
+            "pave",
+            "metal",
+            "Stones around a ring band with shared beads",
+            _pave_params,
+            _pave,
+            row=True,
+            parent_kinds=("shank",),
+            attach="origin",
+            reads_parent=True,
+        ),
+        Kind(
+            "scatter",
+            "metal",
+            "Stones scattered over the upward faces of their parent, with a minimum "
+            "gap (Poisson disk), with shared beads",
+            _scatter_params,
+            _scatter,
+            row=True,
+            parent_kinds=("brooch_base", "pendant", "signet", "shank", "bezel", "bail"),
+            attach="origin",
+            reads_parent=True,
+        ),
+        Kind(
+            "halo",
+            "metal",
+            "A ring of stones around a centre stone, on a rail with beads",
+            _halo_params,
+            _halo,
+            row=True,
+            parent_kinds=("stone",),
+            attach="origin",
+            reads_parent=True,
+        ),
+        Kind(
+            "shank",
+            "metal",
+            "A ring band sized by inner diameter (see ring_size)",
+            _mount_params("shank"),
+            _mount("shank", _shank_anchors),
+        ),
+        Kind(
+            "signet",
+            "metal",
+            "A signet face on top of its band",
+            _mount_params("signet"),
+            _signet,
+            parent_kinds=("shank",),
+            reads_parent=True,
+        ),
+        Kind("bail", "metal", "A loop for a chain", _mount_params("bail"), _mount("bail")),
+        Kind(
+            "brooch_base",
+            "metal",
+            "A brooch plate with pin and catch (front face at z = 0)",
+            _mount_params("brooch_base"),
+            _mount("brooch_base"),
+        ),
+    )
+}
 
 
 def kind(name: str, field: str = "kind") -> Kind:

@@ -67,7 +67,7 @@ FRAME = {
     "view_axis": [0.0, -1.0, 0.0],
     "screen_right": [1.0, 0.0, 0.0],
     "note": "the mirror camera looks along view_axis; view directions d(yaw, pitch) = "
-            "Rz(yaw) Rx(pitch) view_axis; depth = p . d",
+    "Rz(yaw) Rx(pitch) view_axis; depth = p . d",
 }
 
 
@@ -165,8 +165,7 @@ class PassGraph:
         """Passes whose current-frame output this pass reads."""
         writer = self.writer()
         p = self.pass_by_id(pass_id)
-        return [self.passes[writer[i.resource]].id for i in p.inputs
-                if i.frame == "current" and i.resource in writer]
+        return [self.passes[writer[i.resource]].id for i in p.inputs if i.frame == "current" and i.resource in writer]
 
 
 def _q(x: float) -> float:
@@ -205,52 +204,87 @@ def build_passgraph(scene_or_decomposition: Scene | Decomposition) -> PassGraph:
     if "refractive" in shadings:
         faces.update(TRANSMISSION_FACES)
     elif units and "reflective" in shadings:
-        log.append(LogEntry("no_transmission", tuple(u.id for u in units),
-                            "no part transmits light: no background inputs, no refraction "
-                            "shader, cube face y- (the video behind the jewel) not composed"))
+        log.append(
+            LogEntry(
+                "no_transmission",
+                tuple(u.id for u in units),
+                "no part transmits light: no background inputs, no refraction "
+                "shader, cube face y- (the video behind the jewel) not composed",
+            )
+        )
     faces_sorted = tuple(f for f in CUBE_FACES if f in faces)
     env_id = None
     if not faces:
         if units:
-            log.append(LogEntry("environment_unused", (), "nothing reflects or refracts: "
-                                "no environment cube map, no live update"))
+            log.append(
+                LogEntry(
+                    "environment_unused", (), "nothing reflects or refracts: " "no environment cube map, no live update"
+                )
+            )
     else:
         live = {f: env_opts.live_fraction(f) for f in faces_sorted if env_opts.live_fraction(f) > 0}
-        shots = {f: Resource(f"env.shot.{f}", "texture", env_opts.format,
-                             (env_opts.face_size, env_opts.face_size), "static",
-                             uri=env_opts.shots.format(face=f))
-                 for f in faces_sorted if env_opts.live_fraction(f) < 1.0}
+        shots = {
+            f: Resource(
+                f"env.shot.{f}",
+                "texture",
+                env_opts.format,
+                (env_opts.face_size, env_opts.face_size),
+                "static",
+                uri=env_opts.shots.format(face=f),
+            )
+            for f in faces_sorted
+            if env_opts.live_fraction(f) < 1.0
+        }
         dropped = sorted(f"env.shot.{f}" for f in CUBE_FACES if f not in shots)
         if dropped:
-            log.append(LogEntry("unused_resources", tuple(dropped),
-                                "fixed shots of faces no part needs or that the live video "
-                                "covers entirely are not written"))
+            log.append(
+                LogEntry(
+                    "unused_resources",
+                    tuple(dropped),
+                    "fixed shots of faces no part needs or that the live video " "covers entirely are not written",
+                )
+            )
         size = (env_opts.face_size, env_opts.face_size)
         if not live:
-            env_id = add(Resource("env.cube", "cubemap", env_opts.format, size, "static",
-                                  uri=env_opts.shots, faces=faces_sorted))
-            log.append(LogEntry("static_environment", ("environment",),
-                                "no face the parts need is live: the cube map is a static "
-                                "texture, no per-frame update pass"))
+            env_id = add(
+                Resource("env.cube", "cubemap", env_opts.format, size, "static", uri=env_opts.shots, faces=faces_sorted)
+            )
+            log.append(
+                LogEntry(
+                    "static_environment",
+                    ("environment",),
+                    "no face the parts need is live: the cube map is a static " "texture, no per-frame update pass",
+                )
+            )
         else:
-            env_id = add(Resource("env.cube", "cubemap_target", env_opts.format, size,
-                                  "rendered", faces=faces_sorted))
+            env_id = add(Resource("env.cube", "cubemap_target", env_opts.format, size, "rendered", faces=faces_sorted))
             inputs = [PassInput(add(shots[f]), f"shot:{f}") for f in faces_sorted if f in shots]
             inputs.append(PassInput(add(video), "video"))
-            face_params = {f: {"live_fraction": _q(live.get(f, 0.0)),
-                               "shot": shots[f].id if f in shots else None}
-                           for f in faces_sorted}
-            passes.append(Pass("environment", "environment_cubemap", SHARED, tuple(inputs), (),
-                               "jm_cubemap_compose", {"faces": face_params, "mirror_video": True},
-                               env_id))
+            face_params = {
+                f: {"live_fraction": _q(live.get(f, 0.0)), "shot": shots[f].id if f in shots else None}
+                for f in faces_sorted
+            }
+            passes.append(
+                Pass(
+                    "environment",
+                    "environment_cubemap",
+                    SHARED,
+                    tuple(inputs),
+                    (),
+                    "jm_cubemap_compose",
+                    {"faces": face_params, "mirror_video": True},
+                    env_id,
+                )
+            )
 
     # Per-unit chains.
     colour_rt = {u.id: f"rt.colour:{u.id}" for u in units}
     previous_read = {r for u in units for r in u.reads_previous}
     shadow_units = [u for u in units if opts.shadows and u.casts_shadow]
     if not opts.shadows and units:
-        log.append(LogEntry("shadows_off", (), "shadows disabled: no shadow layers, no blurred "
-                            "masks kept for shadows"))
+        log.append(
+            LogEntry("shadows_off", (), "shadows disabled: no shadow layers, no blurred " "masks kept for shadows")
+        )
     elif units:
         noshadow = tuple(u.id for u in units if not u.casts_shadow)
         if noshadow:
@@ -270,51 +304,82 @@ def build_passgraph(scene_or_decomposition: Scene | Decomposition) -> PassGraph:
         if u.shading == "refractive":
             params["transmission_face"] = TRANSMISSION_FACES[0]
             params["dispersion"] = u.dispersive
-            params["background"] = [colour_rt[r] for r in _ordered(u.reads, units)] + \
-                [colour_rt[r] for r in _ordered(u.reads_previous, units)]
+            params["background"] = [colour_rt[r] for r in _ordered(u.reads, units)] + [
+                colour_rt[r] for r in _ordered(u.reads_previous, units)
+            ]
             inputs += [PassInput(colour_rt[r], "background") for r in _ordered(u.reads, units)]
-            inputs += [PassInput(colour_rt[r], "background", "previous")
-                       for r in _ordered(u.reads_previous, units)]
-        shader = f"jm_colour_{u.shading}" + ("_dispersive" if u.shading == "refractive"
-                                              and u.dispersive else "")
-        out = add(Resource(colour_rt[u.id], "target", opts.colour_format, screen, "rendered",
-                           history=u.id in previous_read))
+            inputs += [PassInput(colour_rt[r], "background", "previous") for r in _ordered(u.reads_previous, units)]
+        shader = f"jm_colour_{u.shading}" + ("_dispersive" if u.shading == "refractive" and u.dispersive else "")
+        out = add(
+            Resource(colour_rt[u.id], "target", opts.colour_format, screen, "rendered", history=u.id in previous_read)
+        )
         depth_rt = ""
         if u.depth_group is not None:
             depth_rt = add(Resource(f"rt.depth:{u.id}", "target", "D32F", screen, "rendered"))
-        passes.append(Pass(f"colour:{u.id}", "colour", u.branch, tuple(inputs), u.parts, shader,
-                           params, out, depth_rt))
+        passes.append(Pass(f"colour:{u.id}", "colour", u.branch, tuple(inputs), u.parts, shader, params, out, depth_rt))
         needs_mask = u.video_edge or (opts.shadows and u.casts_shadow)
         if not needs_mask:
             pruned_masks.append(u.id)
             continue
         mask = add(Resource(f"rt.mask:{u.id}", "target", opts.mask_format, screen, "rendered"))
-        passes.append(Pass(f"mask:{u.id}", "mask", u.branch, (PassInput(out, "coverage"),), (),
-                           "jm_mask_from_alpha", {"threshold": 0.0}, mask))
+        passes.append(
+            Pass(
+                f"mask:{u.id}",
+                "mask",
+                u.branch,
+                (PassInput(out, "coverage"),),
+                (),
+                "jm_mask_from_alpha",
+                {"threshold": 0.0},
+                mask,
+            )
+        )
         masked.append((u, mask))
     if pruned_masks:
-        log.append(LogEntry("no_video_edge", tuple(pruned_masks),
-                            "no edge against the video and no shadow: no mask, no blur; the "
-                            "composition uses the colour's own alpha"))
+        log.append(
+            LogEntry(
+                "no_video_edge",
+                tuple(pruned_masks),
+                "no edge against the video and no shadow: no mask, no blur; the "
+                "composition uses the colour's own alpha",
+            )
+        )
     soft: dict[str, str] = {}
     for u, mask in masked:
         if not blur_on:
             soft[u.id] = mask
             continue
         out = add(Resource(f"rt.blur:{u.id}", "target", opts.mask_format, screen, "rendered"))
-        passes.append(Pass(f"blur:{u.id}", "blur", u.branch, (PassInput(mask, "mask"),), (),
-                           "jm_blur_gaussian",
-                           {"radius_px": _q(opts.blur_radius), "separable": True}, out))
+        passes.append(
+            Pass(
+                f"blur:{u.id}",
+                "blur",
+                u.branch,
+                (PassInput(mask, "mask"),),
+                (),
+                "jm_blur_gaussian",
+                {"radius_px": _q(opts.blur_radius), "separable": True},
+                out,
+            )
+        )
         soft[u.id] = out
 
     # Final composition, back to front over the video.
     if units:
-        shadows = [{"mask": soft[u.id], "anchor": u.branch,
-                    "strength": _q(opts.shadow_strength), "scale": _q(opts.shadow_scale),
-                    "offset": [_q(opts.shadow_offset[0]), _q(opts.shadow_offset[1])]}
-                   for u in shadow_units]
-        layers = [{"colour": colour_rt[u.id], "mask": soft.get(u.id) if u.video_edge else None,
-                   "branch": u.branch} for u in units]
+        shadows = [
+            {
+                "mask": soft[u.id],
+                "anchor": u.branch,
+                "strength": _q(opts.shadow_strength),
+                "scale": _q(opts.shadow_scale),
+                "offset": [_q(opts.shadow_offset[0]), _q(opts.shadow_offset[1])],
+            }
+            for u in shadow_units
+        ]
+        layers = [
+            {"colour": colour_rt[u.id], "mask": soft.get(u.id) if u.video_edge else None, "branch": u.branch}
+            for u in units
+        ]
         for layer, u in zip(layers, units):
             if u.depth_group is not None:
                 layer["depth"] = f"rt.depth:{u.id}"
@@ -333,17 +398,23 @@ def build_passgraph(scene_or_decomposition: Scene | Decomposition) -> PassGraph:
                 seen.add(layer["mask"])
                 inputs.append(PassInput(layer["mask"], "mask"))
         params = {"layers": layers, "shadows": shadows, "premultiplied": True}
-        passes.append(Pass("composite", "composite", SHARED, tuple(inputs), (),
-                           "jm_composite_back_to_front", params, SCREEN))
+        passes.append(
+            Pass("composite", "composite", SHARED, tuple(inputs), (), "jm_composite_back_to_front", params, SCREEN)
+        )
 
     # Unused resources are not written: keep only what some pass reads or writes.
-    used = {i.resource for p in passes for i in p.inputs} | {p.output for p in passes} | \
-        {p.depth for p in passes if p.depth}
+    used = (
+        {i.resource for p in passes for i in p.inputs}
+        | {p.output for p in passes}
+        | {p.depth for p in passes if p.depth}
+    )
     unused = sorted(set(resources) - used)
     if unused:  # pragma: no cover - resources are only added where referenced
         log.append(LogEntry("unused_resources", tuple(unused), "referenced by no pass"))
-    nodes = sorted((Node(pid, _jewel_of(pid, dec), _role_of(pid, dec), dec.shading[pid])
-                    for u in units for pid in u.parts), key=lambda n: n.id)
+    nodes = sorted(
+        (Node(pid, _jewel_of(pid, dec), _role_of(pid, dec), dec.shading[pid]) for u in units for pid in u.parts),
+        key=lambda n: n.id,
+    )
     graph = PassGraph(
         passes=passes,
         resources=sorted((r for r in resources.values() if r.id in used), key=lambda r: r.id),
@@ -373,8 +444,11 @@ def export_log(graph: PassGraph) -> list[str]:
     """The decisions, one line each: ``rule: subjects: detail``."""
     lines = []
     for e in graph.log:
-        subjects = ", ".join(e.subjects) if len(e.subjects) <= 8 else \
-            ", ".join(e.subjects[:8]) + f", ... ({len(e.subjects)} in all)"
+        subjects = (
+            ", ".join(e.subjects)
+            if len(e.subjects) <= 8
+            else ", ".join(e.subjects[:8]) + f", ... ({len(e.subjects)} in all)"
+        )
         lines.append(f"{e.rule}: {subjects}: {e.detail}" if subjects else f"{e.rule}: {e.detail}")
     return lines
 
@@ -396,10 +470,13 @@ def validate(graph: PassGraph) -> None:
     """Raise :class:`JewelError` on a malformed graph: duplicate id, dangling input, cycle,
     passes out of topological order, unknown node, unused or unwritten resource."""
     if not readable_version(graph.version):
-        raise JewelError("version", graph.version,
-                         f"a pass graph version 1.x no newer than {VERSION}")
-    for what, items in (("nodes", graph.nodes), ("resources", graph.resources),
-                        ("passes", graph.passes), ("branches", graph.branches)):
+        raise JewelError("version", graph.version, f"a pass graph version 1.x no newer than {VERSION}")
+    for what, items in (
+        ("nodes", graph.nodes),
+        ("resources", graph.resources),
+        ("passes", graph.passes),
+        ("branches", graph.branches),
+    ):
         seen: set[str] = set()
         for i, item in enumerate(items):
             if item.id in seen:
@@ -426,8 +503,9 @@ def validate(graph: PassGraph) -> None:
         elif res[p.output].kind not in RENDERED:
             raise JewelError(f"{where}.output", p.output, "a render target (not a texture/video)")
         elif p.output in writer:
-            raise JewelError(f"{where}.output", p.output,
-                             f"a target no other pass writes (also {graph.passes[writer[p.output]].id})")
+            raise JewelError(
+                f"{where}.output", p.output, f"a target no other pass writes (also {graph.passes[writer[p.output]].id})"
+            )
         else:
             writer[p.output] = i
         if p.depth:
@@ -441,16 +519,16 @@ def validate(graph: PassGraph) -> None:
                 raise JewelError(f"{where}.draws[{j}]", node, "the id of a listed glTF node")
         if p.kind == "image_based":
             angles = p.params.get("capture_angles")
-            if not isinstance(angles, list) or not angles or any(
-                    b <= a for a, b in zip(angles, angles[1:])):
-                raise JewelError(f"{where}.params.capture_angles", angles,
-                                 "a non-empty list of strictly increasing angles (degrees)")
+            if not isinstance(angles, list) or not angles or any(b <= a for a, b in zip(angles, angles[1:])):
+                raise JewelError(
+                    f"{where}.params.capture_angles", angles, "a non-empty list of strictly increasing angles (degrees)"
+                )
             if p.params.get("blend") not in IMAGE_BASED_BLENDS:
-                raise JewelError(f"{where}.params.blend", p.params.get("blend"),
-                                 f"one of {IMAGE_BASED_BLENDS}")
+                raise JewelError(f"{where}.params.blend", p.params.get("blend"), f"one of {IMAGE_BASED_BLENDS}")
     if graph.passes and screens != [len(graph.passes) - 1]:
-        raise JewelError("passes", [graph.passes[i].id for i in screens],
-                         "exactly one pass drawing to the screen, the last one")
+        raise JewelError(
+            "passes", [graph.passes[i].id for i in screens], "exactly one pass drawing to the screen, the last one"
+        )
     # Inputs: exist, are written, read after they are written (or from the previous frame).
     edges: dict[int, set[int]] = {i: set() for i in range(len(graph.passes))}
     order_error = None
@@ -464,19 +542,21 @@ def validate(graph: PassGraph) -> None:
                 raise JewelError(f"{where}.frame", inp.frame, "'current' or 'previous'")
             if r.kind in RENDERED:
                 if inp.resource not in writer:
-                    raise JewelError(where, inp.resource, "a target written by some pass "
-                                     "(dangling input)")
+                    raise JewelError(where, inp.resource, "a target written by some pass " "(dangling input)")
                 if inp.frame == "previous":
                     if not r.history:
-                        raise JewelError(where, inp.resource, "a target with history=true "
-                                         "to read its previous frame")
+                        raise JewelError(
+                            where, inp.resource, "a target with history=true " "to read its previous frame"
+                        )
                     continue
                 w = writer[inp.resource]
                 edges[w].add(i)
                 if w >= i and order_error is None:
-                    order_error = JewelError(where, inp.resource, f"a target written by an "
-                                             f"earlier pass (topological order), not by "
-                                             f"{graph.passes[w].id}")
+                    order_error = JewelError(
+                        where,
+                        inp.resource,
+                        f"a target written by an " f"earlier pass (topological order), not by " f"{graph.passes[w].id}",
+                    )
             elif inp.frame == "previous":
                 raise JewelError(f"{where}.frame", inp.frame, "'current' for a texture or video")
     cycle = _find_cycle(edges)
@@ -494,8 +574,9 @@ def validate(graph: PassGraph) -> None:
             for k, layer in enumerate(p.params.get("layers", [])):
                 for key in ("colour", "mask", "depth"):
                     if layer.get(key) is not None and layer[key] not in names:
-                        raise JewelError(f"passes[{i}].params.layers[{k}].{key}", layer[key],
-                                         "one of the pass's inputs")
+                        raise JewelError(
+                            f"passes[{i}].params.layers[{k}].{key}", layer[key], "one of the pass's inputs"
+                        )
 
 
 def _find_cycle(edges: dict[int, set[int]]) -> list[int]:
@@ -535,18 +616,35 @@ def to_dict(graph: PassGraph) -> dict[str, Any]:
         "frame": graph.frame,
         "screen": list(graph.screen),
         "branches": [{"id": b.id, "jewels": list(b.jewels)} for b in graph.branches],
-        "nodes": [{"id": n.id, "jewel": n.jewel, "role": n.role, "shading": n.shading}
-                  for n in graph.nodes],
-        "resources": [{"id": r.id, "kind": r.kind, "format": r.format, "size": list(r.size),
-                       "source": r.source, "uri": r.uri, "faces": list(r.faces),
-                       "history": r.history} for r in graph.resources],
-        "passes": [{"id": p.id, "kind": p.kind, "branch": p.branch,
-                    "inputs": [{"resource": i.resource, "role": i.role, "frame": i.frame}
-                               for i in p.inputs],
-                    "draws": list(p.draws), "shader": p.shader, "params": p.params,
-                    "output": p.output, "depth": p.depth} for p in graph.passes],
-        "log": [{"rule": e.rule, "subjects": list(e.subjects), "detail": e.detail}
-                for e in graph.log],
+        "nodes": [{"id": n.id, "jewel": n.jewel, "role": n.role, "shading": n.shading} for n in graph.nodes],
+        "resources": [
+            {
+                "id": r.id,
+                "kind": r.kind,
+                "format": r.format,
+                "size": list(r.size),
+                "source": r.source,
+                "uri": r.uri,
+                "faces": list(r.faces),
+                "history": r.history,
+            }
+            for r in graph.resources
+        ],
+        "passes": [
+            {
+                "id": p.id,
+                "kind": p.kind,
+                "branch": p.branch,
+                "inputs": [{"resource": i.resource, "role": i.role, "frame": i.frame} for i in p.inputs],
+                "draws": list(p.draws),
+                "shader": p.shader,
+                "params": p.params,
+                "output": p.output,
+                "depth": p.depth,
+            }
+            for p in graph.passes
+        ],
+        "log": [{"rule": e.rule, "subjects": list(e.subjects), "detail": e.detail} for e in graph.log],
     }
 
 
@@ -581,8 +679,7 @@ def to_json(graph: PassGraph, validated: bool = False) -> str:
         raise
 
 
-_ENCODER = json.JSONEncoder(sort_keys=True, ensure_ascii=True, allow_nan=False,
-                            separators=(", ", ": "))
+_ENCODER = json.JSONEncoder(sort_keys=True, ensure_ascii=True, allow_nan=False, separators=(", ", ": "))
 
 
 def _lines(data: dict) -> str:
@@ -620,20 +717,43 @@ def check_schema(data: Any) -> None:
     if errors:
         e = errors[0]
         path = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e.absolute_path)
-        raise JewelError(path.lstrip(".") or "graph", e.instance if not isinstance(
-            e.instance, (dict, list)) else type(e.instance).__name__,
-            f"valid per passgraph schema {VERSION}: {e.message}")
+        raise JewelError(
+            path.lstrip(".") or "graph",
+            e.instance if not isinstance(e.instance, (dict, list)) else type(e.instance).__name__,
+            f"valid per passgraph schema {VERSION}: {e.message}",
+        )
 
 
 def from_dict(data: Any) -> PassGraph:
     check_schema(data)
     graph = PassGraph(
-        passes=[Pass(p["id"], p["kind"], p["branch"],
-                     tuple(PassInput(i["resource"], i["role"], i["frame"]) for i in p["inputs"]),
-                     tuple(p["draws"]), p["shader"], p["params"], p["output"], p["depth"])
-                for p in data["passes"]],
-        resources=[Resource(r["id"], r["kind"], r["format"], tuple(r["size"]), r["source"],
-                            r["uri"], tuple(r["faces"]), r["history"]) for r in data["resources"]],
+        passes=[
+            Pass(
+                p["id"],
+                p["kind"],
+                p["branch"],
+                tuple(PassInput(i["resource"], i["role"], i["frame"]) for i in p["inputs"]),
+                tuple(p["draws"]),
+                p["shader"],
+                p["params"],
+                p["output"],
+                p["depth"],
+            )
+            for p in data["passes"]
+        ],
+        resources=[
+            Resource(
+                r["id"],
+                r["kind"],
+                r["format"],
+                tuple(r["size"]),
+                r["source"],
+                r["uri"],
+                tuple(r["faces"]),
+                r["history"],
+            )
+            for r in data["resources"]
+        ],
         nodes=[Node(n["id"], n["jewel"], n["role"], n["shading"]) for n in data["nodes"]],
         branches=[Branch(b["id"], tuple(b["jewels"])) for b in data["branches"]],
         log=[LogEntry(e["rule"], tuple(e["subjects"]), e["detail"]) for e in data["log"]],
@@ -650,6 +770,5 @@ def from_json(text: str) -> PassGraph:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise JewelError("graph", f"line {exc.lineno} column {exc.colno}",
-                         f"JSON text ({exc.msg})") from None
+        raise JewelError("graph", f"line {exc.lineno} column {exc.colno}", f"JSON text ({exc.msg})") from None
     return from_dict(data)

@@ -17,8 +17,13 @@ from xml.sax.saxutils import escape, quoteattr
 
 from .passgraph import FORMAT, PassGraph, validate
 
-_ELEMENT = {"video": "video", "texture": "texture", "cubemap": "cubemap",
-            "target": "fbo", "cubemap_target": "cubemap_fbo"}
+_ELEMENT = {
+    "video": "video",
+    "texture": "texture",
+    "cubemap": "cubemap",
+    "target": "fbo",
+    "cubemap_target": "cubemap_fbo",
+}
 
 
 def _attrs(pairs) -> str:
@@ -47,12 +52,21 @@ def _param(name, value, indent: str, out: list[str]) -> None:
             _param(str(i), item, indent + " ", out)
         out.append(f"{indent}</param>")
     else:
-        kind = ("null" if value is None else "bool" if isinstance(value, bool)
-                else "int" if isinstance(value, int) else "float" if isinstance(value, float)
-                else "vector" if isinstance(value, list) else "string")
+        kind = (
+            "null"
+            if value is None
+            else "bool"
+            if isinstance(value, bool)
+            else "int"
+            if isinstance(value, int)
+            else "float"
+            if isinstance(value, float)
+            else "vector"
+            if isinstance(value, list)
+            else "string"
+        )
         shown = "" if value is None else _text(value)
-        out.append(f'{indent}<param{_attrs([("name", name), ("type", kind)])}'
-                   f' value={quoteattr(shown)}/>')
+        out.append(f'{indent}<param{_attrs([("name", name), ("type", kind)])}' f' value={quoteattr(shown)}/>')
 
 
 def to_xml(graph: PassGraph, validated: bool = False) -> str:
@@ -60,12 +74,15 @@ def to_xml(graph: PassGraph, validated: bool = False) -> str:
     caller just did (``validated=True``)."""
     if not validated:
         validate(graph)
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f"<passgraph{_attrs([('format', FORMAT), ('version', graph.version)])}"
-           f"{_attrs([('screen', list(graph.screen))])}>"]
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f"<passgraph{_attrs([('format', FORMAT), ('version', graph.version)])}"
+        f"{_attrs([('screen', list(graph.screen))])}>",
+    ]
     f = graph.frame
-    out.append(f" <frame{_attrs([(k, f[k]) for k in sorted(f) if k != 'note'])}>"
-               f"{escape(f.get('note', ''))}</frame>")
+    out.append(
+        f" <frame{_attrs([(k, f[k]) for k in sorted(f) if k != 'note'])}>" f"{escape(f.get('note', ''))}</frame>"
+    )
     out.append(" <branches>")
     for b in graph.branches:
         out.append(f"  <branch{_attrs([('id', b.id), ('jewels', list(b.jewels))])}/>")
@@ -77,10 +94,22 @@ def to_xml(graph: PassGraph, validated: bool = False) -> str:
     out.append(" </nodes>")
     out.append(" <resources>")
     for r in graph.resources:
-        out.append(f"  <{_ELEMENT[r.kind]}" + _attrs([
-            ("id", r.id), ("format", r.format), ("width", r.size[0]), ("height", r.size[1]),
-            ("source", r.source), ("uri", r.uri), ("faces", list(r.faces) or None),
-            ("history", True if r.history else None)]) + "/>")
+        out.append(
+            f"  <{_ELEMENT[r.kind]}"
+            + _attrs(
+                [
+                    ("id", r.id),
+                    ("format", r.format),
+                    ("width", r.size[0]),
+                    ("height", r.size[1]),
+                    ("source", r.source),
+                    ("uri", r.uri),
+                    ("faces", list(r.faces) or None),
+                    ("history", True if r.history else None),
+                ]
+            )
+            + "/>"
+        )
     out.append(" </resources>")
     out.append(" <passes>")
     for step, p in enumerate(graph.passes, 1):
@@ -100,8 +129,10 @@ def to_xml(graph: PassGraph, validated: bool = False) -> str:
     out.append(" </passes>")
     out.append(" <log>")
     for e in graph.log:
-        out.append(f"  <decision{_attrs([('rule', e.rule), ('subjects', ' '.join(e.subjects) or None)])}>"
-                   f"{escape(e.detail)}</decision>")
+        out.append(
+            f"  <decision{_attrs([('rule', e.rule), ('subjects', ' '.join(e.subjects) or None)])}>"
+            f"{escape(e.detail)}</decision>"
+        )
     out.append(" </log>")
     out.append("</passgraph>")
     return "\n".join(out) + "\n"

@@ -25,22 +25,42 @@ def product_report(jewel, weights) -> dict:
     from . import catalogue
 
     cfg = jewel.config
-    stones = [{
-        "part": g.part, "cut": g.cut, "gem": g.gem, "gem_name": catalogue.stone(g.gem).name,
-        "width_mm": round(g.width_mm, 3), "length_mm": round(g.length_mm, 3),
-        "depth_mm": round(g.depth_mm, 3), "quantity": g.quantity,
-        "carat_each": round(g.carat_each, 4), "carat_total": round(g.carat_total, 4),
-        "setting": g.setting,
-    } for g in weights.stones]
-    metals = [{
-        "metal": m.metal, "name": m.name, "density_g_cm3": m.density,
-        "volume_mm3": round(m.volume_mm3, 3), "grams": round(m.grams, 3),
-        "parts": m.parts, "summed_part_volume_mm3": round(m.summed_volume_mm3, 3),
-    } for m in weights.metals]
+    stones = [
+        {
+            "part": g.part,
+            "cut": g.cut,
+            "gem": g.gem,
+            "gem_name": catalogue.stone(g.gem).name,
+            "width_mm": round(g.width_mm, 3),
+            "length_mm": round(g.length_mm, 3),
+            "depth_mm": round(g.depth_mm, 3),
+            "quantity": g.quantity,
+            "carat_each": round(g.carat_each, 4),
+            "carat_total": round(g.carat_total, 4),
+            "setting": g.setting,
+        }
+        for g in weights.stones
+    ]
+    metals = [
+        {
+            "metal": m.metal,
+            "name": m.name,
+            "density_g_cm3": m.density,
+            "volume_mm3": round(m.volume_mm3, 3),
+            "grams": round(m.grams, 3),
+            "parts": m.parts,
+            "summed_part_volume_mm3": round(m.summed_volume_mm3, 3),
+        }
+        for m in weights.metals
+    ]
     return {
-        "format": REPORT_FORMAT, "version": REPORT_VERSION,
-        "jewel": cfg.name, "description": cfg.description,
-        "stones": stones, "metals": metals, "rings": ring_sizes(cfg),
+        "format": REPORT_FORMAT,
+        "version": REPORT_VERSION,
+        "jewel": cfg.name,
+        "description": cfg.description,
+        "stones": stones,
+        "metals": metals,
+        "rings": ring_sizes(cfg),
         "totals": {
             "stones": sum(s["quantity"] for s in stones),
             "carat": round(sum(g.carat_total for g in weights.stones), 4),
@@ -69,8 +89,14 @@ def ring_sizes(cfg) -> list[dict]:
                 sizes[system] = ringsize.to_system(system, circumference)
             except JewelError:
                 sizes[system] = None
-        out.append({"part": p.id, "inner_diameter_mm": round(p.params["inner_diameter"], 3),
-                    "circumference_mm": round(circumference, 3), "sizes": sizes})
+        out.append(
+            {
+                "part": p.id,
+                "inner_diameter_mm": round(p.params["inner_diameter"], 3),
+                "circumference_mm": round(circumference, 3),
+                "sizes": sizes,
+            }
+        )
     return out
 
 
@@ -85,8 +111,7 @@ def to_json(report: dict) -> str:
     return json.dumps(report, indent=2, sort_keys=True) + "\n"
 
 
-CSV_COLUMNS = ("item", "part", "description", "material", "size_mm", "quantity", "carat_each",
-               "carat_total", "grams")
+CSV_COLUMNS = ("item", "part", "description", "material", "size_mm", "quantity", "carat_each", "carat_total", "grams")
 
 
 def to_csv(report: dict) -> str:
@@ -95,14 +120,23 @@ def to_csv(report: dict) -> str:
     writer.writerow(CSV_COLUMNS)
     for s in report["stones"]:
         size = size_text(s)
-        writer.writerow(("stone", s["part"], s["cut"], s["gem"], size, s["quantity"],
-                         f"{s['carat_each']:.4f}", f"{s['carat_total']:.4f}", ""))
+        writer.writerow(
+            (
+                "stone",
+                s["part"],
+                s["cut"],
+                s["gem"],
+                size,
+                s["quantity"],
+                f"{s['carat_each']:.4f}",
+                f"{s['carat_total']:.4f}",
+                "",
+            )
+        )
     for m in report["metals"]:
-        writer.writerow(("metal", ";".join(m["parts"]), m["name"], m["metal"], "", 1, "", "",
-                         f"{m['grams']:.3f}"))
+        writer.writerow(("metal", ";".join(m["parts"]), m["name"], m["metal"], "", 1, "", "", f"{m['grams']:.3f}"))
     for r in report.get("rings", []):
-        writer.writerow(("ring", r["part"], "inner diameter", "", f"{r['inner_diameter_mm']:.2f}", 1,
-                         "", "", ""))
+        writer.writerow(("ring", r["part"], "inner diameter", "", f"{r['inner_diameter_mm']:.2f}", 1, "", "", ""))
     for w in report["warnings"]:
         writer.writerow(("warning", ";".join(w["parts"]), w["message"], "", "", "", "", "", ""))
     return out.getvalue()
@@ -115,13 +149,16 @@ def to_text(report: dict) -> str:
     lines.append(f"  {'stone':<{width}}{'cut':<10}{'gem':<16}{'size mm':>12}{'qty':>6}{'ct each':>10}{'ct':>10}")
     for s in report["stones"]:
         size = size_text(s)
-        lines.append(f"  {s['part']:<{width}}{s['cut']:<10}{s['gem']:<16}{size:>12}{s['quantity']:>6}"
-                     f"{s['carat_each']:>10.3f}{s['carat_total']:>10.3f}")
+        lines.append(
+            f"  {s['part']:<{width}}{s['cut']:<10}{s['gem']:<16}{size:>12}{s['quantity']:>6}"
+            f"{s['carat_each']:>10.3f}{s['carat_total']:>10.3f}"
+        )
     for m in report["metals"]:
         lines.append(f"  metal {m['name']:<40} {m['volume_mm3']:>10.1f} mm3 {m['grams']:>9.3f} g")
     for r in report.get("rings", []):
-        sizes = ", ".join(f"{k.upper() if len(k) <= 3 else k.title()} {v}" for k, v in r["sizes"].items()
-                          if v is not None)
+        sizes = ", ".join(
+            f"{k.upper() if len(k) <= 3 else k.title()} {v}" for k, v in r["sizes"].items() if v is not None
+        )
         lines.append(f"  ring {r['part']}: inner diameter {r['inner_diameter_mm']:.2f} mm ({sizes})")
     t = report["totals"]
     lines.append(f"  total: {t['stones']} stones, {t['carat']:.3f} ct, {t['metal_grams']:.3f} g metal")
@@ -137,18 +174,29 @@ def to_html(report: dict, picture_png: bytes | None = None) -> str:
         f"<tr><td>{e(s['part'])}</td><td>{e(s['cut'])}</td><td>{e(s['gem_name'])}</td>"
         f"<td>{s['width_mm']:.2f} x {s['length_mm']:.2f} x {s['depth_mm']:.2f}</td>"
         f"<td>{s['quantity']}</td><td>{s['carat_each']:.3f}</td><td>{s['carat_total']:.3f}</td></tr>"
-        for s in report["stones"])
+        for s in report["stones"]
+    )
     metal_rows = "".join(
         f"<tr><td>{e(m['name'])}</td><td>{e(', '.join(m['parts']))}</td>"
-        f"<td>{m['volume_mm3']:.1f}</td><td>{m['grams']:.3f}</td></tr>" for m in report["metals"])
+        f"<td>{m['volume_mm3']:.1f}</td><td>{m['grams']:.3f}</td></tr>"
+        for m in report["metals"]
+    )
     warnings = "".join(f"<li>{e(w['message'])}</li>" for w in report["warnings"]) or "<li>none</li>"
     rings = "".join(
         f"<tr><td>{e(r['part'])}</td><td>{r['inner_diameter_mm']:.2f}</td><td>{r['circumference_mm']:.2f}</td>"
-        + "".join(f"<td>{e(str(v)) if v is not None else '-'}</td>" for v in r["sizes"].values()) + "</tr>"
-        for r in report.get("rings", []))
+        + "".join(f"<td>{e(str(v)) if v is not None else '-'}</td>" for v in r["sizes"].values())
+        + "</tr>"
+        for r in report.get("rings", [])
+    )
     ring_head = "".join(f"<th>{e(k)}</th>" for k in (report["rings"][0]["sizes"] if report.get("rings") else {}))
-    ring_table = (f"<h2>Ring size</h2><table><tr><th>part</th><th>inner diameter mm</th>"
-                  f"<th>circumference mm</th>{ring_head}</tr>{rings}</table>") if rings else ""
+    ring_table = (
+        (
+            f"<h2>Ring size</h2><table><tr><th>part</th><th>inner diameter mm</th>"
+            f"<th>circumference mm</th>{ring_head}</tr>{rings}</table>"
+        )
+        if rings
+        else ""
+    )
     picture = ""
     if picture_png:
         data = base64.b64encode(picture_png).decode("ascii")
@@ -176,8 +224,7 @@ def write_all(report: dict, directory: str | Path, picture_png: bytes | None = N
     """Write NAME.report.json, NAME.report.csv and NAME.report.html (each atomically)."""
     directory = Path(directory)
     name = report["jewel"]
-    paths = [directory / f"{name}.report.json", directory / f"{name}.report.csv",
-             directory / f"{name}.report.html"]
+    paths = [directory / f"{name}.report.json", directory / f"{name}.report.csv", directory / f"{name}.report.html"]
     for path, text in zip(paths, (to_json(report), to_csv(report), to_html(report, picture_png))):
         write_atomic(path, text)
     if picture_png:

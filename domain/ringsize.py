@@ -43,14 +43,14 @@ def _aliases() -> dict[str, str]:
     return dict(_tables()["aliases"])
 
 
-
 def resolve_system(system: str) -> str:
     """Canonical name of ``system`` (case-insensitive, aliases accepted)."""
     key = str(system).strip().lower().replace("-", "_").replace(" ", "_")
     key = _aliases().get(key, key)
     if key not in SYSTEMS:
-        raise JewelError("system", system, f"one of {', '.join(SYSTEMS)} (or an alias: "
-                                          f"{', '.join(sorted(_aliases()))})")
+        raise JewelError(
+            "system", system, f"one of {', '.join(SYSTEMS)} (or an alias: " f"{', '.join(sorted(_aliases()))})"
+        )
     return key
 
 
@@ -165,10 +165,13 @@ def to_system(system: str, inner_circumference_mm) -> float | str:
     lo_step = circ[1] - circ[0]
     hi_step = circ[-1] - circ[-2]
     if not (circ[0] - lo_step / 2 - 1e-9 <= c <= circ[-1] + hi_step / 2 + 1e-9):
-        raise JewelError("inner_circumference", inner_circumference_mm,
-                         f"a circumference in [{circ[0] - lo_step / 2:.2f}, "
-                         f"{circ[-1] + hi_step / 2:.2f}] mm for {system} sizes "
-                         f"{candidates[0]}..{candidates[-1]}")
+        raise JewelError(
+            "inner_circumference",
+            inner_circumference_mm,
+            f"a circumference in [{circ[0] - lo_step / 2:.2f}, "
+            f"{circ[-1] + hi_step / 2:.2f}] mm for {system} sizes "
+            f"{candidates[0]}..{candidates[-1]}",
+        )
     best = min(range(len(circ)), key=lambda i: abs(circ[i] - c))
     return candidates[best]
 

@@ -26,52 +26,73 @@ from .mounts import check_params
 from .params import Param
 
 PARAMS: dict[str, dict[str, Param]] = {
-    "pave_curve": {p.name: p for p in (
-        Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
-        Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
-        Param("count", None, 1, 100000, "", "Number of stones; None = as many as fit", type="int",
-              optional=True),
-        Param("rows", 1, 1, 50, "", "Parallel rows (offset across the curve)", type="int"),
-        Param("row_pitch", None, 0.5, 20.0, "mm", "Distance between rows; None = the tightest "
-                                                  "that keeps the gap", optional=True),
-        Param("stagger", True, None, None, "", "Offset alternate rows by half a stone", type="bool"),
-        Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre offset along the normal"),
-    )},
-    "pave_band": {p.name: p for p in (
-        Param("outer_radius", 10.5, 4.0, 60.0, "mm", "Radius of the band's outer surface about Y"),
-        Param("width", 4.0, 0.5, 40.0, "mm", "Band width along Y available for stones"),
-        Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
-        Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
-        Param("count", None, 1, 100000, "", "Number of stones; None = as many as fit", type="int",
-              optional=True),
-        Param("rows", None, 1, 50, "", "Rows across the band; None = as many as fit", type="int",
-              optional=True),
-        Param("start_angle", -180.0, -180.0, 180.0, "deg",
-              "Start of the paved arc, from the top (+Z) toward +X"),
-        Param("end_angle", 180.0, -180.0, 180.0, "deg",
-              "End of the paved arc (start -180 and end 180 = all around)"),
-        Param("margin", 0.0, 0.0, 5.0, "mm", "Metal left along each edge of the band"),
-        Param("stagger", True, None, None, "", "Offset alternate rows by half a stone", type="bool"),
-        Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre height above the outer surface"),
-    )},
-    "pave_surface": {p.name: p for p in (
-        Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
-        Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
-        Param("count", None, 1, 100000, "", "Number of stones; None = fill the region", type="int",
-              optional=True),
-        Param("seed", 0, 0, 2 ** 31 - 1, "", "Random seed of the sampling", type="int"),
-        Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre offset along the normal"),
-        Param("candidates", 12, 2, 100, "",
-              "Candidate points per stone-sized area (more = denser, slower)", type="int"),
-    )},
-    "shared_prongs": {p.name: p for p in (
-        Param("prong_diameter", 0.5, 0.2, 2.0, "mm", "Bead / shared prong diameter"),
-        Param("height", 0.4, 0.05, 3.0, "mm", "Bead height above the girdle plane"),
-        Param("depth", 0.6, 0.05, 5.0, "mm", "Bead length below the girdle plane"),
-        Param("reach", 0.5, 0.0, 5.0, "mm",
-              "Neighbours whose girdles are within gap + reach share a bead"),
-        Param("segments", 8, 4, 32, "", "Sides of each bead cylinder", type="int"),
-    )},
+    "pave_curve": {
+        p.name: p
+        for p in (
+            Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
+            Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
+            Param("count", None, 1, 100000, "", "Number of stones; None = as many as fit", type="int", optional=True),
+            Param("rows", 1, 1, 50, "", "Parallel rows (offset across the curve)", type="int"),
+            Param(
+                "row_pitch",
+                None,
+                0.5,
+                20.0,
+                "mm",
+                "Distance between rows; None = the tightest " "that keeps the gap",
+                optional=True,
+            ),
+            Param("stagger", True, None, None, "", "Offset alternate rows by half a stone", type="bool"),
+            Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre offset along the normal"),
+        )
+    },
+    "pave_band": {
+        p.name: p
+        for p in (
+            Param("outer_radius", 10.5, 4.0, 60.0, "mm", "Radius of the band's outer surface about Y"),
+            Param("width", 4.0, 0.5, 40.0, "mm", "Band width along Y available for stones"),
+            Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
+            Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
+            Param("count", None, 1, 100000, "", "Number of stones; None = as many as fit", type="int", optional=True),
+            Param("rows", None, 1, 50, "", "Rows across the band; None = as many as fit", type="int", optional=True),
+            Param("start_angle", -180.0, -180.0, 180.0, "deg", "Start of the paved arc, from the top (+Z) toward +X"),
+            Param(
+                "end_angle", 180.0, -180.0, 180.0, "deg", "End of the paved arc (start -180 and end 180 = all around)"
+            ),
+            Param("margin", 0.0, 0.0, 5.0, "mm", "Metal left along each edge of the band"),
+            Param("stagger", True, None, None, "", "Offset alternate rows by half a stone", type="bool"),
+            Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre height above the outer surface"),
+        )
+    },
+    "pave_surface": {
+        p.name: p
+        for p in (
+            Param("diameter", 1.3, 0.5, 10.0, "mm", "Girdle diameter of the stones"),
+            Param("gap", 0.1, 0.0, 2.0, "mm", "Minimum girdle-to-girdle gap"),
+            Param("count", None, 1, 100000, "", "Number of stones; None = fill the region", type="int", optional=True),
+            Param("seed", 0, 0, 2**31 - 1, "", "Random seed of the sampling", type="int"),
+            Param("lift", 0.0, -5.0, 5.0, "mm", "Girdle centre offset along the normal"),
+            Param(
+                "candidates",
+                12,
+                2,
+                100,
+                "",
+                "Candidate points per stone-sized area (more = denser, slower)",
+                type="int",
+            ),
+        )
+    },
+    "shared_prongs": {
+        p.name: p
+        for p in (
+            Param("prong_diameter", 0.5, 0.2, 2.0, "mm", "Bead / shared prong diameter"),
+            Param("height", 0.4, 0.05, 3.0, "mm", "Bead height above the girdle plane"),
+            Param("depth", 0.6, 0.05, 5.0, "mm", "Bead length below the girdle plane"),
+            Param("reach", 0.5, 0.0, 5.0, "mm", "Neighbours whose girdles are within gap + reach share a bead"),
+            Param("segments", 8, 4, 32, "", "Sides of each bead cylinder", type="int"),
+        )
+    },
 }
 
 
@@ -208,17 +229,28 @@ def _curve_normals(points: np.ndarray, normals, up) -> np.ndarray:
     return np.tile(np.asarray(up, float), (len(points), 1))
 
 
-def along_curve(points, diameter: float = 1.3, gap: float = 0.1, count: int | None = None,
-                closed: bool = False, normals=None, rows: int = 1,
-                row_pitch: float | None = None, stagger: bool = True, lift: float = 0.0,
-                up=(0.0, 0.0, 1.0)) -> np.ndarray:
+def along_curve(
+    points,
+    diameter: float = 1.3,
+    gap: float = 0.1,
+    count: int | None = None,
+    closed: bool = False,
+    normals=None,
+    rows: int = 1,
+    row_pitch: float | None = None,
+    stagger: bool = True,
+    lift: float = 0.0,
+    up=(0.0, 0.0, 1.0),
+) -> np.ndarray:
     """Stones of girdle ``diameter`` along a polyline (m, 3), centres ``diameter + gap`` apart
     (chord), in ``rows`` parallel rows offset across the curve (in the plane normal to the
     surface normal). ``normals`` (m, 3) gives the surface normal at each point (default ``up``).
     Open curves keep every girdle within the curve's ends and centre the stones along it; closed
     curves space them evenly. Returns (N, 4, 4)."""
-    p = _params("pave_curve", dict(diameter=diameter, gap=gap, count=count, rows=rows,
-                                   row_pitch=row_pitch, stagger=stagger, lift=lift))
+    p = _params(
+        "pave_curve",
+        dict(diameter=diameter, gap=gap, count=count, rows=rows, row_pitch=row_pitch, stagger=stagger, lift=lift),
+    )
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2 or not np.isfinite(pts).all():
         raise JewelError("points", f"shape {pts.shape}", "a finite (m, 3) polyline, m >= 2")
@@ -234,8 +266,7 @@ def along_curve(points, diameter: float = 1.3, gap: float = 0.1, count: int | No
         pitch_y = need * (math.sqrt(3) / 2 if p["stagger"] and rows_n > 1 else 1.0)
     for _attempt in range(12):
         placements = _rows_on_curve(base, rows_n, pitch_y, need, r, p, bool(closed))
-        bad = spacing_violations(centres(placements), r, p["gap"], 1e-7) if len(placements) \
-            else np.zeros((0, 2))
+        bad = spacing_violations(centres(placements), r, p["gap"], 1e-7) if len(placements) else np.zeros((0, 2))
         if not len(bad):
             break
         if p["row_pitch"] is not None and rows_n > 1:
@@ -246,8 +277,7 @@ def along_curve(points, diameter: float = 1.3, gap: float = 0.1, count: int | No
     return placements
 
 
-def _rows_on_curve(base: _Curve, rows: int, pitch_y: float, need: float, r: float,
-                   p: dict, closed: bool) -> np.ndarray:
+def _rows_on_curve(base: _Curve, rows: int, pitch_y: float, need: float, r: float, p: dict, closed: bool) -> np.ndarray:
     _, n, t = base.at(base.s)
     side = np.cross(n, t)
     side_len = np.linalg.norm(side, axis=1, keepdims=True)
@@ -268,12 +298,12 @@ def _rows_on_curve(base: _Curve, rows: int, pitch_y: float, need: float, r: floa
     for k, c in enumerate(curves):
         shift = 0.5 * need if (p["stagger"] and k % 2 == 1) else 0.0
         if closed:
-            s = c.pack(shift, shift + c.length, need, 10 ** 6)
+            s = c.pack(shift, shift + c.length, need, 10**6)
             # drop stones that come too close to the first one around the loop
             while len(s) > 1 and np.linalg.norm(c.at(s[-1])[0] - c.at(s[0])[0]) < need:
                 s = s[:-1]
         else:
-            s = c.pack(r + shift, c.length - r, need, 10 ** 6)
+            s = c.pack(r + shift, c.length - r, need, 10**6)
         layouts.append(s)
     total = sum(len(s) for s in layouts)
     count = p["count"]
@@ -328,20 +358,41 @@ def _share(count: int, capacity: list[int]) -> list[int]:
 
 
 # --- around a ring band ---------------------------------------------------------------------
-def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float = 1.3,
-                gap: float = 0.1, count: int | None = None, rows: int | None = None,
-                start_angle: float = -180.0, end_angle: float = 180.0, margin: float = 0.0,
-                stagger: bool = True, lift: float = 0.0) -> np.ndarray:
+def around_band(
+    outer_radius: float = 10.5,
+    width: float = 4.0,
+    diameter: float = 1.3,
+    gap: float = 0.1,
+    count: int | None = None,
+    rows: int | None = None,
+    start_angle: float = -180.0,
+    end_angle: float = 180.0,
+    margin: float = 0.0,
+    stagger: bool = True,
+    lift: float = 0.0,
+) -> np.ndarray:
     """Stones on the outer surface of a band about the Y axis (see :func:`.mounts.shank`):
     rows of circles of radius ``outer_radius + lift`` at heights y across ``width``, angles
     measured from the top (+Z) toward +X. A full circle when the arc spans 360 degrees.
     Returns (N, 4, 4) with +Z radial."""
-    p = _params("pave_band", dict(outer_radius=outer_radius, width=width, diameter=diameter,
-                                  gap=gap, count=count, rows=rows, start_angle=start_angle,
-                                  end_angle=end_angle, margin=margin, stagger=stagger, lift=lift))
+    p = _params(
+        "pave_band",
+        dict(
+            outer_radius=outer_radius,
+            width=width,
+            diameter=diameter,
+            gap=gap,
+            count=count,
+            rows=rows,
+            start_angle=start_angle,
+            end_angle=end_angle,
+            margin=margin,
+            stagger=stagger,
+            lift=lift,
+        ),
+    )
     if p["end_angle"] <= p["start_angle"]:
-        raise JewelError("end_angle", p["end_angle"], f"more than start_angle "
-                                                      f"({p['start_angle']:g} deg)")
+        raise JewelError("end_angle", p["end_angle"], f"more than start_angle " f"({p['start_angle']:g} deg)")
     big_r = p["outer_radius"] + p["lift"]
     if big_r <= p["diameter"]:
         raise JewelError("lift", p["lift"], f"more than {p['diameter'] - p['outer_radius']:g} mm")
@@ -351,8 +402,7 @@ def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float 
         raise JewelError("diameter", d, f"less than {2 * big_r - p['gap']:.3g} mm on this band")
     usable = p["width"] - 2 * p["margin"] - d
     if usable < -1e-9:
-        raise JewelError("width", p["width"], f"at least {d + 2 * p['margin']:g} mm for "
-                                              f"{d:g} mm stones")
+        raise JewelError("width", p["width"], f"at least {d + 2 * p['margin']:g} mm for " f"{d:g} mm stones")
     full = p["end_angle"] - p["start_angle"] >= 360.0 - 1e-9
     step = 2 * math.asin(need / (2 * big_r))
     a0, a1 = math.radians(p["start_angle"]), math.radians(p["end_angle"])
@@ -362,12 +412,14 @@ def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float 
     else:
         span = (a1 - a0) - 2 * half_r
         per_row = int(math.floor(span / step + 1e-9)) + 1 if span >= 0 else 0
+
     # row pitch across the band that keeps staggered neighbours apart
     def row_dy(angle_step):
         if not p["stagger"]:
             return need
         chord = 2 * big_r * math.sin(angle_step / 4.0)
-        return math.sqrt(max(need ** 2 - chord ** 2, 0.0))
+        return math.sqrt(max(need**2 - chord**2, 0.0))
+
     angle_step = 2 * math.pi / per_row if (full and per_row) else step
     dy = max(row_dy(angle_step), 1e-6)
     max_rows = int(math.floor(max(usable, 0.0) / dy + 1e-9)) + 1
@@ -378,8 +430,11 @@ def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float 
     if per_row < 1:
         total = 0
     else:
-        odd_row = per_row if full else (per_row - 1 if p["stagger"] and n_rows > 1 and
-                                        (a1 - a0) - 2 * half_r < per_row * step else per_row)
+        odd_row = (
+            per_row
+            if full
+            else (per_row - 1 if p["stagger"] and n_rows > 1 and (a1 - a0) - 2 * half_r < per_row * step else per_row)
+        )
         total = sum(per_row if k % 2 == 0 else odd_row for k in range(n_rows))
     if p["count"] is not None and p["count"] > total:
         raise JewelError("count", p["count"], f"at most {total} for this band")
@@ -401,9 +456,9 @@ def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float 
         else:
             lattice = 0.5 * (a0 + a1) + (np.arange(per_row) - (per_row - 1) / 2.0) * step
             if shifted:
-                lattice = (lattice + 0.5 * step)[:capacity[k]]
+                lattice = (lattice + 0.5 * step)[: capacity[k]]
             start = (len(lattice) - m) // 2
-            angles = lattice[start:start + m]
+            angles = lattice[start : start + m]
         normal = np.stack([np.sin(angles), np.zeros_like(angles), np.cos(angles)], axis=1)
         pos = big_r * normal + np.array([0.0, y, 0.0])
         tangent = np.stack([np.cos(angles), np.zeros_like(angles), -np.sin(angles)], axis=1)
@@ -415,15 +470,24 @@ def around_band(outer_radius: float = 10.5, width: float = 4.0, diameter: float 
 
 
 # --- over a surface -------------------------------------------------------------------------
-def over_surface(mesh: Mesh, diameter: float = 1.3, gap: float = 0.1, count: int | None = None,
-                 faces=None, seed: int = 0, lift: float = 0.0, candidates: int = 12) -> np.ndarray:
+def over_surface(
+    mesh: Mesh,
+    diameter: float = 1.3,
+    gap: float = 0.1,
+    count: int | None = None,
+    faces=None,
+    seed: int = 0,
+    lift: float = 0.0,
+    candidates: int = 12,
+) -> np.ndarray:
     """Poisson-disk scatter of stones over ``mesh`` (or the triangles ``faces`` of it, an index
     array or boolean mask): random area-weighted candidates, accepted in random order when no
     accepted centre is within ``diameter + gap`` (k-d tree). +Z follows the interpolated
     vertex normals. ``count=None`` fills the region; a ``count`` up to what fits returns that
     many, spread over the region. Returns (N, 4, 4)."""
-    p = _params("pave_surface", dict(diameter=diameter, gap=gap, count=count, seed=seed,
-                                     lift=lift, candidates=candidates))
+    p = _params(
+        "pave_surface", dict(diameter=diameter, gap=gap, count=count, seed=seed, lift=lift, candidates=candidates)
+    )
     if not isinstance(mesh, Mesh) or not len(mesh.faces):
         raise JewelError("mesh", type(mesh).__name__, "a Mesh with triangles")
     f = mesh.faces
@@ -445,21 +509,19 @@ def over_surface(mesh: Mesh, diameter: float = 1.3, gap: float = 0.1, count: int
         raise JewelError("faces", "zero area", "a region of positive area")
     need = p["diameter"] + p["gap"]
     # vertex normals (area weighted over the whole mesh)
-    all_cross = np.cross(v[mesh.faces[:, 1]] - v[mesh.faces[:, 0]],
-                         v[mesh.faces[:, 2]] - v[mesh.faces[:, 0]])
+    all_cross = np.cross(v[mesh.faces[:, 1]] - v[mesh.faces[:, 0]], v[mesh.faces[:, 2]] - v[mesh.faces[:, 0]])
     vn = np.zeros_like(v)
     for k in range(3):
         np.add.at(vn, mesh.faces[:, k], all_cross)
     rng = np.random.default_rng(p["seed"])
-    n_cand = int(min(max(p["candidates"] * total / (0.25 * math.pi * need ** 2), 64), 2_000_000))
+    n_cand = int(min(max(p["candidates"] * total / (0.25 * math.pi * need**2), 64), 2_000_000))
     tri = rng.choice(len(f), size=n_cand, p=areas / total)
     u, w = rng.random(n_cand), rng.random(n_cand)
     flip = u + w > 1
     u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
     pa, pb, pc = a[tri], b[tri], c[tri]
     pts = pa + u[:, None] * (pb - pa) + w[:, None] * (pc - pa)
-    nrm = ((1 - u - w)[:, None] * vn[f[tri, 0]] + u[:, None] * vn[f[tri, 1]]
-           + w[:, None] * vn[f[tri, 2]])
+    nrm = (1 - u - w)[:, None] * vn[f[tri, 0]] + u[:, None] * vn[f[tri, 1]] + w[:, None] * vn[f[tri, 2]]
     length = np.linalg.norm(nrm, axis=1, keepdims=True)
     face_n = cross[tri] / np.maximum(np.linalg.norm(cross[tri], axis=1, keepdims=True), 1e-300)
     nrm = np.where(length > 1e-12, nrm / np.maximum(length, 1e-300), face_n)
@@ -487,8 +549,9 @@ def over_surface(mesh: Mesh, diameter: float = 1.3, gap: float = 0.1, count: int
 
 
 # --- shared prongs / beads ------------------------------------------------------------------
-def prong_points(placements: np.ndarray, diameter: float, gap: float, reach: float = 0.5,
-                 prong_diameter: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def prong_points(
+    placements: np.ndarray, diameter: float, gap: float, reach: float = 0.5, prong_diameter: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
     """Bead positions (B, 3) and normals (B, 3): the middle of the gap between every pair of
     neighbouring girdles (gap + ``reach`` or closer), merged when beads would overlap."""
     pl = np.asarray(placements, float)
@@ -515,15 +578,22 @@ def prong_points(placements: np.ndarray, diameter: float, gap: float, reach: flo
     return pts[keep], nrm[keep]
 
 
-def shared_prongs(placements: np.ndarray, diameter: float = 1.3, gap: float = 0.1,
-                  prong_diameter: float = 0.5, height: float = 0.4, depth: float = 0.6,
-                  reach: float = 0.5, segments: int = 8) -> Mesh:
+def shared_prongs(
+    placements: np.ndarray,
+    diameter: float = 1.3,
+    gap: float = 0.1,
+    prong_diameter: float = 0.5,
+    height: float = 0.4,
+    depth: float = 0.6,
+    reach: float = 0.5,
+    segments: int = 8,
+) -> Mesh:
     """Beads (small closed cylinders along the local normal, ``depth`` below to ``height`` above
     the girdle plane) at the gaps between neighbouring stones of ``placements``."""
-    p = _params("shared_prongs", dict(prong_diameter=prong_diameter, height=height,
-                                      depth=depth, reach=reach, segments=segments))
-    pts, nrm = prong_points(placements, float(diameter), float(gap), p["reach"],
-                            p["prong_diameter"])
+    p = _params(
+        "shared_prongs", dict(prong_diameter=prong_diameter, height=height, depth=depth, reach=reach, segments=segments)
+    )
+    pts, nrm = prong_points(placements, float(diameter), float(gap), p["reach"], p["prong_diameter"])
     if not len(pts):
         return Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
     prof = circle(p["prong_diameter"] / 2.0, p["segments"])
@@ -533,11 +603,20 @@ def shared_prongs(placements: np.ndarray, diameter: float = 1.3, gap: float = 0.
     ex /= np.linalg.norm(ex, axis=1, keepdims=True)
     ey = np.cross(nrm, ex)
     # one template cylinder, instanced
-    template = sweep(prof, np.array([[0.0, 0.0, -p["depth"]], [0.0, 0.0, p["height"]]]),
-                     np.tile([1.0, 0.0, 0.0], (2, 1)), np.tile([0.0, 1.0, 0.0], (2, 1)), False)
+    template = sweep(
+        prof,
+        np.array([[0.0, 0.0, -p["depth"]], [0.0, 0.0, p["height"]]]),
+        np.tile([1.0, 0.0, 0.0], (2, 1)),
+        np.tile([0.0, 1.0, 0.0], (2, 1)),
+        False,
+    )
     tv = template.vertices
-    verts = (pts[:, None, :] + tv[None, :, 0:1] * ex[:, None, :] + tv[None, :, 1:2] * ey[:, None, :]
-             + tv[None, :, 2:3] * nrm[:, None, :])
+    verts = (
+        pts[:, None, :]
+        + tv[None, :, 0:1] * ex[:, None, :]
+        + tv[None, :, 1:2] * ey[:, None, :]
+        + tv[None, :, 2:3] * nrm[:, None, :]
+    )
     nv = len(tv)
     faces = template.faces[None, :, :] + (np.arange(len(pts)) * nv)[:, None, None]
     del k

@@ -94,8 +94,9 @@ def axes(cfg: config.JewelConfig) -> list[dict]:
     ids = {p.id: p for p in cfg.parts}
     for i, axis in enumerate(raw):
         where = f"sweep[{i}]"
-        config.check_fields(axis, _AXIS_FIELDS, where, 'an axis object {"axis": ..., '
-                            '"values": [...]}', "axis fields")
+        config.check_fields(
+            axis, _AXIS_FIELDS, where, 'an axis object {"axis": ..., ' '"values": [...]}', "axis fields"
+        )
         kind = axis.get("axis")
         if kind not in AXES:
             raise JewelError(f"{where}.axis", kind, "one of " + ", ".join(AXES))
@@ -106,14 +107,14 @@ def axes(cfg: config.JewelConfig) -> list[dict]:
         part = None
         if part_id is not None or kind != "metal":
             if part_id not in ids:
-                raise JewelError(f"{where}.part", part_id, f"the id of a part of {cfg.name}: "
-                                 + ", ".join(ids))
+                raise JewelError(f"{where}.part", part_id, f"the id of a part of {cfg.name}: " + ", ".join(ids))
             part = ids[part_id]
         if kind == "metal" and part is not None and part.role != "metal":
             raise JewelError(f"{where}.part", part_id, "the id of a metal part")
         if kind in ("gem", "size", "cut") and not part.stone:
-            raise JewelError(f"{where}.part", part_id, "the id of a part with a stone "
-                             "(a stone, pave, channel, halo or scatter)")
+            raise JewelError(
+                f"{where}.part", part_id, "the id of a part with a stone " "(a stone, pave, channel, halo or scatter)"
+            )
         if kind == "ring_size" and part.kind != "shank":
             raise JewelError(f"{where}.part", part_id, "the id of a shank")
         system = axis.get("system")
@@ -146,11 +147,15 @@ def axes(cfg: config.JewelConfig) -> list[dict]:
             raise JewelError(f"{where}.values", dup, "values that differ (each once)")
         label = _label({"axis": kind, "part": part_id})
         if label in seen:
-            raise JewelError(f"{where}.axis", kind, f"an axis not declared before ({seen[label]} "
-                             f"sweeps the same {'part' if part_id else 'metal'})")
+            raise JewelError(
+                f"{where}.axis",
+                kind,
+                f"an axis not declared before ({seen[label]} " f"sweeps the same {'part' if part_id else 'metal'})",
+            )
         seen[label] = where
-        out.append({"axis": kind, "part": part_id, "values": list(values), "system": system,
-                    "slugs": slugs, "label": label})
+        out.append(
+            {"axis": kind, "part": part_id, "values": list(values), "system": system, "slugs": slugs, "label": label}
+        )
     return out
 
 
@@ -190,8 +195,14 @@ def files(cfg: config.JewelConfig, data: dict, source: str | None = None) -> lis
     ax = axes(cfg)
     base = {k: v for k, v in data.items() if k != "sweep"}
     if not ax:
-        return [SweepFile(cfg.name, base or config.to_dict(cfg), cfg.options.get("variants"),
-                          [Product(cfg.name, cfg.name, "", {})])]
+        return [
+            SweepFile(
+                cfg.name,
+                base or config.to_dict(cfg),
+                cfg.options.get("variants"),
+                [Product(cfg.name, cfg.name, "", {})],
+            )
+        ]
     geometry = [a for a in ax if a["axis"] in GEOMETRY_AXES]
     material = [a for a in ax if a["axis"] in MATERIAL_AXES]
     by_file: dict[str, SweepFile] = {}
@@ -202,8 +213,12 @@ def files(cfg: config.JewelConfig, data: dict, source: str | None = None) -> lis
         variant = "--".join(a["slugs"][chosen[a["label"]]] for a in material)
         for what, text in (("product", name), ("file", file)):
             if len(text) > NAME_LENGTH:
-                raise JewelError("sweep", text, f"{what} names of at most {NAME_LENGTH} "
-                                 "characters (a shorter jewel name or fewer axes)", source)
+                raise JewelError(
+                    "sweep",
+                    text,
+                    f"{what} names of at most {NAME_LENGTH} " "characters (a shorter jewel name or fewer axes)",
+                    source,
+                )
         if file not in by_file:
             doc = copy.deepcopy(base)
             doc["name"] = file
@@ -213,15 +228,13 @@ def files(cfg: config.JewelConfig, data: dict, source: str | None = None) -> lis
                 derived = config.parse(doc)
             except JewelError as err:
                 label = ", ".join(f"{a['label']}={a['values'][chosen[a['label']]]}" for a in geometry)
-                raise JewelError(f"sweep ({label}): {err.field}", err.value, err.expected,
-                                 source) from None
+                raise JewelError(f"sweep ({label}): {err.field}", err.value, err.expected, source) from None
             own = dict(derived.options.get("variants") or {})
             by_file[file] = SweepFile(file, doc, own if own or material else None)
         sf = by_file[file]
         if variant and variant not in sf.variants:
             sf.variants[variant] = _variant(cfg, material, chosen)
-        sf.products.append(Product(name, file, variant,
-                                   {a["label"]: a["values"][chosen[a["label"]]] for a in ax}))
+        sf.products.append(Product(name, file, variant, {a["label"]: a["values"][chosen[a["label"]]] for a in ax}))
     return list(by_file.values())
 
 

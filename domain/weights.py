@@ -73,9 +73,12 @@ def to_manifold(mesh: Mesh, matrix: np.ndarray | None = None):
     """A manifold3d solid from a closed mesh (optionally transformed by a 4x4 matrix)."""
     import manifold3d
 
-    m = manifold3d.Manifold(manifold3d.Mesh64(
-        vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float64),
-        tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint64)))
+    m = manifold3d.Manifold(
+        manifold3d.Mesh64(
+            vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+            tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint64),
+        )
+    )
     if m.status() != manifold3d.Error.NoError:
         raise JewelError("mesh", str(m.status()), "a closed manifold mesh for the boolean union")
     if matrix is not None:
@@ -142,8 +145,7 @@ def disjoint_groups(solids: list, centres: np.ndarray, radii: np.ndarray) -> lis
     groups: list[list] = [[] for _ in range(count)]
     for solid, k in zip(solids, label):
         groups[k].append(solid)
-    return [g[0] if len(g) == 1 else manifold3d.Manifold.batch_boolean(g, manifold3d.OpType.Add)
-            for g in groups]
+    return [g[0] if len(g) == 1 else manifold3d.Manifold.batch_boolean(g, manifold3d.OpType.Add) for g in groups]
 
 
 def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
@@ -162,11 +164,20 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
         stone_solids.extend(solids)
         centres.append(c)
         radii.append(r)
-        groups.append(StoneGroup(part.id, stone.cut, part.material, stone.width, stone.length,
-                                 stone.depth, len(mats), carats(stone.volume(), gem.density),
-                                 part.setting))
-    stones = disjoint_groups(stone_solids, np.concatenate(centres), np.concatenate(radii)) \
-        if stone_solids else []
+        groups.append(
+            StoneGroup(
+                part.id,
+                stone.cut,
+                part.material,
+                stone.width,
+                stone.length,
+                stone.depth,
+                len(mats),
+                carats(stone.volume(), gem.density),
+                part.setting,
+            )
+        )
+    stones = disjoint_groups(stone_solids, np.concatenate(centres), np.concatenate(radii)) if stone_solids else []
     stone_boxes = np.array([g.bounding_box() for g in stones]).reshape(-1, 6)
     # Alloys in order of decreasing volume; each subtracts the stones and the alloys before it,
     # so where two alloys overlap (a platinum head sunk into a gold band) the overlap is
@@ -181,12 +192,14 @@ def jewel_weights(jewel, min_gap: float | None = None) -> Weights:
     for key in sorted(by_metal, key=lambda k: (-summed[k], k)):
         metal = catalogue.metal(key)
         parts = by_metal[key]
-        solids = [s for p in parts if len(p.mesh.faces)
-                  for s in instance_solids(p.mesh, p.world_matrices())[0]]
+        solids = [s for p in parts if len(p.mesh.faces) for s in instance_solids(p.mesh, p.world_matrices())[0]]
         volume = union_volume(solids, _composed_near(stones, stone_boxes, solids) + counted)
         counted.extend(solids)
-        metals.append(MetalWeight(key, metal.name, metal.density, volume, summed[key],
-                                  grams(volume, metal.density), [p.id for p in parts]))
+        metals.append(
+            MetalWeight(
+                key, metal.name, metal.density, volume, summed[key], grams(volume, metal.density), [p.id for p in parts]
+            )
+        )
     gap = jewel.min_gap if min_gap is None else min_gap
     return Weights(metals, groups, spacing_warnings(jewel, gap))
 
@@ -221,8 +234,7 @@ def stone_discs(jewel):
     if not centres:
         return np.zeros((0, 3)), np.zeros(0), [], np.zeros((0, 0, 3))
     k = max(o.shape[1] for o in outlines)
-    outlines = [o if o.shape[1] == k else o[:, np.linspace(0, o.shape[1] - 1, k).astype(int)]
-                for o in outlines]
+    outlines = [o if o.shape[1] == k else o[:, np.linspace(0, o.shape[1] - 1, k).astype(int)] for o in outlines]
     return np.concatenate(centres), np.concatenate(radii), owners, np.concatenate(outlines)
 
 
@@ -247,8 +259,11 @@ def _nearest_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(P,): the least distance between a point of ``a[p]`` and one of ``b[p]`` (P, k, 3). The
     nearest pair is found from |a|^2 + |b|^2 - 2 a.b (one matrix product per pair), and its
     distance is then measured directly (no cancellation)."""
-    sq = (np.einsum("pkj,pkj->pk", a, a)[:, :, None] + np.einsum("pkj,pkj->pk", b, b)[:, None, :]
-          - 2.0 * a @ b.transpose(0, 2, 1))
+    sq = (
+        np.einsum("pkj,pkj->pk", a, a)[:, :, None]
+        + np.einsum("pkj,pkj->pk", b, b)[:, None, :]
+        - 2.0 * a @ b.transpose(0, 2, 1)
+    )
     flat = sq.reshape(len(a), -1).argmin(axis=1)
     i, j = np.divmod(flat, b.shape[1])
     rows = np.arange(len(a))
@@ -271,7 +286,7 @@ def _reaches_into(inner: np.ndarray, outer: np.ndarray, d: np.ndarray) -> np.nda
     poly = np.stack([np.einsum("pkj,pj->pk", rim, e1), np.einsum("pkj,pj->pk", rim, e2)], -1)
     pts = np.stack([np.einsum("pkj,pj->pk", rel, e1), np.einsum("pkj,pj->pk", rel, e2)], -1)
     # only points within the outline's circumradius can lie inside it: side by side, a few
-    pair, k = np.nonzero(near & ((pts ** 2).sum(-1) <= (poly ** 2).sum(-1).max(axis=1)[:, None]))
+    pair, k = np.nonzero(near & ((pts**2).sum(-1) <= (poly**2).sum(-1).max(axis=1)[:, None]))
     hit = np.zeros(len(inner), dtype=bool)
     hit[pair[_inside(poly[pair], pts[pair, k][:, None, :])[:, 0]]] = True
     return hit
@@ -301,10 +316,16 @@ def spacing_warnings(jewel, gap: float) -> list[Warning]:
     for (a, b), clearance in zip(pairs, _clearances(outlines[pairs[:, 0]], outlines[pairs[:, 1]])):
         clearance = float(clearance)
         if clearance < 0 or clearance < 1e-9:
-            out.append(Warning("overlap", [owners[a], owners[b]],
-                               f"stones {owners[a]} and {owners[b]} overlap", clearance))
+            out.append(
+                Warning("overlap", [owners[a], owners[b]], f"stones {owners[a]} and {owners[b]} overlap", clearance)
+            )
         elif clearance < gap - SPACING_TOLERANCE_MM:
-            out.append(Warning("spacing", [owners[a], owners[b]],
-                               f"stones {owners[a]} and {owners[b]} are {clearance:.3f} mm apart "
-                               f"(minimum gap {gap:g} mm)", clearance))
+            out.append(
+                Warning(
+                    "spacing",
+                    [owners[a], owners[b]],
+                    f"stones {owners[a]} and {owners[b]} are {clearance:.3f} mm apart " f"(minimum gap {gap:g} mm)",
+                    clearance,
+                )
+            )
     return out

@@ -117,8 +117,7 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
             if suffix in BLEND_SUFFIXES:
                 if not Path(src).is_file():
                     raise JewelError("input", src, "an existing .blend file")
-                jobs.append(Job(src, "blend", collection=collection,
-                                cost=max(1.0, Path(src).stat().st_size / 1e5)))
+                jobs.append(Job(src, "blend", collection=collection, cost=max(1.0, Path(src).stat().st_size / 1e5)))
                 continue
             if collection:
                 raise JewelError("--collection", collection, "only .blend inputs with --collection")
@@ -132,16 +131,37 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
             for f in files:
                 name = cfg.name if f is None else f.name
                 if name in names:
-                    raise JewelError("name", name, f"a jewel name not used by {names[name]} "
-                                     "in the same batch (its outputs would overwrite each other)",
-                                     src)
+                    raise JewelError(
+                        "name",
+                        name,
+                        f"a jewel name not used by {names[name]} "
+                        "in the same batch (its outputs would overwrite each other)",
+                        src,
+                    )
                 if f is None:  # the document travels with the job: a worker need not see it
-                    new.append(Job(src, "config", name, cost=_cost(cfg), data=config.to_dict(cfg),
-                                   variants=cfg.options.get("variants")))
+                    new.append(
+                        Job(
+                            src,
+                            "config",
+                            name,
+                            cost=_cost(cfg),
+                            data=config.to_dict(cfg),
+                            variants=cfg.options.get("variants"),
+                        )
+                    )
                 else:
                     gltf.parse_variants(f.variants, config.parse(f.data, src))
-                    new.append(Job(src, "config", name, cost=_cost(cfg), data=f.data,
-                                   variants=f.variants, products=len(f.products)))
+                    new.append(
+                        Job(
+                            src,
+                            "config",
+                            name,
+                            cost=_cost(cfg),
+                            data=f.data,
+                            variants=f.variants,
+                            products=len(f.products),
+                        )
+                    )
             names.update({j.name: src for j in new})
             jobs.extend(new)
         except JewelError as err:
@@ -152,8 +172,12 @@ def plan(sources, collection: str = "") -> tuple[list[Job], list[Outcome]]:
 def outputs_of(job: Job, fmt: str, xml: bool = False) -> list[str]:
     """The file names a config job writes (a .blend's jewels are known only once it is open)."""
     model = [f"{job.name}.glb"] if fmt == "glb" else [f"{job.name}.gltf", f"{job.name}.bin"]
-    return [f"{job.name}.passgraph.json", f"{job.name}.report.json",
-            *([f"{job.name}.passgraph.xml"] if xml else []), *model]
+    return [
+        f"{job.name}.passgraph.json",
+        f"{job.name}.report.json",
+        *([f"{job.name}.passgraph.xml"] if xml else []),
+        *model,
+    ]
 
 
 def up_to_date(job: Job, out_dir, fmt: str, xml: bool = False) -> list[str] | None:
@@ -204,32 +228,46 @@ def run_job(job: Job, out_dir: str, fmt: str, xml: bool = False) -> list[Outcome
         else:
             bpy.ops.wm.open_mainfile(filepath=job.source, load_ui=False)
             scene.clear_caches()
-            roots = [(o, None) for o in sorted(bpy.data.objects, key=lambda o: o.name)
-                     if o.jewel.is_jewel and o.parent is None]
+            roots = [
+                (o, None)
+                for o in sorted(bpy.data.objects, key=lambda o: o.name)
+                if o.jewel.is_jewel and o.parent is None
+            ]
             if job.collection or not roots:
                 return [_export_own(job, out_dir, fmt, t0, xml)]
     except JewelError as err:
-        return [Outcome(job.source, job.name or Path(job.source).stem, False, str(err), True,
-                        seconds=time.perf_counter() - t0)]
+        return [
+            Outcome(
+                job.source, job.name or Path(job.source).stem, False, str(err), True, seconds=time.perf_counter() - t0
+            )
+        ]
     except Exception as err:  # noqa: BLE001 - reported, the batch goes on
-        return [Outcome(job.source, job.name or Path(job.source).stem, False, _unexpected(err),
-                        seconds=time.perf_counter() - t0)]
+        return [
+            Outcome(
+                job.source, job.name or Path(job.source).stem, False, _unexpected(err), seconds=time.perf_counter() - t0
+            )
+        ]
     outcomes = []
     for root, variants in roots:
         t1 = time.perf_counter()
         name = root.name
         try:
             result = gltf.export_jewel(root, out_dir, fmt, variants=variants, xml=xml)
-            outcomes.append(Outcome(job.source, result.name, True,
-                                    paths=[str(p) for p in result.paths],
-                                    seconds=time.perf_counter() - (t0 if len(roots) == 1 else t1),
-                                    log=result.log, products=job.products))
+            outcomes.append(
+                Outcome(
+                    job.source,
+                    result.name,
+                    True,
+                    paths=[str(p) for p in result.paths],
+                    seconds=time.perf_counter() - (t0 if len(roots) == 1 else t1),
+                    log=result.log,
+                    products=job.products,
+                )
+            )
         except JewelError as err:
-            outcomes.append(Outcome(job.source, name, False, str(err), True,
-                                    seconds=time.perf_counter() - t1))
+            outcomes.append(Outcome(job.source, name, False, str(err), True, seconds=time.perf_counter() - t1))
         except Exception as err:  # noqa: BLE001
-            outcomes.append(Outcome(job.source, name, False, _unexpected(err),
-                                    seconds=time.perf_counter() - t1))
+            outcomes.append(Outcome(job.source, name, False, _unexpected(err), seconds=time.perf_counter() - t1))
     return outcomes
 
 
@@ -245,9 +283,12 @@ def _export_own(job: Job, out_dir: str, fmt: str, t0: float, xml: bool = False) 
         if job.collection:
             coll = bpy.data.collections.get(job.collection)
             if coll is None:
-                raise JewelError("--collection", job.collection,
-                                 f"a collection of {Path(job.source).name} (it has "
-                                 f"{sorted(c.name for c in bpy.data.collections) or 'none'})")
+                raise JewelError(
+                    "--collection",
+                    job.collection,
+                    f"a collection of {Path(job.source).name} (it has "
+                    f"{sorted(c.name for c in bpy.data.collections) or 'none'})",
+                )
             objects, name = list(coll.all_objects), job.collection
         else:
             objects = [o for o in bpy.data.objects if o.type in {"MESH", "EMPTY"}]
@@ -256,14 +297,18 @@ def _export_own(job: Job, out_dir: str, fmt: str, t0: float, xml: bool = False) 
                 raise JewelError("input", job.source, "a .blend holding jewels or mesh objects")
         name = "".join(c if c.isalnum() or c in "_-" else "_" for c in name) or "model"
         result = selection.export_selection(objects, out_dir, name, fmt, xml=xml)
-        return Outcome(job.source, result.name, True, paths=[str(p) for p in result.paths],
-                       seconds=time.perf_counter() - t0, log=result.log)
+        return Outcome(
+            job.source,
+            result.name,
+            True,
+            paths=[str(p) for p in result.paths],
+            seconds=time.perf_counter() - t0,
+            log=result.log,
+        )
     except JewelError as err:
-        return Outcome(job.source, job.collection or stem, False, str(err), True,
-                       seconds=time.perf_counter() - t0)
+        return Outcome(job.source, job.collection or stem, False, str(err), True, seconds=time.perf_counter() - t0)
     except Exception as err:  # noqa: BLE001
-        return Outcome(job.source, job.collection or stem, False, _unexpected(err),
-                       seconds=time.perf_counter() - t0)
+        return Outcome(job.source, job.collection or stem, False, _unexpected(err), seconds=time.perf_counter() - t0)
 
 
 def _unexpected(err: BaseException) -> str:
@@ -350,8 +395,10 @@ def worker_state() -> dict:
 
 
 def _unfit(where: str) -> str:
-    return (f"the Dask worker {where} cannot load Blender's bpy ({_WORKER['error']}): start "
-            "`dask worker` with the Python environment that has Jewel Mirror's requirements")
+    return (
+        f"the Dask worker {where} cannot load Blender's bpy ({_WORKER['error']}): start "
+        "`dask worker` with the Python environment that has Jewel Mirror's requirements"
+    )
 
 
 def export_task(job: Job, out_dir: str, fmt: str, xml: bool, token: str = "") -> dict:
@@ -420,24 +467,37 @@ def cluster(workers: int = 0, scheduler: str = ""):
             try:
                 client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT}s", set_as_default=False)
             except (OSError, TimeoutError, ValueError) as err:
-                raise JewelError("--scheduler", scheduler, "the address of a running Dask scheduler "
-                                 f"(tcp://HOST:PORT); none answered within {CONNECT_TIMEOUT:g} s "
-                                 f"({type(err).__name__})") from None
+                raise JewelError(
+                    "--scheduler",
+                    scheduler,
+                    "the address of a running Dask scheduler "
+                    f"(tcp://HOST:PORT); none answered within {CONNECT_TIMEOUT:g} s "
+                    f"({type(err).__name__})",
+                ) from None
             try:
                 client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
             except TimeoutError:
                 client.close()
-                raise JewelError("--scheduler", scheduler, "a scheduler with at least one worker "
-                                 f"(start one: dask worker {scheduler}); none joined within "
-                                 f"{WORKER_TIMEOUT:g} s") from None
+                raise JewelError(
+                    "--scheduler",
+                    scheduler,
+                    "a scheduler with at least one worker "
+                    f"(start one: dask worker {scheduler}); none joined within "
+                    f"{WORKER_TIMEOUT:g} s",
+                ) from None
             description = f"the scheduler at {scheduler}"
         else:
             n = workers if workers > 0 else (os.cpu_count() or 1)
-            local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                 host="127.0.0.1", scheduler_port=0,
-                                 dashboard_address=":0" if _has_bokeh() else None,
-                                 silence_logs=logging.CRITICAL,
-                                 env={k: "1" for k in _THREAD_VARIABLES})
+            local = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address=":0" if _has_bokeh() else None,
+                silence_logs=logging.CRITICAL,
+                env={k: "1" for k in _THREAD_VARIABLES},
+            )
             client = Client(local, set_as_default=False)
             description = f"{n} worker{'s' if n != 1 else ''} on this machine"
         try:
@@ -447,10 +507,13 @@ def cluster(workers: int = 0, scheduler: str = ""):
             if bad:
                 address, state = next(iter(bad.items()))
                 _WORKER.update(state)
-                raise JewelError("--scheduler" if scheduler else "worker", address,
-                                 "a worker that can load Blender's bpy; it cannot "
-                                 f"({state['error']}): start `dask worker` with the Python "
-                                 "environment that has Jewel Mirror's requirements")
+                raise JewelError(
+                    "--scheduler" if scheduler else "worker",
+                    address,
+                    "a worker that can load Blender's bpy; it cannot "
+                    f"({state['error']}): start `dask worker` with the Python "
+                    "environment that has Jewel Mirror's requirements",
+                )
             yield Cluster(client, description, _dashboard(client, local is None), states)
         finally:
             client.close()
@@ -482,10 +545,20 @@ def _token(client, out_dir: Path):
         token.unlink(missing_ok=True)
 
 
-def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=None,
-               collection: str = "", xml: bool = False, scheduler: str = "",
-               resume: bool = False, yes: bool = False, announce=None,
-               on: Cluster | None = None) -> list[Outcome]:
+def export_all(
+    sources,
+    out_dir,
+    fmt: str = "glb",
+    workers: int = 0,
+    progress=None,
+    collection: str = "",
+    xml: bool = False,
+    scheduler: str = "",
+    resume: bool = False,
+    yes: bool = False,
+    announce=None,
+    on: Cluster | None = None,
+) -> list[Outcome]:
     """Export every jewel of ``sources`` into ``out_dir`` on a Dask cluster; returns one
     outcome per jewel (input order; a sweep's files in the order of its combinations).
     ``workers``: the embedded cluster's worker processes (0: one per core, at most one per job);
@@ -503,8 +576,11 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
     planned, failed = plan(sources, collection)
     products = sum(j.products for j in planned)
     if products > sweep.MAX_PRODUCTS and not yes:
-        raise JewelError("sweep", products, f"at most {sweep.MAX_PRODUCTS} products in one batch "
-                         "without --yes (these inputs make that many)")
+        raise JewelError(
+            "sweep",
+            products,
+            f"at most {sweep.MAX_PRODUCTS} products in one batch " "without --yes (these inputs make that many)",
+        )
     total = len(planned) + len(failed)
     done = 0
     order = {s: i for i, s in enumerate(sources)}
@@ -524,8 +600,10 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
     for k, job in enumerate(planned):
         kept = up_to_date(job, out_dir, fmt, xml) if resume else None
         if kept is not None:
-            report((order[job.source], k), [Outcome(job.source, job.name, True, paths=kept,
-                                                    products=job.products, skipped=True)])
+            report(
+                (order[job.source], k),
+                [Outcome(job.source, job.name, True, paths=kept, products=job.products, skipped=True)],
+            )
         else:
             todo.append((k, job))
     if todo:
@@ -533,14 +611,17 @@ def export_all(sources, out_dir, fmt: str = "glb", workers: int = 0, progress=No
         with contextlib.nullcontext(on) if on is not None else cluster(n, scheduler) as c:
             out_dir.mkdir(parents=True, exist_ok=True)
             if announce:
-                announce(f"exporting {len(todo)} jewel{'s' if len(todo) != 1 else ''} on "
-                         f"{c.description}; Dask dashboard: {c.dashboard}")
+                announce(
+                    f"exporting {len(todo)} jewel{'s' if len(todo) != 1 else ''} on "
+                    f"{c.description}; Dask dashboard: {c.dashboard}"
+                )
             embedded = on is None and not scheduler
-            with contextlib.nullcontext(("", True)) if embedded else _token(c.client, out_dir) \
-                    as (token, shared):
+            with contextlib.nullcontext(("", True)) if embedded else _token(c.client, out_dir) as (token, shared):
                 if not shared and announce:
-                    announce(f"{out_dir} is not shared with every worker: those that do not see "
-                             "it return their files and this command writes them")
+                    announce(
+                        f"{out_dir} is not shared with every worker: those that do not see "
+                        "it return their files and this command writes them"
+                    )
                 _run(c.client, todo, out_dir, fmt, xml, token, order, report)
     return [o for key in sorted(results) for o in results[key]]
 
@@ -556,9 +637,17 @@ def _run(client, todo, out_dir: Path, fmt, xml, token, order, report) -> None:
         # jewel at the end; pure=False: every job runs, even one submitted twice
         # paths as the workers see them (a `dask worker` has a working folder of its own)
         sent = dataclasses.replace(job, source=str(Path(job.source).resolve()))
-        fut = client.submit(export_task, sent, str(out_dir.resolve()), fmt, xml, token,
-                            key=f"export-{k}-{job.name}", priority=int(job.cost * 100),
-                            pure=False)
+        fut = client.submit(
+            export_task,
+            sent,
+            str(out_dir.resolve()),
+            fmt,
+            xml,
+            token,
+            key=f"export-{k}-{job.name}",
+            priority=int(job.cost * 100),
+            pure=False,
+        )
         futures[fut] = (k, job)
     retried_keys: set[str] = set()
     for fut in as_completed(list(futures), loop=client.loop):

@@ -33,27 +33,41 @@ from .mapping import FORMATS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", metavar="CONFIG_OR_BLEND",
-                        help="jewel files (.json/.toml, a sweep: all its products) or .blend files "
-                        "(every jewel in them)")
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="CONFIG_OR_BLEND",
+        help="jewel files (.json/.toml, a sweep: all its products) or .blend files " "(every jewel in them)",
+    )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--format", choices=FORMATS, default="glb",
-                        help="glb (binary, default) or gltf (JSON + .bin)")
-    parser.add_argument("--workers", "--jobs", dest="workers", type=int, default=0, metavar="N",
-                        help="worker processes of the embedded Dask cluster (default: one per core)")
-    parser.add_argument("--scheduler", default="", metavar="tcp://HOST:PORT",
-                        help="run on this Dask scheduler's workers (started with `dask worker "
-                        "ADDRESS`) instead of an embedded cluster")
-    parser.add_argument("--resume", action="store_true",
-                        help="skip jewels whose outputs are newer than their input")
-    parser.add_argument("--yes", action="store_true",
-                        help="export more products than the stated maximum (1000)")
-    parser.add_argument("--collection", default="", metavar="NAME",
-                        help=".blend inputs: export the objects of this collection as one model of "
-                        "one's own, classified from their materials (without it: every jewel of "
-                        "the file, or all its mesh objects if it has none)")
-    parser.add_argument("--xml", action="store_true",
-                        help="also write NAME.passgraph.xml (the pass graph's XML form)")
+    parser.add_argument("--format", choices=FORMATS, default="glb", help="glb (binary, default) or gltf (JSON + .bin)")
+    parser.add_argument(
+        "--workers",
+        "--jobs",
+        dest="workers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="worker processes of the embedded Dask cluster (default: one per core)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default="",
+        metavar="tcp://HOST:PORT",
+        help="run on this Dask scheduler's workers (started with `dask worker "
+        "ADDRESS`) instead of an embedded cluster",
+    )
+    parser.add_argument("--resume", action="store_true", help="skip jewels whose outputs are newer than their input")
+    parser.add_argument("--yes", action="store_true", help="export more products than the stated maximum (1000)")
+    parser.add_argument(
+        "--collection",
+        default="",
+        metavar="NAME",
+        help=".blend inputs: export the objects of this collection as one model of "
+        "one's own, classified from their materials (without it: every jewel of "
+        "the file, or all its mesh objects if it has none)",
+    )
+    parser.add_argument("--xml", action="store_true", help="also write NAME.passgraph.xml (the pass graph's XML form)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines, only failures")
 
 
@@ -64,8 +78,11 @@ def run(args) -> int:
         print(f"error: --workers: got {args.workers}, expected 0 or more", file=sys.stderr)
         return 2
     if args.scheduler and args.workers:
-        print(f"error: --workers: got {args.workers}, expected none with --scheduler (its "
-              "workers are the ones started with `dask worker`)", file=sys.stderr)
+        print(
+            f"error: --workers: got {args.workers}, expected none with --scheduler (its "
+            "workers are the ones started with `dask worker`)",
+            file=sys.stderr,
+        )
         return 2
     t0 = time.perf_counter()
 
@@ -73,8 +90,11 @@ def run(args) -> int:
         if o.ok and not args.quiet:
             how = "skipped (up to date)" if o.skipped else f"({o.seconds:.2f} s)"
             again = " [retried: its worker was lost]" if o.retried else ""
-            print(f"[{done}/{total}] ok {o.name} {how}{again}: "
-                  + ", ".join(Path(p).name for p in o.paths), file=sys.stderr, flush=True)
+            print(
+                f"[{done}/{total}] ok {o.name} {how}{again}: " + ", ".join(Path(p).name for p in o.paths),
+                file=sys.stderr,
+                flush=True,
+            )
         elif not o.ok:
             print(f"[{done}/{total}] FAILED {o.source}: {o.error}", file=sys.stderr, flush=True)
 
@@ -82,21 +102,37 @@ def run(args) -> int:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
-    outcomes = export_all(args.inputs, args.out, args.format, args.workers, progress,
-                          args.collection, getattr(args, "xml", False), scheduler=args.scheduler,
-                          resume=args.resume, yes=args.yes, announce=announce)
+    outcomes = export_all(
+        args.inputs,
+        args.out,
+        args.format,
+        args.workers,
+        progress,
+        args.collection,
+        getattr(args, "xml", False),
+        scheduler=args.scheduler,
+        resume=args.resume,
+        yes=args.yes,
+        announce=announce,
+    )
     good = [o for o in outcomes if o.ok]
     bad = [o for o in outcomes if not o.ok]
     skipped = [o for o in good if o.skipped]
     retried = [o for o in outcomes if o.retried]
     products = sum(o.products for o in good)
     seconds = time.perf_counter() - t0
-    print(f"exported {len(good)} of {len(outcomes)} jewels to {args.out} in {seconds:.1f} s"
-          + (f" ({products} products)" if products != len(good) else "")
-          + (f"; {len(skipped)} up to date, skipped" if skipped else "")
-          + (f"; {len(retried)} retried after their worker was lost: "
-             + ", ".join(o.name for o in retried) if retried else "")
-          + (f"; {len(bad)} failed:" if bad else ""), file=sys.stderr)
+    print(
+        f"exported {len(good)} of {len(outcomes)} jewels to {args.out} in {seconds:.1f} s"
+        + (f" ({products} products)" if products != len(good) else "")
+        + (f"; {len(skipped)} up to date, skipped" if skipped else "")
+        + (
+            f"; {len(retried)} retried after their worker was lost: " + ", ".join(o.name for o in retried)
+            if retried
+            else ""
+        )
+        + (f"; {len(bad)} failed:" if bad else ""),
+        file=sys.stderr,
+    )
     for o in bad:
         print(f"  {o.source}: {o.error}", file=sys.stderr)
     for o in good:
@@ -108,11 +144,15 @@ def run(args) -> int:
 
 # --- sweep --list -----------------------------------------------------------------------------
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("configs", nargs="+", type=Path, metavar="CONFIG",
-                        help="jewel files (.json/.toml) with or without a sweep")
-    parser.add_argument("--list", action="store_true",
-                        help="print every product (name, its file, its variant) and the counts; "
-                        "nothing is built (the default, and the only mode: `export` builds)")
+    parser.add_argument(
+        "configs", nargs="+", type=Path, metavar="CONFIG", help="jewel files (.json/.toml) with or without a sweep"
+    )
+    parser.add_argument(
+        "--list",
+        action="store_true",
+        help="print every product (name, its file, its variant) and the counts; "
+        "nothing is built (the default, and the only mode: `export` builds)",
+    )
 
 
 def run_sweep(args) -> int:
@@ -128,8 +168,10 @@ def run_sweep(args) -> int:
                 print(f"{p.name}\t{p.file}\t{p.variant or '-'}")
         products += sum(len(f.products) for f in found)
         files += len(found)
-    print(f"{products} product{'s' if products != 1 else ''} in {files} file"
-          f"{'s' if files != 1 else ''}" + (f" (more than {sweep.MAX_PRODUCTS}: export needs --yes)"
-                                            if products > sweep.MAX_PRODUCTS else ""),
-          file=sys.stderr)
+    print(
+        f"{products} product{'s' if products != 1 else ''} in {files} file"
+        f"{'s' if files != 1 else ''}"
+        + (f" (more than {sweep.MAX_PRODUCTS}: export needs --yes)" if products > sweep.MAX_PRODUCTS else ""),
+        file=sys.stderr,
+    )
     return 0

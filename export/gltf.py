@@ -79,8 +79,20 @@ from .mapping import (
     passgraph_of,
 )
 
-__all__ = ["DEFAULT_VARIANT", "EXPORT_FORMAT", "EXPORT_VERSION", "FORMATS", "METAL_ROUGHNESS", "VARIANT_NAME",
-           "VARIANTS_PROPERTY", "WEAR", "material_of", "parse_variants", "passgraph_of"]
+__all__ = [
+    "DEFAULT_VARIANT",
+    "EXPORT_FORMAT",
+    "EXPORT_VERSION",
+    "FORMATS",
+    "METAL_ROUGHNESS",
+    "VARIANT_NAME",
+    "VARIANTS_PROPERTY",
+    "WEAR",
+    "material_of",
+    "parse_variants",
+    "passgraph_of",
+]
+
 
 # --------------------------------------------------------------------------------------------
 # Blender: glTF forms of our materials, variants, the exporter call
@@ -227,8 +239,7 @@ class _Swap:
             for _ in range(self.scene_variants_added):
                 coll.remove(len(coll) - 1)
         if self.pref_before is not None:
-            bpy.context.preferences.addons["io_scene_gltf2"].preferences.KHR_materials_variants_ui = \
-                self.pref_before
+            bpy.context.preferences.addons["io_scene_gltf2"].preferences.KHR_materials_variants_ui = self.pref_before
         self.forms.clear()
         return False
 
@@ -273,8 +284,7 @@ def _exporter_log_warnings():
         bpy.app.debug_value = 0
 
 
-def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=None,
-                   bare: bool = False) -> None:
+def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=None, bare: bool = False) -> None:
     """Run Blender's glTF exporter on ``objects`` only, with our hooks (unless ``bare``)."""
     import bpy
 
@@ -296,11 +306,21 @@ def export_objects(objects, path: Path, fmt: str = "glb", variants=(), context=N
             for o in objects:
                 o.select_set(True)
             result = bpy.ops.export_scene.gltf(
-                filepath=str(path), export_format="GLB" if fmt == "glb" else "GLTF_SEPARATE",
-                use_selection=True, export_yup=True, export_apply=False,
-                export_extras=False, export_cameras=False, export_lights=False,
-                export_animations=False, export_materials="EXPORT", export_texcoords=True,
-                export_normals=True, export_tangents=False, will_save_settings=False)
+                filepath=str(path),
+                export_format="GLB" if fmt == "glb" else "GLTF_SEPARATE",
+                use_selection=True,
+                export_yup=True,
+                export_apply=False,
+                export_extras=False,
+                export_cameras=False,
+                export_lights=False,
+                export_animations=False,
+                export_materials="EXPORT",
+                export_texcoords=True,
+                export_normals=True,
+                export_tangents=False,
+                will_save_settings=False,
+            )
         if "FINISHED" not in result:
             raise RuntimeError(f"Blender's glTF exporter returned {sorted(result)}")
         if hooks.ERRORS:
@@ -323,13 +343,18 @@ def context_for(graph: PassGraph, name: str, variants, passgraph_file: str):
         for nid in p.draws:
             ctx.node_passes.setdefault(nid, []).append(p.id)
     ctx.node_shading = {n.id: n.shading for n in graph.nodes}
-    ctx.root_extras = {"format": EXPORT_FORMAT, "version": EXPORT_VERSION, "jewel": name,
-                       "passgraph": passgraph_file, "passgraph_version": graph.version,
-                       "frame": "model (front +Z, Blender Z up; glTF +Y up)",
-                       "variants": [v for v, _ in variants],
-                       # what every node's extras.jewel_mirror holds: its jewel, role and shading
-                       # are the pass graph's nodes[], the passes drawing it those listing it
-                       "node_extras": ["id"]}
+    ctx.root_extras = {
+        "format": EXPORT_FORMAT,
+        "version": EXPORT_VERSION,
+        "jewel": name,
+        "passgraph": passgraph_file,
+        "passgraph_version": graph.version,
+        "frame": "model (front +Z, Blender Z up; glTF +Y up)",
+        "variants": [v for v, _ in variants],
+        # what every node's extras.jewel_mirror holds: its jewel, role and shading
+        # are the pass graph's nodes[], the passes drawing it those listing it
+        "node_extras": ["id"],
+    }
     return ctx
 
 
@@ -414,8 +439,18 @@ def _built(root, cfg):
     return built
 
 
-def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, graph: PassGraph,
-                  graph_json: str, rep_json: str | None, xml: bool = False) -> dict:
+def write_outputs(
+    objects,
+    out_dir: Path,
+    name: str,
+    fmt: str,
+    parsed,
+    ctx,
+    graph: PassGraph,
+    graph_json: str,
+    rep_json: str | None,
+    xml: bool = False,
+) -> dict:
     """Export ``objects`` with Blender's exporter and write the pass graph (JSON; XML too if
     ``xml``) and the report beside it, all into a temporary folder in ``out_dir`` first and moved into place
     (``os.replace``) only when all of it succeeded: a failed export leaves any earlier output
@@ -430,8 +465,7 @@ def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, grap
         t3 = time.perf_counter()
         (tmp / f"{name}.passgraph.json").write_text(graph_json, encoding="utf-8", newline="\n")
         if xml:  # ``graph`` is the one ``graph_json`` was written from: validated there
-            (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph, validated=True),
-                                                        encoding="utf-8", newline="\n")
+            (tmp / f"{name}.passgraph.xml").write_text(to_xml(graph, validated=True), encoding="utf-8", newline="\n")
         if rep_json is not None:
             (tmp / f"{name}.report.json").write_text(rep_json, encoding="utf-8", newline="\n")
         produced = sorted(p for p in tmp.iterdir() if p.is_file())
@@ -444,15 +478,22 @@ def write_outputs(objects, out_dir: Path, name: str, fmt: str, parsed, ctx, grap
             os.replace(p, dest)
             paths.append(dest)
         with contextlib.suppress(OSError):  # empty now: a quarter of a millisecond less than
-            tmp.rmdir()                      # rmtree (which takes whatever else is left)
+            tmp.rmdir()  # rmtree (which takes whatever else is left)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return {"gltf": t3 - t2, "write": time.perf_counter() - t3, "paths": paths}
 
 
-def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneOptions | None = None,
-                 report: bool = True, xml: bool = False) -> ExportResult:
+def export_jewel(
+    root,
+    out_dir,
+    fmt: str = "glb",
+    variants=None,
+    options: SceneOptions | None = None,
+    report: bool = True,
+    xml: bool = False,
+) -> ExportResult:
     """Export the jewel under ``root`` to ``out_dir``: ``NAME.glb`` (or ``NAME.gltf`` +
     ``NAME.bin``), ``NAME.passgraph.json``, ``NAME.report.json`` and, if ``xml``,
     ``NAME.passgraph.xml`` (the paper-style second writer, opt-in).
@@ -479,17 +520,19 @@ def export_jewel(root, out_dir, fmt: str = "glb", variants=None, options: SceneO
     # validated once: by build_passgraph, or (edited in the node tree) by from_dict
     graph_json = to_json(graph, validated=True)
     t1 = time.perf_counter()
-    rep_json = jreport.to_json(jreport.product_report(built, weights.jewel_weights(built))) \
-        if report else None
+    rep_json = jreport.to_json(jreport.product_report(built, weights.jewel_weights(built))) if report else None
     t2 = time.perf_counter()
     objects = jewel_objects(root)
     ctx = context_for(graph, name, parsed, f"{name}.passgraph.json")
     _material_passes(ctx, objects)
-    timing = write_outputs(objects, out_dir, name, fmt, parsed, ctx, graph, graph_json, rep_json,
-                           xml)
+    timing = write_outputs(objects, out_dir, name, fmt, parsed, ctx, graph, graph_json, rep_json, xml)
     t4 = time.perf_counter()
     paths = timing.pop("paths")
     t3 = t4 - timing["write"]
-    return ExportResult(name, paths, graph, export_log(graph),
-                        {"decompose_passgraph": t1 - t0, "report": t2 - t1, "gltf": t3 - t2,
-                         "write": t4 - t3, "total": t4 - t0})
+    return ExportResult(
+        name,
+        paths,
+        graph,
+        export_log(graph),
+        {"decompose_passgraph": t1 - t0, "report": t2 - t1, "gltf": t3 - t2, "write": t4 - t3, "total": t4 - t0},
+    )

@@ -114,7 +114,7 @@ def _stable_id_under(obj, root, name: str | None = None, root_name: str | None =
     if props.instance_of:
         prefix = f"{root_name}:"
         if name.startswith(prefix):
-            m = INSTANCE_NAME.match(name[len(prefix):])
+            m = INSTANCE_NAME.match(name[len(prefix) :])
             if m:
                 return f"{root_name}/{m['part']}#{int(m['k']):04d}"
     return name
@@ -186,6 +186,7 @@ def _recorded(hook):
         except Exception:  # the exporter would only log it: record it, gltf.py fails the export
             ERRORS.append(f"{hook.__name__}: {traceback.format_exc(limit=4)}")
             raise
+
     wrapper.__name__ = hook.__name__
     wrapper.__doc__ = hook.__doc__
     return wrapper
@@ -280,32 +281,37 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             stone = catalogue.stone(props.key)
             if "KHR_materials_transmission" not in ext:  # exported without its glTF form
                 _fill_gem(gltf2_material, stone)
-            elif "KHR_materials_volume" not in ext and self.context is not None \
-                    and name in self.context.gem_thickness:
+            elif "KHR_materials_volume" not in ext and self.context is not None and name in self.context.gem_thickness:
                 gem_volume(gltf2_material, stone, self.context.gem_thickness[name])
             current = ext.get("KHR_materials_specular")
             if current is None or not getattr(current, "extension", None):
                 # the exporter leaves an empty one when the values are glTF's defaults
                 ext["KHR_materials_specular"] = _extension(
-                    "KHR_materials_specular",
-                    {"specularFactor": 1.0, "specularColorFactor": [1.0, 1.0, 1.0]})
+                    "KHR_materials_specular", {"specularFactor": 1.0, "specularColorFactor": [1.0, 1.0, 1.0]}
+                )
             dispersion_extension(gltf2_material, dispersion_of(stone.abbe))
-            info.update(ior=round(stone.ior, 6), abbe=round(stone.abbe, 4),
-                        dispersion_bg=round(stone.dispersion_bg, 6),
-                        iors=[round(n, 6) for n in optics.channel_iors(stone)],
-                        wavelengths_nm=list(optics.RGB_WAVELENGTHS_NM),
-                        absorption_per_mm=[round(stone.absorption.density_per_mm * (1.0 - float(c)), 9)
-                                           for c in stone.absorption.colour])
+            info.update(
+                ior=round(stone.ior, 6),
+                abbe=round(stone.abbe, 4),
+                dispersion_bg=round(stone.dispersion_bg, 6),
+                iors=[round(n, 6) for n in optics.channel_iors(stone)],
+                wavelengths_nm=list(optics.RGB_WAVELENGTHS_NM),
+                absorption_per_mm=[
+                    round(stone.absorption.density_per_mm * (1.0 - float(c)), 9) for c in stone.absorption.colour
+                ],
+            )
         else:
             metal = catalogue.metal(props.key)
             pbr = gltf2_material.pbr_metallic_roughness
             if pbr is not None and pbr.base_color_factor is None:
                 pbr.base_color_factor = [*map(float, metal.base_colour), 1.0]
-            info.update(base_colour=[round(float(c), 6) for c in metal.base_colour],
-                        edge_tint=[round(float(c), 6) for c in metal.edge_tint],
-                        n=[round(float(c), 6) for c in metal.n],
-                        k=[round(float(c), 6) for c in metal.k],
-                        wavelengths_nm=[float(w) for w in metal.wavelengths_nm])
+            info.update(
+                base_colour=[round(float(c), 6) for c in metal.base_colour],
+                edge_tint=[round(float(c), 6) for c in metal.edge_tint],
+                n=[round(float(c), 6) for c in metal.n],
+                k=[round(float(c), 6) for c in metal.k],
+                wavelengths_nm=[float(w) for w in metal.wavelengths_nm],
+            )
         if self.context is not None and name in self.context.material_passes:
             info["passes"] = list(self.context.material_passes[name])
         _extras(gltf2_material)[EXTRAS_KEY] = info
@@ -323,7 +329,8 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             dispersion_extension(gltf2_material, dispersion_of(abbe))
             if "KHR_materials_volume" not in ext:  # dispersion is defined for volumes only
                 ext["KHR_materials_volume"] = _extension(
-                    "KHR_materials_volume", {"thicknessFactor": ctx.thickness.get(name, 0.001)})
+                    "KHR_materials_volume", {"thicknessFactor": ctx.thickness.get(name, 0.001)}
+                )
                 gltf2_material.double_sided = False  # a volume's surface is closed, one-sided
             info["abbe"] = round(abbe, 4)
         if name in ctx.material_passes:
@@ -332,8 +339,9 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
 
     # --- meshes ------------------------------------------------------------------------------
     @_recorded
-    def gather_mesh_hook(self, gltf2_mesh, blender_mesh, blender_object, vertex_groups, modifiers,
-                         materials, export_settings):
+    def gather_mesh_hook(
+        self, gltf2_mesh, blender_mesh, blender_object, vertex_groups, modifiers, materials, export_settings
+    ):
         """A stone's mesh (a gem or any transmissive material) carries its facet planes in
         ``extras.jewel_mirror.planes`` (glTF axes, metres; :func:`stone_planes`), or why it has
         none (``planes_refused``: not convex, not planar): a runtime traces light inside it."""
@@ -344,8 +352,11 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
         planes, why = stone_planes(blender_mesh)
         if planes is not None and len(planes) > MAX_PLANES:
             planes, why = None, f"{len(planes)} facet planes (a runtime traces at most {MAX_PLANES})"
-        info = {"planes": None, "planes_refused": why} if planes is None else \
-            {"planes": [[float(f"{x:.9g}") for x in row] for row in planes]}
+        info = (
+            {"planes": None, "planes_refused": why}
+            if planes is None
+            else {"planes": [[float(f"{x:.9g}") for x in row] for row in planes]}
+        )
         _extras(gltf2_mesh)[EXTRAS_KEY] = info
 
     # --- root --------------------------------------------------------------------------------
@@ -366,8 +377,11 @@ def _refractive(mat) -> bool:
     from ..nodes.materials import principled_bsdf
 
     bsdf = principled_bsdf(mat)
-    return bsdf is not None and "Transmission Weight" in bsdf.inputs and \
-        float(bsdf.inputs["Transmission Weight"].default_value) > 0.0
+    return (
+        bsdf is not None
+        and "Transmission Weight" in bsdf.inputs
+        and float(bsdf.inputs["Transmission Weight"].default_value) > 0.0
+    )
 
 
 MAX_PLANES = 200
@@ -393,7 +407,7 @@ def stone_planes(mesh):
     mesh.polygons.foreach_get("loop_total", totals)
     loops = np.empty(len(mesh.loops), np.int64)
     mesh.loops.foreach_get("vertex_index", loops)
-    return convex_planes(gltf, [loops[a:a + n] for a, n in zip(starts, totals)])
+    return convex_planes(gltf, [loops[a : a + n] for a, n in zip(starts, totals)])
 
 
 def _role_of(obj) -> str:
@@ -460,15 +474,20 @@ def _fill_gem(gltf2_material, stone) -> None:
     pbr = gltf2_material.pbr_metallic_roughness
     if pbr is None:
         pbr = gltf2_io.MaterialPBRMetallicRoughness(
-            base_color_factor=None, base_color_texture=None, extensions=None, extras=None,
-            metallic_factor=None, metallic_roughness_texture=None, roughness_factor=None)
+            base_color_factor=None,
+            base_color_texture=None,
+            extensions=None,
+            extras=None,
+            metallic_factor=None,
+            metallic_roughness_texture=None,
+            roughness_factor=None,
+        )
         gltf2_material.pbr_metallic_roughness = pbr
     pbr.base_color_factor = [*map(float, stone.colour), 1.0]
     pbr.metallic_factor = 0.0
     pbr.roughness_factor = 0.0
     ext = gltf2_material.extensions
-    ext["KHR_materials_transmission"] = _extension("KHR_materials_transmission",
-                                                   {"transmissionFactor": 1.0})
+    ext["KHR_materials_transmission"] = _extension("KHR_materials_transmission", {"transmissionFactor": 1.0})
     ext["KHR_materials_ior"] = _extension("KHR_materials_ior", {"ior": round(stone.ior, 6)})
     volume = {"thicknessFactor": 0.001}
     density = stone.absorption.density_per_m

@@ -33,12 +33,25 @@ def material_of(built_part) -> Material:
     """What the decomposition needs of a built part's catalogue material."""
     if built_part.role == "stone":
         s = catalogue.stone(built_part.material)
-        return Material("gem", ior=s.ior, transmission=1.0, abbe=s.abbe,
-                        dispersion_bg=s.dispersion_bg, roughness=0.0,
-                        base_colour=tuple(map(float, s.colour)), name=s.key)
+        return Material(
+            "gem",
+            ior=s.ior,
+            transmission=1.0,
+            abbe=s.abbe,
+            dispersion_bg=s.dispersion_bg,
+            roughness=0.0,
+            base_colour=tuple(map(float, s.colour)),
+            name=s.key,
+        )
     m = catalogue.metal(built_part.material)
-    return Material("metal", ior=1.5, metallic=1.0, roughness=METAL_ROUGHNESS,
-                    base_colour=tuple(map(float, m.base_colour)), name=m.key)
+    return Material(
+        "metal",
+        ior=1.5,
+        metallic=1.0,
+        roughness=METAL_ROUGHNESS,
+        base_colour=tuple(map(float, m.base_colour)),
+        name=m.key,
+    )
 
 
 def passgraph_of(built, options: SceneOptions | None = None) -> PassGraph:
@@ -67,8 +80,9 @@ def parse_variants(raw, cfg) -> list[tuple[str, dict[tuple[str, str], str]]]:
         spec = raw[name]
         where = f"options.variants.{name}"
         if not isinstance(name, str) or not VARIANT_NAME.match(name) or name == DEFAULT_VARIANT:
-            raise JewelError("options.variants", name,
-                             f"variant names matching {VARIANT_NAME.pattern}, not {DEFAULT_VARIANT!r}")
+            raise JewelError(
+                "options.variants", name, f"variant names matching {VARIANT_NAME.pattern}, not {DEFAULT_VARIANT!r}"
+            )
         if not isinstance(spec, dict) or not spec:
             raise JewelError(where, spec, "an object with metal, stone and/or parts")
         unknown = sorted(set(spec) - {"metal", "stone", "parts"})

@@ -55,13 +55,19 @@ def material_of_blender(mat) -> Material:
     roughness = float(value("Roughness"))
     ior = float(value("IOR"))
     if metallic >= METALLIC_THRESHOLD:
-        return Material("metal", metallic=metallic, roughness=roughness, base_colour=colour,
-                        name=mat.name)
+        return Material("metal", metallic=metallic, roughness=roughness, base_colour=colour, name=mat.name)
     if transmission > 0.0:
         if not 1.0 <= ior <= 4.0:
             raise JewelError(f"materials[{mat.name!r}].IOR", ior, "an IOR from 1 to 4 for a stone")
-        return Material("gem", ior=ior, transmission=min(transmission, 1.0),
-                        abbe=abbe_of(mat), roughness=roughness, base_colour=colour, name=mat.name)
+        return Material(
+            "gem",
+            ior=ior,
+            transmission=min(transmission, 1.0),
+            abbe=abbe_of(mat),
+            roughness=roughness,
+            base_colour=colour,
+            name=mat.name,
+        )
     return Material("diffuse", roughness=roughness, base_colour=colour, name=mat.name)
 
 
@@ -134,8 +140,9 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
     objects = selection_objects(objects)
     meshes = [o for o in objects if o.type == "MESH"]
     if not meshes:
-        raise JewelError("selection", sorted(o.name for o in objects) or "nothing",
-                         "at least one mesh object with a material")
+        raise JewelError(
+            "selection", sorted(o.name for o in objects) or "nothing", "at least one mesh object with a material"
+        )
     ids = stable_ids(objects)
     hulls: dict[str, np.ndarray] = {}
     materials: dict[str, Material] = {}
@@ -143,8 +150,11 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
     for o in sorted(meshes, key=lambda o: ids[o.name]):
         mats = [m for m in o.data.materials if m is not None]
         if not mats:
-            raise JewelError(f"objects[{o.name!r}].material_slots", "no material",
-                             "a material on every exported mesh (Principled BSDF)")
+            raise JewelError(
+                f"objects[{o.name!r}].material_slots",
+                "no material",
+                "a material on every exported mesh (Principled BSDF)",
+            )
         if not o.data.vertices:
             raise JewelError(f"objects[{o.name!r}].data.vertices", 0, "a mesh with vertices")
         hull = hulls.get(o.data.name)
@@ -159,26 +169,39 @@ def scene_of_selection(objects, options: SceneOptions | None = None, to_mirror=N
         world = to_mirror @ np.array(o.matrix_world, dtype=np.float64)
         pts = m_to_mm(hull @ world[:3, :3].T + world[:3, 3])
         role = {"gem": "stone", "metal": "metal"}.get(material.kind, "other")
-        parts.append(Part(ids[o.name], jewel_of_object(o), role, material,
-                          Geometry(pts, convex=role == "stone")))
+        parts.append(Part(ids[o.name], jewel_of_object(o), role, material, Geometry(pts, convex=role == "stone")))
     return Scene(parts, options or SceneOptions()), ids
 
 
 def _report(scene: Scene, name: str) -> str:
-    parts = [{"id": p.id, "jewel": p.jewel, "role": p.role, "kind": p.material.kind,
-              "material": p.material.name, "ior": round(p.material.ior, 6),
-              "transmission": round(p.material.transmission, 6),
-              "abbe": None if p.material.abbe is None else round(p.material.abbe, 4),
-              "metallic": round(p.material.metallic, 6),
-              "bounds_mm": [[round(float(x), 4) for x in row] for row in p.geometry.bounds]}
-             for p in scene.parts]
-    doc = {"format": SELECTION_REPORT_FORMAT, "version": 1, "name": name,
-           "jewels": sorted({p.jewel for p in scene.parts}), "parts": parts}
+    parts = [
+        {
+            "id": p.id,
+            "jewel": p.jewel,
+            "role": p.role,
+            "kind": p.material.kind,
+            "material": p.material.name,
+            "ior": round(p.material.ior, 6),
+            "transmission": round(p.material.transmission, 6),
+            "abbe": None if p.material.abbe is None else round(p.material.abbe, 4),
+            "metallic": round(p.material.metallic, 6),
+            "bounds_mm": [[round(float(x), 4) for x in row] for row in p.geometry.bounds],
+        }
+        for p in scene.parts
+    ]
+    doc = {
+        "format": SELECTION_REPORT_FORMAT,
+        "version": 1,
+        "name": name,
+        "jewels": sorted({p.jewel for p in scene.parts}),
+        "parts": parts,
+    }
     return json.dumps(doc, indent=2, sort_keys=True) + "\n"
 
 
-def export_selection(objects, out_dir, name: str, fmt: str = "glb",
-                     options: SceneOptions | None = None, xml: bool = False):
+def export_selection(
+    objects, out_dir, name: str, fmt: str = "glb", options: SceneOptions | None = None, xml: bool = False
+):
     """Export ordinary objects (with their descendants) as ``NAME.glb`` (or ``.gltf``),
     ``NAME.passgraph.json`` (``.xml`` too if ``xml``) and ``NAME.report.json`` (a parts report: role,
     material, IOR; no catalogue weights), atomically like :func:`.gltf.export_jewel`."""
@@ -197,8 +220,7 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
     ctx.root_extras["node_extras"] = ["id", "object"]  # see hooks._ordinary_node
     ctx.node_jewel = {o.name: jewel_of_object(o) for o in objs}
     ctx.node_role = {p.id: p.role for p in scene.parts}
-    ctx.dispersion = {m.name: m.abbe for m in {p.material.name: p.material for p in scene.parts}.values()
-                      if m.abbe}
+    ctx.dispersion = {m.name: m.abbe for m in {p.material.name: p.material for p in scene.parts}.values() if m.abbe}
     thickness: dict[str, list[float]] = {}
     for o in objs:
         if o.type == "MESH":
@@ -207,8 +229,7 @@ def export_selection(objects, out_dir, name: str, fmt: str = "glb",
                     thickness.setdefault(m.name, []).append(float(min(o.dimensions)))
     ctx.thickness = {k: round(float(np.mean(v)), 6) or 0.001 for k, v in thickness.items()}
     gltf.collect_material_passes(ctx, objs, lambda o: ids[o.name])
-    seconds = gltf.write_outputs(objs, Path(out_dir), name, fmt, [], ctx, graph, graph_json,
-                                 _report(scene, name), xml)
+    seconds = gltf.write_outputs(objs, Path(out_dir), name, fmt, [], ctx, graph, graph_json, _report(scene, name), xml)
     paths = seconds.pop("paths")
     seconds["decompose_passgraph"] = t1 - t0
     seconds["total"] = time.perf_counter() - t0

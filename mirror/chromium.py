@@ -17,12 +17,22 @@ from dataclasses import dataclass, field
 from ..domain.errors import JewelError
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-QUIET = ["--no-first-run", "--no-default-browser-check", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--disable-default-apps",
-         "--disable-extensions", "--mute-audio", "--disable-quic"]
+QUIET = [
+    "--no-first-run",
+    "--no-default-browser-check",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-default-apps",
+    "--disable-extensions",
+    "--mute-audio",
+    "--disable-quic",
+]
 """No connections of its own: this machine's network is closed, and a product run makes none."""
-GL = {"swiftshader": ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
-      "hardware": ["--ignore-gpu-blocklist", "--enable-gpu-rasterization", "--use-angle=default"]}
+GL = {
+    "swiftshader": ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
+    "hardware": ["--ignore-gpu-blocklist", "--enable-gpu-rasterization", "--use-angle=default"],
+}
 
 
 def executable() -> str:
@@ -36,8 +46,12 @@ def executable() -> str:
         hit = shutil.which(name)
         if hit:
             return hit
-    raise JewelError("chromium", None, "Debian's chromium package on the PATH (apt-get install chromium; "
-                     "make setup installs it), or JEWEL_MIRROR_CHROMIUM")
+    raise JewelError(
+        "chromium",
+        None,
+        "Debian's chromium package on the PATH (apt-get install chromium; "
+        "make setup installs it), or JEWEL_MIRROR_CHROMIUM",
+    )
 
 
 @dataclass
@@ -63,16 +77,17 @@ class Browser:
         try:
             from playwright.sync_api import sync_playwright
         except ImportError:
-            raise JewelError("playwright", None, "the playwright package (requirements.txt; make setup "
-                             "installs it)") from None
+            raise JewelError(
+                "playwright", None, "the playwright package (requirements.txt; make setup " "installs it)"
+            ) from None
         if self.gl not in GL:
             raise JewelError("--gl", self.gl, " or ".join(GL))
         path = executable()
         self._pw = sync_playwright().start()
         try:
             self._browser = self._pw.chromium.launch(
-                executable_path=path, headless=True,
-                args=["--no-sandbox", *QUIET, *GL[self.gl]])
+                executable_path=path, headless=True, args=["--no-sandbox", *QUIET, *GL[self.gl]]
+            )
             self.page = self._browser.new_page(viewport={"width": self.viewport[0], "height": self.viewport[1]})
         except Exception:
             self._pw.stop()

@@ -53,52 +53,102 @@ class PageError(Exception):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("jewels", nargs="+", metavar="JEWEL[@ANCHOR]",
-                   help="NAME.glb of an export (pass graph beside it), a turntable reconstruction "
-                        "folder, or a jewel file (exported first)")
+    p.add_argument(
+        "jewels",
+        nargs="+",
+        metavar="JEWEL[@ANCHOR]",
+        help="NAME.glb of an export (pass graph beside it), a turntable reconstruction "
+        "folder, or a jewel file (exported first)",
+    )
     p.add_argument("--video", help="the recorded mirror video")
-    p.add_argument("--anchors", action="append", metavar="[NAME=]ANCHORS.json",
-                   help="ANCHORS.json of the video, one per anchor (repeatable)")
-    p.add_argument("--out", help="output video (.mp4, .mkv, .mov, .avi) or folder of PNGs "
-                                 "(required unless --serve)")
+    p.add_argument(
+        "--anchors",
+        action="append",
+        metavar="[NAME=]ANCHORS.json",
+        help="ANCHORS.json of the video, one per anchor (repeatable)",
+    )
+    p.add_argument("--out", help="output video (.mp4, .mkv, .mov, .avi) or folder of PNGs " "(required unless --serve)")
     p.add_argument("--frames", metavar="A:B", help="video frames A (inclusive) to B (exclusive)")
     p.add_argument("--size", metavar="WxH", help="picture size (default: the video's)")
-    p.add_argument("--msaa", default="auto", metavar="N|auto",
-                   help="samples of the multisampled colour passes (default auto: 4 on a GPU, "
-                        "none on SwiftShader)")
-    p.add_argument("--recolour", type=float, nargs="?", const=0.25, metavar="HUE_SHIFT",
-                   help="optional pass: recolour the tracked cloth (hue shift, default 0.25)")
-    p.add_argument("--overlay", nargs="?", const="", metavar="PNG",
-                   help="optional pass: a texture on the tracked cloth (default: a lattice)")
+    p.add_argument(
+        "--msaa",
+        default="auto",
+        metavar="N|auto",
+        help="samples of the multisampled colour passes (default auto: 4 on a GPU, " "none on SwiftShader)",
+    )
+    p.add_argument(
+        "--recolour",
+        type=float,
+        nargs="?",
+        const=0.25,
+        metavar="HUE_SHIFT",
+        help="optional pass: recolour the tracked cloth (hue shift, default 0.25)",
+    )
+    p.add_argument(
+        "--overlay",
+        nargs="?",
+        const="",
+        metavar="PNG",
+        help="optional pass: a texture on the tracked cloth (default: a lattice)",
+    )
     p.add_argument("--cloth-anchor", metavar="NAME", help="the anchor the cloth passes follow")
-    p.add_argument("--env-shots", metavar="DIR", help="the mirror's fixed environment shots "
-                   "(xp/xm/yp/zp/zm.png; default: the bundled room)")
-    p.add_argument("--gl", choices=["swiftshader", "hardware"], default="swiftshader",
-                   help="WebGL on SwiftShader (CPU, default) or the machine's GPU")
+    p.add_argument(
+        "--env-shots",
+        metavar="DIR",
+        help="the mirror's fixed environment shots " "(xp/xm/yp/zp/zm.png; default: the bundled room)",
+    )
+    p.add_argument(
+        "--gl",
+        choices=["swiftshader", "hardware"],
+        default="swiftshader",
+        help="WebGL on SwiftShader (CPU, default) or the machine's GPU",
+    )
     p.add_argument("--serve", action="store_true", help="serve the page for a person instead")
-    studio = p.add_argument_group("studio render (the jewel alone, no video: --environment instead of "
-                                  "--video and --anchors; --out IMAGE.png)")
-    studio.add_argument("--environment", metavar="R,G,B|IMAGE",
-                        help="a constant environment (linear radiance) or an equirectangular image "
-                             "(PNG, HDR, EXR; Blender's world mapping)")
-    studio.add_argument("--view", default="0,90", metavar="YAW,PITCH[,DISTANCE_MM]",
-                        help="where the camera looks from: yaw about the jewel's up axis from its "
-                             "front, pitch above the horizon (90: from above), degrees; distance "
-                             "to its centre (default: it fills the view) (default 0,90)")
+    studio = p.add_argument_group(
+        "studio render (the jewel alone, no video: --environment instead of " "--video and --anchors; --out IMAGE.png)"
+    )
+    studio.add_argument(
+        "--environment",
+        metavar="R,G,B|IMAGE",
+        help="a constant environment (linear radiance) or an equirectangular image "
+        "(PNG, HDR, EXR; Blender's world mapping)",
+    )
+    studio.add_argument(
+        "--view",
+        default="0,90",
+        metavar="YAW,PITCH[,DISTANCE_MM]",
+        help="where the camera looks from: yaw about the jewel's up axis from its "
+        "front, pitch above the horizon (90: from above), degrees; distance "
+        "to its centre (default: it fills the view) (default 0,90)",
+    )
     studio.add_argument("--fov", type=float, default=30.0, help="horizontal field of view, degrees")
-    studio.add_argument("--supersample", type=int, default=3, metavar="N",
-                        help="render N x N samples a pixel and filter them as Cycles does (default 3)")
-    p.add_argument("--stones", choices=["traced", "simple", "threejs"],
-                   help="stone shading: traced inside the facets (default), one refraction, or "
-                        "three.js's own transmission (for comparisons)")
-    p.add_argument("--bounces", type=int,
-                   help="the gems' bounce limit (default 8 in the mirror, with a level of detail by size on "
-                        "screen; 32 in a studio render, without)")
+    studio.add_argument(
+        "--supersample",
+        type=int,
+        default=3,
+        metavar="N",
+        help="render N x N samples a pixel and filter them as Cycles does (default 3)",
+    )
+    p.add_argument(
+        "--stones",
+        choices=["traced", "simple", "threejs"],
+        help="stone shading: traced inside the facets (default), one refraction, or "
+        "three.js's own transmission (for comparisons)",
+    )
+    p.add_argument(
+        "--bounces",
+        type=int,
+        help="the gems' bounce limit (default 8 in the mirror, with a level of detail by size on "
+        "screen; 32 in a studio render, without)",
+    )
     p.add_argument("--no-dispersion", action="store_true", help="stones traced at n_D only")
-    p.add_argument("--budget", metavar="MS|auto",
-                   help="a frame budget: the traced stones step down to fewer bounces and no dispersion "
-                        "while frames take longer (auto: the video's frame interval; default: every frame "
-                        "at full quality here, auto in the page a person opens)")
+    p.add_argument(
+        "--budget",
+        metavar="MS|auto",
+        help="a frame budget: the traced stones step down to fewer bounces and no dispersion "
+        "while frames take longer (auto: the video's frame interval; default: every frame "
+        "at full quality here, auto in the page a person opens)",
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -122,8 +172,12 @@ def resolve_jewels(texts, workdir: Path, step=lambda m: None) -> list[tuple[Path
             folder = path.parent if path.name == "model.json" else path
             glb = folder / "jewel.glb"
             if not glb.is_file():
-                raise JewelError("jewel", str(path), "a turntable reconstruction with its jewel.glb "
-                                 "(python -m jewel_mirror turntable without --no-blender)")
+                raise JewelError(
+                    "jewel",
+                    str(path),
+                    "a turntable reconstruction with its jewel.glb "
+                    "(python -m jewel_mirror turntable without --no-blender)",
+                )
             out.append([glb, anchor])
         elif path.suffix.lower() in CONFIG_SUFFIXES:
             out.append([None, anchor])
@@ -133,8 +187,11 @@ def resolve_jewels(texts, workdir: Path, step=lambda m: None) -> list[tuple[Path
                 raise JewelError("jewel", str(path), "an existing NAME.glb")
             out.append([path, anchor])
         else:
-            raise JewelError("jewel", str(path), "NAME.glb of an export, a turntable reconstruction "
-                             "folder, or a jewel file (.json, .toml)")
+            raise JewelError(
+                "jewel",
+                str(path),
+                "NAME.glb of an export, a turntable reconstruction " "folder, or a jewel file (.json, .toml)",
+            )
     if configs:
         from ..domain import config
         from ..export.batch import export_all, prints_on_stderr
@@ -223,8 +280,11 @@ class Session:
         from .server import MirrorServer, runtime_ready
 
         if not runtime_ready():
-            raise JewelError("runtime", "runtime/vendor/three", "three.js for the page (make setup copies "
-                             "it from the pinned npm package)")
+            raise JewelError(
+                "runtime",
+                "runtime/vendor/three",
+                "three.js for the page (make setup copies " "it from the pinned npm package)",
+            )
         self.server = MirrorServer().start()
         try:
             self.browser = Browser(gl=self.gl).__enter__()
@@ -237,16 +297,35 @@ class Session:
             try:
                 self.page.wait_for_function("() => window.jewelMirror !== undefined", timeout=60_000)
             except Exception as e:  # the page's modules did not load: say what the page said
-                raise PageError("the page did not start: " + ("; ".join(self.console_errors()[:5]) or str(e)),
-                                False) from None
+                raise PageError(
+                    "the page did not start: " + ("; ".join(self.console_errors()[:5]) or str(e)), False
+                ) from None
             if self.studio is not None:
                 cfg = studio_config(self.server, self.jewels[0][0], self.studio, self.size, self.msaa)
             else:
-                cfg = page_config(self.server, self.jewels, self.video, self.anchors, frames=self.frames,
-                                  size=self.size, extras=self.extras, msaa=self.msaa, env_shots=self.env_shots)
-            cfg.update({k: v for k, v in (("stones", self.stones), ("bounces", self.bounces),
-                                          ("dispersion", self.dispersion), ("budget", self.budget))
-                        if v is not None})
+                cfg = page_config(
+                    self.server,
+                    self.jewels,
+                    self.video,
+                    self.anchors,
+                    frames=self.frames,
+                    size=self.size,
+                    extras=self.extras,
+                    msaa=self.msaa,
+                    env_shots=self.env_shots,
+                )
+            cfg.update(
+                {
+                    k: v
+                    for k, v in (
+                        ("stones", self.stones),
+                        ("bounces", self.bounces),
+                        ("dispersion", self.dispersion),
+                        ("budget", self.budget),
+                    )
+                    if v is not None
+                }
+            )
             cfg.update(self.page_options)
             self.log = self.call("open", cfg)
             self.info = self.page.evaluate("() => window.jewelMirror.info()")
@@ -277,7 +356,9 @@ class Session:
                   const input = !!e && e.name === 'MirrorInputError';
                   return {error: String(e && e.message || e) + (input || !e?.stack ? '' : `\n${e.stack}`), input};
                 }
-            }""", [name, list(args)])
+            }""",
+            [name, list(args)],
+        )
         if "error" in res:
             raise PageError(res["error"], res["input"])
         return res.get("value")
@@ -336,8 +417,9 @@ class FrameWriter:
         else:
             folder = Path(out)
             if folder.exists() and not folder.is_dir():
-                raise JewelError("--out", out, "a folder for the PNG frames, or a video file "
-                                 f"({', '.join(VIDEO_SUFFIXES)})")
+                raise JewelError(
+                    "--out", out, "a folder for the PNG frames, or a video file " f"({', '.join(VIDEO_SUFFIXES)})"
+                )
             if not folder.parent.is_dir():
                 raise JewelError("--out", out, "a folder in an existing folder")
             folder.mkdir(exist_ok=True)
@@ -428,8 +510,11 @@ def pixel_filter(n: int, width: float = BLACKMAN_HARRIS_PX) -> tuple[np.ndarray,
     x = (m + 0.5) / n - 0.5  # the fine sample's centre from the output pixel's centre, px
     t = x / width + 0.5
     a0, a1, a2, a3 = 0.35875, 0.48829, 0.14128, 0.01168
-    w = np.where(np.abs(x) < width / 2, a0 - a1 * np.cos(2 * np.pi * t) + a2 * np.cos(4 * np.pi * t)
-                 - a3 * np.cos(6 * np.pi * t), 0.0)
+    w = np.where(
+        np.abs(x) < width / 2,
+        a0 - a1 * np.cos(2 * np.pi * t) + a2 * np.cos(4 * np.pi * t) - a3 * np.cos(6 * np.pi * t),
+        0.0,
+    )
     keep = w > 0
     return m[keep], w[keep] / w[keep].sum()
 
@@ -445,9 +530,9 @@ def supersampled(rgb: np.ndarray, n: int) -> np.ndarray:
     offsets, weights = pixel_filter(n)
     h, w = rgb.shape[0] // n, rgb.shape[1] // n
     pad = int(np.abs(offsets).max())
-    p = np.pad(lin[:h * n, :w * n], ((pad, pad), (pad, pad), (0, 0)), mode="edge")
-    rows = sum(wk * p[pad + mk:pad + mk + h * n:n] for mk, wk in zip(offsets, weights))
-    small = sum(wk * rows[:, pad + mk:pad + mk + w * n:n] for mk, wk in zip(offsets, weights))
+    p = np.pad(lin[: h * n, : w * n], ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+    rows = sum(wk * p[pad + mk : pad + mk + h * n : n] for mk, wk in zip(offsets, weights))
+    small = sum(wk * rows[:, pad + mk : pad + mk + w * n : n] for mk, wk in zip(offsets, weights))
     enc = np.where(small <= 0.0031308, 12.92 * small, 1.055 * np.clip(small, 0, None) ** (1 / 2.4) - 0.055)
     return np.clip(enc * 255 + 0.5, 0, 255).astype(np.uint8)
 
@@ -478,13 +563,24 @@ def run_studio(args, size, step) -> int:
     if not 1 <= args.supersample <= 8:
         raise JewelError("--supersample", args.supersample, "1 to 8 samples a side")
     with tempfile.TemporaryDirectory(prefix="jewel-mirror-") as work:
-        (glb, _anchor), = resolve_jewels(args.jewels, Path(work), step)
-        step("starting headless Chromium (WebGL 2 on SwiftShader)" if args.gl == "swiftshader"
-             else "starting headless Chromium")
+        ((glb, _anchor),) = resolve_jewels(args.jewels, Path(work), step)
+        step(
+            "starting headless Chromium (WebGL 2 on SwiftShader)"
+            if args.gl == "swiftshader"
+            else "starting headless Chromium"
+        )
         try:
             rgb, stats, log, errors = studio_picture(
-                glb, studio, size or (512, 512), args.supersample, msaa=args.msaa, gl=args.gl,
-                stones=args.stones, bounces=args.bounces, dispersion=False if args.no_dispersion else None)
+                glb,
+                studio,
+                size or (512, 512),
+                args.supersample,
+                msaa=args.msaa,
+                gl=args.gl,
+                stones=args.stones,
+                bounces=args.bounces,
+                dispersion=False if args.no_dispersion else None,
+            )
         except PageError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2 if e.input else 1
@@ -533,8 +629,11 @@ def run(args) -> int:
         args.msaa = parse_msaa(args.msaa)
         return run_studio(args, parse_size(args.size), step)
     if not args.video or not args.anchors:
-        raise JewelError("--video" if not args.video else "--anchors", None,
-                         "a mirror video and its ANCHORS.json (or --environment for a studio render)")
+        raise JewelError(
+            "--video" if not args.video else "--anchors",
+            None,
+            "a mirror video and its ANCHORS.json (or --environment for a studio render)",
+        )
     if args.out is None and not args.serve:
         raise JewelError("--out", None, "an output video or folder (or --serve)")
     if args.out is not None and not args.serve:
@@ -548,8 +647,9 @@ def run(args) -> int:
     anchors = _anchor_files(args.anchors)
     extras = _extras(args)
     if args.env_shots and not os.path.isdir(args.env_shots):
-        raise JewelError("--env-shots", args.env_shots,
-                         "a folder of fixed shots (xp.png, xm.png, yp.png, zp.png, zm.png)")
+        raise JewelError(
+            "--env-shots", args.env_shots, "a folder of fixed shots (xp.png, xm.png, yp.png, zp.png, zm.png)"
+        )
     with tempfile.TemporaryDirectory(prefix="jewel-mirror-") as work:
         jewels = resolve_jewels(args.jewels, Path(work), step)
         if args.serve:
@@ -562,14 +662,31 @@ def run(args) -> int:
 
 
 def _render(jewels, args, anchors, size, extras, step) -> int:
-    step("starting headless Chromium (WebGL 2 on "
-         + ("SwiftShader, Chromium's CPU renderer: timings are the CPU's" if args.gl == "swiftshader"
-            else "this machine's GPU") + ")")
+    step(
+        "starting headless Chromium (WebGL 2 on "
+        + (
+            "SwiftShader, Chromium's CPU renderer: timings are the CPU's"
+            if args.gl == "swiftshader"
+            else "this machine's GPU"
+        )
+        + ")"
+    )
     t0 = time.perf_counter()
-    with Session(jewels, args.video, anchors, frames=args.frames, size=size, extras=extras,
-                 msaa=args.msaa, gl=args.gl, env_shots=args.env_shots, stones=args.stones,
-                 bounces=args.bounces, dispersion=False if args.no_dispersion else None,
-                 budget=args.budget) as s:
+    with Session(
+        jewels,
+        args.video,
+        anchors,
+        frames=args.frames,
+        size=size,
+        extras=extras,
+        msaa=args.msaa,
+        gl=args.gl,
+        env_shots=args.env_shots,
+        stones=args.stones,
+        bounces=args.bounces,
+        dispersion=False if args.no_dispersion else None,
+        budget=args.budget,
+    ) as s:
         for line in s.log:
             step(f"  {line}")
         frames = s.range
@@ -583,8 +700,10 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
                 ms.append(stats["ms"])
                 hidden = f", hidden: {', '.join(stats['hidden'])}" if stats["hidden"] else ""
                 quality = f", stones: {stats['quality']['stones']}" if stats.get("quality") else ""
-                step(f"frame {i} ({k + 1}/{len(frames)}): {stats['ms']:.1f} ms in the page, "
-                     f"{stats['executed']} of {stats['total']} passes{hidden}{quality}")
+                step(
+                    f"frame {i} ({k + 1}/{len(frames)}): {stats['ms']:.1f} ms in the page, "
+                    f"{stats['executed']} of {stats['total']} passes{hidden}{quality}"
+                )
             errors = s.console_errors()
             if errors:
                 raise PageError("the page reported errors: " + "; ".join(errors[:5]), False)
@@ -592,8 +711,10 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
         except BaseException:
             writer.abort()
             raise
-    step(f"wrote {path}: {len(ms)} frames at {W}x{H} in {time.perf_counter() - t0:.1f} s; "
-         f"median {statistics.median(ms):.1f} ms per frame in the page ({args.gl})")
+    step(
+        f"wrote {path}: {len(ms)} frames at {W}x{H} in {time.perf_counter() - t0:.1f} s; "
+        f"median {statistics.median(ms):.1f} ms per frame in the page ({args.gl})"
+    )
     print(path)
     return 0
 
@@ -605,8 +726,9 @@ def _serve(jewels, video, anchors, frames, size, extras, msaa, env_shots, step) 
     from .server import MirrorServer
 
     with MirrorServer() as server:
-        cfg = page_config(server, jewels, video, anchors, frames=frames, size=size, extras=extras, msaa=msaa,
-                          env_shots=env_shots)
+        cfg = page_config(
+            server, jewels, video, anchors, frames=frames, size=size, extras=extras, msaa=msaa, env_shots=env_shots
+        )
         url = page_url(server, cfg)
         step("serving the mirror on 127.0.0.1 (Ctrl-C stops it):")
         print(url, flush=True)

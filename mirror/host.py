@@ -31,8 +31,9 @@ def export_for_mirror(obj) -> Path:
         folder = Path(obj.get(CAPTURE_FOLDER, ""))
         glb = folder / "jewel.glb"
         if not glb.is_file():
-            raise JewelError("jewel", obj.name, "a jewel, or an imported turntable capture whose "
-                             "folder has its jewel.glb")
+            raise JewelError(
+                "jewel", obj.name, "a jewel, or an imported turntable capture whose " "folder has its jewel.glb"
+            )
         return glb
     folder = Path(tempfile.mkdtemp(prefix="jewel-mirror-"))
     _FOLDERS.append(folder)
@@ -49,8 +50,9 @@ def serve(jewels, video, anchors, extras=()) -> str:
     from .server import MirrorServer, runtime_ready
 
     if not runtime_ready():
-        raise JewelError("runtime", "runtime/vendor/three", "the extension's copy of three.js "
-                         "(a built extension carries it)")
+        raise JewelError(
+            "runtime", "runtime/vendor/three", "the extension's copy of three.js " "(a built extension carries it)"
+        )
     if _SERVER is None:
         _SERVER = MirrorServer().start()
         atexit.register(stop)

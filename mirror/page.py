@@ -8,8 +8,9 @@ from __future__ import annotations
 import os
 
 
-def page_config(server, jewels, video, anchors, *, frames=None, size=None, extras=(), msaa="auto",
-                env_shots=None) -> dict:
+def page_config(
+    server, jewels, video, anchors, *, frames=None, size=None, extras=(), msaa="auto", env_shots=None
+) -> dict:
     """``jewels``: ``[(NAME.glb, anchor or None)]``; ``anchors``: ``[(name, path)]``;
     ``extras``: cloth passes (``{"kind": "cloth_recolour"|"texture_overlay", ...}``). Every file
     is registered on ``server`` (a :class:`~.server.MirrorServer`)."""
@@ -61,7 +62,14 @@ def studio_config(server, glb, studio: dict, size=None, msaa="auto") -> dict:
     """A studio render's ``open()`` config: ``studio`` is ``{"environment": [r, g, b] or an
     image path, "view": {"yaw", "pitch", "distanceMm", "fov"}}``."""
     env = studio.get("environment", [1.0, 1.0, 1.0])
-    environment = {"colour": [float(c) for c in env]} if isinstance(env, (list, tuple)) else \
-        {"url": server.add_file(env), "label": os.path.basename(str(env))}
-    return {"jewels": [server.add_file(glb)], "studio": {"environment": environment, "view": studio.get("view", {})},
-            "size": list(size) if size else None, "msaa": msaa}
+    environment = (
+        {"colour": [float(c) for c in env]}
+        if isinstance(env, (list, tuple))
+        else {"url": server.add_file(env), "label": os.path.basename(str(env))}
+    )
+    return {
+        "jewels": [server.add_file(glb)],
+        "studio": {"environment": environment, "view": studio.get("view", {})},
+        "size": list(size) if size else None,
+        "msaa": msaa,
+    }

@@ -34,10 +34,21 @@ ROOT = Path(__file__).resolve().parent.parent
 RUNTIME = ROOT / "runtime"
 SHOTS = ROOT / "data" / "preview_env"
 NODE_THREE = ROOT / "node_modules" / "three"
-TYPES = {".js": "text/javascript", ".mjs": "text/javascript", ".json": "application/json",
-         ".glb": "model/gltf-binary", ".gltf": "model/gltf+json", ".bin": "application/octet-stream",
-         ".png": "image/png", ".jpg": "image/jpeg", ".html": "text/html; charset=utf-8",
-         ".css": "text/css", ".mp4": "video/mp4", ".webm": "video/webm", ".svg": "image/svg+xml"}
+TYPES = {
+    ".js": "text/javascript",
+    ".mjs": "text/javascript",
+    ".json": "application/json",
+    ".glb": "model/gltf-binary",
+    ".gltf": "model/gltf+json",
+    ".bin": "application/octet-stream",
+    ".png": "image/png",
+    ".jpg": "image/jpeg",
+    ".html": "text/html; charset=utf-8",
+    ".css": "text/css",
+    ".mp4": "video/mp4",
+    ".webm": "video/webm",
+    ".svg": "image/svg+xml",
+}
 
 
 VENDOR = {"three.module.js": "build/three.module.js", "addons": "examples/jsm"}
@@ -46,8 +57,9 @@ VENDOR = {"three.module.js": "build/three.module.js", "addons": "examples/jsm"}
 
 def runtime_ready() -> bool:
     """True when the page has three.js to load (its copy, or the npm package beside it)."""
-    return (RUNTIME / "vendor" / "three" / "three.module.js").is_file() or \
-        (NODE_THREE / "build" / "three.module.js").is_file()
+    return (RUNTIME / "vendor" / "three" / "three.module.js").is_file() or (
+        NODE_THREE / "build" / "three.module.js"
+    ).is_file()
 
 
 def _npm_three(rel: list[str]) -> Path | None:
@@ -76,8 +88,13 @@ class VideoFrames:
                 n, fps, w, h = count_frames(self.path)
                 if n < 1 or w < 1 or h < 1:
                     raise LookupError(("--video", self.path, "a video OpenCV can decode (no frame decoded)"))
-                self._info = {"name": os.path.basename(self.path), "width": int(w), "height": int(h),
-                              "fps": float(fps) if fps and fps > 0 else 25.0, "frames": int(n)}
+                self._info = {
+                    "name": os.path.basename(self.path),
+                    "width": int(w),
+                    "height": int(h),
+                    "fps": float(fps) if fps and fps > 0 else 25.0,
+                    "frames": int(n),
+                }
             return self._info
 
     def frame(self, index: int) -> bytes:
@@ -196,8 +213,7 @@ def _handler(server: MirrorServer):
             if path is None:
                 self._json(404, {"error": "not found"})
                 return
-            ctype = TYPES.get(path.suffix.lower()) or mimetypes.guess_type(path.name)[0] or \
-                "application/octet-stream"
+            ctype = TYPES.get(path.suffix.lower()) or mimetypes.guess_type(path.name)[0] or "application/octet-stream"
             self._send(200, path.read_bytes(), ctype)
 
         def do_HEAD(self):  # noqa: N802 - http.server's name
@@ -235,8 +251,15 @@ def _handler(server: MirrorServer):
                 field, got, expected = e.args[0]
                 self._json(400, {"file": got, "field": field, "got": got, "expected": expected})
             except JewelError as e:  # the video does not decode
-                self._json(400, {"file": e.file or os.path.basename(str(e.value)), "field": e.field,
-                                 "got": str(e.value), "expected": e.expected})
+                self._json(
+                    400,
+                    {
+                        "file": e.file or os.path.basename(str(e.value)),
+                        "field": e.field,
+                        "got": str(e.value),
+                        "expected": e.expected,
+                    },
+                )
             except IndexError:
                 self._json(404, {"error": "no such frame"})
 

@@ -112,8 +112,19 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
         col = _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols))
         row = _math(nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols))
         U = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", col, usep.outputs[0]), cols)
-        V = _math(nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", _math(
-            nodes, links, "SUBTRACT", _math(nodes, links, "ADD", row, 1.0), usep.outputs[1]), rows))
+        V = _math(
+            nodes,
+            links,
+            "SUBTRACT",
+            1.0,
+            _math(
+                nodes,
+                links,
+                "DIVIDE",
+                _math(nodes, links, "SUBTRACT", _math(nodes, links, "ADD", row, 1.0), usep.outputs[1]),
+                rows,
+            ),
+        )
         comb = nodes.new("ShaderNodeCombineXYZ")
         links.new(U, comb.inputs[0])
         links.new(V, comb.inputs[1])
@@ -132,19 +143,30 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     dot.operation = "DOT_PRODUCT"
     links.new(dv.outputs[0], dot.inputs[0])
     dot.inputs[1].default_value = (0.2126, 0.7152, 0.0722)
-    sgrey = _math(nodes, links, "MULTIPLY", _math(nodes, links, "ABSOLUTE", dot.outputs["Value"]),
-                  gin.outputs["Steepness"], clamp=True)
+    sgrey = _math(
+        nodes,
+        links,
+        "MULTIPLY",
+        _math(nodes, links, "ABSOLUTE", dot.outputs["Value"]),
+        gin.outputs["Steepness"],
+        clamp=True,
+    )
     kk = _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", 1.0, sgrey), 3.0)
     u = _math(nodes, links, "SUBTRACT", 1.0, t)
     t2 = _math(nodes, links, "MULTIPLY", t, t)
     u2 = _math(nodes, links, "MULTIPLY", u, u)
-    term1 = _math(nodes, links, "MULTIPLY", _math(nodes, links, "MULTIPLY", kk, 3.0),
-                  _math(nodes, links, "MULTIPLY", t, u2))
+    term1 = _math(
+        nodes, links, "MULTIPLY", _math(nodes, links, "MULTIPLY", kk, 3.0), _math(nodes, links, "MULTIPLY", t, u2)
+    )
     one_minus_k = _math(nodes, links, "SUBTRACT", 1.0, kk)
-    term2 = _math(nodes, links, "MULTIPLY", _math(nodes, links, "MULTIPLY", one_minus_k, 3.0),
-                  _math(nodes, links, "MULTIPLY", t2, u))
-    w_bez = _math(nodes, links, "ADD", _math(nodes, links, "ADD", term1, term2),
-                  _math(nodes, links, "MULTIPLY", t2, t))
+    term2 = _math(
+        nodes,
+        links,
+        "MULTIPLY",
+        _math(nodes, links, "MULTIPLY", one_minus_k, 3.0),
+        _math(nodes, links, "MULTIPLY", t2, u),
+    )
+    w_bez = _math(nodes, links, "ADD", _math(nodes, links, "ADD", term1, term2), _math(nodes, links, "MULTIPLY", t2, t))
     w_near = _math(nodes, links, "GREATER_THAN", t, 0.5 - 1e-7)
     mode = gin.outputs["Blend Mode"]
     is_lin = _math(nodes, links, "GREATER_THAN", mode, 0.5)
@@ -160,8 +182,9 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     links.new(w, gout.inputs["Weight"])
     links.new(c, gout.inputs["Angle"])
     # the two views' silhouettes (the strip's alpha; 1 without one), blended with the same weight
-    alpha = _math(nodes, links, "MULTIPLY_ADD", w, _math(nodes, links, "SUBTRACT", alphas[1], alphas[0]),
-                  alphas[0], clamp=True)
+    alpha = _math(
+        nodes, links, "MULTIPLY_ADD", w, _math(nodes, links, "SUBTRACT", alphas[1], alphas[0]), alphas[0], clamp=True
+    )
     links.new(alpha, gout.inputs["Alpha"])
     return g
 

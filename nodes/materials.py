@@ -140,8 +140,12 @@ def _material(name: str, group: bpy.types.ShaderNodeTree) -> tuple[bpy.types.Mat
 def _existing(name: str, key: str):
     """The material ``name`` if it is already our material of catalogue entry ``key``."""
     mat = bpy.data.materials.get(name)
-    if mat is not None and mat.node_tree is not None and "Jewel Mirror" in mat.node_tree.nodes \
-            and mat.jewel_material.key == key:
+    if (
+        mat is not None
+        and mat.node_tree is not None
+        and "Jewel Mirror" in mat.node_tree.nodes
+        and mat.jewel_material.key == key
+    ):
         return mat
     return None
 
@@ -171,11 +175,15 @@ def _gltf_values(mat) -> dict[str, object]:
     props = mat.jewel_material
     if props.kind == "gem":
         stone = catalogue.stone(props.key)
-        return {"Base Color": (*map(float, stone.colour), 1.0), "Metallic": 0.0, "Roughness": 0.0,
-                "IOR": float(stone.ior), "Transmission Weight": 1.0}
+        return {
+            "Base Color": (*map(float, stone.colour), 1.0),
+            "Metallic": 0.0,
+            "Roughness": 0.0,
+            "IOR": float(stone.ior),
+            "Transmission Weight": 1.0,
+        }
     metal = catalogue.metal(props.key)
-    return {"Base Color": (*map(float, metal.base_colour), 1.0), "Metallic": 1.0,
-            "Roughness": float(mat.roughness)}
+    return {"Base Color": (*map(float, metal.base_colour), 1.0), "Metallic": 1.0, "Roughness": float(mat.roughness)}
 
 
 def gltf_form(mat):
@@ -184,15 +192,18 @@ def gltf_form(mat):
     A material without one (made before the form existed) gets it here: each engine keeps what
     it renders through an output of its own target, and the output it rendered through
     becomes the active ``JM glTF Output``. None for a material that is not ours."""
-    if mat is None or mat.jewel_material.kind not in ("gem", "metal") or not compat.uses_nodes(mat) \
-            or mat.node_tree is None:
+    if (
+        mat is None
+        or mat.jewel_material.kind not in ("gem", "metal")
+        or not compat.uses_nodes(mat)
+        or mat.node_tree is None
+    ):
         return None
     nt = mat.node_tree
     bsdf = nt.nodes.get(GLTF_NODE)
     if bsdf is None:
         _render_outputs(nt)
-        out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
-                    and n.target == "ALL"), None)
+        out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial" and n.target == "ALL"), None)
         if out is None:
             out = nt.nodes.new("ShaderNodeOutputMaterial")
         out.name = out.label = GLTF_OUTPUT

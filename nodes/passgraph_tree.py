@@ -32,9 +32,14 @@ NODE_TYPE = "JewelPassNode"
 SOCKET_TYPE = "JewelPassSocket"
 JEWEL_KEY = "jewel"
 GRAPH_KEY = "jm_graph"
-KIND_COLOUR = {"environment_cubemap": (0.35, 0.55, 0.85), "colour": (0.85, 0.6, 0.3),
-               "mask": (0.55, 0.55, 0.55), "blur": (0.45, 0.7, 0.5), "shadow": (0.3, 0.3, 0.3),
-               "composite": (0.8, 0.35, 0.45)}
+KIND_COLOUR = {
+    "environment_cubemap": (0.35, 0.55, 0.85),
+    "colour": (0.85, 0.6, 0.3),
+    "mask": (0.55, 0.55, 0.55),
+    "blur": (0.45, 0.7, 0.5),
+    "shadow": (0.3, 0.3, 0.3),
+    "composite": (0.8, 0.35, 0.45),
+}
 
 
 def _q(x: float) -> float:
@@ -81,11 +86,13 @@ class JewelPassNode(bpy.types.Node):
     draws_json: bpy.props.StringProperty(name="Draws (JSON)")
     inputs_json: bpy.props.StringProperty(name="Inputs (JSON)")
     params_json: bpy.props.StringProperty(name="Other parameters (JSON)")
-    blur_radius: bpy.props.FloatProperty(name="Blur radius", min=0.0, soft_max=32.0, subtype="PIXEL",
-                                         description="Mask blur radius in pixels")
+    blur_radius: bpy.props.FloatProperty(
+        name="Blur radius", min=0.0, soft_max=32.0, subtype="PIXEL", description="Mask blur radius in pixels"
+    )
     shadow_strength: bpy.props.FloatProperty(name="Shadow strength", min=0.0, max=1.0)
-    shadow_offset: bpy.props.FloatVectorProperty(name="Shadow offset", size=2,
-                                                 description="Shift in screen fractions (x right, y up)")
+    shadow_offset: bpy.props.FloatVectorProperty(
+        name="Shadow offset", size=2, description="Shift in screen fractions (x right, y up)"
+    )
     shadow_scale: bpy.props.FloatProperty(name="Shadow scale", min=0.0, soft_max=2.0)
     mask_threshold: bpy.props.FloatProperty(name="Mask threshold", min=0.0, max=1.0)
 
@@ -172,8 +179,11 @@ def build_tree(graph: pg.PassGraph, jewel: str, tree=None):
             sock.resource = inp.resource
         out = node.outputs.new(SOCKET_TYPE, p.output)
         out.resource = p.output
-        preds = [graph.passes[writer[inp.resource]].id for inp in p.inputs
-                 if inp.frame == "current" and inp.resource in writer]
+        preds = [
+            graph.passes[writer[inp.resource]].id
+            for inp in p.inputs
+            if inp.frame == "current" and inp.resource in writer
+        ]
         column[p.id] = 1 + max((column[q] for q in preds), default=-1)
         row = rows.get(column[p.id], 0)
         rows[column[p.id]] = row + 1
@@ -203,9 +213,18 @@ def graph_from_tree(tree) -> pg.PassGraph:
             for s in params["shadows"]:
                 s["strength"], s["scale"] = _q(node.shadow_strength), _q(node.shadow_scale)
                 s["offset"] = [_q(node.shadow_offset[0]), _q(node.shadow_offset[1])]
-        passes.append({"id": node.pass_id, "kind": node.kind, "branch": node.branch,
-                       "inputs": json.loads(node.inputs_json or "[]"),
-                       "draws": json.loads(node.draws_json or "[]"), "shader": node.shader,
-                       "params": params, "output": node.output, "depth": node.depth_target})
+        passes.append(
+            {
+                "id": node.pass_id,
+                "kind": node.kind,
+                "branch": node.branch,
+                "inputs": json.loads(node.inputs_json or "[]"),
+                "draws": json.loads(node.draws_json or "[]"),
+                "shader": node.shader,
+                "params": params,
+                "output": node.output,
+                "depth": node.depth_target,
+            }
+        )
     data["passes"] = passes
     return pg.from_dict(data)

@@ -62,10 +62,8 @@ def _blur_size(node, px: int) -> None:
 _SHARED = {"math": "ShaderNodeMath", "mix": "ShaderNodeMix"}
 _LEGACY = {"math": "CompositorNodeMath", "mix": "CompositorNodeMixRGB"}
 _SOCKETS = {  # node type -> role -> (input identifier with shared nodes, input before)
-    "CompositorNodeAlphaOver": {"fac": ("Fac", 0), "background": ("Background", 1),
-                                "foreground": ("Foreground", 2)},
-    "mix": {"fac": ("Factor_Float", "Fac"), "a": ("A_Color", 1), "b": ("B_Color", 2),
-            "out": ("Result_Color", "Image")},
+    "CompositorNodeAlphaOver": {"fac": ("Fac", 0), "background": ("Background", 1), "foreground": ("Foreground", 2)},
+    "mix": {"fac": ("Factor_Float", "Fac"), "a": ("A_Color", 1), "b": ("B_Color", 2), "out": ("Result_Color", "Image")},
 }
 
 
@@ -106,8 +104,7 @@ def _output(tree, N):
         comp = N.new("CompositorNodeComposite")
         comp.use_alpha = False
         return comp, comp.inputs["Image"]
-    if "Image" not in {i.name for i in tree.interface.items_tree if i.item_type == "SOCKET"
-                       and i.in_out == "OUTPUT"}:
+    if "Image" not in {i.name for i in tree.interface.items_tree if i.item_type == "SOCKET" and i.in_out == "OUTPUT"}:
         tree.interface.new_socket("Image", in_out="OUTPUT", socket_type="NodeSocketColor")
     comp = N.new("NodeGroupOutput")
     return comp, comp.inputs["Image"]
@@ -141,7 +138,7 @@ def build(scene, plan, width: int, height: int, engine: str) -> dict:
     soft, hard = {}, {}
     for u, src in plan.masks.items():
         if src.startswith("alpha:"):
-            sock = layers[src[len("alpha:"):]].outputs["Alpha"]
+            sock = layers[src[len("alpha:") :]].outputs["Alpha"]
         else:
             sock = layers[src].outputs["Alpha"]
         mask_node = _tag(_new(N, "math"), f"mask:{u}")
@@ -291,8 +288,7 @@ def _math(N, L, op: str, a, b, tag: str, label: str | None = None):
 
 def _union(N, L, a, b, tag: str):
     """Coverage union ``1 - (1 - a)(1 - b)``."""
-    prod = _math(N, L, "MULTIPLY", _math(N, L, "SUBTRACT", 1.0, a, tag),
-                 _math(N, L, "SUBTRACT", 1.0, b, tag), tag)
+    prod = _math(N, L, "MULTIPLY", _math(N, L, "SUBTRACT", 1.0, a, tag), _math(N, L, "SUBTRACT", 1.0, b, tag), tag)
     return _math(N, L, "SUBTRACT", 1.0, prod, tag)
 
 

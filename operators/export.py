@@ -41,12 +41,18 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
     filename_ext = ".glb"
     filter_glob: bpy.props.StringProperty(default="*.glb;*.gltf", options={"HIDDEN"})
     export_format: bpy.props.EnumProperty(
-        name="Format", items=(("glb", "glTF Binary (.glb)", "One binary file"),
-                              ("gltf", "glTF Separate (.gltf + .bin)", "JSON and a binary buffer")),
-        default="glb")
+        name="Format",
+        items=(
+            ("glb", "glTF Binary (.glb)", "One binary file"),
+            ("gltf", "glTF Separate (.gltf + .bin)", "JSON and a binary buffer"),
+        ),
+        default="glb",
+    )
     write_xml: bpy.props.BoolProperty(
-        name="Pass Graph XML", default=False,
-        description="Also write NAME.passgraph.xml, the pass graph in the paper's XML style")
+        name="Pass Graph XML",
+        default=False,
+        description="Also write NAME.passgraph.xml, the pass graph in the paper's XML style",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -59,8 +65,9 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
         root = _root(context)
         if not self.filepath:
             base = Path(bpy.path.abspath("//") or Path.home())
-            name = root.name if root is not None else \
-                (Path(bpy.data.filepath).stem if bpy.data.filepath else "selection")
+            name = (
+                root.name if root is not None else (Path(bpy.data.filepath).stem if bpy.data.filepath else "selection")
+            )
             self.filepath = str(base / f"{name}.glb")
         return ExportHelper.invoke(self, context, event)
 
@@ -81,8 +88,9 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
             if root is not None:
                 result = gltf.export_jewel(root, out_dir, self.export_format, xml=self.write_xml)
             else:
-                result = selection.export_selection(chosen, out_dir, _file_name(self.filepath),
-                                                    self.export_format, xml=self.write_xml)
+                result = selection.export_selection(
+                    chosen, out_dir, _file_name(self.filepath), self.export_format, xml=self.write_xml
+                )
         except JewelError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
@@ -91,8 +99,7 @@ class JEWEL_OT_export_gltf(bpy.types.Operator, ExportHelper):
             return {"CANCELLED"}
         for line in result.log:
             self.report({"INFO"}, line)
-        self.report({"INFO"}, f"Exported {result.name}: " + ", ".join(p.name for p in result.paths)
-                    + f" in {out_dir}")
+        self.report({"INFO"}, f"Exported {result.name}: " + ", ".join(p.name for p in result.paths) + f" in {out_dir}")
         return {"FINISHED"}
 
 
@@ -104,8 +111,9 @@ class JEWEL_OT_passgraph_tree(bpy.types.Operator):
     bl_label = "Pass Graph Node Tree"
     bl_options = {"REGISTER", "UNDO"}
 
-    rebuild: bpy.props.BoolProperty(name="Rebuild", default=False,
-                                    description="Discard edits and rebuild from the geometry")
+    rebuild: bpy.props.BoolProperty(
+        name="Rebuild", default=False, description="Discard edits and rebuild from the geometry"
+    )
 
     @classmethod
     def poll(cls, context):

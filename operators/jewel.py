@@ -289,8 +289,11 @@ class JEWEL_OT_update_report(bpy.types.Operator):
             return {"CANCELLED"}
         t = report["totals"]
         level = {"WARNING"} if report["warnings"] else {"INFO"}
-        self.report(level, f"{t['stones']} stones, {t['carat']:.3f} ct, {t['metal_grams']:.2f} g metal"
-                           f", {len(report['warnings'])} warnings")
+        self.report(
+            level,
+            f"{t['stones']} stones, {t['carat']:.3f} ct, {t['metal_grams']:.2f} g metal"
+            f", {len(report['warnings'])} warnings",
+        )
         return {"FINISHED"}
 
 
@@ -318,8 +321,9 @@ class JEWEL_OT_write_report(bpy.types.Operator):
         size = prefs.report_size if prefs else 384
         samples = prefs.report_samples if prefs else 32
         try:
-            paths = reporting.write_report(_root(context), bpy.path.abspath(self.directory),
-                                           size=size, samples=samples, wm=context.window_manager)
+            paths = reporting.write_report(
+                _root(context), bpy.path.abspath(self.directory), size=size, samples=samples, wm=context.window_manager
+            )
         except (JewelError, OSError) as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
@@ -327,5 +331,13 @@ class JEWEL_OT_write_report(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (JEWEL_OT_new_jewel, JEWEL_OT_import_config, JEWEL_OT_export_config, JEWEL_OT_add_part,
-           JEWEL_OT_remove_part, JEWEL_OT_regenerate, JEWEL_OT_update_report, JEWEL_OT_write_report)
+CLASSES = (
+    JEWEL_OT_new_jewel,
+    JEWEL_OT_import_config,
+    JEWEL_OT_export_config,
+    JEWEL_OT_add_part,
+    JEWEL_OT_remove_part,
+    JEWEL_OT_regenerate,
+    JEWEL_OT_update_report,
+    JEWEL_OT_write_report,
+)

@@ -56,24 +56,33 @@ class MirrorInputs:
     cloth passes."""
 
     video: StringProperty(name="Video", subtype="FILE_PATH", description="The mirror video")
-    anchors: StringProperty(name="ANCHORS.json", subtype="FILE_PATH",
-                            description="Anchors tracked in that video (several: separated "
-                                        "by ';', each NAME=PATH or PATH)")
-    anchor: StringProperty(name="Anchor", description="Anchor of the active jewel (default: the "
-                                                       "first anchors file)")
-    others: StringProperty(name="Other jewels",
-                           description="More jewels on anchors: JEWEL@ANCHOR; ... (root names)")
-    recolour: BoolProperty(name="Recolour Cloth", default=False,
-                           description="Optional pass: shift the hue of the tracked cloth")
-    hue_shift: FloatProperty(name="Hue Shift", default=0.25, min=0.0, max=1.0,
-                             description="Hue shift of the recoloured cloth (a full turn is 1)")
-    overlay: BoolProperty(name="Texture Overlay", default=False,
-                          description="Optional pass: a texture laid on the tracked cloth")
-    overlay_texture: StringProperty(name="Overlay Image", subtype="FILE_PATH",
-                                    description="The overlay's image (empty: a lattice)")
-    cloth_anchor: StringProperty(name="Cloth Anchor",
-                                 description="The anchor whose tracked region the cloth passes "
-                                             "follow (default: the first)")
+    anchors: StringProperty(
+        name="ANCHORS.json",
+        subtype="FILE_PATH",
+        description="Anchors tracked in that video (several: separated " "by ';', each NAME=PATH or PATH)",
+    )
+    anchor: StringProperty(name="Anchor", description="Anchor of the active jewel (default: the " "first anchors file)")
+    others: StringProperty(name="Other jewels", description="More jewels on anchors: JEWEL@ANCHOR; ... (root names)")
+    recolour: BoolProperty(
+        name="Recolour Cloth", default=False, description="Optional pass: shift the hue of the tracked cloth"
+    )
+    hue_shift: FloatProperty(
+        name="Hue Shift",
+        default=0.25,
+        min=0.0,
+        max=1.0,
+        description="Hue shift of the recoloured cloth (a full turn is 1)",
+    )
+    overlay: BoolProperty(
+        name="Texture Overlay", default=False, description="Optional pass: a texture laid on the tracked cloth"
+    )
+    overlay_texture: StringProperty(
+        name="Overlay Image", subtype="FILE_PATH", description="The overlay's image (empty: a lattice)"
+    )
+    cloth_anchor: StringProperty(
+        name="Cloth Anchor",
+        description="The anchor whose tracked region the cloth passes " "follow (default: the first)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -86,8 +95,7 @@ class MirrorInputs:
         """``[(jewel object, anchor name or None)]``: the active jewel, then the others."""
         obj = _jewel_object(context.active_object)
         if obj is None:
-            raise JewelError("active object", None, "a jewel (or one of its parts) or an "
-                             "imported image-based jewel")
+            raise JewelError("active object", None, "a jewel (or one of its parts) or an " "imported image-based jewel")
         out = [(obj, self.anchor.strip() or None)]
         for item in filter(None, (t.strip() for t in self.others.split(";"))):
             name, _, anchor = item.rpartition("@") if "@" in item else (item, "", "")
@@ -113,9 +121,13 @@ class MirrorInputs:
         if self.recolour:
             extras.append({"kind": "cloth_recolour", "hue_shift": self.hue_shift, "anchor": cloth})
         if self.overlay:
-            extras.append({"kind": "texture_overlay", "anchor": cloth,
-                           "texture": bpy.path.abspath(self.overlay_texture)
-                           if self.overlay_texture else None})
+            extras.append(
+                {
+                    "kind": "texture_overlay",
+                    "anchor": cloth,
+                    "texture": bpy.path.abspath(self.overlay_texture) if self.overlay_texture else None,
+                }
+            )
         return extras
 
 
@@ -126,8 +138,7 @@ class JEWEL_OT_mirror_preview(MirrorInputs, bpy.types.Operator):
     bl_label = "Mirror Preview"
     bl_options = {"REGISTER", "UNDO"}
 
-    engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")],
-                         default="eevee")
+    engine: EnumProperty(name="Engine", items=[("eevee", "EEVEE", ""), ("cycles", "Cycles", "")], default="eevee")
     samples: IntProperty(name="Samples", default=16, min=1, max=4096)
 
     def execute(self, context):
@@ -136,8 +147,9 @@ class JEWEL_OT_mirror_preview(MirrorInputs, bpy.types.Operator):
         try:
             jewels = [(_jewel_of(obj), anchor) for obj, anchor in self.jewel_objects(context)]
             anchor_set, frames = media.load_anchor_set(bpy.path.abspath(self.video), self.anchor_paths())
-            settings = setup.PreviewOptions(engine=self.engine, samples=self.samples, frames=frames,
-                                            extras=tuple(self.extras()))
+            settings = setup.PreviewOptions(
+                engine=self.engine, samples=self.samples, frames=frames, extras=tuple(self.extras())
+            )
             scene, _state = setup.build_preview(jewels, anchor_set, settings)
             inputs = next(iter(anchor_set.values()))
         except JewelError as e:
@@ -148,8 +160,10 @@ class JEWEL_OT_mirror_preview(MirrorInputs, bpy.types.Operator):
             self.report({"WARNING"}, note)
         left_out = [line for line in scene["jm_log"] if line.startswith("left out")]
         rendered = [v for v in scene.view_layers if v.use]
-        self.report({"INFO"}, f"Mirror Preview: {len(rendered)} view layers, "
-                              f"{len(inputs.records)} frames; " + "; ".join(left_out))
+        self.report(
+            {"INFO"},
+            f"Mirror Preview: {len(rendered)} view layers, " f"{len(inputs.records)} frames; " + "; ".join(left_out),
+        )
         return {"FINISHED"}
 
     # bpy.utils.register_class / unregister_class call these: the handler lives exactly as long
@@ -175,9 +189,12 @@ class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
     bl_label = "Open in Mirror"
     bl_options = {"REGISTER"}
 
-    open_browser: BoolProperty(name="Open Browser", default=True, options={"SKIP_SAVE"},
-                               description="Open the page in the system's browser (off: only "
-                                           "report its address)")
+    open_browser: BoolProperty(
+        name="Open Browser",
+        default=True,
+        options={"SKIP_SAVE"},
+        description="Open the page in the system's browser (off: only " "report its address)",
+    )
 
     def execute(self, context):
         import os

@@ -54,13 +54,11 @@ class _TrackJob:
         if rigid:
             from ..tracking.rigid import CylinderTracker
 
-            self.tracker = CylinderTracker(first, self.region, self.anchor, self.K, radius,
-                                           fps=self.reader.fps)
+            self.tracker = CylinderTracker(first, self.region, self.anchor, self.K, radius, fps=self.reader.fps)
         else:
             from ..tracking.cloth import ClothTracker
 
-            self.tracker = ClothTracker(first, self.region, self.anchor, self.K,
-                                        fps=self.reader.fps)
+            self.tracker = ClothTracker(first, self.region, self.anchor, self.K, fps=self.reader.fps)
         self.results = [self.tracker.first]
         self.t0 = time.perf_counter()
         self.done = False
@@ -83,8 +81,7 @@ class _TrackJob:
             except Exception as e:  # noqa: BLE001 - a lost frame, not a crash
                 self.tracker.lost = True
                 i = len(self.results)
-                self.results.append(FrameResult(i, i / self.reader.fps, True, 0.0,
-                                                note=f"internal error: {e}"))
+                self.results.append(FrameResult(i, i / self.reader.fps, True, 0.0, note=f"internal error: {e}"))
         return self.done
 
     def finish(self) -> str:
@@ -92,11 +89,17 @@ class _TrackJob:
 
         self.reader.close()
         doc = build_document(
-            self.results, tracker="rigid-cylinder" if self.rigid else "cloth", video=self.video,
-            frame_size=(self.reader.width, self.reader.height), fps=self.reader.fps, K=self.K,
-            region=self.region, anchor=self.anchor,
+            self.results,
+            tracker="rigid-cylinder" if self.rigid else "cloth",
+            video=self.video,
+            frame_size=(self.reader.width, self.reader.height),
+            fps=self.reader.fps,
+            K=self.K,
+            region=self.region,
+            anchor=self.anchor,
             intrinsics_source="default: focal = 1.2 * max(width, height) px, centred",
-            radius_mm=self.radius if self.rigid else None)
+            radius_mm=self.radius if self.rigid else None,
+        )
         return write_anchors(self.out, doc)
 
     def cancel(self):
@@ -115,13 +118,14 @@ class JEWEL_OT_track_clip(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     clip: StringProperty(name="Movie Clip", description="Name of the clip (default: the active one)")
-    region: FloatVectorProperty(name="Region", size=4, default=(0, 0, 0, 0),
-                                description="X0, Y0, X1, Y1 on the first frame, pixels")
-    anchor: FloatVectorProperty(name="Anchor", size=2, default=(0, 0),
-                                description="Anchor on the first frame, pixels")
+    region: FloatVectorProperty(
+        name="Region", size=4, default=(0, 0, 0, 0), description="X0, Y0, X1, Y1 on the first frame, pixels"
+    )
+    anchor: FloatVectorProperty(name="Anchor", size=2, default=(0, 0), description="Anchor on the first frame, pixels")
     filepath: StringProperty(name="ANCHORS.json", subtype="FILE_PATH", default="//ANCHORS.json")
-    rigid: BoolProperty(name="Rigid Cylinder", default=False,
-                        description="Wrist/neck cylinder model instead of the cloth mesh")
+    rigid: BoolProperty(
+        name="Rigid Cylinder", default=False, description="Wrist/neck cylinder model instead of the cloth mesh"
+    )
     radius: FloatProperty(name="Radius (mm)", default=30.0, min=1.0, max=500.0)
     max_frames: IntProperty(name="Max Frames", default=0, min=0, description="0: all frames")
 
@@ -151,8 +155,9 @@ class JEWEL_OT_track_clip(bpy.types.Operator):
             out = bpy.path.abspath(self.filepath)
             if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
                 raise JewelError("filepath", self.filepath, "a file in an existing folder")
-            self._job = _TrackJob(_clip_path(clip), self.region, self.anchor, out,
-                                  self.rigid, self.radius, self.max_frames)
+            self._job = _TrackJob(
+                _clip_path(clip), self.region, self.anchor, out, self.rigid, self.radius, self.max_frames
+            )
         except JewelError as e:
             self.report({"ERROR"}, str(e))
             return False
@@ -209,8 +214,8 @@ class JEWEL_OT_track_clip(bpy.types.Operator):
         wm.progress_update(min(len(self._job.results), self._job.total))
         if context.area:
             context.area.header_text_set(
-                f"Tracking: {len(self._job.results)}/{self._job.total} frames, "
-                f"{self._job.lost} lost (ESC cancels)")
+                f"Tracking: {len(self._job.results)}/{self._job.total} frames, " f"{self._job.lost} lost (ESC cancels)"
+            )
         if done:
             self._stop(context)
             return self._finish(context)
@@ -236,17 +241,22 @@ class JEWEL_OT_import_anchors(bpy.types.Operator, ImportHelper):
 
     filename_ext = ".json"
     filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
-    mirror: BoolProperty(name="Mirror", default=True,
-                         description="Show the video flipped horizontally, as a mirror does "
-                                     "(anchors are flipped with it)")
-    distance: FloatProperty(name="Distance (m)", default=0.5, min=0.01, max=100.0,
-                            description="Depth of a cloth anchor from the camera")
-    frame_start: IntProperty(name="Start Frame", default=1,
-                             description="Scene frame of the video's first frame")
-    video: StringProperty(name="Video", subtype="FILE_PATH",
-                          description="Video file (default: a loaded Movie Clip with the file "
-                                      "name recorded in ANCHORS.json, else that file next to "
-                                      "ANCHORS.json)")
+    mirror: BoolProperty(
+        name="Mirror",
+        default=True,
+        description="Show the video flipped horizontally, as a mirror does " "(anchors are flipped with it)",
+    )
+    distance: FloatProperty(
+        name="Distance (m)", default=0.5, min=0.01, max=100.0, description="Depth of a cloth anchor from the camera"
+    )
+    frame_start: IntProperty(name="Start Frame", default=1, description="Scene frame of the video's first frame")
+    video: StringProperty(
+        name="Video",
+        subtype="FILE_PATH",
+        description="Video file (default: a loaded Movie Clip with the file "
+        "name recorded in ANCHORS.json, else that file next to "
+        "ANCHORS.json)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -262,8 +272,11 @@ class JEWEL_OT_import_anchors(bpy.types.Operator, ImportHelper):
         except JewelError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        video = bpy.path.abspath(self.video) if self.video else os.path.join(
-            os.path.dirname(bpy.path.abspath(self.filepath)), doc["video"])
+        video = (
+            bpy.path.abspath(self.video)
+            if self.video
+            else os.path.join(os.path.dirname(bpy.path.abspath(self.filepath)), doc["video"])
+        )
         clip = None
         if not self.video:  # a clip of that name already in the file wins
             for c in bpy.data.movieclips:
@@ -312,8 +325,10 @@ class JEWEL_OT_import_anchors(bpy.types.Operator, ImportHelper):
             o.select_set(False)
         empty.select_set(True)
         context.view_layer.objects.active = empty
-        self.report({"INFO"}, f"Imported {len(doc['frames'])} frames ({n_lost} lost) "
-                              f"{'mirrored' if self.mirror else 'not mirrored'}")
+        self.report(
+            {"INFO"},
+            f"Imported {len(doc['frames'])} frames ({n_lost} lost) " f"{'mirrored' if self.mirror else 'not mirrored'}",
+        )
         return {"FINISHED"}
 
 

@@ -30,9 +30,15 @@ class JEWEL_OT_import_capture(bpy.types.Operator, ImportHelper):
     filename_ext = ""
     use_filter_folder = True
     filter_glob: StringProperty(default="manifest.json;model.json", options={"HIDDEN"})
-    blend: EnumProperty(name="Blend", items=[("nearest", "Nearest", ""), ("linear", "Linear", ""),
-                                             ("bezier", "Bezier", "steeper for large grey-level differences")],
-                        default="bezier")
+    blend: EnumProperty(
+        name="Blend",
+        items=[
+            ("nearest", "Nearest", ""),
+            ("linear", "Linear", ""),
+            ("bezier", "Bezier", "steeper for large grey-level differences"),
+        ],
+        default="bezier",
+    )
     steepness: FloatProperty(name="Bezier Steepness", default=4.0, min=0.0, max=100.0)
     resolution: IntProperty(name="Voxel Resolution", default=64, min=8, max=256)
 
@@ -51,11 +57,27 @@ class JEWEL_OT_import_capture(bpy.types.Operator, ImportHelper):
 
                 out = folder / "reconstruction"
                 # a child process: pymeshlab's native libraries clash with Blender's
-                code = ("import sys; from jewel_mirror.cli import main; sys.exit(main(sys.argv[1:]))")
-                r = subprocess.run([sys.executable, "-c", code, "turntable", str(folder), "--out", str(out),
-                                    "--resolution", str(self.resolution), "--blend", self.blend,
-                                    "--steepness", str(self.steepness), "--no-blender"],
-                                   capture_output=True, text=True)
+                code = "import sys; from jewel_mirror.cli import main; sys.exit(main(sys.argv[1:]))"
+                r = subprocess.run(
+                    [
+                        sys.executable,
+                        "-c",
+                        code,
+                        "turntable",
+                        str(folder),
+                        "--out",
+                        str(out),
+                        "--resolution",
+                        str(self.resolution),
+                        "--blend",
+                        self.blend,
+                        "--steepness",
+                        str(self.steepness),
+                        "--no-blender",
+                    ],
+                    capture_output=True,
+                    text=True,
+                )
                 if r.returncode != 0:
                     msg = (r.stderr.strip().splitlines() or ["reconstruction failed"])[-1]
                     self.report({"ERROR"}, msg)

@@ -37,36 +37,67 @@ from ..domain.errors import JewelError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("jewel", help="jewel file (.json or .toml) or turntable reconstruction folder "
-                                 "(image-based), optionally @ANCHOR")
+    p.add_argument(
+        "jewel",
+        help="jewel file (.json or .toml) or turntable reconstruction folder " "(image-based), optionally @ANCHOR",
+    )
     p.add_argument("video", help="the recorded mirror video")
-    p.add_argument("anchors", nargs="+", metavar="ANCHORS",
-                   help="its ANCHORS.json (python -m jewel_mirror track), one per anchor "
-                        "(NAME=PATH or PATH, named after the file)")
-    p.add_argument("--jewel", dest="more_jewels", action="append", default=[],
-                   metavar="JEWEL[@ANCHOR]", help="one more jewel (repeatable)")
+    p.add_argument(
+        "anchors",
+        nargs="+",
+        metavar="ANCHORS",
+        help="its ANCHORS.json (python -m jewel_mirror track), one per anchor "
+        "(NAME=PATH or PATH, named after the file)",
+    )
+    p.add_argument(
+        "--jewel",
+        dest="more_jewels",
+        action="append",
+        default=[],
+        metavar="JEWEL[@ANCHOR]",
+        help="one more jewel (repeatable)",
+    )
     p.add_argument("--out", required=True, help="output video (.mp4)")
     p.add_argument("--frames", metavar="A:B", help="video frames A (inclusive) to B (exclusive)")
     p.add_argument("--engine", choices=["eevee", "cycles"], default="eevee")
     p.add_argument("--samples", type=int, default=16, help="render samples (default 16)")
     p.add_argument("--no-raytrace", action="store_true", help="EEVEE: raytracing off")
-    p.add_argument("--mode", choices=["passgraph", "direct"], default="passgraph",
-                   help="passgraph (decomposed, default) or direct (one render over the video)")
+    p.add_argument(
+        "--mode",
+        choices=["passgraph", "direct"],
+        default="passgraph",
+        help="passgraph (decomposed, default) or direct (one render over the video)",
+    )
     p.add_argument("--passgraph", type=Path, help="pass graph JSON to execute instead")
     p.add_argument("--no-shadows", action="store_true", help="decompose with shadows off")
     p.add_argument("--blur", type=float, help="mask blur radius in pixels (default 3)")
-    p.add_argument("--recolour", type=float, nargs="?", const=0.25, metavar="HUE_SHIFT",
-                   help="optional pass: recolour the tracked cloth (hue shift, default 0.25)")
-    p.add_argument("--overlay", nargs="?", const="", metavar="PNG",
-                   help="optional pass: texture overlay on the tracked cloth")
-    p.add_argument("--cloth-anchor", metavar="ANCHOR",
-                   help="the anchor whose tracked region --recolour and --overlay follow "
-                        "(default: the first)")
+    p.add_argument(
+        "--recolour",
+        type=float,
+        nargs="?",
+        const=0.25,
+        metavar="HUE_SHIFT",
+        help="optional pass: recolour the tracked cloth (hue shift, default 0.25)",
+    )
+    p.add_argument(
+        "--overlay", nargs="?", const="", metavar="PNG", help="optional pass: texture overlay on the tracked cloth"
+    )
+    p.add_argument(
+        "--cloth-anchor",
+        metavar="ANCHOR",
+        help="the anchor whose tracked region --recolour and --overlay follow " "(default: the first)",
+    )
     p.add_argument("--env-shots", help="folder of fixed environment shots (xp/xm/yp/zp/zm.png)")
     p.add_argument("--log", help="also write the preview's log (what it built, what it left out)")
-    p.add_argument("--dispersion", type=float, nargs="?", const=0.02, metavar="MIN_BG",
-                   help="render stones whose dispersion (B-G) is above MIN_BG (default "
-                        "0.02) per channel at their R/G/B IORs and combine (3 renders a frame)")
+    p.add_argument(
+        "--dispersion",
+        type=float,
+        nargs="?",
+        const=0.02,
+        metavar="MIN_BG",
+        help="render stones whose dispersion (B-G) is above MIN_BG (default "
+        "0.02) per channel at their R/G/B IORs and combine (3 renders a frame)",
+    )
 
 
 def split_jewel(text: str) -> tuple[Path, str | None]:
@@ -147,20 +178,27 @@ def run(args) -> int:
     options = _options(args)
     extras = []
     if args.recolour is not None:
-        extras.append({"kind": "cloth_recolour", "hue_shift": args.recolour,
-                       "anchor": args.cloth_anchor})
+        extras.append({"kind": "cloth_recolour", "hue_shift": args.recolour, "anchor": args.cloth_anchor})
     if args.overlay is not None:
-        extras.append({"kind": "texture_overlay", "texture": args.overlay or None,
-                       "anchor": args.cloth_anchor})
+        extras.append({"kind": "texture_overlay", "texture": args.overlay or None, "anchor": args.cloth_anchor})
     step("starting Blender")
     bpy = blender_session()
     from . import render, setup
 
     step(f"building the preview scene ({args.mode}, {args.engine}, {args.samples} samples)")
-    settings = setup.PreviewOptions(engine=args.engine, samples=args.samples, raytrace=not args.no_raytrace,
-                                    graph=graph, scene_options=options, frames=frames, extras=tuple(extras),
-                                    env_shots=args.env_shots, mode=args.mode, scene=bpy.context.scene,
-                                    dispersion=args.dispersion)
+    settings = setup.PreviewOptions(
+        engine=args.engine,
+        samples=args.samples,
+        raytrace=not args.no_raytrace,
+        graph=graph,
+        scene_options=options,
+        frames=frames,
+        extras=tuple(extras),
+        env_shots=args.env_shots,
+        mode=args.mode,
+        scene=bpy.context.scene,
+        dispersion=args.dispersion,
+    )
     scene, state = setup.build_preview(jewels, anchors, settings)
     for line in scene["jm_log"]:
         step(f"  {line}")

@@ -59,9 +59,10 @@ def dispersive_stones(scene, threshold: float = 0.0):
         if spread > threshold and len(set(iors)) > 1:
             stones[m] = iors
             if first:
-                log.append(f"dispersion: {key} (B-G {spread:g}) rendered per channel at IOR "
-                           f"R/G/B {iors[0]:.4f}/{iors[1]:.4f}/{iors[2]:.4f} (3 renders a frame)")
+                log.append(
+                    f"dispersion: {key} (B-G {spread:g}) rendered per channel at IOR "
+                    f"R/G/B {iors[0]:.4f}/{iors[1]:.4f}/{iors[2]:.4f} (3 renders a frame)"
+                )
         elif first:
-            log.append(f"left out: dispersion of {key} (B-G {spread:g} <= {threshold:g}): "
-                       "one render at its IOR")
+            log.append(f"left out: dispersion of {key} (B-G {spread:g} <= {threshold:g}): " "one render at its IOR")
     return stones, log

@@ -57,8 +57,7 @@ def default_shots(size: int = 128) -> dict[str, np.ndarray]:
         frame = (abs(xx - wx) < 0.2) & (yy > 0.18) & (yy < 0.62) & ~win
         img[frame] = (0.25, 0.2, 0.16)
         out[face] = img
-    floor = np.stack([0.45 + 0.05 * np.sin(40 * xx), 0.3 + 0.03 * np.sin(40 * xx),
-                      0.17 + 0.02 * np.sin(40 * xx)], -1)
+    floor = np.stack([0.45 + 0.05 * np.sin(40 * xx), 0.3 + 0.03 * np.sin(40 * xx), 0.17 + 0.02 * np.sin(40 * xx)], -1)
     out["z-"] = floor
     ceil = np.full((s, s, 3), 0.85, np.float32)
     for cx in (0.3, 0.7):
@@ -106,9 +105,16 @@ def load_shots(folder: Path | str | None = None, size: int = 128) -> dict[str, n
 class EquirectBuilder:
     """Compose the equirectangular world image from the fixed shots and the live frame."""
 
-    def __init__(self, width: int, height: int, K_mirrored: np.ndarray, frame_size,
-                 shots: dict[str, np.ndarray], live: dict[str, float] | None = None,
-                 faces: tuple[str, ...] = FACES):
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        K_mirrored: np.ndarray,
+        frame_size,
+        shots: dict[str, np.ndarray],
+        live: dict[str, float] | None = None,
+        faces: tuple[str, ...] = FACES,
+    ):
         self.width, self.height = int(width), int(height)
         self.live = dict(live or {})
         self.faces = tuple(faces)
@@ -123,8 +129,7 @@ class EquirectBuilder:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         ax = np.abs(d).argmax(-1)
         # face of each texel, in world terms -> paper names
-        face = np.where(ax == 0, np.where(x > 0, 0, 1), np.where(ax == 1, np.where(y > 0, 4, 5),
-                                                              np.where(z > 0, 2, 3)))
+        face = np.where(ax == 0, np.where(x > 0, 0, 1), np.where(ax == 1, np.where(y > 0, 4, 5), np.where(z > 0, 2, 3)))
         self.face_index = face  # 0 x+ 1 x- 2 y+ 3 y- 4 z+ 5 z-
         K = np.asarray(K_mirrored, np.float64)
         self.maps = {}
@@ -136,12 +141,12 @@ class EquirectBuilder:
             return 0.5 * (a / (m + eps) + 1), 0.5 * (1 - b / (m + eps))
 
         coords = {
-            0: st(-z, y, np.abs(x)),   # x+: looking +X, right = +Z (camera), up = +Y
+            0: st(-z, y, np.abs(x)),  # x+: looking +X, right = +Z (camera), up = +Y
             1: st(z, y, np.abs(x)),
-            2: st(-x, y, np.abs(z)),   # y+: looking +Z (behind camera)
-            3: st(x, y, np.abs(z)),    # y-: looking -Z, right = +X, up = +Y
-            4: st(x, z, np.abs(y)),    # z+ ceiling
-            5: st(x, -z, np.abs(y)),   # z- floor
+            2: st(-x, y, np.abs(z)),  # y+: looking +Z (behind camera)
+            3: st(x, y, np.abs(z)),  # y-: looking -Z, right = +X, up = +Y
+            4: st(x, z, np.abs(y)),  # z+ ceiling
+            5: st(x, -z, np.abs(y)),  # z- floor
         }
         import cv2
 
@@ -186,7 +191,6 @@ class EquirectBuilder:
         out = self.static.copy()
         if self.has_live and frame_rgb_mirrored is not None:
             img = frame_rgb_mirrored.astype(np.float32) / 255.0
-            samp = cv2.remap(img, self.live_mx, self.live_my, cv2.INTER_LINEAR,
-                             borderMode=cv2.BORDER_REPLICATE)
+            samp = cv2.remap(img, self.live_mx, self.live_my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             out[self.live_sel] = samp[self.live_sel]
         return np.nan_to_num(np.clip(out, 0.0, 1.0))

@@ -76,13 +76,19 @@ def align(doc: dict, video_fps: float, video_frames: int, max_fps_ratio: float =
     a_fps = float(doc.get("fps") or video_fps)
     ratio = max(a_fps, video_fps) / max(min(a_fps, video_fps), 1e-9)
     if ratio > max_fps_ratio:
-        raise JewelError("anchors.fps", a_fps, f"a frame rate within {max_fps_ratio:g}x of the "
-                         f"video's {video_fps:g} fps (these anchors are for another video?)")
+        raise JewelError(
+            "anchors.fps",
+            a_fps,
+            f"a frame rate within {max_fps_ratio:g}x of the "
+            f"video's {video_fps:g} fps (these anchors are for another video?)",
+        )
     frames = doc["frames"]
     times = np.array([float(f.get("time", f["index"] / a_fps)) for f in frames])
     if abs(a_fps - video_fps) > 1e-3 * video_fps:
-        notes.append(f"anchors at {a_fps:g} fps, video at {video_fps:g} fps: anchors resampled "
-                     "to the video's frames (nearest in time)")
+        notes.append(
+            f"anchors at {a_fps:g} fps, video at {video_fps:g} fps: anchors resampled "
+            "to the video's frames (nearest in time)"
+        )
     out = []
     half = 0.5 / video_fps + 1e-6
     tol = max(half, 0.5 / a_fps + 1e-6)
@@ -97,8 +103,10 @@ def align(doc: dict, video_fps: float, video_frames: int, max_fps_ratio: float =
         rec = frames[k]
         out.append(None if rec.get("lost") else rec)
     if uncovered:
-        notes.append(f"video has {video_frames} frames, anchors cover {video_frames - uncovered}: "
-                     f"the other {uncovered} count as lost (jewel hidden)")
+        notes.append(
+            f"video has {video_frames} frames, anchors cover {video_frames - uncovered}: "
+            f"the other {uncovered} count as lost (jewel hidden)"
+        )
     extra = sum(1 for t in times if t > (video_frames - 1) / video_fps + half)
     if extra:
         notes.append(f"anchors have {extra} records past the video's end: ignored")
@@ -147,14 +155,16 @@ def load_anchor_set(video, anchors, frames: str | None = None) -> tuple[dict, ra
     for text in anchors:
         name, path = split_named(text)
         if name in out:
-            raise JewelError("anchors", text, f"distinct anchor names ({name!r} is given twice; "
-                             "name them NAME=PATH)")
+            raise JewelError(
+                "anchors", text, f"distinct anchor names ({name!r} is given twice; " "name them NAME=PATH)"
+            )
         out[name] = _inputs(video, path, counted)
     first = next(iter(out.values()))
     for name, inp in out.items():
         if not np.allclose(inp.doc["intrinsics"], first.doc["intrinsics"], rtol=1e-6, atol=1e-6):
-            first.notes.append(f"anchor {name}: other intrinsics than the first anchor's; the "
-                               "camera uses the first's")
+            first.notes.append(
+                f"anchor {name}: other intrinsics than the first anchor's; the " "camera uses the first's"
+            )
     return out, parse_frames(frames, first.video_frames)
 
 
@@ -173,9 +183,9 @@ def _inputs(video: str, anchors: str, counted) -> Inputs:
     n, fps, w, h = counted if counted is not None else count_frames(video)
     fw, fh = (int(v) for v in doc["frame_size"])
     if (fw, fh) != (w, h):
-        raise JewelError("anchors.frame_size", [fw, fh],
-                         f"the video's frame size [{w}, {h}] (anchors for another video?)",
-                         anchors)
+        raise JewelError(
+            "anchors.frame_size", [fw, fh], f"the video's frame size [{w}, {h}] (anchors for another video?)", anchors
+        )
     if not all(math.isfinite(v) for row in doc["intrinsics"] for v in row):
         raise JewelError("anchors.intrinsics", "...", "finite numbers", anchors)
     records, notes = align(doc, fps, n)

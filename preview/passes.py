@@ -109,8 +109,9 @@ def unit_of(pass_id: str) -> str:
     return pass_id.split(":", 1)[1]
 
 
-def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
-         separate_masks: bool | None = None) -> PreviewPlan:
+def plan(
+    graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(), separate_masks: bool | None = None
+) -> PreviewPlan:
     """What to build for ``graph``. ``hidden_units``: units hidden in every rendered frame
     (left out). ``extras``: optional preview passes (``{"kind": "cloth_recolour", ...}``).
     ``separate_masks``: force (True) or forbid (False) mask view layers; None: as the engine
@@ -121,18 +122,20 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
     cube = next((r for r in graph.resources if r.kind in ("cubemap", "cubemap_target")), None)
     live = {}
     if env_pass is not None:
-        live = {f: float(v["live_fraction"]) for f, v in env_pass.params["faces"].items()
-                if float(v["live_fraction"]) > 0}
+        live = {
+            f: float(v["live_fraction"]) for f, v in env_pass.params["faces"].items() if float(v["live_fraction"]) > 0
+        }
     if env_pass is not None and live:
         environment = "live"
     elif cube is not None:
         environment = "static"
-        log.append("left out: per-frame environment rebuild (no live face needed: "
-                   "the world image is built once)")
+        log.append("left out: per-frame environment rebuild (no live face needed: " "the world image is built once)")
     else:
         environment = "none"
-        log.append("left out: environment cube map and its per-frame rebuild (nothing reflects "
-                   "or refracts): plain grey world")
+        log.append(
+            "left out: environment cube map and its per-frame rebuild (nothing reflects "
+            "or refracts): plain grey world"
+        )
     env_faces = tuple(cube.faces) if cube is not None else ()
     layers: list[LayerPlan] = []
     masks: dict[str, str] = {}
@@ -153,8 +156,9 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
         layers.append(LayerPlan(f"JM colour:{u}", u, "colour", tuple(p.draws), sees))
         colour_of[u] = (f"JM colour:{u}", sees)
     if skipped:
-        log.append(f"left out: colour, mask and blur passes of {', '.join(skipped)} "
-                   "(hidden in every rendered frame)")
+        log.append(
+            f"left out: colour, mask and blur passes of {', '.join(skipped)} " "(hidden in every rendered frame)"
+        )
     for p in graph.passes:
         u = unit_of(p.id) if ":" in p.id else ""
         if p.kind == "mask" and u in colour_of:
@@ -177,16 +181,27 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
             group = layer.get("depth_group")
             if group is None and layer.get("depth"):
                 group = layer["depth"]
-            composite.append({"unit": u, "colour": colour_of[u][0],
-                              "mask": u if layer.get("mask") and u in masks else None,
-                              "zscope": None if group is None else f"depth group {group}",
-                              "zkey": u})
+            composite.append(
+                {
+                    "unit": u,
+                    "colour": colour_of[u][0],
+                    "mask": u if layer.get("mask") and u in masks else None,
+                    "zscope": None if group is None else f"depth group {group}",
+                    "zkey": u,
+                }
+            )
         for s in comp.params["shadows"]:
             u = unit_of_rt(s["mask"])
             if u in hidden or u not in masks:
                 continue
-            shadows.append({"unit": u, "strength": float(s["strength"]),
-                            "scale": float(s["scale"]), "offset": list(map(float, s["offset"]))})
+            shadows.append(
+                {
+                    "unit": u,
+                    "strength": float(s["strength"]),
+                    "scale": float(s["scale"]),
+                    "offset": list(map(float, s["offset"])),
+                }
+            )
     _close_zscopes(composite, log)
     if comp is None or not comp.params["shadows"]:
         log.append("left out: shadow layers (shadows off or no part casts one)")
@@ -198,8 +213,20 @@ def plan(graph: PassGraph, *, engine: str = "eevee", hidden_units=(), extras=(),
         extra_list.append(dict(e, id=f"{kind}", inputs=["video.mirror", "anchors.region"]))
     if not extra_list:
         log.append("left out: cloth recolouring and texture overlay (not asked for)")
-    return PreviewPlan(tuple(graph.screen), environment, live, env_faces, layers, masks, blurs,
-                       composite, shadows, extra_list, log, units)
+    return PreviewPlan(
+        tuple(graph.screen),
+        environment,
+        live,
+        env_faces,
+        layers,
+        masks,
+        blurs,
+        composite,
+        shadows,
+        extra_list,
+        log,
+        units,
+    )
 
 
 def _close_zscopes(composite, log) -> None:
@@ -223,9 +250,11 @@ def zscope_all(p: PreviewPlan, name: str = "jewels") -> None:
             if c.get("zscope") is None:  # a jewel's own parts keep the graph's order
                 c["zkey"] = c["unit"].split("/", 1)[0]
             c["zscope"] = name
-        p.log.append(f"several jewels: their {len(p.composite)} layers composed per pixel by "
-                     "depth against the other jewels' (Z passes); inside a jewel the graph's "
-                     "order")
+        p.log.append(
+            f"several jewels: their {len(p.composite)} layers composed per pixel by "
+            "depth against the other jewels' (Z passes); inside a jewel the graph's "
+            "order"
+        )
 
 
 def unit_of_rt(resource_id: str) -> str:
@@ -243,15 +272,19 @@ def describe(p: PreviewPlan) -> list[str]:
     """Human-readable lines: what is built, then what was left out."""
     lines = [f"environment: {p.environment}" + (f" (live faces {p.live_faces})" if p.live_faces else "")]
     for layer in p.layers:
-        lines.append(f"view layer {layer.id}: draws {', '.join(layer.draws)}"
-                     + (f"; sees {', '.join(layer.sees)}" if layer.sees else ""))
+        lines.append(
+            f"view layer {layer.id}: draws {', '.join(layer.draws)}"
+            + (f"; sees {', '.join(layer.sees)}" if layer.sees else "")
+        )
     for u, m in p.masks.items():
         lines.append(f"mask:{u} <- {m}" + (f", blur {p.blurs[u]:g} px" if u in p.blurs else ""))
     lines.append("composite back to front: " + ", ".join(c["unit"] for c in p.composite))
     for s in p.shadows:
-        lines.append(f"shadow of {s['unit']}: strength {s['strength']:g}, scale {s['scale']:g}, "
-                     f"offset {s['offset']}")
+        lines.append(
+            f"shadow of {s['unit']}: strength {s['strength']:g}, scale {s['scale']:g}, " f"offset {s['offset']}"
+        )
     for e in p.extras:
-        lines.append(f"extra pass {e['id']}"
-                     + (f" on anchor {e['anchor']}" if e.get("anchor") else " on the first anchor"))
+        lines.append(
+            f"extra pass {e['id']}" + (f" on anchor {e['anchor']}" if e.get("anchor") else " on the first anchor")
+        )
     return lines + p.log

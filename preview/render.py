@@ -44,9 +44,16 @@ class VideoOut:
 
             if codec in (None, "ffmpeg") and ext.lower() in (".mp4", ".mkv", ".mov"):
                 self._w = imageio_ffmpeg.write_frames(
-                    self.tmp, self.size, fps=float(fps), codec="libx264", pix_fmt_in="rgb24",
-                    pix_fmt_out="yuv420p", quality=8, macro_block_size=1,
-                    output_params=["-loglevel", "error"])
+                    self.tmp,
+                    self.size,
+                    fps=float(fps),
+                    codec="libx264",
+                    pix_fmt_in="rgb24",
+                    pix_fmt_out="yuv420p",
+                    quality=8,
+                    macro_block_size=1,
+                    output_params=["-loglevel", "error"],
+                )
                 self._w.send(None)
                 self.backend = "imageio-ffmpeg libx264"
         except Exception:  # noqa: BLE001 - fall back to OpenCV
@@ -163,8 +170,7 @@ def render_video(scene, state, out: str, frames: range, progress=None, keep_fram
                 keep_frames.append(rgb)
             rec = inputs.records[i] if i < len(inputs.records) else None
             dt = time.perf_counter() - t
-            progress(f"frame {i} ({k + 1}/{len(frames)}): {dt:.2f} s"
-                     f"{'' if rec else ', anchor lost: jewel hidden'}")
+            progress(f"frame {i} ({k + 1}/{len(frames)}): {dt:.2f} s" f"{'' if rec else ', anchor lost: jewel hidden'}")
         path = writer.close()
     except BaseException:
         writer.abort()
@@ -174,6 +180,8 @@ def render_video(scene, state, out: str, frames: range, progress=None, keep_fram
             os.unlink(png)
         os.rmdir(tmpdir)
     total = time.perf_counter() - t0
-    progress(f"wrote {path}: {len(frames)} frames, {total:.1f} s "
-             f"({total / max(len(frames), 1):.2f} s/frame, {writer.backend})")
+    progress(
+        f"wrote {path}: {len(frames)} frames, {total:.1f} s "
+        f"({total / max(len(frames), 1):.2f} s/frame, {writer.backend})"
+    )
     return path

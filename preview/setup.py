@@ -69,8 +69,7 @@ _STATES: dict[str, PreviewState] = {}
 class PreviewState:
     """Runtime state of one preview scene (not saved; rebuilt from the scene's properties)."""
 
-    def __init__(self, scene, inputs: Inputs, plan, jewels, env_builder, frame_start: int,
-                 extras_cfg):
+    def __init__(self, scene, inputs: Inputs, plan, jewels, env_builder, frame_start: int, extras_cfg):
         self.scene_name = scene.name
         self.inputs = inputs
         self.plan = plan
@@ -125,8 +124,12 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     root.empty_display_size = 0.005
     collection.objects.link(root)
     root["jewel_mirror_image_based"] = str(jewel.folder)
-    obj = import_model(jewel.folder, name=f"{root.name}:{CAPTURE_PART}",
-                       blend=jewel.node.get("blend"), steepness=jewel.node.get("steepness"))
+    obj = import_model(
+        jewel.folder,
+        name=f"{root.name}:{CAPTURE_PART}",
+        blend=jewel.node.get("blend"),
+        steepness=jewel.node.get("steepness"),
+    )
     for c in list(obj.users_collection):
         c.objects.unlink(obj)
     collection.objects.link(obj)
@@ -153,9 +156,10 @@ def _objects_of_node(root, node_id: str) -> list:
         k = int(k)
     objs = [o for o in root.children_recursive if o.name == f"{root.name}:{part}"]
     if k is not None:
-        inst = sorted((o for o in root.children_recursive
-                       if o.name.startswith(f"{root.name}:{part}[")), key=lambda o: o.name)
-        objs = inst[k:k + 1] if k < len(inst) else inst
+        inst = sorted(
+            (o for o in root.children_recursive if o.name.startswith(f"{root.name}:{part}[")), key=lambda o: o.name
+        )
+        objs = inst[k : k + 1] if k < len(inst) else inst
     return [o for o in objs if o.type == "MESH"]
 
 
@@ -379,8 +383,7 @@ def _world(scene, plan, inputs, env_shots, env_size, mirror):
     nt.links.new(tex.outputs["Color"], bg.inputs["Color"])
     shots = envmod.load_shots(env_shots)
     live = plan.live_faces if plan.environment == "live" else {}
-    builder = envmod.EquirectBuilder(w, h, _mirrored_K(inputs.doc, mirror), (inputs.width, inputs.height),
-                                     shots, live)
+    builder = envmod.EquirectBuilder(w, h, _mirrored_K(inputs.doc, mirror), (inputs.width, inputs.height), shots, live)
     if plan.environment == "static":
         _set_pixels(img, builder.compose(None))
     return builder
@@ -460,8 +463,7 @@ def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None
     for e in extras:
         if e.get("anchor") is not None:
             media.check_anchor(f"{e.get('kind')}.anchor", e["anchor"], anchors)
-        if e.get("kind") == "texture_overlay" and e.get("texture") and \
-                not os.path.isfile(e["texture"]):
+        if e.get("kind") == "texture_overlay" and e.get("texture") and not os.path.isfile(e["texture"]):
             raise JewelError("texture_overlay.texture", e["texture"], "an existing image file")
     jewels = [cfg for cfg, _a in pairs]
     frames = range(inputs.video_frames) if frames is None else frames
@@ -495,8 +497,9 @@ def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None
     for cfg, anchor in pairs:
         track = anchors[anchor]
         image_based = isinstance(cfg, ImageBasedJewel)
-        root = _image_based_root(cfg, scene.collection) if image_based else \
-            create_jewel(cfg, collection=scene.collection)
+        root = (
+            _image_based_root(cfg, scene.collection) if image_based else create_jewel(cfg, collection=scene.collection)
+        )
         distance = _distance(root, track.doc, fill)
         distances.append(distance)
         empty = bpy.data.objects.new(f"Anchor {cfg.name}", None)
@@ -557,11 +560,9 @@ def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None
     del root_of
     hidden = []
     for u in unit_colls:
-        if corners[u] is None or not _visible_units(None, {u: corners[u]}, poses_of.get(u, []),
-                                                     frames, K, W, H):
+        if corners[u] is None or not _visible_units(None, {u: corners[u]}, poses_of.get(u, []), frames, K, W, H):
             hidden.append(u)
-    plan = passmod.plan(g, engine=engine, hidden_units=hidden, extras=extras,
-                        separate_masks=separate_masks)
+    plan = passmod.plan(g, engine=engine, hidden_units=hidden, extras=extras, separate_masks=separate_masks)
     if mode == "direct":
         plan = _direct_plan(plan, unit_colls, hidden)
     elif len(pairs) > 1:
@@ -588,8 +589,7 @@ def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None
             if lc.collection is units_coll:
                 for ulc in lc.children:
                     u = ulc.collection.name.removeprefix("JM ")
-                    ulc.exclude = not (u == lp.unit or u in lp.sees or
-                                       (lp.kind == "beauty" and u not in hidden))
+                    ulc.exclude = not (u == lp.unit or u in lp.sees or (lp.kind == "beauty" and u not in hidden))
                     if u in lp.sees and engine == "cycles":
                         ulc.indirect_only = True
         vl.use_pass_z = any(c["colour"] == lp.id and c.get("zscope") for c in plan.composite)
@@ -614,11 +614,12 @@ def build_preview(jewels, inputs: Inputs, settings: PreviewOptions | None = None
     _STATES[scene.name] = state
     from .dispersion import dispersive_stones
 
-    state.dispersive, disp_log = ({}, []) if dispersion is None else \
-        dispersive_stones(scene, float(dispersion))
+    state.dispersive, disp_log = ({}, []) if dispersion is None else dispersive_stones(scene, float(dispersion))
     if dispersion is None:
-        disp_log = ["left out: dispersion (one render per frame at each stone's IOR; "
-                    "--dispersion renders dispersive stones per channel)"]
+        disp_log = [
+            "left out: dispersion (one render per frame at each stone's IOR; "
+            "--dispersion renders dispersive stones per channel)"
+        ]
     scene["jm_log"] = passmod.describe(plan) + disp_log + list(inputs.notes)
     update_frame(scene, frame_start + (frames[0] if len(frames) else 0))
     return scene, state
@@ -655,8 +656,7 @@ def _anchor_pairs(jewels, inputs):
         out.append((cfg, a))
     for other in list(anchors.values())[1:]:
         first = anchors[default]
-        if (other.width, other.height, other.video_frames) != \
-                (first.width, first.height, first.video_frames):
+        if (other.width, other.height, other.video_frames) != (first.width, first.height, first.video_frames):
             raise JewelError("anchors", other.anchors_path, "anchors of the same video")
     return anchors, out
 
@@ -741,10 +741,13 @@ def update_frame(scene, frame: int | None = None) -> None:
             _set_pixels(env_img, st.env.compose(mirrored))
     at = {}
     for unit in {s["unit"] for s in st.plan.shadows}:
-        track = st.anchors.get(st.anchor_of.get(unit.split("/", 1)[0]), st.inputs) \
-            if getattr(st, "anchors", None) else st.inputs
+        track = (
+            st.anchors.get(st.anchor_of.get(unit.split("/", 1)[0]), st.inputs)
+            if getattr(st, "anchors", None)
+            else st.inputs
+        )
         recs = track.records
-        good = next((r for r in reversed(recs[:i + 1]) if r), None)
+        good = next((r for r in reversed(recs[: i + 1]) if r), None)
         if good is not None:
             at[unit] = ((W - 1) - good["anchor"][0], good["anchor"][1])
     if at:

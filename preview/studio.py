@@ -53,8 +53,7 @@ def jewel_bounds(root) -> tuple[np.ndarray, np.ndarray]:
     return p.min(axis=0), p.max(axis=0)
 
 
-def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", samples: int = 256,
-                 scene=None):
+def build_studio(cfg, environment, view: dict, size, *, engine: str = "cycles", samples: int = 256, scene=None):
     """A scene with the jewel at the origin, the studio camera and ``environment`` (``[r, g,
     b]`` linear radiance or an image path) as the world; returns the scene."""
     import bpy

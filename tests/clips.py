@@ -8,19 +8,37 @@ from __future__ import annotations
 import os
 
 
-def make_clip(folder, n=4, lost=(), fps=30.0, anchor_fps=None, anchor_frames=None, w=64, h=48,
-              frames_override=None, anchor_shift=(0.0, 0.0), name="clip"):
+def make_clip(
+    folder,
+    n=4,
+    lost=(),
+    fps=30.0,
+    anchor_fps=None,
+    anchor_frames=None,
+    w=64,
+    h=48,
+    frames_override=None,
+    anchor_shift=(0.0, 0.0),
+    name="clip",
+):
     """(video, ANCHORS.json) of a generated clip: ``n`` frames of ``w`` x ``h`` at ``fps``; the
     anchors at ``anchor_fps`` for ``anchor_frames`` records, ``lost`` ones lost."""
     from jewel_mirror.tracking import synthetic
 
-    seq = synthetic.make_sequence(w, h, n, image="coffee", noise=0.5, fps=fps,
-                                  region=(int(w * .3), int(h * .3), int(w * .7), int(h * .7)))
+    seq = synthetic.make_sequence(
+        w, h, n, image="coffee", noise=0.5, fps=fps, region=(int(w * 0.3), int(h * 0.3), int(w * 0.7), int(h * 0.7))
+    )
     frames = seq.frames if frames_override is None else frames_override(seq.frames)
     video = os.path.join(folder, f"{name}.avi")
     synthetic.write_video(frames, video, fps)
-    anchors = seq.write_anchors(os.path.join(folder, f"{name}.ANCHORS.json"), video, lost=lost,
-                                fps=anchor_fps, records=anchor_frames, shift=anchor_shift)
+    anchors = seq.write_anchors(
+        os.path.join(folder, f"{name}.ANCHORS.json"),
+        video,
+        lost=lost,
+        fps=anchor_fps,
+        records=anchor_frames,
+        shift=anchor_shift,
+    )
     return video, anchors
 
 

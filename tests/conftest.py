@@ -71,8 +71,7 @@ def pytest_runtest_call(item):
     before = "bpy" in sys.modules
     outcome = yield
     if not before and "bpy" in sys.modules and item.get_closest_marker("blender") is None:
-        outcome.force_exception(AssertionError(
-            f"{item.nodeid} imports bpy: mark it pytest.mark.blender"))
+        outcome.force_exception(AssertionError(f"{item.nodeid} imports bpy: mark it pytest.mark.blender"))
 
 
 def pytest_sessionfinish(session, exitstatus):

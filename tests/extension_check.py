@@ -21,14 +21,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import ui_check  # noqa: E402
 
 MODULE = "bl_ext.user_default.jewel_mirror"
-TYPES = ("JEWEL_PT_jewel", "JEWEL_PT_part", "JEWEL_PT_report", "JEWEL_OT_new_jewel",
-         "JEWEL_OT_add_part", "JEWEL_OT_remove_part", "JEWEL_OT_regenerate",
-         "JEWEL_OT_update_report", "JEWEL_OT_write_report", "JEWEL_OT_import_config",
-         "JEWEL_OT_export_config", "JEWEL_MT_add_part", "JEWEL_OT_open_in_mirror")
+TYPES = (
+    "JEWEL_PT_jewel",
+    "JEWEL_PT_part",
+    "JEWEL_PT_report",
+    "JEWEL_OT_new_jewel",
+    "JEWEL_OT_add_part",
+    "JEWEL_OT_remove_part",
+    "JEWEL_OT_regenerate",
+    "JEWEL_OT_update_report",
+    "JEWEL_OT_write_report",
+    "JEWEL_OT_import_config",
+    "JEWEL_OT_export_config",
+    "JEWEL_MT_add_part",
+    "JEWEL_OT_open_in_mirror",
+)
 HEAVY = {"scipy", "cv2", "trimesh", "manifold3d", "pymeshlab", "xatlas", "skimage", "matplotlib"}
 """Imported on first use, never by enabling the extension (Blender's start)."""
-POINTERS = ((bpy.types.Object, "jewel_part"), (bpy.types.Object, "jewel"),
-            (bpy.types.Material, "jewel_material"))
+POINTERS = ((bpy.types.Object, "jewel_part"), (bpy.types.Object, "jewel"), (bpy.types.Material, "jewel_material"))
 
 
 def check(condition, message):
@@ -43,9 +53,12 @@ def registered() -> dict:
         "types": [t for t in TYPES if hasattr(bpy.types, t)],
         "pointers": [n for owner, n in POINTERS if hasattr(owner, n)],
         "classes": sorted(n for n in dir(bpy.types) if n.startswith("JEWEL_")),
-        "handlers": [f.__name__ for name in ("undo_post", "redo_post", "load_post")
-                     for f in getattr(bpy.app.handlers, name)
-                     if getattr(f, "__module__", "").startswith(MODULE)],
+        "handlers": [
+            f.__name__
+            for name in ("undo_post", "redo_post", "load_post")
+            for f in getattr(bpy.app.handlers, name)
+            if getattr(f, "__module__", "").startswith(MODULE)
+        ],
     }
 
 
@@ -53,13 +66,14 @@ def main(zip_path: str) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     before = registered()
     check(not before["classes"], "no Jewel Mirror classes before install")
-    result = bpy.ops.extensions.package_install_files(
-        filepath=zip_path, repo="user_default", enable_on_install=True)
+    result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)
     check(result == {"FINISHED"}, f"package_install_files finished ({result})")
     check(MODULE in bpy.context.preferences.addons, f"{MODULE} is enabled")
     state = registered()
-    check(len(state["types"]) == len(TYPES),
-          f"all {len(TYPES)} key classes registered (missing: {sorted(set(TYPES) - set(state['types']))})")
+    check(
+        len(state["types"]) == len(TYPES),
+        f"all {len(TYPES)} key classes registered (missing: {sorted(set(TYPES) - set(state['types']))})",
+    )
     check(len(state["pointers"]) == len(POINTERS), "Object and Material properties attached")
     check(len(state["handlers"]) == 3, "undo/redo/load handlers installed")
     heavy = sorted({m.split(".")[0] for m in sys.modules} & HEAVY)
@@ -75,8 +89,14 @@ def main(zip_path: str) -> None:
     check(root is not None and root.jewel.is_jewel, "the new jewel is the active object")
     bpy.ops.jewel.update_report()
     check(bool(root.jewel.report_json), "JEWEL_OT_update_report filled the report")
-    for name in ("JEWEL_PT_jewel", "JEWEL_PT_report", "JEWEL_PT_export", "JEWEL_PT_mirror", "JEWEL_MT_add_part",
-                 "JEWEL_MT_new_jewel"):
+    for name in (
+        "JEWEL_PT_jewel",
+        "JEWEL_PT_report",
+        "JEWEL_PT_export",
+        "JEWEL_PT_mirror",
+        "JEWEL_MT_add_part",
+        "JEWEL_MT_new_jewel",
+    ):
         drawn = ui_check.draw(getattr(bpy.types, name), bpy.context)
         check(len(drawn) > 0, f"{name} draws ({len(drawn)} items)")
     # Open in Mirror's page comes from the installed extension itself, three.js included: no
@@ -86,8 +106,13 @@ def main(zip_path: str) -> None:
 
     server = importlib.import_module(f"{MODULE}.mirror.server").MirrorServer().start()
     try:
-        for path in ("runtime/index.html", "runtime/src/page.js", "runtime/vendor/three/three.module.js",
-                     "runtime/vendor/three/addons/loaders/GLTFLoader.js", "data/preview_env/xp.png"):
+        for path in (
+            "runtime/index.html",
+            "runtime/src/page.js",
+            "runtime/vendor/three/three.module.js",
+            "runtime/vendor/three/addons/loaders/GLTFLoader.js",
+            "data/preview_env/xp.png",
+        ):
             with urllib.request.urlopen(f"{server.origin}/{path}", timeout=10) as r:
                 check(r.status == 200 and len(r.read()) > 0, f"the installed extension serves {path}")
     finally:
@@ -101,8 +126,10 @@ def main(zip_path: str) -> None:
     for attempt in (1, 2):
         bpy.ops.preferences.addon_disable(module=MODULE)
         state = registered()
-        check(not state["classes"] and not state["pointers"] and not state["handlers"],
-              f"disable #{attempt} leaves no classes or properties ({state})")
+        check(
+            not state["classes"] and not state["pointers"] and not state["handlers"],
+            f"disable #{attempt} leaves no classes or properties ({state})",
+        )
         bpy.ops.preferences.addon_enable(module=MODULE)
         check(len(registered()["types"]) == len(TYPES), f"enable #{attempt} registers again")
     bpy.ops.preferences.addon_disable(module=MODULE)

@@ -16,7 +16,7 @@ def _split(data: bytes) -> tuple[dict, bytes]:
     assert magic == MAGIC and version == 2
     length, kind = struct.unpack("<II", data[12:20])
     assert kind == JSON_CHUNK
-    return json.loads(data[20:20 + length]), data[20 + length:]
+    return json.loads(data[20 : 20 + length]), data[20 + length :]
 
 
 def read_json(path: Path) -> dict:

@@ -29,28 +29,38 @@ def _sweep_file(tmp_path: Path, example: str, sweep: list, name: str = "") -> Pa
     return path
 
 
-SIGNET_SWEEP = [{"axis": "metal", "values": ["gold_14k_yellow", "silver_925"]},
-                {"axis": "ring_size", "part": "band", "values": [7, 9.5]}]
+SIGNET_SWEEP = [
+    {"axis": "metal", "values": ["gold_14k_yellow", "silver_925"]},
+    {"axis": "ring_size", "part": "band", "values": [7, 9.5]},
+]
 """4 products in 2 files (a metal-only ring: quick to export)."""
 
 
 def _run(*args, timeout=300, env=None, cwd=ROOT, **kwargs):
-    return subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
-                          env=env, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+        env=env,
+        **kwargs,
+    )
 
 
 # --- sweep --list (nothing built) ----------------------------------------------------------
-def test_sweep_list_names_every_product_its_file_and_variant():
-    proc = _run("sweep", EXAMPLES / "sweeps" / "solitaire_collection.json", "--list", timeout=60)
+def test_sweep_list_names_every_product_its_file_and_variant(tmp_path):
+    # the command builds nothing: a bpy that cannot be imported ahead of the real one on its path
+    (tmp_path / "bpy.py").write_text("raise ImportError('sweep --list started Blender')\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")])))
+    proc = _run("sweep", EXAMPLES / "sweeps" / "solitaire_collection.json", "--list", timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
     rows = [line.split("\t") for line in proc.stdout.splitlines()]
     assert len(rows) == 3 * 3 * 2 * 4 == len({r[0] for r in rows})
     assert "72 products in 8 files" in proc.stderr
-    assert ["solitaire_ring--gold_18k_rose--ruby--1ct--us7", "solitaire_ring--1ct--us7",
-            "gold_18k_rose--ruby"] in rows
+    assert ["solitaire_ring--gold_18k_rose--ruby--1ct--us7", "solitaire_ring--1ct--us7", "gold_18k_rose--ruby"] in rows
     assert len({r[1] for r in rows}) == 8  # metal and gem are variants of one file
-    assert "bpy" not in sys.modules  # (this process) and the command built nothing: no files
     # a jewel without a sweep is one product, itself
     proc = _run("sweep", EXAMPLES / "signet_ring.json", timeout=60)
     assert proc.stdout == "signet_ring\tsignet_ring\t-\n" and "1 product in 1 file" in proc.stderr
@@ -80,36 +90,64 @@ def test_product_names_carry_each_value_with_its_unit_and_stay_within_blenders_l
     from jewel_mirror.domain.errors import JewelError
 
     data = json.loads((EXAMPLES / "pave_band.json").read_text())
-    data["sweep"] = [{"axis": "ring_size", "part": "band", "values": ["M", "N"]},
-                     {"axis": "size", "part": "pave", "values": [1.1, 1.25]},
-                     {"axis": "ring_size", "part": "band", "system": "us", "values": [6.5]}]
+    data["sweep"] = [
+        {"axis": "ring_size", "part": "band", "values": ["M", "N"]},
+        {"axis": "size", "part": "pave", "values": [1.1, 1.25]},
+        {"axis": "ring_size", "part": "band", "system": "us", "values": [6.5]},
+    ]
     with pytest.raises(JewelError, match=r"sweep\[2\]\.axis.*sweep\[0\] sweeps the same part"):
         sweep.files(config.parse(data), data)
     data["sweep"].pop()
     names = [p.name for f in sweep.files(config.parse(data), data) for p in f.products]
-    assert names == ["pave_band--ukm--1_1mm", "pave_band--ukm--1_25mm",
-                     "pave_band--ukn--1_1mm", "pave_band--ukn--1_25mm"]
+    assert names == [
+        "pave_band--ukm--1_1mm",
+        "pave_band--ukm--1_25mm",
+        "pave_band--ukn--1_1mm",
+        "pave_band--ukn--1_25mm",
+    ]
     data["name"] = "a_very_long_pave_band_name_of_forty_eight_chars_"[:48]
     data["sweep"].append({"axis": "gem", "part": "pave", "values": ["diamond", "cubic_zirconia"]})
     with pytest.raises(JewelError, match="at most 63 characters"):
         sweep.files(config.parse(data), data)
 
 
-@pytest.mark.parametrize("example, axis, field, expected", [
-    ("signet_ring", {"axis": "metal", "values": ["gold_18k_purple"]}, "sweep[0].values[0]",
-     "got 'gold_18k_purple', expected one of: gold_14k_rose"),
-    ("solitaire_ring", {"axis": "gem", "part": "centre", "values": ["diamond", "kryptonite"]},
-     "sweep[0].values[1]", "got 'kryptonite', expected one of: amethyst"),
-    ("signet_ring", {"axis": "gem", "part": "band", "values": ["ruby"]}, "sweep[0].part",
-     "a part with a stone"),
-    ("signet_ring", {"axis": "gem", "part": "centre", "values": ["ruby"]}, "sweep[0].part",
-     "a part of signet_ring: band, face"),
-    ("signet_ring", {"axis": "ring_size", "part": "band", "values": []}, "sweep[0].values",
-     "got [], expected a non-empty list"),
-    ("signet_ring", {"axis": "ring_size", "part": "band", "values": [99]}, "sweep[0].values[0]",
-     "expected a us ring size in"),
-    ("signet_ring", {"axis": "colour", "values": ["red"]}, "sweep[0].axis", "one of metal, gem"),
-])
+@pytest.mark.parametrize(
+    "example, axis, field, expected",
+    [
+        (
+            "signet_ring",
+            {"axis": "metal", "values": ["gold_18k_purple"]},
+            "sweep[0].values[0]",
+            "got 'gold_18k_purple', expected one of: gold_14k_rose",
+        ),
+        (
+            "solitaire_ring",
+            {"axis": "gem", "part": "centre", "values": ["diamond", "kryptonite"]},
+            "sweep[0].values[1]",
+            "got 'kryptonite', expected one of: amethyst",
+        ),
+        ("signet_ring", {"axis": "gem", "part": "band", "values": ["ruby"]}, "sweep[0].part", "a part with a stone"),
+        (
+            "signet_ring",
+            {"axis": "gem", "part": "centre", "values": ["ruby"]},
+            "sweep[0].part",
+            "a part of signet_ring: band, face",
+        ),
+        (
+            "signet_ring",
+            {"axis": "ring_size", "part": "band", "values": []},
+            "sweep[0].values",
+            "got [], expected a non-empty list",
+        ),
+        (
+            "signet_ring",
+            {"axis": "ring_size", "part": "band", "values": [99]},
+            "sweep[0].values[0]",
+            "expected a us ring size in",
+        ),
+        ("signet_ring", {"axis": "colour", "values": ["red"]}, "sweep[0].axis", "one of metal, gem"),
+    ],
+)
 def test_bad_sweep_axis_one_message_exit_2_nothing_written(tmp_path, example, axis, field, expected):
     path = _sweep_file(tmp_path, example, [axis])
     out = tmp_path / "out"
@@ -125,10 +163,15 @@ def test_more_products_than_the_maximum_need_yes(tmp_path):
     # 15 metals x 14 gems x 6 sizes = 1260 products > 1000, in 6 files
     from jewel_mirror.domain import catalogue
 
-    path = _sweep_file(tmp_path, "solitaire_ring", [
-        {"axis": "metal", "values": sorted(catalogue.metals())},
-        {"axis": "gem", "part": "centre", "values": sorted(catalogue.stones())},
-        {"axis": "size", "part": "centre", "values": [0.25, 0.5, 0.75, 1.0, 1.5, 2.0]}])
+    path = _sweep_file(
+        tmp_path,
+        "solitaire_ring",
+        [
+            {"axis": "metal", "values": sorted(catalogue.metals())},
+            {"axis": "gem", "part": "centre", "values": sorted(catalogue.stones())},
+            {"axis": "size", "part": "centre", "values": [0.25, 0.5, 0.75, 1.0, 1.5, 2.0]},
+        ],
+    )
     out = tmp_path / "out"
     proc = _run("export", path, "--out", out, timeout=120)
     assert proc.returncode == 2, proc.stderr
@@ -145,8 +188,7 @@ def test_unreachable_scheduler_is_one_message_naming_the_address(tmp_path):
     address = f"tcp://127.0.0.1:{port}"
     out = tmp_path / "out"
     t0 = time.monotonic()
-    proc = _run("export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler", address,
-                timeout=120)
+    proc = _run("export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler", address, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert f"--scheduler: got '{address}'" in proc.stderr and "Traceback" not in proc.stderr
     assert time.monotonic() - t0 < 60
@@ -163,8 +205,7 @@ class DaskProcesses:
         self.tmp.mkdir()
         tmp = self.tmp
         file = tmp / "scheduler.json"
-        self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                    "--scheduler-file", file)
+        self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", file)
         deadline = time.monotonic() + 60
         while not file.exists() or not file.read_text().strip():
             assert time.monotonic() < deadline, "the scheduler did not start"
@@ -174,17 +215,27 @@ class DaskProcesses:
 
     def _start(self, *args, env=None, prefix=()):
         log = open(self.tmp / f"dask-{len(self.procs)}.log", "w")  # noqa: SIM115 - kept open
-        self.procs.append(subprocess.Popen(
-            [*map(str, prefix), sys.executable, "-m", "dask", *map(str, args)], stdout=log,
-            stderr=log, stdin=subprocess.DEVNULL, start_new_session=True, env=env, cwd=self.tmp))
+        self.procs.append(
+            subprocess.Popen(
+                [*map(str, prefix), sys.executable, "-m", "dask", *map(str, args)],
+                stdout=log,
+                stderr=log,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+                env=env,
+                cwd=self.tmp,
+            )
+        )
 
     def worker(self, env=None, hiding: Path | None = None):
         """A worker; ``hiding``: a folder the worker does not see (an empty one of its own
         mounted over it: a machine without the client's folder)."""
-        prefix = () if hiding is None else \
-            ("unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0" && exec "$@"', hiding)
-        self._start("worker", self.address, "--nthreads", "1", "--no-dashboard",
-                    "--host", "127.0.0.1", env=env, prefix=prefix)
+        prefix = (
+            () if hiding is None else ("unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0" && exec "$@"', hiding)
+        )
+        self._start(
+            "worker", self.address, "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1", env=env, prefix=prefix
+        )
 
     def worker_pids(self, n: int) -> dict:
         """{address: pid} of the worker processes (not their nannies), once ``n`` joined."""
@@ -239,7 +290,7 @@ def _check_whole(out: Path, names) -> None:
         assert magic == b"glTF" and length == len(glb), name
         chunk_len, chunk_type = struct.unpack_from("<I4s", glb, 12)
         assert chunk_type == b"JSON"
-        json.loads(glb[20:20 + chunk_len])
+        json.loads(glb[20 : 20 + chunk_len])
         assert json.loads((out / f"{name}.passgraph.json").read_text())["passes"]
         json.loads((out / f"{name}.report.json").read_text())
     assert not list(out.glob(".*")), "a half-written temporary left in the output folder"
@@ -254,14 +305,16 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     pids = dask_processes.worker_pids(2)
     remote, local = tmp_path / "remote", tmp_path / "local"
     # paths relative to the command's folder, not the workers'
-    proc = _run("export", path.name, "--out", "remote", "--scheduler", dask_processes.address,
-                cwd=tmp_path)
+    proc = _run("export", path.name, "--out", "remote", "--scheduler", dask_processes.address, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert f"on the scheduler at {dask_processes.address}" in proc.stderr
     import importlib.util
 
-    assert ("Dask dashboard: http://127.0.0.1:" if importlib.util.find_spec("bokeh")
-            else "Dask dashboard: unavailable (the scheduler's Python has no bokeh") in proc.stderr
+    assert (
+        "Dask dashboard: http://127.0.0.1:"
+        if importlib.util.find_spec("bokeh")
+        else "Dask dashboard: unavailable (the scheduler's Python has no bokeh"
+    ) in proc.stderr
     files = ["signet_ring--us7", "signet_ring--us9_5"]
     assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
     assert all(line.split("\t")[1].startswith("remote/") for line in proc.stdout.splitlines())
@@ -269,14 +322,17 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     _check_whole(remote, files)
     # the products that differ in metal only are variants of one file
     glb = (remote / "signet_ring--us7.glb").read_bytes()
-    doc = json.loads(glb[20:20 + int.from_bytes(glb[12:16], "little")])
+    doc = json.loads(glb[20 : 20 + int.from_bytes(glb[12:16], "little")])
     names = [v["name"] for v in doc["extensions"]["KHR_materials_variants"]["variants"]]
     assert names == ["default", "gold_14k_yellow", "silver_925"]
     proc = _run("export", path, "--out", local, "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     assert "on 2 workers on this machine" in proc.stderr
-    assert ("Dask dashboard: http://127.0.0.1:" if importlib.util.find_spec("bokeh")
-            else "Dask dashboard: unavailable (Dask's dashboard needs bokeh") in proc.stderr
+    assert (
+        "Dask dashboard: http://127.0.0.1:"
+        if importlib.util.find_spec("bokeh")
+        else "Dask dashboard: unavailable (Dask's dashboard needs bokeh"
+    ) in proc.stderr
     assert _outputs(remote) == _outputs(local)  # pass graphs and reports, byte for byte
     assert dask_processes.worker_pids(2) == pids  # the same warm workers, none restarted
 
@@ -286,18 +342,23 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
 def test_an_embedded_worker_killed_mid_batch_is_replaced_and_its_job_retried(tmp_path):
     import psutil
 
-    path = _sweep_file(tmp_path, "solitaire_ring",
-                       [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8]}])
+    path = _sweep_file(tmp_path, "solitaire_ring", [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8]}])
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "export", path, "--out", out,
-                             "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jewel_mirror", "export", path, "--out", out, "--workers", "2"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     err_lines = []
     for line in proc.stderr:
         err_lines.append(line)
         if line.startswith("[1/4] ok"):  # a worker of the command's own cluster, mid-job
-            workers = [p for p in psutil.Process(proc.pid).children(recursive=True)
-                       if "spawn_main" in " ".join(p.cmdline())]
+            workers = [
+                p for p in psutil.Process(proc.pid).children(recursive=True) if "spawn_main" in " ".join(p.cmdline())
+            ]
             assert len(workers) == 2
             workers[0].kill()
             break
@@ -314,8 +375,7 @@ def test_an_embedded_worker_killed_mid_batch_is_replaced_and_its_job_retried(tmp
 def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp_path, dask_processes):
     hidden = tmp_path / "hidden"
     hidden.mkdir()
-    probe = subprocess.run(["unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0"', hidden],
-                           capture_output=True)
+    probe = subprocess.run(["unshare", "-m", "sh", "-c", 'mount -t tmpfs none "$0"', hidden], capture_output=True)
     if probe.returncode != 0:
         pytest.skip("no mount namespaces here (unshare -m): cannot hide a folder from a worker")
     path = _sweep_file(tmp_path, "signet_ring", SIGNET_SWEEP)
@@ -328,25 +388,30 @@ def test_a_worker_without_the_output_folder_returns_its_files_to_the_command(tmp
     files = ["signet_ring--us7", "signet_ring--us9_5"]
     _check_whole(out, files)
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        f"{n}{s}" for n in files for s in (".glb", ".passgraph.json", ".passgraph.xml", ".report.json"))
+        f"{n}{s}" for n in files for s in (".glb", ".passgraph.json", ".passgraph.xml", ".report.json")
+    )
     for line in proc.stdout.splitlines():  # the paths printed are the command's own
         assert all(Path(p).parent == out for p in line.split("\t")[1:])
 
 
 @pytest.mark.slow
 @pytest.mark.blender  # in the worker processes
-def test_a_worker_killed_mid_batch_its_jobs_are_retried_and_every_output_is_whole(
-        tmp_path, dask_processes):
-    path = _sweep_file(tmp_path, "solitaire_ring",
-                       [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8, 9, 10]}])
+def test_a_worker_killed_mid_batch_its_jobs_are_retried_and_every_output_is_whole(tmp_path, dask_processes):
+    path = _sweep_file(
+        tmp_path, "solitaire_ring", [{"axis": "ring_size", "part": "band", "values": [5, 6, 7, 8, 9, 10]}]
+    )
     dask_processes.worker()
     dask_processes.worker()
     pids = dask_processes.worker_pids(2)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "export", path, "--out", out,
-                             "--scheduler", dask_processes.address], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jewel_mirror", "export", path, "--out", out, "--scheduler", dask_processes.address],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     err_lines = []
     for line in proc.stderr:
         err_lines.append(line)
@@ -377,8 +442,9 @@ def test_a_worker_that_cannot_import_bpy_is_a_clear_error_not_a_hang(tmp_path, d
     dask_processes.worker_pids(1)
     out = tmp_path / "out"
     t0 = time.monotonic()
-    proc = _run("export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler",
-                dask_processes.address, timeout=180)
+    proc = _run(
+        "export", EXAMPLES / "signet_ring.json", "--out", out, "--scheduler", dask_processes.address, timeout=180
+    )
     assert proc.returncode == 2, proc.stderr
     assert "cannot (ImportError: no Blender in this Python)" in proc.stderr
     assert "dask worker" in proc.stderr and "tcp://127.0.0.1:" in proc.stderr

@@ -51,19 +51,22 @@ def test_every_section_belongs_to_a_script():
 @pytest.mark.parametrize("path", SCRIPTS, ids=[p.stem for p in SCRIPTS])
 def test_section_is_what_the_script_renders_from_its_results(path, readme):
     source = path.read_text(encoding="utf-8")
-    if "publish(SECTION" not in source:
+    if not re.search(r"publish\(\s*SECTION", source):
         pytest.skip(f"{path.name} does not publish its results through benchmarks/readme.py yet")
     module = _script(path)
     assert module.SECTION == path.stem
     results = readme.load_results(module.SECTION)
     if results is None:
-        pytest.skip(f"no committed results: {readme.results_path(module.SECTION).relative_to(ROOT)} "
-                    f"(run {path.name} once and commit its results)")
+        pytest.skip(
+            f"no committed results: {readme.results_path(module.SECTION).relative_to(ROOT)} "
+            f"(run {path.name} once and commit its results)"
+        )
     assert "machine" in results, "results saved without readme.save_results"
     committed = readme.section(module.SECTION)
     assert committed is not None, f"benchmarks/README.md has no {module.SECTION} section"
-    assert committed == module.render_section(results).strip(), \
-        f"benchmarks/README.md differs from what {path.name} renders: run it with --report-only"
+    assert (
+        committed == module.render_section(results).strip()
+    ), f"benchmarks/README.md differs from what {path.name} renders: run it with --report-only"
 
 
 def test_publish_and_report_only_write_the_same_section(readme, tmp_path, monkeypatch):
@@ -79,8 +82,7 @@ def test_publish_and_report_only_write_the_same_section(readme, tmp_path, monkey
     text = readme.publish("bench_x", {"n": 3, "ms": 1.25}, render)
     assert readme.load_results("bench_x")["n"] == 3
     assert readme.section("bench_x") == text.strip() and "| 3 | 1.2 |" in text
-    (tmp_path / "README.md").write_text(
-        (tmp_path / "README.md").read_text().replace("| 3 | 1.2 |", "| 3 | 9.9 |"))
+    (tmp_path / "README.md").write_text((tmp_path / "README.md").read_text().replace("| 3 | 1.2 |", "| 3 | 9.9 |"))
     assert readme.report_only("bench_x", render) == 0
     assert readme.section("bench_x") == text.strip()
     assert readme.section("other") == "kept"

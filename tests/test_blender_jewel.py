@@ -86,8 +86,7 @@ def test_materials_render_the_group_and_export_their_gltf_form(bpy_empty):
         nt = mat.node_tree
         for engine in materials.RENDER_TARGETS:
             assert _shaded_by(nt.get_output_node(engine)).name == "Jewel Mirror"
-        exported = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
-                        and n.is_active_output)
+        exported = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial" and n.is_active_output)
         assert _shaded_by(exported).name == materials.GLTF_NODE
     stone = catalogue.stone(gem.jewel_material.key)
     bsdf = gem.node_tree.nodes[materials.GLTF_NODE]
@@ -99,8 +98,9 @@ def test_materials_render_the_group_and_export_their_gltf_form(bpy_empty):
 
     # an older material: one output (All) rendering the group, no glTF form
     nt = gem.node_tree
-    for n in [n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial"
-              and n.target != "ALL"] + [nt.nodes[materials.GLTF_NODE]]:
+    for n in [n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial" and n.target != "ALL"] + [
+        nt.nodes[materials.GLTF_NODE]
+    ]:
         nt.nodes.remove(n)
     old = nt.get_output_node("ALL")
     nt.links.new(nt.nodes["Jewel Mirror"].outputs["Surface"], old.inputs["Surface"])
@@ -125,7 +125,7 @@ def test_a_property_edit_regenerates_only_the_affected_parts(bpy_empty):
     band_mesh = band.data.vertices[0].co.copy()
     head_before = len(head.data.vertices)
     centre_before = mesh_volume_m3(centre)
-    centre.jewel_part.stone.carat = 1.5          # the update callback regenerates
+    centre.jewel_part.stone.carat = 1.5  # the update callback regenerates
     assert mesh_volume_m3(centre) == pytest.approx(centre_before * 1.5, rel=1e-6)
     assert head.data.vertices[0].co != band_mesh and len(head.data.vertices) == head_before
     assert band.data.vertices[0].co == band_mesh  # the band was not touched

@@ -59,8 +59,9 @@ def test_every_feature_is_where_the_table_says(bpy_session):
     with compat.disabled("metallic_bsdf"):
         assert not compat.has("metallic_bsdf")
     assert compat.has("metallic_bsdf") is compat.found("metallic_bsdf")
-    assert compat.eevee_engine() in {e.identifier for e in
-                                     bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
+    assert compat.eevee_engine() in {
+        e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items
+    }
 
 
 @pytest.mark.parametrize("conductor", [True, False], ids=["this_blender", "without_metallic_bsdf"])
@@ -137,12 +138,16 @@ def test_what_this_blender_lacks_is_told_in_the_panel_and_the_cli(bpy_empty, tmp
     lines = compat.limitations()
     assert [f.name for f in compat.missing()] == ([] if compat.has("metallic_bsdf") else ["metallic_bsdf"])
     assert all(bpy.app.version_string in line for line in lines)
-    drawn = " ".join(text for kind, text in ui_check.draw(bpy.types.JEWEL_PT_jewel, bpy.context)
-                     if kind == "label")
+    drawn = " ".join(text for kind, text in ui_check.draw(bpy.types.JEWEL_PT_jewel, bpy.context) if kind == "label")
     for line in lines:
         assert " ".join(line.split()) in " ".join(drawn.split())
-    proc = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(EXAMPLES / "signet_ring.json"),
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", "export", str(EXAMPLES / "signet_ring.json"), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     notes = [line.removeprefix("note: ") for line in proc.stderr.splitlines() if line.startswith("note: ")]
     assert notes == lines
@@ -172,8 +177,10 @@ def test_dispersion_is_what_the_exporter_writes_itself(bpy_empty, tmp_path):
     assert keys.index("KHR_materials_dispersion") == keys.index("KHR_materials_ior") - 1
     if not compat.has("exporter_dispersion"):
         assert not any(g.name.lower().startswith("gltf material output") for g in bpy.data.node_groups)
-        pytest.skip(f"Blender {bpy.app.version_string}'s exporter writes no KHR_materials_dispersion "
-                    "(5.2 on): the hooks' extension is the one checked")
+        pytest.skip(
+            f"Blender {bpy.app.version_string}'s exporter writes no KHR_materials_dispersion "
+            "(5.2 on): the hooks' extension is the one checked"
+        )
 
     from test_export import exporter_volume_nodes
 
@@ -212,8 +219,9 @@ def test_the_preview_shadow_is_the_same_picture_on_either_path(bpy_empty, tmp_pa
         if path == "moved_first" and not compat.has("transform_of_blur"):
             break  # this Blender's own path is that one
         with compat.disabled(*(("transform_of_blur",) if path == "moved_first" else ())):
-            scene, state = _build(bpy, tmp_path, clip=clip, engine="cycles", samples=4,
-                                  graph=brooch_graph(), scene=bpy.context.scene)
+            scene, state = _build(
+                bpy, tmp_path, clip=clip, engine="cycles", samples=4, graph=brooch_graph(), scene=bpy.context.scene
+            )
         assert state.plan.shadows and state.plan.blurs
         frame = render.render_frame(scene, scene.frame_start, png).astype(float)
         video = np.array(bpy.data.images["JM Video"].pixels[:]).reshape(H, W, 4)[::-1, :, :3] * 255

@@ -46,8 +46,7 @@ def test_a_band_change_moves_the_head_without_rebuilding_it():
 def test_a_band_change_rebuilds_the_pave_that_reads_it():
     cache = build.BuildCache()
     build.build(cfg_with(name="pave_band"), cache)
-    after = build.build(cfg_with(lambda d: d["parts"][0]["params"].update(thickness=2.2), "pave_band"),
-                        cache)
+    after = build.build(cfg_with(lambda d: d["parts"][0]["params"].update(thickness=2.2), "pave_band"), cache)
     assert after.rebuilt == {"band", "pave"}
 
 

@@ -33,12 +33,12 @@ def targets():
                 from jewel_mirror.domain import cuts
 
                 sections.append(("proportions", cuts.cut_params(part.stone["cut"])))
-                sections.append(("stone", {k: p for k, p in config.stone_params().items()
-                                           if k in ("width", "carat")}))
+                sections.append(("stone", {k: p for k, p in config.stone_params().items() if k in ("width", "carat")}))
             for section, params in sections:
                 for pname, p in params.items():
-                    if p.kind in ("float", "int") and not (section == "params" and pname == "inner_diameter"
-                                                           and part.ring_size):
+                    if p.kind in ("float", "int") and not (
+                        section == "params" and pname == "inner_diameter" and part.ring_size
+                    ):
                         out.append((name, i, section, pname, p))
     return out
 
@@ -55,16 +55,18 @@ def value_for(p, u: float, beyond: bool):
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.integers(0, len(TARGETS) - 1), st.floats(0, 1), st.booleans(),
-       st.sampled_from(["value", "nan", "inf", "edge"]))
+@given(
+    st.integers(0, len(TARGETS) - 1), st.floats(0, 1), st.booleans(), st.sampled_from(["value", "nan", "inf", "edge"])
+)
 def test_any_single_value_is_built_healthy_or_refused_by_name(index, u, beyond, special):
     name, i, section, pname, p = TARGETS[index]
     data = copy.deepcopy(EXAMPLES[name])
     part = data["parts"][i]
     if section == "stone":
         part["stone"]["size_by"] = pname if pname in ("width", "carat") else part["stone"].get("size_by", "width")
-    value = {"nan": math.nan, "inf": math.inf,
-             "edge": p.minimum if u < 0.5 else p.maximum}.get(special, value_for(p, u, beyond))
+    value = {"nan": math.nan, "inf": math.inf, "edge": p.minimum if u < 0.5 else p.maximum}.get(
+        special, value_for(p, u, beyond)
+    )
     if value is None:
         value = 0
     part.setdefault(section, {})[pname] = value

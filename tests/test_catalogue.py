@@ -39,16 +39,31 @@ ISOTROPIC = {"diamond", "cubic_zirconia", "spinel", "garnet"}
 
 # Element densities, g/cm3 (CRC Handbook of Chemistry and Physics, section 4).
 ELEMENT_DENSITY = {
-    "Au": 19.32, "Ag": 10.49, "Cu": 8.96, "Pd": 12.02, "Pt": 21.45,
-    "Ir": 22.56, "Ni": 8.908, "Zn": 7.14, "Ti": 4.51,
+    "Au": 19.32,
+    "Ag": 10.49,
+    "Cu": 8.96,
+    "Pd": 12.02,
+    "Pt": 21.45,
+    "Ir": 22.56,
+    "Ni": 8.908,
+    "Zn": 7.14,
+    "Ti": 4.51,
 }
 PURE_METAL_DENSITY = {
-    "gold_24k": 19.32, "platinum": 21.45, "silver_fine": 10.49, "titanium": 4.51, "palladium": 12.02,
+    "gold_24k": 19.32,
+    "platinum": 21.45,
+    "silver_fine": 10.49,
+    "titanium": 4.51,
+    "palladium": 12.02,
 }
 # Stuller, Inc. specific-gravity chart (2012) for its casting alloys of the same class.
 PUBLISHED_ALLOY_DENSITY = {
-    "gold_18k_yellow": 15.58, "gold_18k_white_nickel": 14.64, "gold_18k_rose": 15.18,
-    "gold_14k_yellow": 13.07, "gold_14k_white_nickel": 12.61, "gold_14k_rose": 13.26,
+    "gold_18k_yellow": 15.58,
+    "gold_18k_white_nickel": 14.64,
+    "gold_18k_rose": 15.18,
+    "gold_14k_yellow": 13.07,
+    "gold_14k_white_nickel": 12.61,
+    "gold_14k_rose": 13.26,
     "silver_925": 10.40,
 }
 DENSITY_TOLERANCE = 0.02  # relative; the inverse rule ignores the (small) volume of mixing
@@ -57,9 +72,17 @@ DENSITY_TOLERANCE = 0.02  # relative; the inverse rule ignores the (small) volum
 ALL_METAL_KEYS = [m["key"] for m in json.loads(cat.METALS_FILE.read_text(encoding="utf-8"))["metals"]]
 
 REQUIRED_METALS = [
-    "gold_24k", "gold_18k_yellow", "gold_18k_white", "gold_18k_rose",
-    "gold_14k_yellow", "gold_14k_white", "gold_14k_rose",
-    "platinum_950", "palladium", "silver_925", "titanium",
+    "gold_24k",
+    "gold_18k_yellow",
+    "gold_18k_white",
+    "gold_18k_rose",
+    "gold_14k_yellow",
+    "gold_14k_white",
+    "gold_14k_rose",
+    "platinum_950",
+    "palladium",
+    "silver_925",
+    "titanium",
 ]
 
 
@@ -181,8 +204,9 @@ def _derive(m: cat.Metal) -> tuple[list[float], list[float]]:
     total = sum(m.composition.values())
     wn = {el: w / total for el, w in m.composition.items()}
     vf = o.volume_fractions(wn, {el: elements[el]["density"] for el in wn})
-    tables = {el: cat.optical_table(elements[el]["optical_constants"])
-              for el in vf if elements[el]["optical_constants"]}
+    tables = {
+        el: cat.optical_table(elements[el]["optical_constants"]) for el in vf if elements[el]["optical_constants"]
+    }
     ns, ks = [], []
     for w in doc["wavelengths_nm"]:
         parts = [(vf[el], *o.interpolate_table(rows, w)) for el, rows in tables.items()]

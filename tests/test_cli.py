@@ -12,8 +12,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(*args, cwd=None, timeout=600):
-    return subprocess.run([sys.executable, "-m", "jewel_mirror", *map(str, args)], cwd=cwd or ROOT,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", *map(str, args)],
+        cwd=cwd or ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_report_prints_the_product_report():
@@ -66,10 +71,21 @@ def test_demo_runs_the_whole_product_on_bundled_samples(tmp_path):
     proc = cli("demo", "--out", "demo", cwd=tmp_path, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
-    assert names == ["beside.ANCHORS.json", "capture", "export", "image_based", "mirror.ANCHORS.json",
-                     "mirror.avi", "preview.log", "preview.mp4", "runtime.mp4", "solitaire_ring.png",
-                     "solitaire_ring.report.csv", "solitaire_ring.report.html",
-                     "solitaire_ring.report.json"]
+    assert names == [
+        "beside.ANCHORS.json",
+        "capture",
+        "export",
+        "image_based",
+        "mirror.ANCHORS.json",
+        "mirror.avi",
+        "preview.log",
+        "preview.mp4",
+        "runtime.mp4",
+        "solitaire_ring.png",
+        "solitaire_ring.report.csv",
+        "solitaire_ring.report.html",
+        "solitaire_ring.report.json",
+    ]
     # the ring's turntable capture, reconstructed and worn beside the brooch
     rec = tmp_path / "demo" / "image_based"
     assert (rec / "jewel.glb").read_bytes()[:4] == b"glTF" and (rec / "model.json").is_file()
@@ -127,4 +143,3 @@ def _check_demo_mirror(out, stderr):
             assert 0.005 < changed.mean() < 0.3, (made, frames, changed.mean())
         assert frames == 12 and not (ok_v or ok_p), made
     assert "frame 11 (12/12)" in stderr and "demo: done" in stderr
-

@@ -28,8 +28,7 @@ def test_the_six_examples_exist():
 
 
 def test_published_schema_is_the_generated_one():
-    assert SCHEMA_FILE.read_text() == config.schema_text(), \
-        "schemas/jewel.schema.json is stale: run `make schema`"
+    assert SCHEMA_FILE.read_text() == config.schema_text(), "schemas/jewel.schema.json is stale: run `make schema`"
     jsonschema.Draft202012Validator.check_schema(json.loads(SCHEMA_FILE.read_text()))
 
 
@@ -47,7 +46,7 @@ def test_examples_validate_with_our_reader_and_jsonschema(path):
 
 def test_toml_reads_like_json(tmp_path):
     toml = tmp_path / "ring.toml"
-    toml.write_text('''
+    toml.write_text("""
 format = "jewel_mirror.jewel"
 version = 1
 name = "toml_ring"
@@ -58,7 +57,7 @@ kind = "shank"
 ring_size = { system = "swiss", size = 14 }
 [parts.params]
 width = 3.0
-''')
+""")
     cfg = config.load(toml)
     assert cfg.part("band").params["width"] == 3.0
     assert cfg.part("band").params["inner_diameter"] == pytest.approx(54.0 / 3.141592653589793, rel=1e-3)
@@ -88,14 +87,22 @@ BAD = {
     "bool for a number": (lambda d: d["parts"][0]["params"].update(width=True), "parts[0].params.width"),
     "unknown cut": (lambda d: d["parts"][2]["stone"].update(cut="rose"), "parts[2].stone.cut"),
     "unknown gem": (lambda d: d["parts"][2]["stone"].update(gem="kryptonite"), "parts[2].stone.gem"),
-    "pavilion too steep": (lambda d: d["parts"][2].update(proportions={"pavilion_angle": 75}),
-                           "parts[2].proportions.pavilion_angle"),
-    "foreign proportion": (lambda d: d["parts"][2].update(proportions={"crown_step": 5}),
-                           "parts[2].proportions.crown_step"),
-    "ring size off the chart": (lambda d: d["parts"][0].update(ring_size={"system": "us", "size": 40}),
-                                "parts[0].ring_size.size"),
-    "ring size and diameter": (lambda d: d["parts"][0]["params"].update(inner_diameter=17.0),
-                               "parts[0].params.inner_diameter"),
+    "pavilion too steep": (
+        lambda d: d["parts"][2].update(proportions={"pavilion_angle": 75}),
+        "parts[2].proportions.pavilion_angle",
+    ),
+    "foreign proportion": (
+        lambda d: d["parts"][2].update(proportions={"crown_step": 5}),
+        "parts[2].proportions.crown_step",
+    ),
+    "ring size off the chart": (
+        lambda d: d["parts"][0].update(ring_size={"system": "us", "size": 40}),
+        "parts[0].ring_size.size",
+    ),
+    "ring size and diameter": (
+        lambda d: d["parts"][0]["params"].update(inner_diameter=17.0),
+        "parts[0].params.inner_diameter",
+    ),
     "location not a vector": (lambda d: d["parts"][0].update(location=[1, 2]), "parts[0].location"),
     "metal on a stone": (lambda d: d["parts"][2].update(metal="platinum"), "parts[2].metal"),
 }
@@ -114,9 +121,16 @@ def test_bad_input_names_file_field_and_expectation(case, tmp_path):
     assert message.startswith(f"{path}: {field}: got ")
     assert "expected" in message
     # the real validator agrees that the schema-level violations are violations
-    schema_level = case not in {"dangling parent", "duplicate id", "holds a metal part",
-                                "pavilion too steep", "ring size off the chart",
-                                "ring size and diameter", "unknown metal", "unknown gem"}
+    schema_level = case not in {
+        "dangling parent",
+        "duplicate id",
+        "holds a metal part",
+        "pavilion too steep",
+        "ring size off the chart",
+        "ring size and diameter",
+        "unknown metal",
+        "unknown gem",
+    }
     if schema_level:
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.Draft202012Validator(config.json_schema()).validate(_bad(mutate))

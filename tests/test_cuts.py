@@ -16,8 +16,9 @@ from jewel_mirror.domain import cuts, mesh
 from jewel_mirror.domain.errors import JewelError
 
 DIAMOND = 3.52  # g/cm3
-CATALOGUE = json.loads((Path(cuts.__file__).resolve().parent.parent / "data" / "cuts.json")
-                       .read_text(encoding="utf-8"))["cuts"]
+CATALOGUE = json.loads(
+    (Path(cuts.__file__).resolve().parent.parent / "data" / "cuts.json").read_text(encoding="utf-8")
+)["cuts"]
 
 
 @pytest.fixture(scope="module")
@@ -39,9 +40,25 @@ def _planar_residual(m: mesh.Mesh) -> float:
 
 def test_names_and_params():
     assert len(cuts.CUT_NAMES) >= 17
-    required = {"round", "oval", "cushion", "pear", "marquise", "princess", "baguette", "square",
-                "emerald", "asscher", "radiant", "flanders", "octagon", "heart", "trillion",
-                "trilliant", "triangle"}
+    required = {
+        "round",
+        "oval",
+        "cushion",
+        "pear",
+        "marquise",
+        "princess",
+        "baguette",
+        "square",
+        "emerald",
+        "asscher",
+        "radiant",
+        "flanders",
+        "octagon",
+        "heart",
+        "trillion",
+        "trilliant",
+        "triangle",
+    }
     assert required <= set(cuts.CUT_NAMES)
     assert set(CATALOGUE) == set(cuts.CUT_NAMES)
     for cut in cuts.CUT_NAMES:
@@ -101,8 +118,16 @@ def test_facet_counts_match_the_trade(cut, default_stones):
 def test_round_brilliant_structure():
     stone = cuts.build_stone("round", 6.5)
     counts = cuts.facet_counts(stone)
-    assert counts == {"table": 1, "star": 8, "bezel": 8, "upper_girdle": 16, "pavilion_main": 8,
-                      "lower_girdle": 16, "girdle": 64, "total": 57}
+    assert counts == {
+        "table": 1,
+        "star": 8,
+        "bezel": 8,
+        "upper_girdle": 16,
+        "pavilion_main": 8,
+        "lower_girdle": 16,
+        "girdle": 64,
+        "total": 57,
+    }
     with_culet = cuts.build_stone("round", 6.5, {"culet": 0.02})
     assert cuts.facet_counts(with_culet)["total"] == 58
     assert cuts.facet_counts(cuts.build_stone("emerald", 8.0, {"culet": 0.02}))["total"] == 58
@@ -116,7 +141,8 @@ def test_round_brilliant_structure():
     assert math.degrees(math.acos(-main[2])) == pytest.approx(40.8, abs=1e-6)
     # depth: crown 15.1 % + girdle 3 % + pavilion 43.1 % of the diameter
     assert stone.depth / 6.5 == pytest.approx(
-        math.tan(math.radians(34.5)) * 0.22 + 0.03 + math.tan(math.radians(40.8)) / 2)
+        math.tan(math.radians(34.5)) * 0.22 + 0.03 + math.tan(math.radians(40.8)) / 2
+    )
 
 
 def _degrees(m: mesh.Mesh) -> np.ndarray:
@@ -139,18 +165,14 @@ def _facet_angles(m: mesh.Mesh, kind: str) -> np.ndarray:
 def test_radiant_has_the_70_facet_trade_structure():
     # the default has a small culet (0.01): the trade's 70; pointed (culet 0) it has 69
     brilliant_crown = {"table": 1, "star": 8, "bezel": 8, "upper_girdle": 16}
-    pavilion = {"pavilion_main": 8, "lower_girdle": 16, "pavilion_tier_1": 8,
-                "pavilion_tier_2": 4}
+    pavilion = {"pavilion_main": 8, "lower_girdle": 16, "pavilion_tier_1": 8, "pavilion_tier_2": 4}
     default = cuts.build_stone("radiant", 6.5)
     assert cuts.default_proportions("radiant")["culet"] == 0.01
-    assert cuts.facet_counts(default) == {**brilliant_crown, **pavilion, "culet": 1,
-                                          "girdle": 64, "total": 70}
-    assert 70 == CATALOGUE["radiant"]["trade_facets"]["count"] == CATALOGUE["radiant"][
-        "generated"]
+    assert cuts.facet_counts(default) == {**brilliant_crown, **pavilion, "culet": 1, "girdle": 64, "total": 70}
+    assert 70 == CATALOGUE["radiant"]["trade_facets"]["count"] == CATALOGUE["radiant"]["generated"]
     assert mesh.check(default.mesh).ok and _planar_residual(default.mesh) < 1e-9 * 6.5
     stone = cuts.build_stone("radiant", 6.5, {"culet": 0.0})
-    assert cuts.facet_counts(stone) == {**brilliant_crown, **pavilion, "girdle": 64,
-                                        "total": 69}
+    assert cuts.facet_counts(stone) == {**brilliant_crown, **pavilion, "girdle": 64, "total": 69}
     crown = sum(brilliant_crown.values())
     assert crown == 33 and 69 - crown == 36  # pavilion 36 pointed, 37 with the culet
     m = stone.mesh
@@ -173,17 +195,27 @@ def test_radiant_has_the_70_facet_trade_structure():
 
 def test_flanders_has_the_61_facet_trade_structure():
     stone = cuts.build_stone("flanders", 6.5)
-    assert cuts.facet_counts(stone) == {"table": 1, "star": 8, "bezel": 8, "upper_girdle": 16,
-                                        "pavilion_main": 8, "lower_girdle": 16,
-                                        "pavilion_tier_1": 4, "girdle": 64, "total": 61}
+    assert cuts.facet_counts(stone) == {
+        "table": 1,
+        "star": 8,
+        "bezel": 8,
+        "upper_girdle": 16,
+        "pavilion_main": 8,
+        "lower_girdle": 16,
+        "pavilion_tier_1": 4,
+        "girdle": 64,
+        "total": 61,
+    }
     assert cuts.facet_counts(cuts.build_stone("flanders", 6.5, {"culet": 0.02}))["total"] == 62
     m = stone.mesh
     # the 4 corner rows are shallower than the mains and meet in a 4-fold culet point
     assert (_facet_angles(m, "pavilion_tier_1") < _facet_angles(m, "pavilion_main")[1::2] - 2.0).all()
     degree = _degrees(m)
     assert degree[np.argmin(m.vertices[:, 2])] == 4
-    tier_centres = [m.vertices[np.unique(m.faces[m.facets == fid])].mean(axis=0)
-                    for fid in np.flatnonzero(np.array(m.facet_kinds) == "pavilion_tier_1")]
+    tier_centres = [
+        m.vertices[np.unique(m.faces[m.facets == fid])].mean(axis=0)
+        for fid in np.flatnonzero(np.array(m.facet_kinds) == "pavilion_tier_1")
+    ]
     assert all(abs(abs(c[0]) - abs(c[1])) < 1e-9 * stone.width for c in tier_centres)  # corners
     assert sorted(_facet_vertex_counts(m, "pavilion_main")) == [5] * 4 + [6] * 4
     assert mesh.check(m).ok and _planar_residual(m) < 1e-9 * stone.width
@@ -201,20 +233,24 @@ def test_zero_girdle_and_extremes_stay_closed():
         stone = cuts.build_stone(cut, 0.5, {"girdle": 0.0})
         assert mesh.check(stone.mesh).ok, cut
         assert stone.girdle_top == 0.0
-    for props in ({"pavilion_angle": 30.0}, {"pavilion_angle": 60.0}, {"crown_angle": 10.0},
-                  {"crown_angle": 55.0}, {"table": 0.2}, {"culet": 0.1}):
+    for props in (
+        {"pavilion_angle": 30.0},
+        {"pavilion_angle": 60.0},
+        {"crown_angle": 10.0},
+        {"crown_angle": 55.0},
+        {"table": 0.2},
+        {"culet": 0.1},
+    ):
         assert mesh.check(cuts.build_stone("round", 30.0, props).mesh).ok, props
 
 
-@pytest.mark.parametrize("diameter,published", [(6.5, 1.00), (5.2, 0.50), (4.1, 0.25),
-                                                (8.2, 2.00)])
+@pytest.mark.parametrize("diameter,published", [(6.5, 1.00), (5.2, 0.50), (4.1, 0.25), (8.2, 2.00)])
 def test_round_carat_against_trade_formula_and_size_chart(diameter, published):
     stone = cuts.build_stone("round", diameter)
     ct = stone.carat(DIAMOND)
-    trade = diameter ** 2 * stone.depth * 0.0061
+    trade = diameter**2 * stone.depth * 0.0061
     assert ct == pytest.approx(trade, rel=0.03)
-    assert cuts.trade_carat_estimate("round", diameter, diameter, stone.depth) == \
-        pytest.approx(trade)
+    assert cuts.trade_carat_estimate("round", diameter, diameter, stone.depth) == pytest.approx(trade)
     if diameter == 6.5:  # the reference case: 6.5 mm ~ 1.00 ct within 3 % at the ideal defaults
         assert ct == pytest.approx(published, rel=0.03)
     # Size charts quote nominal diameters rounded to 0.1 mm (+-0.05 mm is +-2.3..3.7 % in
@@ -240,9 +276,17 @@ def test_round_carat_against_trade_formula_and_size_chart(diameter, published):
 # take 2.6-2.8 % more weight off than the old ~17 % ones did) our circular-arc outlines at the
 # default proportions weigh 5.3 % (pear) and 6.1 % (marquise) less than the shape's published
 # factor, inside the formula's own +-10 %.
-_TOLERANCE = {"trillion": 0.30, "round": 0.03,
-              "oval": 0.05, "pear": 0.07, "marquise": 0.07, "heart": 0.05,
-              "emerald": 0.05, "square": 0.05, "baguette": 0.05}
+_TOLERANCE = {
+    "trillion": 0.30,
+    "round": 0.03,
+    "oval": 0.05,
+    "pear": 0.07,
+    "marquise": 0.07,
+    "heart": 0.05,
+    "emerald": 0.05,
+    "square": 0.05,
+    "baguette": 0.05,
+}
 
 
 @pytest.mark.parametrize("cut", cuts.CUT_NAMES)
@@ -290,10 +334,13 @@ def test_errors_name_the_field():
 def _value(p: cuts.Param):
     span = p.maximum - p.minimum
     return st.one_of(
-        st.just(p.default), st.just(p.minimum), st.just(p.maximum),
+        st.just(p.default),
+        st.just(p.minimum),
+        st.just(p.maximum),
         st.floats(p.minimum, p.maximum),
         st.floats(p.minimum - 0.5 * span - 1, p.maximum + 0.5 * span + 1),
-        st.sampled_from([float("nan"), float("inf"), -1.0, 0.0]))
+        st.sampled_from([float("nan"), float("inf"), -1.0, 0.0]),
+    )
 
 
 @st.composite
@@ -302,8 +349,7 @@ def _requests(draw):
     params = cuts.cut_params(cut)
     names = draw(st.lists(st.sampled_from(sorted(params)), unique=True))
     props = {name: draw(_value(params[name])) for name in names}
-    width = draw(st.one_of(st.just(0.5), st.just(30.0), st.floats(0.5, 30.0),
-                           st.floats(0.0, 40.0)))
+    width = draw(st.one_of(st.just(0.5), st.just(30.0), st.floats(0.5, 30.0), st.floats(0.0, 40.0)))
     return cut, width, props
 
 
@@ -350,9 +396,9 @@ def _facet_vertex_counts(m: mesh.Mesh, kind: str) -> list[int]:
 
 def test_round_facets_meet_at_their_meetpoints():
     m = cuts.build_stone("round", 6.5).mesh
-    assert _facet_vertex_counts(m, "table") == [8]          # octagonal table
-    assert set(_facet_vertex_counts(m, "star")) == {3}      # table edge + star point
-    assert set(_facet_vertex_counts(m, "bezel")) == {4}     # kites: table corner .. girdle
+    assert _facet_vertex_counts(m, "table") == [8]  # octagonal table
+    assert set(_facet_vertex_counts(m, "star")) == {3}  # table edge + star point
+    assert set(_facet_vertex_counts(m, "bezel")) == {4}  # kites: table corner .. girdle
     assert set(_facet_vertex_counts(m, "pavilion_main")) == {4}  # culet, 2 lower points, girdle
     # 5 facets meet at each star point, 6 (with the girdle) at each bezel/main junction
     degree = np.zeros(len(m.vertices), dtype=int)

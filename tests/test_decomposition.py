@@ -40,8 +40,7 @@ def box_points(centre, half):
 
 
 def stone(pid, centre, diameter=4.0, jewel="j", material=CRYSTAL, **kw):
-    return Part(pid, jewel, "stone", material,
-                Geometry(round_stone_points(centre, diameter), convex=True), **kw)
+    return Part(pid, jewel, "stone", material, Geometry(round_stone_points(centre, diameter), convex=True), **kw)
 
 
 def prism(pid, centre, half, jewel="j", material=CRYSTAL):
@@ -146,8 +145,9 @@ def _brooch_at(jewel, x, y=0.0):
     out = []
     for p in parts:
         pts = p.geometry.points + [x, y, 0]
-        out.append(Part(p.id.replace("brooch", jewel), jewel, p.role, p.material,
-                        Geometry(pts, convex=p.geometry.convex)))
+        out.append(
+            Part(p.id.replace("brooch", jewel), jewel, p.role, p.material, Geometry(pts, convex=p.geometry.convex))
+        )
     return out
 
 
@@ -159,14 +159,15 @@ def test_distant_jewels_are_separate_branches():
 
 
 def test_close_jewels_that_never_overlap_stay_separate():
-    dec = decompose(Scene(_brooch_at("left", -30) + _brooch_at("right", 30),
-                          SceneOptions(jewel_distance_mm=1000)))
+    dec = decompose(Scene(_brooch_at("left", -30) + _brooch_at("right", 30), SceneOptions(jewel_distance_mm=1000)))
     assert dec.branches == {"left": ("left",), "right": ("right",)}
 
 
 def test_jewels_seen_through_each_other_share_a_branch():
-    near = [stone("a/stone", (0, 10, 0), jewel="a"),
-            Part("b/metal", "b", "metal", GOLD, Geometry(box_points((0, 0, 0), (5, 1, 5))))]
+    near = [
+        stone("a/stone", (0, 10, 0), jewel="a"),
+        Part("b/metal", "b", "metal", GOLD, Geometry(box_points((0, 0, 0), (5, 1, 5)))),
+    ]
     dec = decompose(Scene(near))
     assert dec.branches == {"a+b": ("a", "b")}
     assert any(e.rule == "jewels_interact" for e in dec.log)
@@ -182,8 +183,7 @@ def test_stone_inside_a_convex_plate_has_no_video_edge():
 
 def test_big_crystal_or_open_plate_keeps_the_edge():
     assert all(u.video_edge for u in decompose(brooch_scene()).units)
-    assert all(u.video_edge for u in decompose(brooch_scene(crystal_diameter=4,
-                                                             plate_convex=False)).units)
+    assert all(u.video_edge for u in decompose(brooch_scene(crystal_diameter=4, plate_convex=False)).units)
 
 
 # --- input validation -----------------------------------------------------------------------
@@ -195,14 +195,15 @@ def test_invisible_parts_are_left_out_and_logged():
     assert dec.log[0].rule == "invisible" and dec.log[0].subjects == ("brooch/crystal",)
 
 
-@pytest.mark.parametrize("change, field", [
-    (lambda ps: ps + [ps[0]], "parts[2].id"),
-    (lambda ps: [Part("x", "j", "gem", CRYSTAL, ps[0].geometry)], "parts[0].role"),
-    (lambda ps: [Part("x", "j", "stone", Material("gem", ior=7.0), ps[0].geometry)],
-     "parts[0].material.ior"),
-    (lambda ps: [Part("x", "j", "stone", CRYSTAL, Geometry(np.full((3, 3), np.nan)))],
-     "parts[0].geometry.points"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        (lambda ps: ps + [ps[0]], "parts[2].id"),
+        (lambda ps: [Part("x", "j", "gem", CRYSTAL, ps[0].geometry)], "parts[0].role"),
+        (lambda ps: [Part("x", "j", "stone", Material("gem", ior=7.0), ps[0].geometry)], "parts[0].material.ior"),
+        (lambda ps: [Part("x", "j", "stone", CRYSTAL, Geometry(np.full((3, 3), np.nan)))], "parts[0].geometry.points"),
+    ],
+)
 def test_bad_scene_raises_jewel_error(change, field):
     with pytest.raises(JewelError) as info:
         decompose(Scene(change(brooch_scene().parts)))
@@ -234,12 +235,19 @@ def _hull_overlap_2d(p, q):
 
 
 @settings(max_examples=60, deadline=None)
-@given(dx=st.floats(-8, 8), dy=st.floats(-8, 8), dz=st.floats(-3, 3),
-       yaw=st.floats(-45, 45), pitch=st.floats(-10, 10), tilt=st.floats(-0.6, 0.6))
+@given(
+    dx=st.floats(-8, 8),
+    dy=st.floats(-8, 8),
+    dz=st.floats(-3, 3),
+    yaw=st.floats(-45, 45),
+    pitch=st.floats(-10, 10),
+    tilt=st.floats(-0.6, 0.6),
+)
 def test_every_overlap_in_the_range_is_found(dx, dy, dz, yaw, pitch, tilt):
     a = stone("j/a", (0, 0, 0), 3.0)
-    b = Part("j/b", "j", "stone", DIAMOND,
-             Geometry(round_stone_points((dx, dy, dz), 2.5, (tilt, 1.0, 0.0)), convex=True))
+    b = Part(
+        "j/b", "j", "stone", DIAMOND, Geometry(round_stone_points((dx, dy, dz), 2.5, (tilt, 1.0, 0.0)), convex=True)
+    )
     dec = decompose(Scene([a, b]))
     psi, theta = math.radians(yaw), math.radians(pitch)
     d = np.array([math.cos(theta) * math.sin(psi), -math.cos(theta) * math.cos(psi), -math.sin(theta)])
@@ -272,8 +280,7 @@ def test_thousand_stone_pave_does_linear_work():
     full = decompose(scene)
     assert full.stats["candidate_pairs"] > 8 * dec.stats["candidate_pairs"]
     assert not [e for e in full.log if e.rule == "instances_one_cycle"]
-    assert [(u.parts, u.reads, u.shading) for u in dec.units] == \
-        [(u.parts, u.reads, u.shading) for u in full.units]
+    assert [(u.parts, u.reads, u.shading) for u in dec.units] == [(u.parts, u.reads, u.shading) for u in full.units]
 
 
 def test_a_subset_of_directions_finds_a_subset_of_the_relations():
@@ -301,9 +308,17 @@ def test_instances_that_do_not_form_one_cycle_are_searched_fully():
     """Identical stones side by side on a plate, seen only in front of it: no cycle among
     neighbours, so every pair is tested, and the result is the one without the shortcut."""
     plate = Part("j/plate", "j", "metal", GOLD, Geometry(box_points((0, -2, 0), (20, 1, 3))))
-    stones = [Part(f"j/s{k}", "j", "stone", CRYSTAL,
-                   Geometry(round_stone_points((-15 + 6.0 * k, 1.0, 0), 2.0), convex=True),
-                   instance_of="j/s") for k in range(6)]
+    stones = [
+        Part(
+            f"j/s{k}",
+            "j",
+            "stone",
+            CRYSTAL,
+            Geometry(round_stone_points((-15 + 6.0 * k, 1.0, 0), 2.0), convex=True),
+            instance_of="j/s",
+        )
+        for k in range(6)
+    ]
     declared = decompose(Scene([plate, *stones], SceneOptions(view=ViewRange(10.0, 5.0))))
     for s_ in stones:
         s_.instance_of = None
@@ -337,23 +352,31 @@ def test_scene_from_built_jewel_duck_typed():
     from jewel_mirror.domain.decomposition import disc_points, hull_points, scene_from_built
 
     stone_mesh = SimpleNamespace(vertices=round_stone_points((0, 0, 0), 1.3, (0, 0, 1)))
-    plate_mesh = SimpleNamespace(vertices=disc_points((0, 0, 0), 8, 1.5) @ np.array(
-        [[1, 0, 0], [0, 0, 1], [0, -1, 0]], float))  # front towards +z, like the authoring's
+    plate_mesh = SimpleNamespace(
+        vertices=disc_points((0, 0, 0), 8, 1.5) @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], float)
+    )  # front towards +z, like the authoring's
     shift = [np.eye(4) for _ in range(3)]
     for k, m in enumerate(shift):
         m[:3, 3] = [2.0 * (k - 1), 0, 0.8]
 
     def part(pid, role, material, mesh, instances=None):
         mats = np.eye(4)[None] if instances is None else np.array(instances)
-        return SimpleNamespace(id=pid, role=role, material=material, mesh=mesh,
-                               instances=instances, world_matrices=lambda: mats)
+        return SimpleNamespace(
+            id=pid, role=role, material=material, mesh=mesh, instances=instances, world_matrices=lambda: mats
+        )
 
-    built = SimpleNamespace(config=SimpleNamespace(name="pin"), parts=[
-        part("base", "metal", "gold", plate_mesh), part("row.stones", "stone", "diamond", stone_mesh, shift)])
+    built = SimpleNamespace(
+        config=SimpleNamespace(name="pin"),
+        parts=[part("base", "metal", "gold", plate_mesh), part("row.stones", "stone", "diamond", stone_mesh, shift)],
+    )
     rx = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]], float)  # +z -> +y
     scene = scene_from_built(built, lambda bp: GOLD if bp.material == "gold" else DIAMOND, to_mirror=rx)
-    assert [p.id for p in scene.parts] == ["pin/base", "pin/row.stones#0000", "pin/row.stones#0001",
-                                          "pin/row.stones#0002"]
+    assert [p.id for p in scene.parts] == [
+        "pin/base",
+        "pin/row.stones#0000",
+        "pin/row.stones#0001",
+        "pin/row.stones#0002",
+    ]
     stone_y = scene.parts[1].geometry.bounds[:, 1]
     assert stone_y.min() > -0.6  # now in front of the plate along +y, facing the camera
     dec = decompose(scene)
@@ -370,8 +393,11 @@ def test_instances_are_projected_once_per_rotation_with_the_same_extents():
 
     from jewel_mirror.domain.decomposition import from_built, geometry
 
-    stone = SimpleNamespace(vertices=from_built.hull_points(np.concatenate(
-        [round_stone_points((0, 0, 0), 1.3, (0, 0, 1), 24), [[0.1, 0.2, -0.5]]])))
+    stone = SimpleNamespace(
+        vertices=from_built.hull_points(
+            np.concatenate([round_stone_points((0, 0, 0), 1.3, (0, 0, 1), 24), [[0.1, 0.2, -0.5]]])
+        )
+    )
     rng = np.random.default_rng(3)
 
     def turned(angle, scale=1.0):
@@ -387,9 +413,19 @@ def test_instances_are_projected_once_per_rotation_with_the_same_extents():
         rows.append(m)
     rows = [rows[i] for i in rng.permutation(len(rows))]
     for instances, framed in ((rows, True), ([turned(0.1 * k) for k in range(6)], False)):
-        built = SimpleNamespace(config=SimpleNamespace(name="j"), parts=[SimpleNamespace(
-            id="s", role="stone", material="diamond", mesh=stone, instances=instances,
-            world_matrices=lambda instances=instances: np.array(instances))])
+        built = SimpleNamespace(
+            config=SimpleNamespace(name="j"),
+            parts=[
+                SimpleNamespace(
+                    id="s",
+                    role="stone",
+                    material="diamond",
+                    mesh=stone,
+                    instances=instances,
+                    world_matrices=lambda instances=instances: np.array(instances),
+                )
+            ],
+        )
         scene = from_built.scene_from_built(built, lambda bp: DIAMOND)
         parts = sorted(scene.parts, key=lambda p: p.id)
         assert all(p.geometry.frame is not None for p in parts)

@@ -15,8 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("schema, spec", [("passgraph.schema.json", "passgraph.md"),
-                                          ("anchors.schema.json", "anchors.md")])
+@pytest.mark.parametrize(
+    "schema, spec", [("passgraph.schema.json", "passgraph.md"), ("anchors.schema.json", "anchors.md")]
+)
 def test_every_key_of_the_schema_is_specified(schema, spec):
     s = json.loads((ROOT / "schemas" / schema).read_text())
     doc = (ROOT / "docs" / spec).read_text()
@@ -44,7 +45,7 @@ def test_every_pass_kind_resource_kind_and_shader_is_specified():
         assert f"`{word}`" in doc, word
     # the runtime's own list of shaders (runtime/src/formats.js) is the specification's
     js = (ROOT / "runtime" / "src" / "formats.js").read_text()
-    shaders = set(re.findall(r"'(jm_[a-z_]+)'", js[js.index("PASS_SHADERS"):js.index("RESERVED_KINDS")]))
+    shaders = set(re.findall(r"'(jm_[a-z_]+)'", js[js.index("PASS_SHADERS") : js.index("RESERVED_KINDS")]))
     assert shaders and all(f"`{sh}`" in doc for sh in shaders), sorted(shaders)
     # and the Python writer's version is the one the specification describes
     from jewel_mirror.domain.passgraph import VERSION
@@ -105,8 +106,9 @@ def test_the_capture_page_names_every_key_a_capture_has(tmp_path):
     read = {a or b for a, b in read}
     assert {"views", "background", "intrinsics", "tilted"} <= read
     v, f = synthetic.gem_mesh()
-    folder = synthetic.write_capture(tmp_path / "cap", v, f, [-20.0, 0.0, 20.0], size=32, heldout=[10.0],
-                                     tilted=[(0.0, 45.0)])
+    folder = synthetic.write_capture(
+        tmp_path / "cap", v, f, [-20.0, 0.0, 20.0], size=32, heldout=[10.0], tilted=[(0.0, 45.0)]
+    )
     synthetic.board_images(np.array([[40.0, 0, 16], [0, 40.0, 16], [0, 0, 1]]), 32, folder)
     manifest = json.loads((folder / capture.MANIFEST).read_text())
     assert capture.load(folder).angles.tolist() == [-20.0, 0.0, 20.0]
@@ -133,7 +135,7 @@ def test_the_brooch_example_is_what_the_writer_writes():
     from jewel_mirror.domain.passgraph import build_passgraph, to_json
 
     doc = (ROOT / "docs" / "passgraph.md").read_text()
-    table = doc[doc.index("<!-- brooch:start -->"):doc.index("<!-- brooch:end -->")]
+    table = doc[doc.index("<!-- brooch:start -->") : doc.index("<!-- brooch:end -->")]
     graph = json.loads(to_json(build_passgraph(brooch_scene())))
     rows = []
     for p in graph["passes"]:
@@ -147,9 +149,12 @@ def test_every_input_role_the_writer_uses_is_specified():
     from jewel_mirror.domain.passgraph import build_passgraph
 
     doc = (ROOT / "docs" / "passgraph.md").read_text()
-    roles = {i.role.split(":")[0] + (":FACE" if ":" in i.role else "")
-             for scene in (brooch_scene(), pave_band_scene(30)) for p in build_passgraph(scene).passes
-             for i in p.inputs}
+    roles = {
+        i.role.split(":")[0] + (":FACE" if ":" in i.role else "")
+        for scene in (brooch_scene(), pave_band_scene(30))
+        for p in build_passgraph(scene).passes
+        for i in p.inputs
+    }
     source = (ROOT / "domain" / "passgraph.py").read_text() + (ROOT / "turntable" / "export.py").read_text()
     roles |= set(re.findall(r'PassInput\([^()]*(?:\([^()]*\))?[^()]*, "(\w+)"', source))
     assert {"environment", "background", "coverage", "views"} <= roles

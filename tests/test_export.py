@@ -21,12 +21,14 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 
 NODE = shutil.which("node")
-HAVE_NPM_TOOLS = NODE is not None and (ROOT / "node_modules" / "gltf-validator").is_dir() \
+HAVE_NPM_TOOLS = (
+    NODE is not None
+    and (ROOT / "node_modules" / "gltf-validator").is_dir()
     and (ROOT / "node_modules" / "three").is_dir()
+)
 needs_node = pytest.mark.skipif(not HAVE_NPM_TOOLS, reason="node + npm tools (tools/setup.sh)")
 
-VARIANTS = {"rose": {"metal": "gold_18k_rose"}, "white": {"metal": "gold_18k_white"},
-            "sapphire": {"stone": "sapphire"}}
+VARIANTS = {"rose": {"metal": "gold_18k_rose"}, "white": {"metal": "gold_18k_white"}, "sapphire": {"stone": "sapphire"}}
 JUSTIFIED_WARNINGS: dict[str, str] = {}
 """Validator message codes accepted as warnings, with the reason. Empty: every example validates
 with zero errors, zero warnings (and zero infos and hints)."""
@@ -176,12 +178,18 @@ def test_stone_materials_carry_transmission_ior_volume_specular_dispersion(expor
     assert ext["KHR_materials_specular"] == {"specularFactor": 1, "specularColorFactor": [1, 1, 1]}
     assert ext["KHR_materials_dispersion"]["dispersion"] == pytest.approx(20 / stone.abbe, rel=1e-5)
     assert topaz["extras"]["jewel_mirror"]["passes"] == ["colour:crystal_brooch/crystal"]
-    for extension in ("KHR_materials_transmission", "KHR_materials_ior", "KHR_materials_volume",
-                      "KHR_materials_specular", "KHR_materials_dispersion"):
+    for extension in (
+        "KHR_materials_transmission",
+        "KHR_materials_ior",
+        "KHR_materials_volume",
+        "KHR_materials_specular",
+        "KHR_materials_dispersion",
+    ):
         assert extension in doc["extensionsUsed"]
     silver = mats["JM Metal silver_925"]
     assert silver["pbrMetallicRoughness"]["baseColorFactor"][:3] == pytest.approx(
-        catalogue.metal("silver_925").base_colour, abs=1e-6)
+        catalogue.metal("silver_925").base_colour, abs=1e-6
+    )
     assert "extensions" not in silver or "KHR_materials_transmission" not in silver["extensions"]
 
 
@@ -193,13 +201,23 @@ def test_variants_go_out_as_KHR_materials_variants(exported):
     mats = [m["name"] for m in doc["materials"]]
     by_mesh = {m["name"]: m["primitives"][0] for m in doc["meshes"]}
     plate = by_mesh["crystal_brooch:plate"]
-    mapping = {names[v]: mats[m["material"]] for m in plate["extensions"]["KHR_materials_variants"]
-               ["mappings"] for v in m["variants"]}
-    assert mapping == {"default": "JM Metal silver_925", "rose": "JM Metal gold_18k_rose",
-                       "white": "JM Metal gold_18k_white", "sapphire": "JM Metal silver_925"}
+    mapping = {
+        names[v]: mats[m["material"]]
+        for m in plate["extensions"]["KHR_materials_variants"]["mappings"]
+        for v in m["variants"]
+    }
+    assert mapping == {
+        "default": "JM Metal silver_925",
+        "rose": "JM Metal gold_18k_rose",
+        "white": "JM Metal gold_18k_white",
+        "sapphire": "JM Metal silver_925",
+    }
     crystal = by_mesh["crystal_brooch:crystal"]
-    mapping = {names[v]: mats[m["material"]] for m in crystal["extensions"]["KHR_materials_variants"]
-               ["mappings"] for v in m["variants"]}
+    mapping = {
+        names[v]: mats[m["material"]]
+        for m in crystal["extensions"]["KHR_materials_variants"]["mappings"]
+        for v in m["variants"]
+    }
     assert mapping["sapphire"] == "JM Gem sapphire" and mapping["rose"] == "JM Gem topaz"
 
 
@@ -219,16 +237,22 @@ def test_bad_variants_are_reported_with_their_field():
 def test_export_leaves_the_scene_as_it_was(exported, bpy_session):
     bpy = bpy_session
     assert not [m.name for m in bpy.data.materials if m.name.endswith("(glTF)")]
-    assert all(len(me.gltf2_variant_mesh_data) == 0 for me in bpy.data.meshes
-               if hasattr(me, "gltf2_variant_mesh_data"))
+    assert all(len(me.gltf2_variant_mesh_data) == 0 for me in bpy.data.meshes if hasattr(me, "gltf2_variant_mesh_data"))
     assert "jewel_mirror" not in bpy.context.preferences.addons
 
 
 def _node_trees(bpy):
-    return {m.name: (sorted((n.name, n.bl_idname) for n in m.node_tree.nodes),
-                     sorted((lk.from_node.name, lk.from_socket.identifier, lk.to_node.name,
-                             lk.to_socket.identifier) for lk in m.node_tree.links))
-            for m in bpy.data.materials if m.use_nodes and m.node_tree is not None}
+    return {
+        m.name: (
+            sorted((n.name, n.bl_idname) for n in m.node_tree.nodes),
+            sorted(
+                (lk.from_node.name, lk.from_socket.identifier, lk.to_node.name, lk.to_socket.identifier)
+                for lk in m.node_tree.links
+            ),
+        )
+        for m in bpy.data.materials
+        if m.use_nodes and m.node_tree is not None
+    }
 
 
 def test_export_leaves_every_material_node_tree_as_it_was(bpy_empty, tmp_path):
@@ -255,14 +279,19 @@ def test_export_leaves_every_material_node_tree_as_it_was(bpy_empty, tmp_path):
 def test_khronos_validator_zero_errors_zero_warnings(exported):
     out, results = exported
     files = [str(out / f"{name}.glb") for name in sorted(results)]
-    proc = subprocess.run([NODE, str(ROOT / "tests/js/validate.mjs"), *files], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120, check=True)
+    proc = subprocess.run(
+        [NODE, str(ROOT / "tests/js/validate.mjs"), *files],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     reports = json.loads(proc.stdout)
     for file, report in reports.items():
         issues = report["issues"]
         assert issues["numErrors"] == 0, (file, issues["messages"])
-        unjustified = [m for m in issues["messages"] if m["severity"] == 1
-                       and m["code"] not in JUSTIFIED_WARNINGS]
+        unjustified = [m for m in issues["messages"] if m["severity"] == 1 and m["code"] not in JUSTIFIED_WARNINGS]
         assert not unjustified, (file, unjustified)
         assert issues["numInfos"] == 0 and issues["numHints"] == 0, (file, issues["messages"])
         used = report["info"].get("extensionsUsed", [])
@@ -275,8 +304,14 @@ def test_three_js_sees_transmission_ior_volume_dispersion(exported):
 
     out, _ = exported
     files = [str(out / "crystal_brooch.glb"), str(out / "pave_band.glb")]
-    proc = subprocess.run([NODE, str(ROOT / "tests/js/three_load.mjs"), *files], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120, check=True)
+    proc = subprocess.run(
+        [NODE, str(ROOT / "tests/js/three_load.mjs"), *files],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     seen = json.loads(proc.stdout)
     for file, key in ((files[0], "topaz"), (files[1], "diamond")):
         stone = catalogue.stone(key)
@@ -289,7 +324,8 @@ def test_three_js_sees_transmission_ior_volume_dispersion(exported):
         assert m["specularIntensity"] == 1
     topaz = seen[files[0]]["materials"]["JM Gem topaz"]
     assert topaz["attenuationDistance"] == pytest.approx(
-        1 / (catalogue.stone("topaz").absorption.density_per_mm * 1000), rel=1e-5)
+        1 / (catalogue.stone("topaz").absorption.density_per_mm * 1000), rel=1e-5
+    )
     assert sorted(seen[files[0]]["variants"]) == ["default", "rose", "sapphire", "white"]
     graph = json.loads((out / "pave_band.passgraph.json").read_text())
     assert {n["id"] for n in graph["nodes"]} <= set(seen[files[1]]["nodes"])
@@ -318,8 +354,7 @@ def test_blender_reimport_gives_back_parts_names_and_materials(exported, bpy_emp
                 assert bsdf.inputs["Transmission Weight"].default_value == pytest.approx(1.0)
             else:
                 metal = catalogue.metal(mat.name.removeprefix("JM Metal "))
-                assert tuple(bsdf.inputs["Base Color"].default_value)[:3] == pytest.approx(
-                    metal.base_colour, abs=1e-4)
+                assert tuple(bsdf.inputs["Base Color"].default_value)[:3] == pytest.approx(metal.base_colour, abs=1e-4)
                 assert bsdf.inputs["Metallic"].default_value == pytest.approx(1.0)
 
 
@@ -335,8 +370,9 @@ def test_pass_graph_json_is_byte_identical_across_two_exports(exported, bpy_empt
     out, _ = exported
     root = scene.create_jewel(config.load(EXAMPLES / "crystal_brooch.json"))
     result = gltf.export_jewel(root, tmp_path, variants=VARIANTS, xml=True)
-    assert (tmp_path / "crystal_brooch.passgraph.json").read_bytes() == \
-        (out / "crystal_brooch.passgraph.json").read_bytes()
+    assert (tmp_path / "crystal_brooch.passgraph.json").read_bytes() == (
+        out / "crystal_brooch.passgraph.json"
+    ).read_bytes()
     # asked for, the XML is written beside it: the same graph, as the writer gives it
     assert tmp_path / "crystal_brooch.passgraph.xml" in result.paths
     text = (tmp_path / "crystal_brooch.passgraph.xml").read_text(encoding="utf-8")
@@ -352,13 +388,24 @@ def test_crystal_brooch_gives_the_papers_eight_steps(exported):
     graph = from_json((out / "crystal_brooch.passgraph.json").read_text())
     plate, crystal = "crystal_brooch/plate", "crystal_brooch/crystal"
     assert [p.id for p in graph.passes] == [
-        "environment", f"colour:{plate}", f"mask:{plate}", f"colour:{crystal}",
-        f"mask:{crystal}", f"blur:{plate}", f"blur:{crystal}", "composite"]
+        "environment",
+        f"colour:{plate}",
+        f"mask:{plate}",
+        f"colour:{crystal}",
+        f"mask:{crystal}",
+        f"blur:{plate}",
+        f"blur:{crystal}",
+        "composite",
+    ]
     assert graph.predecessors(f"colour:{crystal}") == ["environment", f"colour:{plate}"]
     assert graph.predecessors(f"blur:{plate}") == [f"mask:{plate}"]
     assert graph.predecessors(f"blur:{crystal}") == [f"mask:{crystal}"]
     assert set(graph.predecessors("composite")) == {
-        f"colour:{plate}", f"colour:{crystal}", f"blur:{plate}", f"blur:{crystal}"}
+        f"colour:{plate}",
+        f"colour:{crystal}",
+        f"blur:{plate}",
+        f"blur:{crystal}",
+    }
     assert graph.pass_by_id("composite").output == "screen"
 
 
@@ -383,12 +430,16 @@ def test_metal_only_signet_ring_has_no_refraction_and_no_unused_resources(bpy_em
     result = gltf.export_jewel(root, tmp_path / "out")
     graph = json.loads((tmp_path / "out" / "signet_ring.passgraph.json").read_text())
     assert {n["shading"] for n in graph["nodes"]} == {"reflective"}
-    assert not [p for p in graph["passes"] if "refractive" in p["shader"]
-                or any(i["role"] == "background" for i in p["inputs"])]
+    assert not [
+        p for p in graph["passes"] if "refractive" in p["shader"] or any(i["role"] == "background" for i in p["inputs"])
+    ]
     cube = next(r for r in graph["resources"] if r["id"] == "env.cube")
     assert "y-" not in cube["faces"]
-    used = {i["resource"] for p in graph["passes"] for i in p["inputs"]} | \
-        {p["output"] for p in graph["passes"]} | {p["depth"] for p in graph["passes"] if p["depth"]}
+    used = (
+        {i["resource"] for p in graph["passes"] for i in p["inputs"]}
+        | {p["output"] for p in graph["passes"]}
+        | {p["depth"] for p in graph["passes"] if p["depth"]}
+    )
     assert {r["id"] for r in graph["resources"]} <= used
     assert any(line.startswith("no_transmission") for line in result.log)
     doc = glb_json(tmp_path / "out" / "signet_ring.glb")
@@ -417,9 +468,14 @@ def test_failed_export_leaves_earlier_output_untouched(exported, bpy_empty, tmp_
 
 
 def _cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *map(str, args)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", "export", *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def test_cli_bad_config_exit_2_and_no_output(tmp_path):
@@ -437,8 +493,9 @@ def test_cli_batch_with_one_bad_jewel_still_writes_the_good_ones(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "jewel_mirror.jewel", "version": 1, "name": "bad"}')
     out = tmp_path / "out"
-    proc = _cli(EXAMPLES / "crystal_brooch.json", bad, EXAMPLES / "solitaire_ring.json",
-                "--out", out, "--workers", "2", "--xml")  # --xml: through the workers too
+    proc = _cli(
+        EXAMPLES / "crystal_brooch.json", bad, EXAMPLES / "solitaire_ring.json", "--out", out, "--workers", "2", "--xml"
+    )  # --xml: through the workers too
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
     assert any("ok crystal_brooch" in line for line in lines)
@@ -449,8 +506,7 @@ def test_cli_batch_with_one_bad_jewel_still_writes_the_good_ones(tmp_path):
         for suffix in (".glb", ".passgraph.json", ".passgraph.xml", ".report.json"):
             assert (out / f"{name}{suffix}").is_file()
     assert not list(out.glob("bad*"))
-    assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == \
-        ["crystal_brooch", "solitaire_ring"]
+    assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == ["crystal_brooch", "solitaire_ring"]
 
 
 def test_cli_gltf_format_writes_gltf_and_bin(tmp_path):
@@ -523,11 +579,14 @@ def test_own_objects_export_classified_from_their_materials(bpy_empty, tmp_path)
     assert names == ["own_model.glb", "own_model.passgraph.json", "own_model.report.json"]
     graph = json.loads((tmp_path / "own_model.passgraph.json").read_text())
     shading = {n["id"]: n["shading"] for n in graph["nodes"]}
-    assert shading == {"MyRing/band": "reflective", "MyRing/stone": "refractive",
-                       "MyRing/bead": "opaque", "Studs/stud_left": "refractive",
-                       "Studs/stud_right": "refractive"}
-    assert {b["id"]: b["jewels"] for b in graph["branches"]} == {"MyRing": ["MyRing"],
-                                                                  "Studs": ["Studs"]}
+    assert shading == {
+        "MyRing/band": "reflective",
+        "MyRing/stone": "refractive",
+        "MyRing/bead": "opaque",
+        "Studs/stud_left": "refractive",
+        "Studs/stud_right": "refractive",
+    }
+    assert {b["id"]: b["jewels"] for b in graph["branches"]} == {"MyRing": ["MyRing"], "Studs": ["Studs"]}
     doc = glb_json(tmp_path / "own_model.glb")
     by_name = {n["name"]: n for n in doc["nodes"]}
     for nid in shading:
@@ -544,15 +603,19 @@ def test_own_objects_export_classified_from_their_materials(bpy_empty, tmp_path)
     report = json.loads((tmp_path / "own_model.report.json").read_text())
     assert {p["id"]: p["role"] for p in report["parts"]}["MyRing/stone"] == "stone"
     if HAVE_NPM_TOOLS:
-        proc = subprocess.run([NODE, str(ROOT / "tests/js/validate.mjs"),
-                               str(tmp_path / "own_model.glb")], cwd=ROOT,
-                              capture_output=True, text=True, timeout=120, check=True)
+        proc = subprocess.run(
+            [NODE, str(ROOT / "tests/js/validate.mjs"), str(tmp_path / "own_model.glb")],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=True,
+        )
         for file, rep in json.loads(proc.stdout).items():
             issues = rep["issues"]
             assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, (file, issues["messages"])
     # the scene is left as it was: no material or object added or renamed
-    assert sorted(o.name for o in bpy.data.objects) == [
-        "MyRing", "band", "bead", "stone", "stud_left", "stud_right"]
+    assert sorted(o.name for o in bpy.data.objects) == ["MyRing", "band", "bead", "stone", "stud_left", "stud_right"]
 
 
 def test_own_objects_bad_input_names_the_field(bpy_empty, tmp_path):
@@ -584,8 +647,12 @@ def test_export_operator_uses_the_selection_without_an_active_jewel(bpy_empty, t
     assert result == {"FINISHED"}
     graph = json.loads((tmp_path / "my_ring.passgraph.json").read_text())
     assert sorted(n["id"] for n in graph["nodes"]) == ["MyRing/band", "MyRing/bead", "MyRing/stone"]
-    assert {n["name"] for n in glb_json(tmp_path / "my_ring.glb")["nodes"]} >= \
-        {"MyRing", "MyRing/band", "MyRing/bead", "MyRing/stone"}
+    assert {n["name"] for n in glb_json(tmp_path / "my_ring.glb")["nodes"]} >= {
+        "MyRing",
+        "MyRing/band",
+        "MyRing/bead",
+        "MyRing/stone",
+    }
 
 
 def test_cli_blend_of_own_objects_whole_file_and_one_collection(bpy_empty, tmp_path):

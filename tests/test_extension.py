@@ -53,8 +53,14 @@ def test_zip_installs_registers_draws_and_unregisters(tmp_path):
     # the runtime mirror's page and the three.js it imports travel with the extension
     assert {"runtime/index.html", "runtime/vendor/three/three.module.js", "mirror/server.py"} <= set(names)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "extension_check.py"), str(zips[0])],
-                          env=env, capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "extension_check.py"), str(zips[0])],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=tmp_path,
+    )
     print(proc.stdout[-4000:], proc.stderr[-4000:])
     assert proc.returncode == 0
     assert "extension check: ok" in proc.stdout

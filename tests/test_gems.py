@@ -57,11 +57,24 @@ def stones(tmp_path_factory):
         if proportions:
             part["proportions"] = proportions
         f = d / f"{name}.json"
-        f.write_text(json.dumps({"format": "jewel_mirror.jewel", "version": 1, "name": name,
-                                 "metal": "gold_18k_yellow", "parts": [part]}))
+        f.write_text(
+            json.dumps(
+                {
+                    "format": "jewel_mirror.jewel",
+                    "version": 1,
+                    "name": name,
+                    "metal": "gold_18k_yellow",
+                    "parts": [part],
+                }
+            )
+        )
         files.append(str(f))
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *files, "--out", str(d / "out"),
-                        "--workers", "1"], capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", "export", *files, "--out", str(d / "out"), "--workers", "1"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return {name: d / "out" / f"{name}.glb" for name in STONES}
 
@@ -82,8 +95,15 @@ def _gem_extras(doc) -> dict:
 def studio(glb, environment, view, size=(64, 64), supersample=1, lod=True, **kw):
     """(rgb, log) of a studio render, non-finite pixels shown magenta; no console error;
     ``lod=False``: every stone at the full bounce limit, with dispersion."""
-    rgb, _stats, log, errors = studio_picture(glb, {"environment": environment, "view": view}, size, supersample,
-                                              msaa=0, page_options={"flagNonFinite": True, "gemLod": lod}, **kw)
+    rgb, _stats, log, errors = studio_picture(
+        glb,
+        {"environment": environment, "view": view},
+        size,
+        supersample,
+        msaa=0,
+        page_options={"flagNonFinite": True, "gemLod": lod},
+        **kw,
+    )
     assert not errors, errors
     return rgb, log
 
@@ -104,7 +124,7 @@ def test_each_stone_mesh_carries_its_facet_planes(stones):
     data = stones["round"].read_bytes()
     doc = read_json(stones["round"])
     length = struct.unpack("<I", data[12:16])[0]
-    binary = data[20 + length + 8:]
+    binary = data[20 + length + 8 :]
     (mesh,) = (m for m in doc["meshes"] if "planes" in m.get("extras", {}).get("jewel_mirror", {}))
     planes = np.array(mesh["extras"]["jewel_mirror"]["planes"])
     from jewel_mirror.domain.cuts import build_stone
@@ -114,7 +134,7 @@ def test_each_stone_mesh_carries_its_facet_planes(stones):
     acc = doc["accessors"][mesh["primitives"][0]["attributes"]["POSITION"]]
     view = doc["bufferViews"][acc["bufferView"]]
     start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    pts = np.frombuffer(binary[start:start + 12 * acc["count"]], np.float32).reshape(-1, 3)
+    pts = np.frombuffer(binary[start : start + 12 * acc["count"]], np.float32).reshape(-1, 3)
     size = np.ptp(pts, axis=0).max()
     assert 0.0064 < size < 0.0066  # metres: 6.5 mm across
     assert (pts @ planes[:, :3].T - planes[:, 3]).max() < 1e-6 * 1000 * size
@@ -130,27 +150,29 @@ def test_each_stone_mesh_carries_its_facet_planes(stones):
 # White furnace: a clear stone in a uniform environment is invisible
 # ---------------------------------------------------------------------------------------------
 FURNACE = [  # (stone, view, options)
-    ("round", {"yaw": 0, "pitch": 90}, {}),                        # face up: the centre ray meets the culet
+    ("round", {"yaw": 0, "pitch": 90}, {}),  # face up: the centre ray meets the culet
     ("round", {"yaw": 0, "pitch": 90}, {"dispersion": False}),
     ("round", {"yaw": 22.5, "pitch": 30}, {}),
-    ("round", {"yaw": 0, "pitch": 0.5}, {}),                         # grazing the girdle
-    ("round", {"yaw": 0, "pitch": -90}, {}),                        # from below: the pavilion
+    ("round", {"yaw": 0, "pitch": 0.5}, {}),  # grazing the girdle
+    ("round", {"yaw": 0, "pitch": -90}, {}),  # from below: the pavilion
     ("round", {"yaw": 0, "pitch": 90}, {"bounces": 0}),
-    ("round", {"yaw": 0, "pitch": 60}, {"bounces": 1}),            # light trapped past the limit
+    ("round", {"yaw": 0, "pitch": 60}, {"bounces": 1}),  # light trapped past the limit
     ("round", {"yaw": 0, "pitch": 60}, {"bounces": 2}),
     ("girdle0", {"yaw": 0, "pitch": 10}, {}),
     ("melee", {"yaw": 0, "pitch": 70}, {}),
-    ("melee", {"yaw": 0, "pitch": 70, "distanceMm": 8}, {}),     # 8 px across: no bounce traced
+    ("melee", {"yaw": 0, "pitch": 70, "distanceMm": 8}, {}),  # 8 px across: no bounce traced
     ("big", {"yaw": 10, "pitch": 45}, {}),
-    ("princess", {"yaw": 0, "pitch": 90}, {}),                     # the centre ray meets the apex
-    ("princess", {"yaw": 45, "pitch": 45}, {}),                    # along an edge
+    ("princess", {"yaw": 0, "pitch": 90}, {}),  # the centre ray meets the apex
+    ("princess", {"yaw": 45, "pitch": 45}, {}),  # along an edge
     ("emerald_cut", {"yaw": 0, "pitch": 90}, {}),
 ]
 
 
-@pytest.mark.parametrize("name,view,options", FURNACE,
-                         ids=[f"{n}-{v['yaw']}-{v['pitch']}-{'-'.join(f'{k}{x}' for k, x in o.items())}"
-                              for n, v, o in FURNACE])
+@pytest.mark.parametrize(
+    "name,view,options",
+    FURNACE,
+    ids=[f"{n}-{v['yaw']}-{v['pitch']}-{'-'.join(f'{k}{x}' for k, x in o.items())}" for n, v, o in FURNACE],
+)
 def test_white_furnace(stones, name, view, options):
     """A non-absorbing stone in a uniform environment of 0.5 shows 0.5 within 2 % at every
     pixel (odd size: the centre pixel's ray meets vertices and edges exactly), no NaN, no black."""
@@ -164,9 +186,11 @@ def test_white_furnace(stones, name, view, options):
 def test_furnace_at_ior_2_65_and_a_coloured_environment(stones, tmp_path):
     """Moissanite's IOR (and its spread) without its absorption: still the environment's
     colour, per channel."""
+
     def moissanite(doc):
         optics = _gem_extras(doc)
         optics.update(ior=2.65, iors=[2.62, 2.65, 2.71])
+
     glb = _copy_with(stones["round"], tmp_path / "m", moissanite)
     env = [0.2, 0.45, 0.8]
     rgb, log = studio(glb, env, {"yaw": 15, "pitch": 50}, size=(65, 65))
@@ -250,7 +274,7 @@ def _export(bpy, objects, folder, name):
 
 def _fresnel(cos_i, eta):
     """Unpolarised dielectric reflectance, eta = n_t / n_i (1.0 beyond the critical angle)."""
-    sin_t2 = (1 - cos_i ** 2) / eta ** 2
+    sin_t2 = (1 - cos_i**2) / eta**2
     if sin_t2 >= 1:
         return 1.0
     cos_t = math.sqrt(1 - sin_t2)
@@ -274,21 +298,35 @@ def test_an_absorbing_slab_darkens_as_beer_lambert_says(bpy_empty, tmp_path, for
     root = bpy.data.objects.new("Slabs", None)
     bpy.context.scene.collection.objects.link(root)
     glass = _glass(bpy, "Slab Glass", 1.5)
-    slabs = [_solid(bpy, f"slab{k}", *_box(-3e-3 + 8e-3 * (k - 1), 3e-3 + 8e-3 * (k - 1), -3e-3, 3e-3, -t * 1e-3, 0),
-                    glass, root) for k, t in enumerate(THICK_MM)]
+    slabs = [
+        _solid(
+            bpy,
+            f"slab{k}",
+            *_box(-3e-3 + 8e-3 * (k - 1), 3e-3 + 8e-3 * (k - 1), -3e-3, 3e-3, -t * 1e-3, 0),
+            glass,
+            root,
+        )
+        for k, t in enumerate(THICK_MM)
+    ]
     glb = _export(bpy, [root, *slabs], tmp_path, "slabs")
 
     def absorbing(doc):
         (mat,) = doc["materials"]
         if form == "extras":
-            mat.setdefault("extras", {})["jewel_mirror"] = {"kind": "gem", "ior": 1.5,
-                                                            "absorption_per_mm": list(SIGMA_PER_MM)}
+            mat.setdefault("extras", {})["jewel_mirror"] = {
+                "kind": "gem",
+                "ior": 1.5,
+                "absorption_per_mm": list(SIGMA_PER_MM),
+            }
         else:
             dist = 1e-3  # transmittance attenuationColor ^ (distance / attenuationDistance)
             mat.setdefault("extensions", {})["KHR_materials_volume"] = {
-                "thicknessFactor": 1e-3, "attenuationDistance": dist,
-                "attenuationColor": [math.exp(-s) for s in SIGMA_PER_MM]}
+                "thicknessFactor": 1e-3,
+                "attenuationDistance": dist,
+                "attenuationColor": [math.exp(-s) for s in SIGMA_PER_MM],
+            }
             doc.setdefault("extensionsUsed", []).append("KHR_materials_volume")
+
     glb = edited(glb, glb, absorbing)
     W = H = 121
     view = {"yaw": 0, "pitch": 90, "fov": 10}
@@ -302,7 +340,11 @@ def test_an_absorbing_slab_darkens_as_beer_lambert_says(bpy_empty, tmp_path, for
         pc = cam["cam_to_world"].T @ (centre - cam["position"])
         u = cam["K"][0, 2] + cam["K"][0, 0] * pc[0] / -pc[2]
         v = cam["K"][1, 2] - cam["K"][1, 1] * pc[1] / -pc[2]
-        seen = lin[int(round(v)) - 2:int(round(v)) + 3, int(round(u)) - 2:int(round(u)) + 3].reshape(-1, 3).mean(axis=0)
+        seen = (
+            lin[int(round(v)) - 2 : int(round(v)) + 3, int(round(u)) - 2 : int(round(u)) + 3]
+            .reshape(-1, 3)
+            .mean(axis=0)
+        )
         T = np.exp(-np.array(SIGMA_PER_MM) * t)
         expected = R + (1 - R) ** 2 * T / (1 - R * T)
         np.testing.assert_allclose(seen, expected, atol=0.01, err_msg=f"{t} mm slab")
@@ -316,7 +358,7 @@ def _banded_environment(path):
     img = np.zeros((h, w, 3), np.uint8)
     img[elevation > 20] = (0, 255, 0)
     img[np.abs(elevation) <= 20] = (0, 0, 255)  # BGR: red
-    img[elevation < -20] = (255, 0, 0)          # blue
+    img[elevation < -20] = (255, 0, 0)  # blue
     cv2.imwrite(str(path), img)
     return path
 
@@ -334,11 +376,16 @@ def test_total_internal_reflection_from_the_critical_ior_on(bpy_empty, tmp_path,
     f = [(0, 1, 4, 3), (0, 3, 5, 2), (1, 2, 5, 4), (0, 2, 1), (3, 4, 5)]
     prism = _solid(bpy, "prism", v, f, _glass(bpy, "Prism Glass", ior), root)
     glb = _export(bpy, [root, prism], tmp_path, "prism")
-    rgb, log = studio(glb, str(_banded_environment(tmp_path / "bands.png")), {"yaw": 0, "pitch": 90, "fov": 5},
-                      size=(33, 33), lod=False)  # the light's whole way, however small the prism
+    rgb, log = studio(
+        glb,
+        str(_banded_environment(tmp_path / "bands.png")),
+        {"yaw": 0, "pitch": 90, "fov": 5},
+        size=(33, 33),
+        lod=False,
+    )  # the light's whole way, however small the prism
     assert any("traced in 5 facet planes" in line for line in log), log
     centre = linear(rgb)[16, 16]
-    top = _fresnel(1.0, ior)                      # entering the top leg face-on
+    top = _fresnel(1.0, ior)  # entering the top leg face-on
     hyp = _fresnel(math.cos(math.pi / 4), 1 / ior)
     assert centre[2] == pytest.approx((1 - top) * (1 - hyp), abs=0.02), (ior, centre)
     if ior > math.sqrt(2):
@@ -416,11 +463,15 @@ def _no_ior(doc):
     del _gem_extras(doc)["ior"]
 
 
-@pytest.mark.parametrize("edit,field,expected", [
-    (_shift, "extras.jewel_mirror.planes", "a plane for each facet"),
-    (_open, "extras.jewel_mirror.planes", "bound a volume"),
-    (_no_ior, "extras.jewel_mirror.ior", "n_D"),
-], ids=["plane-off-its-facet", "planes-bound-nothing", "no-ior"])
+@pytest.mark.parametrize(
+    "edit,field,expected",
+    [
+        (_shift, "extras.jewel_mirror.planes", "a plane for each facet"),
+        (_open, "extras.jewel_mirror.planes", "bound a volume"),
+        (_no_ior, "extras.jewel_mirror.ior", "n_D"),
+    ],
+    ids=["plane-off-its-facet", "planes-bound-nothing", "no-ior"],
+)
 def test_bad_optics_are_named_and_nothing_is_written(stones, tmp_path, capsys, edit, field, expected):
     from jewel_mirror.cli import main
 
@@ -464,16 +515,20 @@ def test_page_error_for_an_unreadable_environment(stones, tmp_path):
     assert "env.png" in str(e.value)
 
 
-@pytest.mark.parametrize("args,field", [
-    (["--environment", "0.5,0.5"], "--environment"),
-    (["--environment", "0.5,-1,0.5"], "--environment"),
-    (["--environment", "missing.hdr"], "--environment"),
-    (["--environment", "1,1,1", "--view", "10"], "--view"),
-    (["--environment", "1,1,1", "--view", "0,90,-5"], "--view"),
-    (["--environment", "1,1,1", "--fov", "0"], "--fov"),
-    (["--environment", "1,1,1", "--supersample", "9"], "--supersample"),
-    (["--environment", "1,1,1", "--budget", "30"], "--budget"),
-], ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample", "budget"])
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (["--environment", "0.5,0.5"], "--environment"),
+        (["--environment", "0.5,-1,0.5"], "--environment"),
+        (["--environment", "missing.hdr"], "--environment"),
+        (["--environment", "1,1,1", "--view", "10"], "--view"),
+        (["--environment", "1,1,1", "--view", "0,90,-5"], "--view"),
+        (["--environment", "1,1,1", "--fov", "0"], "--fov"),
+        (["--environment", "1,1,1", "--supersample", "9"], "--supersample"),
+        (["--environment", "1,1,1", "--budget", "30"], "--budget"),
+    ],
+    ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample", "budget"],
+)
 def test_studio_arguments_are_checked_first(stones, tmp_path, capsys, args, field):
     from jewel_mirror.cli import main
 
@@ -497,14 +552,19 @@ def test_studio_pictures_are_filtered_as_cycles_filters():
         flat = np.full((8 * n, 8 * n, 3), 188, np.uint8)
         assert np.all(supersampled(flat, n) == 188)
         line = np.zeros((8 * n, 8 * n, 3), np.uint8)
-        line[:, 4 * n:5 * n] = 255
+        line[:, 4 * n : 5 * n] = 255
         row = supersampled(line, n)[4, :, 0].astype(int)
         assert row.argmax() == 4 and row[3] == row[5] > 0 and row[2] == row[6]
 
 
-@pytest.mark.parametrize("view,size", [({"yaw": 12, "pitch": 62, "fov": 30}, (64, 40)),
-                                       ({"yaw": -100, "pitch": -20, "fov": 12}, (40, 64)),
-                                       ({"yaw": 45, "pitch": 90, "fov": 40, "distanceMm": 25}, (33, 33))])
+@pytest.mark.parametrize(
+    "view,size",
+    [
+        ({"yaw": 12, "pitch": 62, "fov": 30}, (64, 40)),
+        ({"yaw": -100, "pitch": -20, "fov": 12}, (40, 64)),
+        ({"yaw": 45, "pitch": 90, "fov": 40, "distanceMm": 25}, (33, 33)),
+    ],
+)
 def test_the_blender_studio_sees_what_the_runtime_studio_sees(bpy_empty, view, size):
     """The Cycles reference's camera (jewel_mirror.preview.studio) and the runtime's
     (runtime/src/studio.js, run by node) put every corner of the jewel's bounds on the same
@@ -519,18 +579,28 @@ def test_the_blender_studio_sees_what_the_runtime_studio_sees(bpy_empty, view, s
 
     node = shutil.which("node")
     assert node, "node runs the runtime's plain-math modules"
-    cfg = config.parse({"format": "jewel_mirror.jewel", "version": 1, "name": "cam", "metal": "gold_18k_yellow",
-                        "parts": [{"id": "stone", "kind": "stone", "stone": {"cut": "pear", "gem": "diamond"}}]})
+    cfg = config.parse(
+        {
+            "format": "jewel_mirror.jewel",
+            "version": 1,
+            "name": "cam",
+            "metal": "gold_18k_yellow",
+            "parts": [{"id": "stone", "kind": "stone", "stone": {"cut": "pear", "gem": "diamond"}}],
+        }
+    )
     W, H = size
     scene = bstudio.build_studio(cfg, [0.5, 0.5, 0.5], view, (W, H), samples=1)
     root = next(o for o in scene.objects if o.parent is None and o.type != "CAMERA")
     lo, hi = bstudio.jewel_bounds(root)
     corners = [[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)]
-    script = ("import('" + str(Path(__file__).resolve().parents[1] / "runtime" / "src" / "studio.js") + "')"
-              f".then((m) => console.log(JSON.stringify(m.studioCamera({json.dumps(view)}, [{W}, {H}], "
-              f"{json.dumps(list(map(float, lo)))}, {json.dumps(list(map(float, hi)))}))))")
-    cam = json.loads(subprocess.run([node, "--input-type=module", "-e", script], capture_output=True, text=True,
-                                    check=True).stdout)
+    script = (
+        "import('" + str(Path(__file__).resolve().parents[1] / "runtime" / "src" / "studio.js") + "')"
+        f".then((m) => console.log(JSON.stringify(m.studioCamera({json.dumps(view)}, [{W}, {H}], "
+        f"{json.dumps(list(map(float, lo)))}, {json.dumps(list(map(float, hi)))}))))"
+    )
+    cam = json.loads(
+        subprocess.run([node, "--input-type=module", "-e", script], capture_output=True, text=True, check=True).stdout
+    )
     K, R, t = np.array(cam["K"]), np.array(cam["pose"]["rotation"]), np.array(cam["pose"]["position"])
     for c in corners:
         x = R @ np.array(c) + t
@@ -564,8 +634,23 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
 
     data = json.loads((Path(__file__).resolve().parents[1] / "examples" / "crystal_brooch.json").read_text())
     (tmp_path / "brooch.json").write_text(json.dumps(data))
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(tmp_path / "brooch.json"), "--out",
-                        str(tmp_path), "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "export",
+            str(tmp_path / "brooch.json"),
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     glb = tmp_path / f"{data['name']}.glb"
     env = str(_softbox_environment(tmp_path / "softboxes.png"))
@@ -576,10 +661,11 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     mask = cv2.erode(bstudio.stone_mask(scene, size).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     psnr = {}
     for probe in (True, False):
-        rgb, _stats, log, errors = studio_picture(glb, {"environment": env, "view": view}, size, 3, msaa=0,
-                                                  page_options={"gemProbe": probe})
+        rgb, _stats, log, errors = studio_picture(
+            glb, {"environment": env, "view": view}, size, 3, msaa=0, page_options={"gemProbe": probe}
+        )
         assert not errors, errors
-        mse = np.mean((rgb[mask].astype(float) - ref[mask]) ** 2) / 255 ** 2
+        mse = np.mean((rgb[mask].astype(float) - ref[mask]) ** 2) / 255**2
         psnr[probe] = 10 * math.log10(1 / mse)
         assert any("the parts behind it seen from its centre" in line for line in log) == probe, log
     assert psnr[True] >= psnr[False] + 0.5, psnr

@@ -22,20 +22,38 @@ NOT_PACKAGE = ("tests", "benchmarks", "tools", "runtime", "node_modules", "out",
 # prefix a module's name starts with (longest first) gives its layer.
 LAYERS = {
     "domain": ["domain"],
-    "Blender-free": ["tracking", "turntable", "export.mapping", "preview.media", "preview.passes",
-                     "mirror.server", "mirror.page", "mirror.chromium"],
+    "Blender-free": [
+        "tracking",
+        "turntable",
+        "export.mapping",
+        "preview.media",
+        "preview.passes",
+        "mirror.server",
+        "mirror.page",
+        "mirror.chromium",
+    ],
     "Blender glue": ["addon", "nodes", "export", "preview", "mirror", "turntable.blender"],
     "user interface": ["operators", "addon.panels", "addon.preferences", "addon.registration", ""],
-    "entry points": ["cli", "__main__", "session", "export.cli", "export.batch", "preview.cli", "mirror.cli",
-                     "turntable.blender.preview", "turntable.blender.render_capture"],
+    "entry points": [
+        "cli",
+        "__main__",
+        "session",
+        "export.cli",
+        "export.batch",
+        "preview.cli",
+        "mirror.cli",
+        "turntable.blender.preview",
+        "turntable.blender.render_capture",
+    ],
 }
 BLENDER_FREE = ("domain", "Blender-free")
 
 # Known exceptions; each must still be true (the test fails once it is not, so that the entry
 # is removed with it).
 KNOWN_CYCLES: dict[frozenset, str] = {}
-KNOWN_BLENDER = {"tracking.blender_sequence":
-                 "renders test sequences with Cycles, importing bpy inside its two render functions"}
+KNOWN_BLENDER = {
+    "tracking.blender_sequence": "renders test sequences with Cycles, importing bpy inside its two render functions"
+}
 
 
 def module_files(root: Path) -> dict[str, Path]:
@@ -72,10 +90,10 @@ def imports_of(name: str, path: Path, modules) -> tuple[set[str], set[str]]:
                 if top in BLENDER_MODULES:
                     blender.add(top)
                 elif top == PACKAGE:
-                    add(alias.name[len(PACKAGE) + 1:])
+                    add(alias.name[len(PACKAGE) + 1 :])
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                base = here[:len(here) - node.level + 1] if node.level > 1 else here
+                base = here[: len(here) - node.level + 1] if node.level > 1 else here
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 top = (node.module or "").split(".")[0]
@@ -84,7 +102,7 @@ def imports_of(name: str, path: Path, modules) -> tuple[set[str], set[str]]:
                     continue
                 if top != PACKAGE:
                     continue
-                target = node.module[len(PACKAGE) + 1:]
+                target = node.module[len(PACKAGE) + 1 :]
             for alias in node.names:
                 sub = f"{target}.{alias.name}" if target else alias.name
                 add(sub if sub in modules else target)
@@ -186,8 +204,12 @@ def test_every_module_has_a_layer():
 
 def test_imports_run_downward():
     titles = list(LAYERS)
-    wrong = [f"{a} ({titles[layer_of(a)]}) imports {b} ({titles[layer_of(b)]})"
-             for a, targets in sorted(GRAPH.items()) for b in sorted(targets) if layer_of(b) > layer_of(a)]
+    wrong = [
+        f"{a} ({titles[layer_of(a)]}) imports {b} ({titles[layer_of(b)]})"
+        for a, targets in sorted(GRAPH.items())
+        for b in sorted(targets)
+        if layer_of(b) > layer_of(a)
+    ]
     assert not wrong, "\n".join(wrong)
 
 

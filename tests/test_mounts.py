@@ -37,7 +37,7 @@ def _ellipse(a, b, n=48):
 def _marquise(length, width, n=24):
     # two circular arcs meeting in points on the Y axis
     half_l, half_w = length / 2, width / 2
-    big_r = (half_l ** 2 + half_w ** 2) / (2 * half_w)
+    big_r = (half_l**2 + half_w**2) / (2 * half_w)
     a = math.asin(half_l / big_r)
     t = np.linspace(-a, a, n, endpoint=False)
     right = np.stack([big_r * np.cos(t) - (big_r - half_w), big_r * np.sin(t)], axis=1)
@@ -47,10 +47,14 @@ def _marquise(length, width, n=24):
 SEATS = {
     "round": Seat.round(6.5),
     "small_round": Seat.round(1.0, 24),
-    "square": Seat(np.array([[-2.5, -2.5], [2.5, -2.5], [2.5, 2.5], [-2.5, 2.5]]), 0.05, -0.05,
-                   1.0, -2.2),
-    "emerald": Seat(np.array([[-2, -3], [-1.6, -3.4], [1.6, -3.4], [2, -3], [2, 3], [1.6, 3.4],
-                              [-1.6, 3.4], [-2, 3]], float), 0.06, -0.06, 1.0, -2.5),
+    "square": Seat(np.array([[-2.5, -2.5], [2.5, -2.5], [2.5, 2.5], [-2.5, 2.5]]), 0.05, -0.05, 1.0, -2.2),
+    "emerald": Seat(
+        np.array([[-2, -3], [-1.6, -3.4], [1.6, -3.4], [2, -3], [2, 3], [1.6, 3.4], [-1.6, 3.4], [-2, 3]], float),
+        0.06,
+        -0.06,
+        1.0,
+        -2.5,
+    ),
     "oval": Seat(_ellipse(3.0, 2.0), 0.05, -0.05, 0.9, -1.8),
     "marquise": Seat(_marquise(10.0, 5.0), 0.05, -0.05, 1.0, -2.2),
     "knife_girdle": Seat(mesh.circle(2.0, 32), 0.0, 0.0, 0.7, -1.7),
@@ -66,8 +70,9 @@ def _healthy(m):
 
 
 def _manifold_ok(m):
-    man = manifold3d.Manifold(manifold3d.Mesh(vert_properties=m.vertices.astype(np.float32),
-                                              tri_verts=m.faces.astype(np.uint32)))
+    man = manifold3d.Manifold(
+        manifold3d.Mesh(vert_properties=m.vertices.astype(np.float32), tri_verts=m.faces.astype(np.uint32))
+    )
     assert man.status() == manifold3d.Error.NoError
     return man
 
@@ -80,6 +85,7 @@ def _make(kind, seat=None, **kw):
 # --- PARAMS ---------------------------------------------------------------------------------
 def test_params_complete_and_consistent():
     import inspect
+
     for kind, table in PARAMS.items():
         sig = inspect.signature(GENERATORS[kind])
         names = [n for n in sig.parameters if n != "seat"]
@@ -123,8 +129,11 @@ def test_range_ends_healthy_or_clear_error(kind, name, value):
     seat = SEATS["round"] if kind in NEEDS_SEAT else None
     kw = {name: value}
     if kind == "brooch_base" and name in ("width", "pin_length"):
-        kw = {"width": 80.0, "length": 80.0, "pin_length": 5.0} if value == 5.0 or \
-            name == "width" else {"width": 80.0, "length": 80.0, "pin_length": 75.0}
+        kw = (
+            {"width": 80.0, "length": 80.0, "pin_length": 5.0}
+            if value == 5.0 or name == "width"
+            else {"width": 80.0, "length": 80.0, "pin_length": 75.0}
+        )
         if name == "width":
             kw["width"] = value
             kw["pin_length"] = 5.0 if value < 20 else 25.0
@@ -162,10 +171,17 @@ def test_out_of_range_raise_with_field():
     for kind, table in PARAMS.items():
         seat = SEATS["round"] if kind in NEEDS_SEAT else None
         for name, p in table.items():
-            bad = {"float": [p.minimum - 1e-3 if p.minimum is not None else None,
-                             (p.maximum or 0) + 1.0, float("nan"), "x"],
-                   "int": [(p.minimum or 0) - 1, (p.maximum or 0) + 1, 2.5],
-                   "choice": ["nope", 3], "bool": ["yes", 2]}[p.type]
+            bad = {
+                "float": [
+                    p.minimum - 1e-3 if p.minimum is not None else None,
+                    (p.maximum or 0) + 1.0,
+                    float("nan"),
+                    "x",
+                ],
+                "int": [(p.minimum or 0) - 1, (p.maximum or 0) + 1, 2.5],
+                "choice": ["nope", 3],
+                "bool": ["yes", 2],
+            }[p.type]
             for value in bad:
                 if value is None:
                     continue
@@ -180,8 +196,8 @@ def test_shank_profiles_and_frame(profile):
     m = shank(inner_diameter=17.32, width=3.0, thickness=2.0, profile=profile)
     _healthy(m)
     lo, hi = m.bounds()
-    assert hi[2] == pytest.approx(17.32 / 2 + 2.0, abs=1e-6)   # top of the ring at +Z
-    assert hi[1] - lo[1] == pytest.approx(3.0, abs=1e-6)         # width along Y
+    assert hi[2] == pytest.approx(17.32 / 2 + 2.0, abs=1e-6)  # top of the ring at +Z
+    assert hi[1] - lo[1] == pytest.approx(3.0, abs=1e-6)  # width along Y
     # narrowest inner radius is the inner diameter
     radial = np.hypot(m.vertices[:, 0], m.vertices[:, 2])
     assert radial.min() == pytest.approx(17.32 / 2, rel=1e-3)
@@ -247,10 +263,10 @@ def test_head_and_shank_union_with_manifold3d():
 def _shells(m):
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
+
     f = m.faces
     n = len(m.vertices)
-    g = coo_matrix((np.ones(2 * len(f)), (np.r_[f[:, 0], f[:, 1]], np.r_[f[:, 1], f[:, 2]])),
-                   shape=(n, n))
+    g = coo_matrix((np.ones(2 * len(f)), (np.r_[f[:, 0], f[:, 1]], np.r_[f[:, 1], f[:, 2]])), shape=(n, n))
     _, label = connected_components(g, directed=False)
     out = []
     for k in np.unique(label[f[:, 0]]):
@@ -287,7 +303,8 @@ def _value_strategy(p):
     if p.type == "float":
         span = p.maximum - p.minimum
         s = st.floats(p.minimum - 0.3 * span, p.maximum + 0.3 * span) | st.sampled_from(
-            [float("nan"), float("inf"), p.minimum, p.maximum])
+            [float("nan"), float("inf"), p.minimum, p.maximum]
+        )
         return s | st.none() if p.optional else s
     if p.type == "int":
         return st.integers(p.minimum - 3, p.maximum + 3)
@@ -321,8 +338,13 @@ def test_hypothesis_sweep(kind):
 
 
 @settings(max_examples=40, deadline=None)
-@given(pts=st.lists(st.tuples(st.floats(-12, 12), st.floats(-12, 12)), min_size=0, max_size=8),
-       gt=st.floats(-1, 1), gb=st.floats(-1, 1), tz=st.floats(-3, 3), cz=st.floats(-5, 3))
+@given(
+    pts=st.lists(st.tuples(st.floats(-12, 12), st.floats(-12, 12)), min_size=0, max_size=8),
+    gt=st.floats(-1, 1),
+    gb=st.floats(-1, 1),
+    tz=st.floats(-3, 3),
+    cz=st.floats(-5, 3),
+)
 def test_bad_seats_raise_seat_errors(pts, gt, gb, tz, cz):
     seat = Seat(np.array(pts, float).reshape(-1, 2), gt, gb, tz, cz)
     try:
@@ -337,6 +359,7 @@ def test_bad_seats_raise_seat_errors(pts, gt, gb, tz, cz):
 def _cut_names():
     try:
         from jewel_mirror.domain import cuts
+
         return sorted(cuts.catalogue()["cuts"])
     except Exception:  # the cut module is developed alongside; skip if it is not importable
         return []
@@ -345,6 +368,7 @@ def _cut_names():
 @pytest.mark.parametrize("cut", _cut_names())
 def test_every_setting_fits_every_cut(cut):
     from jewel_mirror.domain import cuts
+
     for width in (0.8, 6.5, 25.0):
         seat = Seat.of(cuts.build_stone(cut, width))
         if width != 6.5:
@@ -362,10 +386,9 @@ def test_every_setting_fits_every_cut(cut):
 def test_shells_union_into_one_piece(kind):
     """The shells of every part overlap: manifold3d unions them into a single solid (the
     butterfly back of a stud is a separate piece by design)."""
-    for name in (("round", "square", "marquise") if kind in NEEDS_SEAT else ("-",)):
+    for name in ("round", "square", "marquise") if kind in NEEDS_SEAT else ("-",):
         m = _make(kind, SEATS.get(name))
-        total = manifold3d.Manifold.batch_boolean([_manifold_ok(s) for s in _shells(m)],
-                                                  manifold3d.OpType.Add)
+        total = manifold3d.Manifold.batch_boolean([_manifold_ok(s) for s in _shells(m)], manifold3d.OpType.Add)
         assert total.status() == manifold3d.Error.NoError
         pieces = [p for p in total.decompose() if abs(p.volume()) > 1e-6]  # ignore slivers
         assert len(pieces) == 1, (kind, name)

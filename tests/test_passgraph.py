@@ -54,14 +54,15 @@ def kinds(graph):
 
 def metal_only_scene(**opts):
     plate = Part("pin/plate", "pin", "metal", GOLD, Geometry(disc_points((0, 0, 0), 8, 1.5), convex=True))
-    bead = Part("pin/bead", "pin", "metal", GOLD,
-                Geometry(round_stone_points((0, 3, 0), 4.0), convex=True))
+    bead = Part("pin/bead", "pin", "metal", GOLD, Geometry(round_stone_points((0, 3, 0), 4.0), convex=True))
     return Scene([plate, bead], SceneOptions(**opts))
 
 
 def enamel_scene(**opts):
-    return Scene([Part("badge/enamel", "badge", "other", ENAMEL,
-                       Geometry(disc_points((0, 0, 0), 8, 1.5), convex=True))], SceneOptions(**opts))
+    return Scene(
+        [Part("badge/enamel", "badge", "other", ENAMEL, Geometry(disc_points((0, 0, 0), 8, 1.5), convex=True))],
+        SceneOptions(**opts),
+    )
 
 
 # --- the paper's brooch: 8 steps, two parallel chains and a final composition ---------------------
@@ -69,8 +70,7 @@ def test_brooch_has_the_papers_eight_steps():
     g = build_passgraph(brooch_scene())
     step = {i: p for i, p in enumerate(g.passes, 1)}
     assert len(g.passes) == 8
-    assert kinds(g) == ["environment_cubemap", "colour", "mask", "colour", "mask", "blur", "blur",
-                        "composite"]
+    assert kinds(g) == ["environment_cubemap", "colour", "mask", "colour", "mask", "blur", "blur", "composite"]
     pred = {i: {j for j, q in step.items() if q.id in g.predecessors(p.id)} for i, p in step.items()}
     # 1: the environment cube map (fixed shots + mirrored live video), read by both colour passes
     assert pred[1] == set() and step[1].draws == ()
@@ -178,17 +178,24 @@ def test_unused_resources_are_not_written():
     assert set(ids) <= used
     assert "env.shot.y-" not in ids  # y- is all live video
     assert any(e.rule == "unused_resources" and "env.shot.y-" in e.subjects for e in g.log)
-    half = build_passgraph(brooch_scene(SceneOptions(
-        environment=Environment(live=(("y-", 0.5), ("y+", 0.5))))))
+    half = build_passgraph(brooch_scene(SceneOptions(environment=Environment(live=(("y-", 0.5), ("y+", 0.5))))))
     assert "env.shot.y-" in [r.id for r in half.resources]
 
 
 # --- branches -------------------------------------------------------------------------------
 def test_one_branch_per_jewel_and_one_composition():
     def moved(jewel, x):
-        return [Part(p.id.replace("brooch", jewel), jewel, p.role, p.material,
-                     Geometry(p.geometry.points + [x, 0, 0], convex=p.geometry.convex))
-                for p in brooch_scene().parts]
+        return [
+            Part(
+                p.id.replace("brooch", jewel),
+                jewel,
+                p.role,
+                p.material,
+                Geometry(p.geometry.points + [x, 0, 0], convex=p.geometry.convex),
+            )
+            for p in brooch_scene().parts
+        ]
+
     g = build_passgraph(Scene(moved("left", -80) + moved("right", 80)))
     assert [b.id for b in g.branches] == ["left", "right"]
     assert len(g.passes) == 1 + 2 * 6 + 1
@@ -200,9 +207,16 @@ def test_one_branch_per_jewel_and_one_composition():
 
 
 def test_impostor_reads_previous_frame():
-    prisms = [Part(f"j/{n}", "j", "stone", CRYSTAL, Geometry(
-        [[x + sx, sy, sz] for sx in (-1, 1) for sy in (-4, 4) for sz in (-1, 1)], convex=True))
-        for n, x in (("a", -1.3), ("b", 1.3))]
+    prisms = [
+        Part(
+            f"j/{n}",
+            "j",
+            "stone",
+            CRYSTAL,
+            Geometry([[x + sx, sy, sz] for sx in (-1, 1) for sy in (-4, 4) for sz in (-1, 1)], convex=True),
+        )
+        for n, x in (("a", -1.3), ("b", 1.3))
+    ]
     g = build_passgraph(Scene(prisms, SceneOptions(cycle_rule="impostor")))
     a = g.pass_by_id("colour:j/a")
     assert PassInput("rt.colour:j/b", "background", "previous") in a.inputs
@@ -272,20 +286,31 @@ def _broken(mutate):
     return json.dumps(data)
 
 
-@pytest.mark.parametrize("mutate, field, expected", [
-    (lambda d: d["passes"][3]["inputs"].append(
-        {"resource": "rt.colour:nowhere", "role": "background", "frame": "current"}),
-     "passes[3].inputs[2]", "dangling"),
-    (lambda d: d["passes"][1]["inputs"].append(
-        {"resource": "rt.colour:brooch/crystal", "role": "background", "frame": "current"}),
-     "passes", "acyclic"),
-    (lambda d: d["passes"][4].update(id=d["passes"][2]["id"]), "passes[4].id", "no other"),
-    (lambda d: d["resources"].append(dict(d["resources"][0])), "resources[", "no other"),
-    (lambda d: d["passes"][1]["draws"].append("brooch/ghost"), "passes[1].draws[1]", "glTF node"),
-    (lambda d: d["passes"].insert(1, d["passes"].pop(3)), "passes[1].inputs[1]", "topological"),
-    (lambda d: d["passes"][0].pop("shader"), "passes[0]", "schema"),
-    (lambda d: d.update(version="2.0.0"), "version", "schema"),
-])
+@pytest.mark.parametrize(
+    "mutate, field, expected",
+    [
+        (
+            lambda d: d["passes"][3]["inputs"].append(
+                {"resource": "rt.colour:nowhere", "role": "background", "frame": "current"}
+            ),
+            "passes[3].inputs[2]",
+            "dangling",
+        ),
+        (
+            lambda d: d["passes"][1]["inputs"].append(
+                {"resource": "rt.colour:brooch/crystal", "role": "background", "frame": "current"}
+            ),
+            "passes",
+            "acyclic",
+        ),
+        (lambda d: d["passes"][4].update(id=d["passes"][2]["id"]), "passes[4].id", "no other"),
+        (lambda d: d["resources"].append(dict(d["resources"][0])), "resources[", "no other"),
+        (lambda d: d["passes"][1]["draws"].append("brooch/ghost"), "passes[1].draws[1]", "glTF node"),
+        (lambda d: d["passes"].insert(1, d["passes"].pop(3)), "passes[1].inputs[1]", "topological"),
+        (lambda d: d["passes"][0].pop("shader"), "passes[0]", "schema"),
+        (lambda d: d.update(version="2.0.0"), "version", "schema"),
+    ],
+)
 def test_malformed_graph_raises_clear_error(mutate, field, expected):
     with pytest.raises(JewelError) as info:
         from_json(_broken(mutate))
@@ -295,8 +320,13 @@ def test_malformed_graph_raises_clear_error(mutate, field, expected):
 
 def test_cycle_error_names_the_passes():
     with pytest.raises(JewelError) as info:
-        from_json(_broken(lambda d: d["passes"][1]["inputs"].append(
-            {"resource": "rt.colour:brooch/crystal", "role": "background", "frame": "current"})))
+        from_json(
+            _broken(
+                lambda d: d["passes"][1]["inputs"].append(
+                    {"resource": "rt.colour:brooch/crystal", "role": "background", "frame": "current"}
+                )
+            )
+        )
     assert set(info.value.value) == {"colour:brooch/metal", "colour:brooch/crystal"}
 
 
@@ -346,9 +376,16 @@ def test_xml_writer_deterministic_and_complete():
 # --- mutual occlusion and batching ------------------------------------------------------------
 def test_mutual_occlusion_gets_depth_targets_only_where_needed():
     # Two opaque metal prisms side by side: each in front of the other for some directions.
-    bars = [Part(f"j/{n}", "j", "metal", GOLD, Geometry(
-        [[x + sx, sy, sz] for sx in (-1, 1) for sy in (-4, 4) for sz in (-1, 1)], convex=True))
-        for n, x in (("a", -1.3), ("b", 1.3))]
+    bars = [
+        Part(
+            f"j/{n}",
+            "j",
+            "metal",
+            GOLD,
+            Geometry([[x + sx, sy, sz] for sx in (-1, 1) for sy in (-4, 4) for sz in (-1, 1)], convex=True),
+        )
+        for n, x in (("a", -1.3), ("b", 1.3))
+    ]
     g = build_passgraph(Scene(bars))
     assert [p.depth for p in g.passes if p.kind == "colour"] == ["rt.depth:j/a", "rt.depth:j/b"]
     assert {x.get("depth_group") for x in g.passes[-1].params["layers"]} == {0}
@@ -359,8 +396,10 @@ def test_mutual_occlusion_gets_depth_targets_only_where_needed():
 
 
 def test_batching_draws_independent_units_in_one_pass():
-    stones = [Part(f"j/s{i}", "j", "stone", CRYSTAL, Geometry(
-        round_stone_points((9.0 * i, 0, 0), 4.0), convex=True)) for i in range(5)]
+    stones = [
+        Part(f"j/s{i}", "j", "stone", CRYSTAL, Geometry(round_stone_points((9.0 * i, 0, 0), 4.0), convex=True))
+        for i in range(5)
+    ]
     plain = build_passgraph(Scene(stones))
     assert kinds(plain).count("colour") == 5
     batched = build_passgraph(Scene(stones, SceneOptions(batch=True)))
@@ -376,24 +415,23 @@ def test_crystal_set_into_the_metal_keeps_eight_steps_with_depth():
     crystal = parts[1]
     sunk = Geometry(crystal.geometry.points - [0, 2.0, 0], convex=True)  # pavilion in the plate
     g = build_passgraph(Scene([parts[0], Part(crystal.id, "brooch", "stone", CRYSTAL, sunk)]))
-    assert kinds(g) == ["environment_cubemap", "colour", "mask", "colour", "mask", "blur", "blur",
-                        "composite"]
-    assert [p.depth for p in g.passes if p.kind == "colour"] == ["rt.depth:brooch/metal",
-                                                               "rt.depth:brooch/crystal"]
+    assert kinds(g) == ["environment_cubemap", "colour", "mask", "colour", "mask", "blur", "blur", "composite"]
+    assert [p.depth for p in g.passes if p.kind == "colour"] == ["rt.depth:brooch/metal", "rt.depth:brooch/crystal"]
     assert "rt.colour:brooch/metal" in [i.resource for i in g.pass_by_id("colour:brooch/crystal").inputs]
 
 
 def test_zero_blur_radius_uses_masks_unblurred():
     g = build_passgraph(brooch_scene(SceneOptions(blur_radius=0.0)))
     assert "blur" not in kinds(g) and len(g.passes) == 6
-    assert [x["mask"] for x in g.passes[-1].params["layers"]] == ["rt.mask:brooch/metal",
-                                                                 "rt.mask:brooch/crystal"]
+    assert [x["mask"] for x in g.passes[-1].params["layers"]] == ["rt.mask:brooch/metal", "rt.mask:brooch/crystal"]
     assert "blur_radius_zero" in rules(g)
 
 
 def test_batching_is_automatic_beyond_the_sampler_budget():
-    stones = [Part(f"j/s{i:02d}", "j", "stone", CRYSTAL, Geometry(
-        round_stone_points((9.0 * i, 0, 0), 4.0), convex=True)) for i in range(12)]
+    stones = [
+        Part(f"j/s{i:02d}", "j", "stone", CRYSTAL, Geometry(round_stone_points((9.0 * i, 0, 0), 4.0), convex=True))
+        for i in range(12)
+    ]
     auto = build_passgraph(Scene(stones))  # 12 layers: 25 textures > 16
     assert kinds(auto).count("colour") == 1 and "sampler_budget" in rules(auto)
     forced_off = build_passgraph(Scene(stones, SceneOptions(batch=False)))

@@ -76,8 +76,7 @@ def test_plan_follows_graph_and_prunes():
 
     g = brooch_graph()
     p = passes.plan(g, engine="cycles")
-    assert [lp.id for lp in p.layers] == ["JM colour:crystal_brooch/plate",
-                                          "JM colour:crystal_brooch/crystal"]
+    assert [lp.id for lp in p.layers] == ["JM colour:crystal_brooch/plate", "JM colour:crystal_brooch/crystal"]
     assert p.environment == "live" and p.live_faces == {"y+": 0.5, "y-": 1.0}
     assert len(p.shadows) == 2 and p.blurs["crystal_brooch/plate"] == 3.0
     # EEVEE has no indirect-only: the crystal (which sees the plate) gets its own mask layer
@@ -93,8 +92,7 @@ def test_plan_follows_graph_and_prunes():
     from jewel_mirror.domain.decomposition import scene_from_built
 
     built = build.build(config.load(BROOCH))
-    flat = build_passgraph(scene_from_built(built, lambda bp: Material("diffuse"),
-                                            SceneOptions(screen_size=(W, H))))
+    flat = build_passgraph(scene_from_built(built, lambda bp: Material("diffuse"), SceneOptions(screen_size=(W, H))))
     pf = passes.plan(flat)
     assert pf.environment == "none" and any("nothing reflects" in line for line in pf.log)
     # reflecting but no live face: the world is built once
@@ -177,16 +175,24 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     root = next(o for o in scene.objects if o.jewel.is_jewel)
     assert empty.parent is cam and root.parent is empty
     assert empty.animation_data and empty.animation_data.action
-    assert [vl.name for vl in scene.view_layers] == ["JM viewport",
-                                                      "JM colour:crystal_brooch/plate",
-                                                      "JM colour:crystal_brooch/crystal"]
+    assert [vl.name for vl in scene.view_layers] == [
+        "JM viewport",
+        "JM colour:crystal_brooch/plate",
+        "JM colour:crystal_brooch/crystal",
+    ]
     assert [vl.use for vl in scene.view_layers] == [False, True, True]
     crystal_layer = scene.view_layers["JM colour:crystal_brooch/crystal"]
     units = {lc.name: lc for lc in crystal_layer.layer_collection.children["JM Units"].children}
     assert units["JM crystal_brooch/plate"].indirect_only and not units["JM crystal_brooch/crystal"].exclude
     tags = {n.get("jm_pass") for n in compositor(scene).nodes}
-    assert {"video.mirror", "mask:crystal_brooch/plate", "blur:crystal_brooch/crystal",
-            "shadow:crystal_brooch/plate", "layer:crystal_brooch/crystal", "composite"} <= tags
+    assert {
+        "video.mirror",
+        "mask:crystal_brooch/plate",
+        "blur:crystal_brooch/crystal",
+        "shadow:crystal_brooch/plate",
+        "layer:crystal_brooch/crystal",
+        "composite",
+    } <= tags
     env = scene.world.node_tree.nodes
     assert any(n.bl_idname == "ShaderNodeTexEnvironment" for n in env)
     assert bpy.data.images["JM Environment"].size[0] == 256
@@ -200,8 +206,7 @@ def test_preview_scene_structure_and_graph_changes(bpy_empty, tmp_path):
     assert not [n for n in compositor(s2).nodes if n.bl_idname == "CompositorNodeTransform"]
     assert any("left out: shadow" in line for line in s2["jm_log"])
     # optional cloth passes are passes of the same tree
-    s3, st3 = _build(bpy, tmp_path, engine="cycles", extras=[{"kind": "cloth_recolour"},
-                                                            {"kind": "texture_overlay"}])
+    s3, st3 = _build(bpy, tmp_path, engine="cycles", extras=[{"kind": "cloth_recolour"}, {"kind": "texture_overlay"}])
     tags3 = {n.get("jm_pass") for n in compositor(s3).nodes}
     assert {"cloth_recolour", "texture_overlay"} <= tags3
     mask = np.array(bpy.data.images["JM Cloth Mask"].pixels[:]).reshape(H, W, 4)
@@ -244,16 +249,35 @@ def rendered(tmp_path_factory, bpy_session):
         frames[2] = np.full_like(frames[2], 255)
         return frames
 
-    video, anchors = make_clip(folder, n=4, lost=(3,), frames_override=black_white,
-                               anchor_shift=(W * 0.25, 0))
+    video, anchors = make_clip(folder, n=4, lost=(3,), frames_override=black_white, anchor_shift=(W * 0.25, 0))
     out = folder / "preview.mp4"
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "jewel_mirror", "preview", str(BROOCH), video,
-                           anchors, "--out", str(out), "--frames", "0:4", "--engine", "cycles",
-                           "--samples", "4", "--recolour"], capture_output=True, text=True,
-                          timeout=600, cwd=str(ROOT))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "preview",
+            str(BROOCH),
+            video,
+            anchors,
+            "--out",
+            str(out),
+            "--frames",
+            "0:4",
+            "--engine",
+            "cycles",
+            "--samples",
+            "4",
+            "--recolour",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=str(ROOT),
+    )
     return proc, out, video
 
 
@@ -287,8 +311,9 @@ def test_dispersive_reference_grazing_moissanite(bpy_empty, tmp_path):
     data["parts"][1]["stone"]["gem"] = "moissanite"
     jewel = tmp_path / "moissanite_brooch.json"
     jewel.write_text(json.dumps(data))
-    scene, state = _build(bpy, tmp_path, jewel=jewel, engine="cycles", samples=8, mode="direct",
-                          scene=bpy.context.scene, n=2)
+    scene, state = _build(
+        bpy, tmp_path, jewel=jewel, engine="cycles", samples=8, mode="direct", scene=bpy.context.scene, n=2
+    )
     root = next(o for o in scene.objects if o.jewel.is_jewel)
     root.rotation_euler = (radians(75), 0, 0)
     mats = reference.stone_materials(scene)
@@ -320,8 +345,7 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     orig = bpy.context.scene
     bpy.context.view_layer.objects.active = root
     assert setup.frame_change in bpy.app.handlers.frame_change_pre
-    assert bpy.ops.jewel.mirror_preview(video=video, anchors=anchors, engine="cycles",
-                                        samples=2) == {"FINISHED"}
+    assert bpy.ops.jewel.mirror_preview(video=video, anchors=anchors, engine="cycles", samples=2) == {"FINISHED"}
     preview = next(s for s in bpy.data.scenes if s.get("jewel_mirror_preview"))
     assert len([vl for vl in preview.view_layers if vl.use]) == 2
     # several anchors: the active jewel on a named one; unknown names cancel
@@ -329,9 +353,9 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     assert bpy.context.scene == preview  # the operator shows the preview it built
     bpy.context.window.scene = orig
     bpy.context.view_layer.objects.active = root
-    assert bpy.ops.jewel.mirror_preview(video=video, anchors=f"{anchors};{a2}",
-                                        anchor="right", engine="cycles", recolour=True,
-                                        cloth_anchor="right") == {"FINISHED"}
+    assert bpy.ops.jewel.mirror_preview(
+        video=video, anchors=f"{anchors};{a2}", anchor="right", engine="cycles", recolour=True, cloth_anchor="right"
+    ) == {"FINISHED"}
     recoloured = [s for s in bpy.data.scenes if s.get("jewel_mirror_preview")][-1]
     assert any(n.get("jm_pass") == "cloth_recolour" for n in compositor(recoloured).nodes)
     assert "extra pass cloth_recolour on anchor right" in list(recoloured["jm_log"])
@@ -341,8 +365,7 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
         bpy.ops.jewel.mirror_preview(video=video, anchors=f"{anchors};{a2}", anchor="left")
     latest = [s for s in bpy.data.scenes if s.get("jewel_mirror_preview")][-1]
     assert latest != preview
-    assert [o["jewel_mirror_anchor"] for o in latest.objects if "jewel_mirror_anchor" in o] \
-        == ["right"]
+    assert [o["jewel_mirror_anchor"] for o in latest.objects if "jewel_mirror_anchor" in o] == ["right"]
     bpy.context.window.scene = orig
     bpy.context.view_layer.objects.active = root
     # scrubbing: the handler refreshes the mirrored video image for the new frame
@@ -351,9 +374,10 @@ def test_operator_builds_preview_and_handler(bpy_empty, tmp_path):
     setup.frame_change(preview)
     assert st.last_frame == preview.frame_start + 1
     # bad input: reported, cancelled
-    with bpy.context.temp_override(scene=orig, view_layer=orig.view_layers[0],
-                                   active_object=root), \
-            pytest.raises(RuntimeError, match="existing video file"):
+    with (
+        bpy.context.temp_override(scene=orig, view_layer=orig.view_layers[0], active_object=root),
+        pytest.raises(RuntimeError, match="existing video file"),
+    ):
         bpy.ops.jewel.mirror_preview(video=str(tmp_path / "nope.avi"), anchors=anchors)
 
 
@@ -385,14 +409,14 @@ def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
     cfg = config.load(BROOCH)
     with pytest.raises(JewelError, match="one of the anchors given: clip, right"):
         setup.build_preview([(cfg, "nope")], anchors, engine="cycles")
-    scene, state = setup.build_preview([(cfg, "clip"), (cfg, "right")], anchors,
-                                       engine="cycles", frames=frames, scene=bpy.context.scene)
+    scene, state = setup.build_preview(
+        [(cfg, "clip"), (cfg, "right")], anchors, engine="cycles", frames=frames, scene=bpy.context.scene
+    )
     empties = {o["jewel_mirror_anchor"]: o for o in scene.objects if "jewel_mirror_anchor" in o}
     assert set(empties) == {"clip", "right"}
     roots = sorted(o.name for o in scene.objects if o.jewel.is_jewel)
     assert roots == ["crystal_brooch_clip", "crystal_brooch_right"]
-    assert {o.parent.name for o in scene.objects if o.jewel.is_jewel} == \
-        {e.name for e in empties.values()}
+    assert {o.parent.name for o in scene.objects if o.jewel.is_jewel} == {e.name for e in empties.values()}
     for k in range(3):
         scene.frame_set(scene.frame_start + k)
         for name, e in empties.items():
@@ -422,8 +446,7 @@ def test_several_jewels_on_several_anchors(bpy_empty, tmp_path, capsys):
     assert _main(["preview", f"{BROOCH}@nope", video, a1, a2, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "one of the anchors given: clip, right" in err and not out.exists()
-    assert _main(["preview", str(BROOCH), video, a1, "--jewel", f"{BROOCH}@left",
-                  "--out", str(out)]) == 2
+    assert _main(["preview", str(BROOCH), video, a1, "--jewel", f"{BROOCH}@left", "--out", str(out)]) == 2
     assert "one of the anchors given: clip" in capsys.readouterr().err
 
 
@@ -444,8 +467,9 @@ def test_cloth_passes_follow_the_named_anchor(bpy_empty, tmp_path, capsys):
     cfg = config.load(BROOCH)
 
     def mask_centre(anchor):
-        scene, _ = setup.build_preview(cfg, anchors, engine="cycles", frames=frames,
-                                       extras=[{"kind": "cloth_recolour", "anchor": anchor}])
+        scene, _ = setup.build_preview(
+            cfg, anchors, engine="cycles", frames=frames, extras=[{"kind": "cloth_recolour", "anchor": anchor}]
+        )
         mask = np.array(bpy.data.images["JM Cloth Mask"].pixels[:]).reshape(H, W, 4)[::-1, :, 0]
         log = list(scene["jm_log"])
         setup.remove_preview(scene)
@@ -462,26 +486,27 @@ def test_cloth_passes_follow_the_named_anchor(bpy_empty, tmp_path, capsys):
     # the overlay: a grey 16-bit image is laid on as grey; a missing or unreadable one is refused
     grey = tmp_path / "grey.png"
     cv2.imwrite(str(grey), np.full((8, 8), 30000, np.uint16))
-    scene, _ = setup.build_preview(cfg, anchors, engine="cycles", frames=frames,
-                                   extras=[{"kind": "texture_overlay", "texture": str(grey)}])
+    scene, _ = setup.build_preview(
+        cfg, anchors, engine="cycles", frames=frames, extras=[{"kind": "texture_overlay", "texture": str(grey)}]
+    )
     over = np.array(bpy.data.images["JM Cloth Overlay"].pixels[:]).reshape(H, W, 4)
     inside = over[..., 3] > 0.99
     assert inside.any() and np.allclose(over[inside, :3], 30000 / 65535, atol=0.01)
     setup.remove_preview(scene)
     (tmp_path / "bad.png").write_text("not an image")
-    for path, expected in ((tmp_path / "none.png", "an existing image file"),
-                           (tmp_path / "bad.png", "an image file OpenCV reads")):
+    for path, expected in (
+        (tmp_path / "none.png", "an existing image file"),
+        (tmp_path / "bad.png", "an image file OpenCV reads"),
+    ):
         with pytest.raises(JewelError, match=f"texture_overlay.texture.*{expected}"):
-            setup.build_preview(cfg, anchors, frames=frames,
-                                extras=[{"kind": "texture_overlay", "texture": str(path)}])
+            setup.build_preview(cfg, anchors, frames=frames, extras=[{"kind": "texture_overlay", "texture": str(path)}])
     # CLI: an unknown cloth anchor or a missing overlay is refused before Blender, exit 2
     out = tmp_path / "p.mp4"
-    assert _main(["preview", str(BROOCH), video, a1, a2, "--recolour", "--cloth-anchor", "left",
-                  "--out", str(out)]) == 2
-    assert "--cloth-anchor: got 'left', expected one of the anchors given: clip, right" in \
-        capsys.readouterr().err
-    assert _main(["preview", str(BROOCH), video, a1, "--overlay", str(tmp_path / "none.png"),
-                  "--out", str(out)]) == 2
+    assert (
+        _main(["preview", str(BROOCH), video, a1, a2, "--recolour", "--cloth-anchor", "left", "--out", str(out)]) == 2
+    )
+    assert "--cloth-anchor: got 'left', expected one of the anchors given: clip, right" in capsys.readouterr().err
+    assert _main(["preview", str(BROOCH), video, a1, "--overlay", str(tmp_path / "none.png"), "--out", str(out)]) == 2
     assert "--overlay" in capsys.readouterr().err and not out.exists()
 
 
@@ -547,10 +572,10 @@ def test_depth_group_composed_per_pixel(bpy_empty, tmp_path):
     clip = make_clip(tmp_path, n=2)
     png = str(tmp_path / "d.png")
     out = {}
-    for key, (rev, grp) in {"graph": (False, False), "z": (True, True),
-                            "wrong": (True, False)}.items():
-        scene, state = _build(bpy, tmp_path, clip=clip, engine="cycles", samples=4,
-                              graph=_depth_graph(rev, grp), scene=bpy.context.scene)
+    for key, (rev, grp) in {"graph": (False, False), "z": (True, True), "wrong": (True, False)}.items():
+        scene, state = _build(
+            bpy, tmp_path, clip=clip, engine="cycles", samples=4, graph=_depth_graph(rev, grp), scene=bpy.context.scene
+        )
         if grp:
             assert all(c["zscope"] == "depth group 0" for c in state.plan.composite)
             assert all(vl.use_pass_z for vl in scene.view_layers if vl.name.startswith("JM colour"))
@@ -571,8 +596,9 @@ def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     from jewel_mirror.preview import setup
 
     shared = bpy.data.materials.get("JM Gem topaz")
-    before = None if shared is None else (len(shared.node_tree.nodes), shared.thickness_mode,
-                                          shared.use_raytrace_refraction)
+    before = (
+        None if shared is None else (len(shared.node_tree.nodes), shared.thickness_mode, shared.use_raytrace_refraction)
+    )
     scene, state = _build(bpy, tmp_path, n=2, engine="eevee", samples=1, dispersion=0.02)
     crystal = next(o for o in scene.objects if o.name.endswith(":crystal"))
     mat = crystal.active_material
@@ -581,8 +607,7 @@ def test_eevee_thickness_linked_and_dispersion_pass(bpy_empty, tmp_path):
     shared = bpy.data.materials["JM Gem topaz"]
     assert shared.node_tree.nodes.get(setup.THICKNESS_NODE) is None
     if before is not None:
-        assert (len(shared.node_tree.nodes), shared.thickness_mode,
-                shared.use_raytrace_refraction) == before
+        assert (len(shared.node_tree.nodes), shared.thickness_mode, shared.use_raytrace_refraction) == before
     out = mat.node_tree.get_output_node("EEVEE")
     # EEVEE ignores an unlinked Thickness socket: the stone's depth is linked to it
     link = out.inputs["Thickness"].links[0]
@@ -616,12 +641,13 @@ def test_several_jewels_ordered_per_pixel_by_depth(bpy_empty, tmp_path):
     cfg = config.load(BROOCH)
     png = str(tmp_path / "z.png")
     out = {}
-    for key, pairs, push in (("alone", [(cfg, "clip")], None),
-                             ("behind", [(cfg, "clip"), (cfg, "near")], 0.03),
-                             ("front", [(cfg, "clip"), (cfg, "near")], -0.03)):
+    for key, pairs, push in (
+        ("alone", [(cfg, "clip")], None),
+        ("behind", [(cfg, "clip"), (cfg, "near")], 0.03),
+        ("front", [(cfg, "clip"), (cfg, "near")], -0.03),
+    ):
         anchors, _ = media.load_anchor_set(video, [a1, a2])
-        scene, state = setup.build_preview(pairs, anchors, engine="cycles", samples=2,
-                                           scene=bpy.context.scene)
+        scene, state = setup.build_preview(pairs, anchors, engine="cycles", samples=2, scene=bpy.context.scene)
         if push is not None:  # the second jewel farther from (behind) or nearer the camera
             root = next(o for o in scene.objects if o.name == "crystal_brooch_near")
             root.location.z = -push
@@ -651,9 +677,25 @@ def reconstruction(tmp_path_factory):
     d = tmp_path_factory.mktemp("turntable")
     v, f = synthetic.gem_mesh()
     synthetic.write_capture(d / "capture", v, f, np.arange(-88, 89, 8.0), 64)
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(d / "capture"),
-                        "--out", str(d / "gem"), "--no-blender", "--resolution", "32",
-                        "--atlas", "64"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "turntable",
+            str(d / "capture"),
+            "--out",
+            str(d / "gem"),
+            "--no-blender",
+            "--resolution",
+            "32",
+            "--atlas",
+            "64",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     return d / "gem"
 
@@ -669,11 +711,19 @@ def test_image_based_jewel_is_checked_and_planned(reconstruction, tmp_path, caps
     assert jewel.name == "my_gem" and jewel.folder == reconstruction.resolve()
     # its pass graph, executed: one colour layer with the captures' lighting, nothing else
     p = passes.plan(passgraph_of(jewel.node, "my_gem/capture", (W, H)))
-    assert [(lp.id, lp.kind, lp.draws) for lp in p.layers] == \
-        [("JM colour:my_gem/capture", "colour", ("my_gem/capture",))]
+    assert [(lp.id, lp.kind, lp.draws) for lp in p.layers] == [
+        ("JM colour:my_gem/capture", "colour", ("my_gem/capture",))
+    ]
     assert p.environment == "none" and p.masks == {} and p.shadows == []
-    assert p.composite == [{"unit": "my_gem/capture", "colour": "JM colour:my_gem/capture",
-                            "mask": None, "zscope": None, "zkey": "my_gem/capture"}]
+    assert p.composite == [
+        {
+            "unit": "my_gem/capture",
+            "colour": "JM colour:my_gem/capture",
+            "mask": None,
+            "zscope": None,
+            "zkey": "my_gem/capture",
+        }
+    ]
     # a broken reconstruction: the field and the file named, before Blender starts
     import shutil
 
@@ -694,8 +744,7 @@ def test_image_based_jewel_is_checked_and_planned(reconstruction, tmp_path, caps
     assert "model.json.format" in capsys.readouterr().err and not out.exists()
 
 
-def test_image_based_jewel_in_the_preview_follows_the_anchors_turn(bpy_empty, reconstruction,
-                                                                   tmp_path):
+def test_image_based_jewel_in_the_preview_follows_the_anchors_turn(bpy_empty, reconstruction, tmp_path):
     """A reconstruction beside a modelled jewel: its capture object under its anchor, drawn by
     its own colour layer, the brooch's environment kept; the angle its material blends at (the
     camera's direction in the object's frame, nodes/ibr.py) is 0 at the anchor's rest pose and
@@ -713,8 +762,13 @@ def test_image_based_jewel_in_the_preview_follows_the_anchors_turn(bpy_empty, re
     a2 = second_anchors(a1, (14.0, -6.0), "right")
     anchors, frames = media.load_anchor_set(video, [a1, a2])
     gem = load_reconstruction(reconstruction)
-    scene, state = setup.build_preview([(gem, "clip"), (config.load(BROOCH), "right")], anchors,
-                                       engine="cycles", frames=frames, scene=bpy.context.scene)
+    scene, state = setup.build_preview(
+        [(gem, "clip"), (config.load(BROOCH), "right")],
+        anchors,
+        engine="cycles",
+        frames=frames,
+        scene=bpy.context.scene,
+    )
     obj = bpy.data.objects["gem:capture"]
     empty = obj.parent.parent
     assert obj.parent.name == "gem" and empty["jewel_mirror_anchor"] == "clip"
@@ -744,8 +798,9 @@ def test_image_based_jewel_in_the_preview_follows_the_anchors_turn(bpy_empty, re
     changed = np.abs(img - video_img * 255).max(-1) > 40
     for name, e in (("clip", empty), ("right", bpy.data.objects["Anchor crystal_brooch"])):
         x, y = np.round(_pixel_of(scene, e, anchors[name])).astype(int)
-        assert changed[max(0, y - 3):y + 4, max(0, x - 3):x + 4].any(), name
+        assert changed[max(0, y - 3) : y + 4, max(0, x - 3) : x + 4].any(), name
     bpy.data.scenes.new("designer's scene")  # Blender keeps at least one scene
     setup.remove_preview(scene)
-    assert not [d for coll in (bpy.data.materials, bpy.data.node_groups, bpy.data.images)
-                for d in coll if setup.PREVIEW_OF in d]
+    assert not [
+        d for coll in (bpy.data.materials, bpy.data.node_groups, bpy.data.images) for d in coll if setup.PREVIEW_OF in d
+    ]

@@ -24,10 +24,16 @@ from jewel_mirror.domain import ringsize as rs
 from jewel_mirror.domain.errors import JewelError
 
 
-@pytest.mark.parametrize("size,diameter,circumference", [
-    (0, 11.63, 36.5), (1, 12.45, 39.1), (3, 14.07, 44.2), (4, 14.88, 46.8),  # [W]
-    (7, 17.32, 54.4),                                                       # [RS]
-])
+@pytest.mark.parametrize(
+    "size,diameter,circumference",
+    [
+        (0, 11.63, 36.5),
+        (1, 12.45, 39.1),
+        (3, 14.07, 44.2),
+        (4, 14.88, 46.8),  # [W]
+        (7, 17.32, 54.4),  # [RS]
+    ],
+)
 def test_us_against_published_chart(size, diameter, circumference):
     assert rs.inner_diameter("us", size) == pytest.approx(diameter, abs=0.01)
     assert rs.inner_circumference("us", size) == pytest.approx(circumference, abs=0.06)
@@ -52,8 +58,8 @@ def test_uk_letters():  # [CR], [W]
     for label in ("N 1/2", "N1/2", "n\u00bd", "N.5"):
         assert rs.inner_circumference("uk", label) == pytest.approx(37.8 + 13.5 * 1.25)
     assert rs.inner_circumference("uk", "Z+1") == pytest.approx(37.8 + 26 * 1.25)
-    assert rs.to_system("uk", 39.1) == "B"          # [W] US 1 = B
-    assert rs.to_system("uk", 41.7) == "D"          # [W] US 2 = D
+    assert rs.to_system("uk", 39.1) == "B"  # [W] US 1 = B
+    assert rs.to_system("uk", 41.7) == "D"  # [W] US 2 = D
     for bad in ("", "AA", "Z+9", "A+1", 3, None, "Z+6\u00bd"):
         with pytest.raises(JewelError) as e:
             rs.inner_circumference("uk", bad)
@@ -61,10 +67,10 @@ def test_uk_letters():  # [CR], [W]
 
 
 def test_swiss_iso_jp_hk():
-    assert rs.inner_circumference("swiss", 10) == pytest.approx(50.0)   # [W]
+    assert rs.inner_circumference("swiss", 10) == pytest.approx(50.0)  # [W]
     assert rs.convert(50, "iso", "swiss") == 10.0
     assert rs.inner_circumference("iso", 54) == 54.0
-    assert rs.inner_diameter("jp", 1) == pytest.approx(13.0)           # [CR]
+    assert rs.inner_diameter("jp", 1) == pytest.approx(13.0)  # [CR]
     assert rs.inner_circumference("jp", 1) == pytest.approx(40.8, abs=0.06)
     assert rs.inner_diameter("jp", 14) == pytest.approx(17.33, abs=0.01)
     for size, d, c in ((6, 14.1, 44.3), (15, 17.3, 54.3), (25, 20.8, 65.3)):  # [MM]
@@ -118,10 +124,11 @@ def test_out_of_table():
 
 
 @settings(max_examples=200, deadline=None)
-@given(system=st.sampled_from(list(rs.SYSTEMS) + ["eu", "au", "xx"]),
-       size=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 60),
-                      st.text(max_size=4), st.none()),
-       circ=st.floats(allow_nan=True, allow_infinity=True))
+@given(
+    system=st.sampled_from(list(rs.SYSTEMS) + ["eu", "au", "xx"]),
+    size=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 60), st.text(max_size=4), st.none()),
+    circ=st.floats(allow_nan=True, allow_infinity=True),
+)
 def test_hypothesis_valid_or_jewel_error(system, size, circ):
     try:
         c = rs.inner_circumference(system, size)

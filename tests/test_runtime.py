@@ -44,8 +44,12 @@ def exports(tmp_path_factory):
     """Every bundled example exported by the command line (Blender's exporter)."""
     _executable_or_skip()
     out = tmp_path_factory.mktemp("exports")
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", *map(str, EXAMPLES),
-                        "--out", str(out), "--workers", "1"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "jewel_mirror", "export", *map(str, EXAMPLES), "--out", str(out), "--workers", "1"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return out
 
@@ -59,9 +63,24 @@ def turntable_jewel(tmp_path_factory):
     d = tmp_path_factory.mktemp("turntable")
     v, f = synthetic.gem_mesh()
     synthetic.write_capture(d / "capture", v, f, np.arange(-88, 89, 8.0), 64)
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(d / "capture"),
-                        "--out", str(d / "gem"), "--resolution", "32", "--atlas", "64"],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "turntable",
+            str(d / "capture"),
+            "--out",
+            str(d / "gem"),
+            "--resolution",
+            "32",
+            "--atlas",
+            "64",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return d / "gem" / "jewel.glb"
 
@@ -90,7 +109,7 @@ def outside(box, shape, grow=1) -> np.ndarray:
     m = np.ones(shape[:2], bool)
     if box is not None:
         x0, y0, x1, y1 = box
-        m[max(0, y0 - grow):y1 + grow, max(0, x0 - grow):x1 + grow] = False
+        m[max(0, y0 - grow) : y1 + grow, max(0, x0 - grow) : x1 + grow] = False
     return m
 
 
@@ -160,7 +179,7 @@ def test_the_jewel_moves_with_its_anchor(exports, tmp_path):
 # ---------------------------------------------------------------------------------------------
 def _psnr(a, b, mask):
     e = ((a.astype(np.float64) - b.astype(np.float64)) ** 2)[mask].mean()
-    return 10 * np.log10(255.0 ** 2 / max(e, 1e-12))
+    return 10 * np.log10(255.0**2 / max(e, 1e-12))
 
 
 def _blender_extent(scene, root, frame, W, H):
@@ -200,8 +219,9 @@ def test_screen_position_agrees_with_the_blender_preview(bpy_empty, exports, tmp
     video, anchors = make_clip(tmp_path, n=4, w=W, h=H)
     inputs, frames = media.load_inputs(video, anchors)
     cfg = config.load(ROOT / "examples" / "crystal_brooch.json")
-    scene, state = setup.build_preview(cfg, inputs, engine="cycles", samples=16, frames=frames,
-                                       scene=bpy_empty.context.scene)
+    scene, state = setup.build_preview(
+        cfg, inputs, engine="cycles", samples=16, frames=frames, scene=bpy_empty.context.scene
+    )
     root = state.jewels[0]
     ref = mirrored_frames(video)
     with Session([(exports / "crystal_brooch.glb", None)], video, one_anchor(anchors)) as s:
@@ -218,8 +238,10 @@ def test_screen_position_agrees_with_the_blender_preview(bpy_empty, exports, tmp
             ssim = structural_similarity(rgb, blender, channel_axis=2, data_range=255)
             changed = [diff(img, ref[i]) > 40 for img in (rgb, blender)]
             iou = (changed[0] & changed[1]).sum() / max((changed[0] | changed[1]).sum(), 1)
-            print(f"frame {i} against the preview (Cycles 16): jewel region PSNR "
-                  f"{_psnr(rgb, blender, region):.2f} dB, picture SSIM {ssim:.3f}, changed-pixel IoU {iou:.2f}")
+            print(
+                f"frame {i} against the preview (Cycles 16): jewel region PSNR "
+                f"{_psnr(rgb, blender, region):.2f} dB, picture SSIM {ssim:.3f}, changed-pixel IoU {iou:.2f}"
+            )
             assert diff(rgb, blender)[outside(box, rgb.shape, grow=8)].mean() < 1.5
 
 
@@ -243,12 +265,21 @@ def test_camera_model_and_alignment_agree_with_python(clip):
     media_K = _mirrored_K(doc)
     pts = [[0.01, 0.02, -0.3], [-0.05, 0.01, -0.5], [0.0, 0.0, -1.0]]
     align_cases = [(doc, 30.0, 12), (doc, 15.0, 6), (doc, 60.0, 24), (doc, 30.0, 20), (doc, 30.0, 5)]
-    req = {"poses": [{"rec": r, "doc": d, "distance": dist} for r, d, dist in cases],
-           "align": [{"doc": d, "fps": f, "frames": n} for d, f, n in align_cases],
-           "projections": [{"K": media_K.tolist(), "W": W, "H": H, "near": 0.01, "far": 100, "points": pts}]}
-    out = json.loads(subprocess.run(["node", str(ROOT / "tests" / "js" / "runtime_check.mjs")],
-                                    input=json.dumps(req), capture_output=True, text=True,
-                                    check=True, cwd=ROOT).stdout)
+    req = {
+        "poses": [{"rec": r, "doc": d, "distance": dist} for r, d, dist in cases],
+        "align": [{"doc": d, "fps": f, "frames": n} for d, f, n in align_cases],
+        "projections": [{"K": media_K.tolist(), "W": W, "H": H, "near": 0.01, "far": 100, "points": pts}],
+    }
+    out = json.loads(
+        subprocess.run(
+            ["node", str(ROOT / "tests" / "js" / "runtime_check.mjs")],
+            input=json.dumps(req),
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=ROOT,
+        ).stdout
+    )
     for (r, d, dist), pose in zip(cases, out["poses"]):
         loc, R = anchor_to_camera(r, d, dist, True)
         np.testing.assert_allclose(pose["position"], loc, atol=1e-9)
@@ -261,8 +292,9 @@ def test_camera_model_and_alignment_agree_with_python(clip):
         np.testing.assert_allclose(uv, [u, v], atol=1e-6)
     for (d, fps, n), got in zip(align_cases, out["align"]):
         want, notes = media.align(d, fps, n)
-        assert [None if w is None else w["index"] for w in want] == \
-            [None if g is None else g["index"] for g in got["value"]["records"]]
+        assert [None if w is None else w["index"] for w in want] == [
+            None if g is None else g["index"] for g in got["value"]["records"]
+        ]
         assert got["value"]["notes"] == notes
 
 
@@ -314,14 +346,21 @@ def test_edited_graph_changes_the_frames(exports, clip, tmp_path):
     assert pictures["no_shadows"][1]["passes"] == stats["passes"]  # the passes are the same
 
 
-@pytest.mark.parametrize("edit, field", [
-    (lambda g: g["passes"][1].update(kind="sparkle"), "passes[1].kind: got 'sparkle'"),
-    (lambda g: g["passes"].insert(1, dict(g["passes"][1], kind="shadow", id="shadow:x",
-                                          output="rt.mask:crystal_brooch/plate")), "'shadow' is reserved"),
-    (lambda g: g.update(version="2.0.0"), "version: got '2.0.0'"),
-    (lambda g: g.update(version="1.9.0"), "no newer than 1.1"),
-    (lambda g: g["passes"][1].update(shader="jm_colour_sparkly"), "passes[1].shader"),
-])
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda g: g["passes"][1].update(kind="sparkle"), "passes[1].kind: got 'sparkle'"),
+        (
+            lambda g: g["passes"].insert(
+                1, dict(g["passes"][1], kind="shadow", id="shadow:x", output="rt.mask:crystal_brooch/plate")
+            ),
+            "'shadow' is reserved",
+        ),
+        (lambda g: g.update(version="2.0.0"), "version: got '2.0.0'"),
+        (lambda g: g.update(version="1.9.0"), "no newer than 1.1"),
+        (lambda g: g["passes"][1].update(shader="jm_colour_sparkly"), "passes[1].shader"),
+    ],
+)
 def test_a_graph_it_cannot_execute_stops_with_its_name(exports, clip, tmp_path, edit, field, capsys):
     from jewel_mirror.cli import main
 
@@ -340,8 +379,14 @@ def test_a_graph_it_cannot_execute_stops_with_its_name(exports, clip, tmp_path, 
 def _not_ours(path):
     js = json.dumps({"asset": {"version": "2.0"}, "scenes": [{"nodes": []}], "scene": 0}).encode()
     js += b" " * (-len(js) % 4)
-    path.write_bytes(b"glTF" + (2).to_bytes(4, "little") + (12 + 8 + len(js)).to_bytes(4, "little")
-                     + len(js).to_bytes(4, "little") + b"JSON" + js)
+    path.write_bytes(
+        b"glTF"
+        + (2).to_bytes(4, "little")
+        + (12 + 8 + len(js)).to_bytes(4, "little")
+        + len(js).to_bytes(4, "little")
+        + b"JSON"
+        + js
+    )
     return path
 
 
@@ -356,18 +401,27 @@ def test_bad_input_is_named_and_writes_nothing(exports, clip, tmp_path, capsys):
     broken = tmp_path / "broken.avi"
     broken.write_text("not a video")
     cases = [
-        ([str(alone / "solitaire_ring.glb"), "--video", video, "--anchors", anchors],
-         ["solitaire_ring.glb", "passgraph", "beside it"]),
-        ([str(_not_ours(tmp_path / "plain.glb")), "--video", video, "--anchors", anchors],
-         ["plain.glb", "a Jewel Mirror export"]),
-        ([str(exports / "solitaire_ring.glb"), "--video", video, "--anchors", other_anchors],
-         ["other.ANCHORS.json", "frame_size", "[160, 120]"]),
-        ([str(exports / "solitaire_ring.glb"), "--video", str(broken), "--anchors", anchors],
-         ["broken.avi", "decode"]),
-        ([str(exports / "solitaire_ring.glb"), "--video", video, "--anchors", str(tmp_path / "none.json")],
-         ["none.json", "existing"]),
-        ([str(exports / "solitaire_ring.glb") + "@nowhere", "--video", video, "--anchors", anchors],
-         ["nowhere", "one of the anchors given: clip"]),
+        (
+            [str(alone / "solitaire_ring.glb"), "--video", video, "--anchors", anchors],
+            ["solitaire_ring.glb", "passgraph", "beside it"],
+        ),
+        (
+            [str(_not_ours(tmp_path / "plain.glb")), "--video", video, "--anchors", anchors],
+            ["plain.glb", "a Jewel Mirror export"],
+        ),
+        (
+            [str(exports / "solitaire_ring.glb"), "--video", video, "--anchors", other_anchors],
+            ["other.ANCHORS.json", "frame_size", "[160, 120]"],
+        ),
+        ([str(exports / "solitaire_ring.glb"), "--video", str(broken), "--anchors", anchors], ["broken.avi", "decode"]),
+        (
+            [str(exports / "solitaire_ring.glb"), "--video", video, "--anchors", str(tmp_path / "none.json")],
+            ["none.json", "existing"],
+        ),
+        (
+            [str(exports / "solitaire_ring.glb") + "@nowhere", "--video", video, "--anchors", anchors],
+            ["nowhere", "one of the anchors given: clip"],
+        ),
     ]
     for k, (args, words) in enumerate(cases):
         out = tmp_path / f"out{k}.mp4"
@@ -384,9 +438,26 @@ def test_a_jewel_file_is_exported_first(clip, tmp_path):
     the output's path, the progress goes to stderr."""
     video, anchors = clip
     out = tmp_path / "frames"
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "mirror", str(ROOT / "examples" / "signet_ring.json"),
-                        "--video", str(video), "--anchors", str(anchors), "--out", str(out), "--frames", "2:5"],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "mirror",
+            str(ROOT / "examples" / "signet_ring.json"),
+            "--video",
+            str(video),
+            "--anchors",
+            str(anchors),
+            "--out",
+            str(out),
+            "--frames",
+            "2:5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stdout.strip() == str(out)
     assert sorted(p.name for p in out.iterdir()) == ["frame_00002.png", "frame_00003.png", "frame_00004.png"]
@@ -402,11 +473,41 @@ def test_a_failed_run_keeps_the_good_output(exports, clip, tmp_path, capsys):
 
     video, anchors = clip
     out = tmp_path / "good.mp4"
-    assert main(["mirror", str(exports / "signet_ring.glb"), "--video", str(video), "--anchors", str(anchors),
-                 "--out", str(out), "--frames", "0:3"]) == 0
+    assert (
+        main(
+            [
+                "mirror",
+                str(exports / "signet_ring.glb"),
+                "--video",
+                str(video),
+                "--anchors",
+                str(anchors),
+                "--out",
+                str(out),
+                "--frames",
+                "0:3",
+            ]
+        )
+        == 0
+    )
     before = out.read_bytes()
-    assert main(["mirror", str(exports / "signet_ring.glb"), "--video", str(video),
-                 "--anchors", str(anchors), "--out", str(out), "--frames", "5:2"]) == 2
+    assert (
+        main(
+            [
+                "mirror",
+                str(exports / "signet_ring.glb"),
+                "--video",
+                str(video),
+                "--anchors",
+                str(anchors),
+                "--out",
+                str(out),
+                "--frames",
+                "5:2",
+            ]
+        )
+        == 2
+    )
     assert out.read_bytes() == before
     capsys.readouterr()
 
@@ -424,8 +525,22 @@ def pave_1000(tmp_path_factory):
     cfg["parts"][1]["params"].update(rows=11, start_angle=-180, end_angle=180, gap=0.05)
     d = tmp_path_factory.mktemp("pave1000")
     (d / "pave_band_1000.json").write_text(json.dumps(cfg))
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "export", str(d / "pave_band_1000.json"),
-                        "--out", str(d), "--workers", "1"], capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "export",
+            str(d / "pave_band_1000.json"),
+            "--out",
+            str(d),
+            "--workers",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return d / "pave_band_1000.glb"
 
@@ -461,6 +576,7 @@ def test_a_jewel_filling_the_frame_and_one_of_four_pixels(exports, clip, tmp_pat
         def change(doc):
             x, y = doc["anchor"]
             doc["region"] = [x - width / 2, y - width / 2, x + width / 2, y + width / 2]
+
         return change
 
     big = _anchors_with(anchors, tmp_path, "big", region(2.2 * W))
@@ -554,12 +670,25 @@ def test_budget_and_profile_arguments(exports, clip, tmp_path, capsys):
     video, anchors = clip
     glb = exports / "solitaire_ring.glb"
     for value in ("0", "-3", "fast"):
-        code = main(["mirror", str(glb), "--video", str(video), "--anchors", str(anchors), "--budget", value,
-                     "--out", str(tmp_path / "out.mp4")])
+        code = main(
+            [
+                "mirror",
+                str(glb),
+                "--video",
+                str(video),
+                "--anchors",
+                str(anchors),
+                "--budget",
+                value,
+                "--out",
+                str(tmp_path / "out.mp4"),
+            ]
+        )
         assert code == 2 and "--budget" in capsys.readouterr().err
         assert not (tmp_path / "out.mp4").exists()
-    with Session([(glb, None)], video, one_anchor(anchors), frames="0:2", budget="auto",
-                 page_options={"profile": True}) as s:
+    with Session(
+        [(glb, None)], video, one_anchor(anchors), frames="0:2", budget="auto", page_options={"profile": True}
+    ) as s:
         _rgb, stats = s.render(1)
         assert "frame budget 33.333 ms" in "\n".join(s.log)  # the clip's 30 fps
     assert {"environment", "composite"} <= set(stats["passMs"])
@@ -595,9 +724,11 @@ def test_several_jewels_each_on_its_anchor(exports, turntable_jewel, clip, tmp_p
     left = second_anchors(anchors, (-45.0, 0.0), "left")
     right = second_anchors(anchors, (45.0, 0.0), "right")
     ref = mirrored_frames(video)
-    with Session([(exports / "stud_earrings.glb", "left"), (exports / "stud_earrings.glb", "right"),
-                  (turntable_jewel, "clip")], video,
-                 [("clip", Path(anchors)), ("left", Path(left)), ("right", Path(right))]) as s:
+    with Session(
+        [(exports / "stud_earrings.glb", "left"), (exports / "stud_earrings.glb", "right"), (turntable_jewel, "clip")],
+        video,
+        [("clip", Path(anchors)), ("left", Path(left)), ("right", Path(right))],
+    ) as s:
         rgb, stats = s.render(2)
         log = "\n".join(s.log)
         assert not s.console_errors()
@@ -609,7 +740,7 @@ def test_several_jewels_each_on_its_anchor(exports, turntable_jewel, clip, tmp_p
     assert "per pixel by depth: jewels" in log
     d = diff(rgb, ref[2])
     for b in boxes.values():
-        assert d[b[1]:b[3], b[0]:b[2]].max() > 40
+        assert d[b[1] : b[3], b[0] : b[2]].max() > 40
 
 
 # ---------------------------------------------------------------------------------------------
@@ -635,8 +766,9 @@ def test_open_in_mirror_serves_the_active_jewel_to_a_browser(bpy_empty, clip):
         assert url.startswith("http://127.0.0.1:") and "frames-from=" in url and "autoplay=1" in url
         with Browser() as b:
             b.page.goto(url)
-            b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 2",
-                                     timeout=60_000)
+            b.page.wait_for_function(
+                "() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 2", timeout=60_000
+            )
             stats = b.page.evaluate("() => window.jewelMirror.stats")
             shown = b.page.evaluate("() => document.getElementById('counter').textContent")
             errors = b.console_errors()
@@ -655,10 +787,29 @@ def _h264(video, out):
 
     frames = [np.ascontiguousarray(g[:, ::-1]) for g in mirrored_frames(video)]  # as recorded, RGB
     # BT.709, limited range, said in the stream: what a browser assumes of an untagged one too
-    iio.imwrite(out, np.stack(frames), fps=30, codec="libx264", macro_block_size=1,
-                output_params=["-vf", "scale=out_color_matrix=bt709:out_range=tv", "-pix_fmt", "yuv420p",
-                               "-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709",
-                               "-color_range", "tv", "-crf", "12"])
+    iio.imwrite(
+        out,
+        np.stack(frames),
+        fps=30,
+        codec="libx264",
+        macro_block_size=1,
+        output_params=[
+            "-vf",
+            "scale=out_color_matrix=bt709:out_range=tv",
+            "-pix_fmt",
+            "yuv420p",
+            "-colorspace",
+            "bt709",
+            "-color_primaries",
+            "bt709",
+            "-color_trc",
+            "bt709",
+            "-color_range",
+            "tv",
+            "-crf",
+            "12",
+        ],
+    )
     return out
 
 
@@ -677,14 +828,16 @@ def test_picked_files_play_in_the_page(exports, clip, tmp_path):
     with MirrorServer() as server, Browser() as b:
         b.page.goto(server.page_url())
         b.page.set_input_files("#files", [str(f) for f in files])
-        b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3",
-                                 timeout=60_000)
+        b.page.wait_for_function(
+            "() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3", timeout=60_000
+        )
         assert "(budget 33 ms)" in b.page.text_content("#speed")  # the video's 30 fps
         b.page.goto(server.page_url({"budget": "off"}))
         assert b.page.is_visible("#intro")
         b.page.set_input_files("#files", [str(f) for f in files])
-        b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3",
-                                 timeout=60_000)
+        b.page.wait_for_function(
+            "() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 3", timeout=60_000
+        )
         b.page.click("#play")  # pause
         texts = {k: b.page.text_content(f"#{k}") for k in ("counter", "speed", "passes", "log")}
         b.page.fill("#scrub", "2")
@@ -716,9 +869,23 @@ def test_serve_prints_the_page_for_a_person(exports, clip):
     from jewel_mirror.mirror.chromium import Browser
 
     video, anchors = clip
-    proc = subprocess.Popen([sys.executable, "-m", "jewel_mirror", "mirror", str(exports / "solitaire_ring.glb"),
-                             "--video", str(video), "--anchors", str(anchors), "--serve"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "mirror",
+            str(exports / "solitaire_ring.glb"),
+            "--video",
+            str(video),
+            "--anchors",
+            str(anchors),
+            "--serve",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         t0 = time.time()
         url = ""
@@ -728,8 +895,9 @@ def test_serve_prints_the_page_for_a_person(exports, clip):
         assert url.startswith("http://127.0.0.1:"), url
         with Browser() as b:
             b.page.goto(url)
-            b.page.wait_for_function("() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 1",
-                                     timeout=60_000)
+            b.page.wait_for_function(
+                "() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 1", timeout=60_000
+            )
             assert not b.console_errors()
     finally:
         proc.terminate()

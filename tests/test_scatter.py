@@ -46,8 +46,8 @@ def test_spacing_violations_finds_planted_overlaps():
     rng = np.random.default_rng(1)
     grid = np.stack(np.meshgrid(np.arange(40), np.arange(40), [0.0]), -1).reshape(-1, 3) * 1.2
     radii = np.full(len(grid), 0.5)
-    assert spacing_violations(grid, radii, 0.2 - 1e-6).shape == (0, 2)   # gap 0.2 exactly kept
-    assert len(spacing_violations(grid, radii, 0.25)) == 2 * 39 * 40     # every neighbour
+    assert spacing_violations(grid, radii, 0.2 - 1e-6).shape == (0, 2)  # gap 0.2 exactly kept
+    assert len(spacing_violations(grid, radii, 0.25)) == 2 * 39 * 40  # every neighbour
     bad = grid.copy()
     interior = np.nonzero(grid[:, 0] < 39 * 1.2 - 1e-9)[0]  # each has a +x neighbour
     planted = rng.choice(interior, 5, replace=False)
@@ -84,8 +84,7 @@ def test_band_on_a_shank_and_capacity_error():
     with pytest.raises(JewelError) as e:
         around_band(outer_radius=outer, width=4.0, diameter=1.3, gap=0.1, count=most + 1)
     assert e.value.field == "count" and f"at most {most}" in e.value.expected
-    half = around_band(outer_radius=outer, width=4.0, diameter=1.3, gap=0.1, start_angle=-60,
-                       end_angle=60)
+    half = around_band(outer_radius=outer, width=4.0, diameter=1.3, gap=0.1, start_angle=-60, end_angle=60)
     _gaps_ok(half, 1.3, 0.1)
     angles = np.degrees(np.arctan2(centres(half)[:, 0], centres(half)[:, 2]))
     assert angles.min() >= -60 and angles.max() <= 60
@@ -125,8 +124,7 @@ def test_over_surface_poisson():
     # only the outer surface (faces whose normal points away from the Y axis)
     n = band.face_normals()
     centre = band.vertices[band.faces].mean(axis=1)
-    outer = np.einsum("ij,ij->i", n, centre * [1, 0, 1]) > 0.9 * np.hypot(centre[:, 0],
-                                                                          centre[:, 2])
+    outer = np.einsum("ij,ij->i", n, centre * [1, 0, 1]) > 0.9 * np.hypot(centre[:, 0], centre[:, 2])
     full = over_surface(band, diameter=1.0, gap=0.1, faces=outer)
     _gaps_ok(full, 1.0, 0.1)
     r = np.hypot(centres(full)[:, 0], centres(full)[:, 2])
@@ -164,8 +162,7 @@ def _strategy(p):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
-@given(kw=st.fixed_dictionaries({}, optional={n: _strategy(p) for n, p in
-                                              PARAMS["pave_band"].items()}))
+@given(kw=st.fixed_dictionaries({}, optional={n: _strategy(p) for n, p in PARAMS["pave_band"].items()}))
 def test_hypothesis_band(kw):
     try:
         pl = around_band(**kw)
@@ -185,8 +182,12 @@ _CURVE["rows"] = st.integers(-1, 6) | st.just(51)  # keep the sweep fast
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
-@given(kw=st.fixed_dictionaries({}, optional=_CURVE),
-       closed=st.booleans(), n_pts=st.integers(2, 50), length=st.floats(0.5, 80.0))
+@given(
+    kw=st.fixed_dictionaries({}, optional=_CURVE),
+    closed=st.booleans(),
+    n_pts=st.integers(2, 50),
+    length=st.floats(0.5, 80.0),
+)
 def test_hypothesis_curve(kw, closed, n_pts, length):
     t = np.linspace(0, 1.5 * np.pi, n_pts)
     pts = np.stack([length / 5 * np.cos(t), length / 5 * np.sin(t), t], axis=1)
@@ -202,9 +203,11 @@ def test_hypothesis_curve(kw, closed, n_pts, length):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
-@given(kw=st.fixed_dictionaries({}, optional={n: _strategy(p) for n, p in
-                                              PARAMS["pave_surface"].items()
-                                              if n != "candidates"}))
+@given(
+    kw=st.fixed_dictionaries(
+        {}, optional={n: _strategy(p) for n, p in PARAMS["pave_surface"].items() if n != "candidates"}
+    )
+)
 def test_hypothesis_surface(kw):
     band = shank(inner_diameter=12.0, width=3.0, thickness=1.0, segments=48)
     try:
@@ -219,8 +222,13 @@ def test_hypothesis_surface(kw):
 
 def test_params_match_signatures():
     import inspect
-    funcs = {"pave_curve": along_curve, "pave_band": around_band, "pave_surface": over_surface,
-             "shared_prongs": shared_prongs}
+
+    funcs = {
+        "pave_curve": along_curve,
+        "pave_band": around_band,
+        "pave_surface": over_surface,
+        "shared_prongs": shared_prongs,
+    }
     for kind, f in funcs.items():
         sig = inspect.signature(f).parameters
         for name, p in PARAMS[kind].items():

@@ -34,8 +34,7 @@ W, H = 320, 240
 
 
 def errors(res, seq):
-    e = np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan
-                  for r, a in zip(res, seq.anchors)])
+    e = np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan for r, a in zip(res, seq.anchors)])
     return e
 
 
@@ -69,16 +68,22 @@ def test_clean_sequence_subpixel_and_orientation(clean):
     lin = np.linspace(-8.4, 8.4, 5)
     gx, gy = np.meshgrid(lin, lin)
     P = np.asarray(clean.anchor) + np.c_[gx.ravel(), gy.ravel()]
-    ang = [rotation_angle_deg(r.rotation, rotation_from_homography(
-        local_homography(clean.homographies[t], P, clean.forward(P, float(t))), clean.K))
-        for t, r in enumerate(res)]
+    ang = [
+        rotation_angle_deg(
+            r.rotation,
+            rotation_from_homography(local_homography(clean.homographies[t], P, clean.forward(P, float(t))), clean.K),
+        )
+        for t, r in enumerate(res)
+    ]
     assert np.mean(ang) < 1.5
 
 
 def test_analysis_by_synthesis_beats_frame_to_frame(clean):
     a = errors(track_frames(clean.frames, clean.region, clean.anchor, clean.K), clean)
-    b = errors(track_frames(clean.frames, clean.region, clean.anchor, clean.K,
-                            TrackerOptions(analysis_by_synthesis=False)), clean)
+    b = errors(
+        track_frames(clean.frames, clean.region, clean.anchor, clean.K, TrackerOptions(analysis_by_synthesis=False)),
+        clean,
+    )
     assert np.nanmean(a) < np.nanmean(b)
 
 
@@ -97,11 +102,15 @@ def test_synthetic_motion_blur_is_a_streak():
     k = 20  # peak speed
 
     def sharp(dt):
-        return make_sequence(W, H, k + 1, image="brick", noise=0.0, seed=0,
-                             motion=lambda t: motion(t + dt)).frames[k].astype(float)
+        return (
+            make_sequence(W, H, k + 1, image="brick", noise=0.0, seed=0, motion=lambda t: motion(t + dt))
+            .frames[k]
+            .astype(float)
+        )
 
-    blurred = make_sequence(W, H, k + 1, image="brick", noise=0.0, blur=1.0, seed=0,
-                            motion=motion).frames[k].astype(float)
+    blurred = (
+        make_sequence(W, H, k + 1, image="brick", noise=0.0, blur=1.0, seed=0, motion=motion).frames[k].astype(float)
+    )
     dense = np.mean([sharp(dt) for dt in np.linspace(-0.5, 0.5, 25)], axis=0)
     ghosts = np.mean([sharp(dt) for dt in np.linspace(-0.5, 0.5, 5)], axis=0)
     inner = (slice(20, -20), slice(20, -20))
@@ -144,13 +153,16 @@ def test_homography_outliers_robust():
     assert not fit.inliers[:6].any()
 
 
-@pytest.mark.parametrize("pts", [
-    np.c_[np.linspace(0, 100, 10), np.linspace(0, 50, 10)],                      # collinear
-    np.c_[np.linspace(0, 100, 10), np.linspace(0, 50, 10) + 1e-9 * np.arange(10) ** 2],
-    np.full((8, 2), 5.0),                                                          # coincident
-    np.array([[0.0, 0], [1, 0], [0, 1]]),                                          # too few
-    np.array([[0.0, 0], [1, 0], [0, np.nan], [1, 1]]),                             # NaN
-])
+@pytest.mark.parametrize(
+    "pts",
+    [
+        np.c_[np.linspace(0, 100, 10), np.linspace(0, 50, 10)],  # collinear
+        np.c_[np.linspace(0, 100, 10), np.linspace(0, 50, 10) + 1e-9 * np.arange(10) ** 2],
+        np.full((8, 2), 5.0),  # coincident
+        np.array([[0.0, 0], [1, 0], [0, 1]]),  # too few
+        np.array([[0.0, 0], [1, 0], [0, np.nan], [1, 1]]),  # NaN
+    ],
+)
 def test_degenerate_homography_is_refused(pts):
     with pytest.raises(DegenerateHomography):
         fit_homography(pts, pts + 1.0)
@@ -166,8 +178,7 @@ def test_tiny_region_tracks_without_nan():
 
 
 def test_scale_change_10x_tracks_or_flags_lost():
-    s = make_sequence(W, H, 30, motion=zoom_motion(10, 28), region=(100, 70, 220, 170),
-                      anchor=(160, 120))
+    s = make_sequence(W, H, 30, motion=zoom_motion(10, 28), region=(100, 70, 220, 170), anchor=(160, 120))
     res = track_frames(s.frames, s.region, s.anchor, s.K)
     assert_sane(res)
     e = errors(res, s)
@@ -176,8 +187,7 @@ def test_scale_change_10x_tracks_or_flags_lost():
 
 
 def test_in_plane_rotation_90_degrees():
-    s = make_sequence(W, H, 50, motion=roll_motion(90, 45), region=(110, 80, 210, 160),
-                      anchor=(160, 120))
+    s = make_sequence(W, H, 50, motion=roll_motion(90, 45), region=(110, 80, 210, 160), anchor=(160, 120))
     res = track_frames(s.frames, s.region, s.anchor, s.K)
     e = errors(res, s)
     assert not np.isnan(e).any() and e.max() < 0.5
@@ -204,8 +214,9 @@ def test_black_frame():
 
 def test_frame_size_change_is_rescaled():
     s = make_sequence(W, H, 16)
-    frames = [f if i < 8 else cv2.resize(f, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
-              for i, f in enumerate(s.frames)]
+    frames = [
+        f if i < 8 else cv2.resize(f, (W // 2, H // 2), interpolation=cv2.INTER_AREA) for i, f in enumerate(s.frames)
+    ]
     res = track_frames(frames, s.region, s.anchor, s.K)
     assert_sane(res)
     assert "resized" in res[10].note
@@ -255,8 +266,7 @@ def test_cli_writes_valid_anchors(video, tmp_path, capsys):
     assert f0["anchor"] == [s.anchor[0], s.anchor[1]] and f0["rotation"]["quaternion"][0] == 1
     assert doc["frames"][7]["lost"] and doc["frames"][7]["anchor"] is None
     good = [f for f in doc["frames"] if not f["lost"]]
-    err = [np.hypot(f["anchor"][0] - s.anchors[f["index"]][0],
-                    f["anchor"][1] - s.anchors[f["index"]][1]) for f in good]
+    err = [np.hypot(f["anchor"][0] - s.anchors[f["index"]][0], f["anchor"][1] - s.anchors[f["index"]][1]) for f in good]
     assert max(err) < 1.5  # through MJPG compression
     assert "frames" in capsys.readouterr().err
     umask = os.umask(0)
@@ -269,9 +279,27 @@ def test_cli_rigid(tmp_path):
     path = write_video(s.frames, str(tmp_path / "wrist.avi"))
     out = tmp_path / "a.json"
     reg = ",".join(f"{v:.1f}" for v in s.region)
-    assert cli.run(parse([path, "--rigid", "cylinder", "--radius", "30", "--region", reg,
-                          "--anchor", f"{s.anchor[0]},{s.anchor[1]}", "--out", str(out),
-                          "--quiet"])) == 0
+    assert (
+        cli.run(
+            parse(
+                [
+                    path,
+                    "--rigid",
+                    "cylinder",
+                    "--radius",
+                    "30",
+                    "--region",
+                    reg,
+                    "--anchor",
+                    f"{s.anchor[0]},{s.anchor[1]}",
+                    "--out",
+                    str(out),
+                    "--quiet",
+                ]
+            )
+        )
+        == 0
+    )
     doc = read_anchors(out)
     assert doc["tracker"] == "rigid-cylinder" and doc["radius_mm"] == 30
     assert len(doc["frames"][3]["position_mm"]) == 3
@@ -287,8 +315,9 @@ def test_one_frame_video(tmp_path):
     assert doc["frame_count"] == 1 and not doc["frames"][0]["lost"]
 
 
-@pytest.mark.parametrize("case", ["missing", "garbage", "region_out", "region_tiny",
-                                  "anchor_out", "bad_k", "k_text", "region_text"])
+@pytest.mark.parametrize(
+    "case", ["missing", "garbage", "region_out", "region_tiny", "anchor_out", "bad_k", "k_text", "region_text"]
+)
 def test_cli_bad_input(case, video, tmp_path, capsys):
     s, path = video
     reg, anc = region_arg(s)
@@ -320,9 +349,13 @@ def test_cli_bad_input(case, video, tmp_path, capsys):
 
 
 def test_intrinsics_file_forms(tmp_path):
-    for i, data in enumerate([[[500, 0, 160], [0, 500, 120], [0, 0, 1]],
-                              {"K": [[500, 0, 160], [0, 500, 120], [0, 0, 1]]},
-                              {"fx": 500, "fy": 500, "cx": 160, "cy": 120}]):
+    for i, data in enumerate(
+        [
+            [[500, 0, 160], [0, 500, 120], [0, 0, 1]],
+            {"K": [[500, 0, 160], [0, 500, 120], [0, 0, 1]]},
+            {"fx": 500, "fy": 500, "cx": 160, "cy": 120},
+        ]
+    ):
         p = tmp_path / f"k{i}.json"
         p.write_text(json.dumps(data))
         assert cli.load_intrinsics(str(p), W, H)[0, 0] == 500
@@ -331,8 +364,19 @@ def test_intrinsics_file_forms(tmp_path):
 
 
 def test_validate_rejects_lost_with_pose():
-    doc = {"frames": [{"index": 0, "time": 0, "lost": True, "confidence": 0,
-                       "anchor": [1, 2], "homography": None, "rotation": None}]}
+    doc = {
+        "frames": [
+            {
+                "index": 0,
+                "time": 0,
+                "lost": True,
+                "confidence": 0,
+                "anchor": [1, 2],
+                "homography": None,
+                "rotation": None,
+            }
+        ]
+    }
     with pytest.raises(JewelError):
         validate(doc)
 
@@ -342,8 +386,7 @@ def test_cli_unwritable_out_is_one_message(video, tmp_path, capsys):
     reg, anc = region_arg(s)
     out = tmp_path / "ANCHORS.json"
     out.mkdir()  # a folder where the file should go
-    assert cli.run(parse([path, "--region", reg, "--anchor", anc, "--out", str(out),
-                          "--quiet"])) == 2
+    assert cli.run(parse([path, "--region", reg, "--anchor", anc, "--out", str(out), "--quiet"])) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --out")
     assert out.is_dir() and not [p for p in os.listdir(tmp_path) if p.startswith(".anchors-")]

@@ -39,8 +39,7 @@ def test_track_then_import(scene, clip_file, tmp_path):
     s, path = clip_file
     clip = bpy.data.movieclips.load(path)
     out = tmp_path / "ANCHORS.json"
-    assert bpy.ops.jewel.track_clip(clip=clip.name, region=s.region, anchor=s.anchor,
-                                    filepath=str(out)) == {"FINISHED"}
+    assert bpy.ops.jewel.track_clip(clip=clip.name, region=s.region, anchor=s.anchor, filepath=str(out)) == {"FINISHED"}
     assert out.exists()
     assert bpy.ops.jewel.import_anchors(filepath=str(out), mirror=True) == {"FINISHED"}
     empty = bpy.context.view_layer.objects.active
@@ -73,8 +72,7 @@ def test_bad_input_is_reported(scene, clip_file, tmp_path):
     clip = bpy.data.movieclips.load(path)
     out = tmp_path / "A.json"
     with pytest.raises(RuntimeError, match="anchor"):
-        bpy.ops.jewel.track_clip(clip=clip.name, region=s.region, anchor=(1, 1),
-                                 filepath=str(out))
+        bpy.ops.jewel.track_clip(clip=clip.name, region=s.region, anchor=(1, 1), filepath=str(out))
     assert not out.exists()
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(RuntimeError, match="JSON"):
@@ -91,8 +89,7 @@ def test_blender_rendered_cloth_ground_truth(tmp_path):
     from jewel_mirror.tracking.homography import rotation_angle_deg
 
     for wave in (0.0, 0.04):
-        seq = render_sequence(str(tmp_path / f"w{wave}"), width=160, height=120, n_frames=6,
-                              samples=1, wave=wave)
+        seq = render_sequence(str(tmp_path / f"w{wave}"), width=160, height=120, n_frames=6, samples=1, wave=wave)
         assert len(seq.frames) == 6 and seq.frames[0].shape == (120, 160, 3)
         res = track_frames(seq.frames, seq.region, seq.anchor, seq.K)
         err = [np.linalg.norm(r.anchor - a) for r, a in zip(res, seq.anchors) if not r.lost]

@@ -22,8 +22,7 @@ def track(seq, cls=ClothTracker, frames=None, **kw):
 
 
 def errors(res, seq):
-    return np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan
-                     for r, a in zip(res, seq.anchors)])
+    return np.array([np.linalg.norm(r.anchor - a) if not r.lost else np.nan for r, a in zip(res, seq.anchors)])
 
 
 def sane(res):
@@ -39,8 +38,17 @@ def sane(res):
 @pytest.fixture(scope="module")
 def wave():
     """A travelling wave of half the region's width, 0-6 px, over a swaying printed photograph."""
-    return make_sequence(640, 480, 45, image="astronaut", motion=wave_motion(6, amplitude_period=45),
-                         wavelength=0.5, noise=2.0, exposure=0.2, seed=2)
+    return make_sequence(
+        640,
+        480,
+        45,
+        image="astronaut",
+        motion=wave_motion(6, amplitude_period=45),
+        wavelength=0.5,
+        noise=2.0,
+        exposure=0.2,
+        seed=2,
+    )
 
 
 def test_anchor_follows_a_bend_shorter_than_the_region(wave):
@@ -64,8 +72,7 @@ def test_orientation_follows_the_local_motion(wave):
     P = np.asarray(wave.anchor) + np.c_[gx.ravel(), gy.ravel()]
     local, plane = [], []
     for t in range(0, 45, 4):
-        truth = rotation_from_homography(
-            local_homography(wave.homographies[t], P, wave.forward(P, float(t))), wave.K)
+        truth = rotation_from_homography(local_homography(wave.homographies[t], P, wave.forward(P, float(t))), wave.K)
         local.append(rotation_angle_deg(res[t].rotation, truth))
         plane.append(rotation_angle_deg(truth, wave.rotations[t]))
     # the bend turns the neighbourhood by several degrees; the estimate is nearer to that
@@ -103,9 +110,9 @@ def test_a_mesh_thrown_off_the_cloth_is_found_again_in_the_same_frame():
 
 
 def test_folds_and_shading_never_read_as_lost():
-    s = make_sequence(320, 240, 40, wrinkles=(Wrinkle((0.2, 0.0), 30, 8, 30, 4, 40),
-                                              Wrinkle((-0.3, 0.2), 120, 6, 20, 3, 30)),
-                      seed=3)
+    s = make_sequence(
+        320, 240, 40, wrinkles=(Wrinkle((0.2, 0.0), 30, 8, 30, 4, 40), Wrinkle((-0.3, 0.2), 120, 6, 20, 3, 30)), seed=3
+    )
     _, res = track(s, options=TrackerOptions(smoothness=0.002))  # a soft, easily folded mesh
     sane(res)
     assert not any(r.lost for r in res)
@@ -120,8 +127,9 @@ def real_clip():
 
     gif = os.path.join(os.path.dirname(skimage.__file__), "data", "no_time_for_that_tiny.gif")
     fr = iio.imread(gif, index=None)[..., :3][..., ::-1]
-    return [cv2.resize(np.ascontiguousarray(f), (f.shape[1] * 8, f.shape[0] * 8),
-                       interpolation=cv2.INTER_CUBIC) for f in fr]
+    return [
+        cv2.resize(np.ascontiguousarray(f), (f.shape[1] * 8, f.shape[0] * 8), interpolation=cv2.INTER_CUBIC) for f in fr
+    ]
 
 
 def test_real_clip_is_never_lost_and_comes_back():
@@ -133,8 +141,9 @@ def test_real_clip_is_never_lost_and_comes_back():
     assert not any(r.lost for r in fwd), [r.note for r in fwd if r.lost]
     last = fwd[-1].anchor
     d = last - np.asarray(anchor)
-    back = ClothTracker(frames[-1], (region[0] + d[0], region[1] + d[1], region[2] + d[0],
-                                     min(region[3] + d[1], 200)), tuple(last))
+    back = ClothTracker(
+        frames[-1], (region[0] + d[0], region[1] + d[1], region[2] + d[0], min(region[3] + d[1], 200)), tuple(last)
+    )
     bwd = [back.first] + [back.step(f) for f in frames[-2::-1]]
     assert not any(r.lost for r in bwd)
     assert np.linalg.norm(bwd[-1].anchor - np.asarray(anchor)) < 1.0  # 1/8 of a GIF pixel
@@ -171,8 +180,9 @@ def test_texture_less_region_is_refused_at_the_start(tmp_path, capsys):
     p = argparse.ArgumentParser()
     cli.add_arguments(p)
     reg = ",".join(str(int(v)) for v in s.region)
-    args = p.parse_args([path, "--region", reg, "--anchor", f"{s.anchor[0]},{s.anchor[1]}",
-                         "--out", str(out), "--quiet"])
+    args = p.parse_args(
+        [path, "--region", reg, "--anchor", f"{s.anchor[0]},{s.anchor[1]}", "--out", str(out), "--quiet"]
+    )
     assert cli.run(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --region: cannot track")

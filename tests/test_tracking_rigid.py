@@ -34,8 +34,7 @@ def run(s, frames=None, **kw):
 
 def scores(res, s):
     e = np.array([np.linalg.norm(r.anchor - a) for r, a in zip(res, s.anchors) if not r.lost])
-    ang = np.array([rotation_angle_deg(r.rotation, R)
-                    for r, R in zip(res, s.rotations) if not r.lost])
+    ang = np.array([rotation_angle_deg(r.rotation, R) for r, R in zip(res, s.rotations) if not r.lost])
     return e, ang
 
 
@@ -95,13 +94,12 @@ def _hide_silhouette(frame, tr):
     R = cv2.Rodrigues(tr.rvec)[0]
     lines = cylinder_contours(tr.K, R, tr.tvec.ravel(), tr.r, *tr.y_range)
     cx = int(round(lines[:, :, 0].mean()))
-    strip = frame[:, cx - 8:cx + 8]
-    tiled = np.tile(strip, (1, frame.shape[1] // strip.shape[1] + 1, 1))[:, :frame.shape[1]]
+    strip = frame[:, cx - 8 : cx + 8]
+    tiled = np.tile(strip, (1, frame.shape[1] // strip.shape[1] + 1, 1))[:, : frame.shape[1]]
     out = frame.copy()
     xs = np.arange(frame.shape[1])
     for y in range(frame.shape[0]):
-        a, b = (ln[0, 0] + (y - ln[0, 1]) * (ln[1, 0] - ln[0, 0]) / (ln[1, 1] - ln[0, 1])
-                for ln in lines)
+        a, b = (ln[0, 0] + (y - ln[0, 1]) * (ln[1, 0] - ln[0, 0]) / (ln[1, 1] - ln[0, 1]) for ln in lines)
         side = (xs < a - 1) | (xs > b + 1)
         out[y, side] = tiled[y, side]
     return out
@@ -153,8 +151,7 @@ def test_unreliable_colour_model_is_reported():
     s = make_cylinder_sequence(320, 240, 4)
     # a region touching both image borders leaves no background to learn
     region = (0.0, s.region[1], 319.0, s.region[3])
-    tr = CylinderTracker(s.frames[0], region, s.anchor, s.K, s.radius,
-                         silhouette=SilhouetteOptions(band=0.5))
+    tr = CylinderTracker(s.frames[0], region, s.anchor, s.K, s.radius, silhouette=SilhouetteOptions(band=0.5))
     assert not tr.sil.ok
     r = tr.step(s.frames[1])
     assert "silhouette unreliable" in r.note or r.lost

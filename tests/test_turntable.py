@@ -42,7 +42,7 @@ def test_bracket_and_blends():
         assert np.allclose(blending.blend(cf, cc, 1.0, mode), cc)
     lin = blending.blend(cf, cc, 0.25, "linear")
     bez = blending.blend(cf, cc, 0.25, "bezier", steepness=4.0)
-    assert np.allclose(bez[0], lin[0], atol=0.1)          # small grey difference: ~linear
+    assert np.allclose(bez[0], lin[0], atol=0.1)  # small grey difference: ~linear
     assert abs(bez[1, 0] - cf[1, 0]) < abs(lin[1, 0] - cf[1, 0])  # highlight: stays nearer
     assert np.allclose(blending.bezier_weight(np.linspace(0, 1, 5), 0.0), np.linspace(0, 1, 5))
     with pytest.raises(JewelError):
@@ -52,9 +52,9 @@ def test_bracket_and_blends():
 def test_segmentation_shadow_and_highlight():
     bg = synthetic.background(64, 64)
     img = bg.copy()
-    img[20:40, 20:40] = (200, 60, 40)                       # jewel
-    img[40:50, 20:40] = (bg[40:50, 20:40] * 0.6).astype(np.uint8)   # its shadow
-    img[25:30, 38:45] = 255                                 # a glint at the jewel's edge
+    img[20:40, 20:40] = (200, 60, 40)  # jewel
+    img[40:50, 20:40] = (bg[40:50, 20:40] * 0.6).astype(np.uint8)  # its shadow
+    img[25:30, 38:45] = 255  # a glint at the jewel's edge
     m = silhouettes.segment(img, bg)
     assert m[30, 30] and not m[45, 30] and m[27, 42]
 
@@ -87,7 +87,7 @@ def test_beyond_the_range_clamps_to_the_end_view(gem_model):
     m = gem_model
     for a, k in ((m.angles[0] - 20.0, 0), (m.angles[-1] + 20.0, len(m.angles) - 1)):
         out = blending.render_view(m, a, "bezier")
-        W, _, mask = blending.warped_pair(m, a, k, k)   # the end capture, turned with the hull
+        W, _, mask = blending.warped_pair(m, a, k, k)  # the end capture, turned with the hull
         assert mask.any() and np.abs(out[mask].astype(float) - W[mask]).max() <= 1.0
         assert np.array_equal(out[~mask], m.background[~mask])
     with pytest.raises(JewelError):
@@ -101,10 +101,11 @@ def test_hull_iou_at_default_resolution(gem_capture, gem_model):
 
     cap = capture.load(gem_capture)
     t = np.load(gem_capture / "truth.npz")
-    exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, t["vertices"], t["faces"],
-                                       scale=2, resolution=96)
+    exact = evaluate.exact_visual_hull(
+        cap.K, cap.camera, cap.angles, cap.size, t["vertices"], t["faces"], scale=2, resolution=96
+    )
     assert gem_model.options.resolution == 64 and gem_model.options.carving == "subpixel"
-    assert evaluate.iou(gem_model.vertices, gem_model.faces, *exact) >= 0.9        # measured 0.95
+    assert evaluate.iou(gem_model.vertices, gem_model.faces, *exact) >= 0.9  # measured 0.95
     assert evaluate.iou(gem_model.vertices, gem_model.faces, t["vertices"], t["faces"]) >= 0.8  # 0.85
     # the footprint carving (bounding sphere of a voxel) is far looser at the same resolution
     sils = [s for s in gem_model.silhouettes]
@@ -132,7 +133,7 @@ def test_iou_of_a_marching_cubes_mesh_and_of_an_open_one():
     welded = trimesh.Trimesh(hv, hf, process=True)  # every coincident vertex merged
     assert welded.is_watertight and welded.is_winding_consistent and len(welded.vertices) == len(hv)
     # the surface a thousandth of a voxel outside the nodes on the level: 4.002^3 / 4^3
-    assert evaluate.iou(hv, hf, box.vertices, box.faces) == pytest.approx(64 / 4.002 ** 3, abs=2e-4)
+    assert evaluate.iou(hv, hf, box.vertices, box.faces) == pytest.approx(64 / 4.002**3, abs=2e-4)
     with pytest.raises(ValueError, match="mesh 1 is not a closed manifold"):
         evaluate.iou(v, f[: len(f) // 2], box.vertices, box.faces)
 
@@ -161,13 +162,14 @@ def test_tilted_views_carve_what_one_ring_cannot(tmp_path):
 
 def test_tilted_views_checked_by_name(tmp_path):
     v, f = synthetic.gem_mesh()
-    d = synthetic.write_capture(tmp_path / "t", v, f, [-40.0, 0.0, 40.0], 48,
-                                tilted=[(0.0, 45.0), (90.0, 45.0)])
+    d = synthetic.write_capture(tmp_path / "t", v, f, [-40.0, 0.0, 40.0], 48, tilted=[(0.0, 45.0), (90.0, 45.0)])
     good = _manifest(d)
-    for change, field in ((lambda m: m["tilted"][0].pop("tilt"), "tilted[0].tilt"),
-                          (lambda m: m["tilted"][1].update(angle=0.0), "tilted[1]"),
-                          (lambda m: m["tilted"][0].update(tilt=120), "tilted[0].tilt"),
-                          (lambda m: m["tilted"][1].update(file=m["views"][0]["file"]), "tilted[1].file")):
+    for change, field in (
+        (lambda m: m["tilted"][0].pop("tilt"), "tilted[0].tilt"),
+        (lambda m: m["tilted"][1].update(angle=0.0), "tilted[1]"),
+        (lambda m: m["tilted"][0].update(tilt=120), "tilted[0].tilt"),
+        (lambda m: m["tilted"][1].update(file=m["views"][0]["file"]), "tilted[1].file"),
+    ):
         m = json.loads(json.dumps(good))
         change(m)
         (d / "manifest.json").write_text(json.dumps(m))
@@ -275,8 +277,11 @@ def test_specular_frame_left_out(tmp_path):
     white = np.full((64, 64, 3), 255, np.uint8)  # a fully blown-out frame
     synthetic.write_capture(tmp_path, v, f, np.arange(-60, 61, 20.0), 64, frames={3: white})
     messages = []
-    m = pipeline.reconstruct(tmp_path, pipeline.Options(refine=False, resolution=24, textures=False),
-                             progress=lambda s, msg: messages.append(msg))
+    m = pipeline.reconstruct(
+        tmp_path,
+        pipeline.Options(refine=False, resolution=24, textures=False),
+        progress=lambda s, msg: messages.append(msg),
+    )
     assert 3 in m.bad_views and any("left out" in x for x in messages)
     assert m.coverage.min() >= 0.98
 
@@ -290,8 +295,9 @@ def test_refinement_recovers_the_rig(tmp_path):
     sils = silhouettes.segment_all(cap.images, cap.background)
     vol = hull.auto_volume(sils, cap.K, cap.camera, cap.angles)
     wrong = dict(cap.camera, elevation=cap.camera["elevation"] + 3.0, offset=[0.5, 0.0])
-    cam, before, after = calibration.refine_camera(sils, cap.K, wrong, cap.angles, vol, resolution=48,
-                                                   max_views=8, iterations=80)
+    cam, before, after = calibration.refine_camera(
+        sils, cap.K, wrong, cap.angles, vol, resolution=48, max_views=8, iterations=80
+    )
     assert after < before and np.isfinite(after)
     assert abs(cam["elevation"] - cap.camera["elevation"]) < 1.5 and abs(cam["offset"][0]) < 0.25
 
@@ -357,14 +363,30 @@ def test_unreadable_image(broken, tmp_path, capsys):
 
 
 def test_cli_writes_outputs(gem_capture, tmp_path, capsys):
-    rc = main(["turntable", str(gem_capture), "--out", str(tmp_path / "o"), "--no-blender", "--no-refine",
-               "--resolution", "24", "--atlas", "64"])
+    rc = main(
+        [
+            "turntable",
+            str(gem_capture),
+            "--out",
+            str(tmp_path / "o"),
+            "--no-blender",
+            "--no-refine",
+            "--resolution",
+            "24",
+            "--atlas",
+            "64",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 0 and "hull:" in err and "textures:" in err
     m = json.loads((tmp_path / "o" / "model.json").read_text())
     assert m["pass_node"]["kind"] == "image_based" and len(m["pass_node"]["capture_angles"]) == 23
-    assert {p.name for p in (tmp_path / "o").iterdir()} >= {"hull.obj", "strip.png", "model.json",
-                                                            "jewel.passgraph.json"}
+    assert {p.name for p in (tmp_path / "o").iterdir()} >= {
+        "hull.obj",
+        "strip.png",
+        "model.json",
+        "jewel.passgraph.json",
+    }
     from jewel_mirror.domain.passgraph import from_json
 
     g = from_json((tmp_path / "o" / "jewel.passgraph.json").read_text())  # schema + validation

@@ -35,9 +35,9 @@ def _render_plane(angle, mode, steepness, colours, layout, alphas=None):
     px[..., 3] = 1
     for k in range(n):
         r, c = k // layout["cols"], k % layout["cols"]
-        px[(layout["rows"] - 1 - r) * S:(layout["rows"] - r) * S, c * S:(c + 1) * S, :3] = colours[k]
+        px[(layout["rows"] - 1 - r) * S : (layout["rows"] - r) * S, c * S : (c + 1) * S, :3] = colours[k]
         if alphas is not None:
-            px[(layout["rows"] - 1 - r) * S:(layout["rows"] - r) * S, c * S:(c + 1) * S, 3] = alphas[k]
+            px[(layout["rows"] - 1 - r) * S : (layout["rows"] - r) * S, c * S : (c + 1) * S, 3] = alphas[k]
     img.pixels.foreach_set(px.ravel())
     angles = [-20.0, 0.0, 10.0, 40.0]
     mat = ibr.image_based_material("m", angles, layout, img, mode, steepness)
@@ -93,12 +93,12 @@ def test_ibr_group_capture_angle_and_between():
     def close(x, y):
         return np.allclose(x, y, rtol=0.06, atol=0)
 
-    assert close(grey(10.0, "bezier"), 0.9)   # a capture angle: that view
+    assert close(grey(10.0, "bezier"), 0.9)  # a capture angle: that view
     assert close(grey(0.0, "bezier"), 0.2)
     assert close(grey(40.0), 0.5)
-    assert close(grey(65.0), 0.5)             # beyond the range: clamps
+    assert close(grey(65.0), 0.5)  # beyond the range: clamps
     assert close(grey(-55.0), 0.1)
-    lin = grey(2.5)                           # t = 0.25 between 0 and 10 deg
+    lin = grey(2.5)  # t = 0.25 between 0 and 10 deg
     assert close(lin, 0.2 + 0.25 * 0.7)
     bez = grey(2.5, "bezier")
     w = bezier_weight(0.25, 4.0 * 0.7)
@@ -122,10 +122,12 @@ def blender_capture(tmp_path_factory):
     """One small Cycles capture (7 views at 30 deg, 64 px, 4 samples, 2 views tilted by 60 deg)
     in a child process."""
     d = tmp_path_factory.mktemp("cycles_capture")
-    code = ("import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
-            f"r.render({str(ROOT / 'examples' / 'crystal_brooch.json')!r}, {str(d)!r}, 30.0, 90.0, 64, 4, "
-            "heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)], progress=lambda m: None); "
-            "sys.stdout.flush(); os._exit(0)")
+    code = (
+        "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
+        f"r.render({str(ROOT / 'examples' / 'crystal_brooch.json')!r}, {str(d)!r}, 30.0, 90.0, 64, 4, "
+        "heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)], progress=lambda m: None); "
+        "sys.stdout.flush(); os._exit(0)"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
     return d
 
@@ -149,8 +151,24 @@ def test_tilted_views_have_the_pose_of_calibration(blender_capture):
 
 def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     out = tmp_path / "rec"
-    r = subprocess.run([sys.executable, "-m", "jewel_mirror", "turntable", str(blender_capture), "--out",
-                        str(out), "--resolution", "32", "--atlas", "64"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jewel_mirror",
+            "turntable",
+            str(blender_capture),
+            "--out",
+            str(out),
+            "--resolution",
+            "32",
+            "--atlas",
+            "64",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "2 tilted views carve too" in r.stderr
     assert (out / "jewel.glb").stat().st_size > 0 and (out / "jewel.blend").is_file()
@@ -162,7 +180,7 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
 
     glb = (out / "jewel.glb").read_bytes()
     (n,) = struct.unpack("<I", glb[12:16])
-    gltf = json.loads(glb[20:20 + n])
+    gltf = json.loads(glb[20 : 20 + n])
     extras = next(nd["extras"] for nd in gltf["nodes"] if nd.get("name") == "jewel")
     assert extras["jewel_mirror"] == {"id": "jewel"}  # found like a modelled jewel's node
     node = json.loads(extras["jm_image_based"])
@@ -207,9 +225,14 @@ def _khronos_valid(glb):
     root = Path(__file__).resolve().parents[1]
     if node is None or not (root / "node_modules" / "gltf-validator").is_dir():
         pytest.skip("node + npm gltf-validator (tools/setup.sh)")
-    proc = subprocess.run([node, str(root / "tests/js/validate.mjs"), str(glb)], cwd=root,
-                          capture_output=True, text=True, timeout=120, check=True)
+    proc = subprocess.run(
+        [node, str(root / "tests/js/validate.mjs"), str(glb)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     issues = json.loads(proc.stdout)[str(glb)]["issues"]
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
     assert {m["code"] for m in issues["messages"]} <= {"IMAGE_NPOT_DIMENSIONS"}, issues["messages"]
-

@@ -22,15 +22,17 @@ def jewel(parts, metal="gold_18k_yellow", name="test_jewel", **options):
     return build.build(config.parse(data))
 
 
-FLAT_BAND = {"id": "band", "kind": "shank",
-             "params": {"inner_diameter": 18.0, "width": 3.0, "thickness": 2.0, "profile": "flat",
-                        "segments": 720}}
+FLAT_BAND = {
+    "id": "band",
+    "kind": "shank",
+    "params": {"inner_diameter": 18.0, "width": 3.0, "thickness": 2.0, "profile": "flat", "segments": 720},
+}
 
 
 def test_flat_band_weighs_what_the_annulus_formula_says():
     w = weights.jewel_weights(jewel([FLAT_BAND]))
     r, t, width = 9.0, 2.0, 3.0
-    annulus = math.pi * ((r + t) ** 2 - r ** 2) * width       # 376.99 mm3
+    annulus = math.pi * ((r + t) ** 2 - r**2) * width  # 376.99 mm3
     (gold,) = w.metals
     # 720 segments: the polygon's area deficit is ~ (2 pi / 720)^2 / 6 = 1.3e-5
     assert gold.volume_mm3 == pytest.approx(annulus, rel=1e-3)
@@ -41,7 +43,7 @@ def test_overlapping_metal_is_counted_once():
     second = dict(FLAT_BAND, id="twin", location=[0.0, 1.0, 0.0])  # same band, 1 mm along Y
     w = weights.jewel_weights(jewel([FLAT_BAND, second]))
     (gold,) = w.metals
-    single = math.pi * (11.0 ** 2 - 9.0 ** 2) * 3.0
+    single = math.pi * (11.0**2 - 9.0**2) * 3.0
     # the union is one band 4 mm wide, not two of 3 mm
     assert gold.volume_mm3 == pytest.approx(single * 4.0 / 3.0, rel=2e-3)
     assert gold.summed_volume_mm3 == pytest.approx(2 * single, rel=2e-3)
@@ -59,20 +61,24 @@ def test_two_alloys_overlapping_share_no_volume():
     # the same with manifold3d alone, no cutter left out: leaving out the cutters whose boxes
     # miss a body changes nothing
     import manifold3d
+
     add, sub = manifold3d.OpType.Add, manifold3d.OpType.Subtract
     body = manifold3d.Manifold.batch_boolean(solids, add)
-    plain = manifold3d.Manifold.batch_boolean(
-        [body, manifold3d.Manifold.batch_boolean(stones, add)], sub).volume()
+    plain = manifold3d.Manifold.batch_boolean([body, manifold3d.Manifold.batch_boolean(stones, add)], sub).volume()
     assert total == pytest.approx(plain, rel=1e-12)
 
 
 def test_an_alloy_far_from_the_stones_keeps_its_whole_volume():
     # a gold band holding a stone sunk into its top, and a platinum band 18 mm beside it
     far = dict(FLAT_BAND, id="far", location=[40.0, 0.0, 0.0], metal="platinum_950")
-    stone = {"id": "s", "kind": "stone", "stone": {"cut": "round", "gem": "diamond", "width": 3.0},
-             "location": [0.0, 0.0, 11.0]}
+    stone = {
+        "id": "s",
+        "kind": "stone",
+        "stone": {"cut": "round", "gem": "diamond", "width": 3.0},
+        "location": [0.0, 0.0, 11.0],
+    }
     w = weights.jewel_weights(jewel([FLAT_BAND, far, stone]))
-    annulus = math.pi * (11.0 ** 2 - 9.0 ** 2) * 3.0
+    annulus = math.pi * (11.0**2 - 9.0**2) * 3.0
     by = {m.metal: m.volume_mm3 for m in w.metals}
     assert by["platinum_950"] == pytest.approx(annulus, rel=1e-3)
     assert annulus * 0.9 < by["gold_18k_yellow"] < by["platinum_950"] - 0.1  # its seat is cut
@@ -80,9 +86,24 @@ def test_an_alloy_far_from_the_stones_keeps_its_whole_volume():
 
 def _cube(size=1.0):
     from jewel_mirror.domain.mesh import Mesh
+
     v = np.array([[x, y, z] for x in (0, size) for y in (0, size) for z in (0, size)], float)
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    f = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return Mesh(v, f)
 
 
@@ -95,21 +116,24 @@ def test_disjoint_groups_join_overlapping_solids_and_leave_the_rest():
     moves[3][:3, :3] *= 2.0
     solids, centres, radii = weights.instance_solids(_cube(), np.array(moves))
     corners = np.array([(m[:3, :3] @ c + m[:3, 3]) for m in moves for c in _cube().vertices])
-    assert (np.linalg.norm(corners.reshape(5, 8, 3) - centres[:, None], axis=2)
-            <= radii[:, None] + 1e-12).all()  # every corner inside its instance's sphere
+    assert (
+        np.linalg.norm(corners.reshape(5, 8, 3) - centres[:, None], axis=2) <= radii[:, None] + 1e-12
+    ).all()  # every corner inside its instance's sphere
     shear = np.eye(4)
     shear[0, 1] = shear[1, 2] = 1.5  # stretches more than any of its columns' lengths
     _, c, r = weights.instance_solids(_cube(), shear[None])
     sheared = _cube().vertices @ shear[:3, :3].T
     assert (np.linalg.norm(sheared - c[0], axis=1) <= r[0] + 1e-12).all()
     import manifold3d
+
     groups = weights.disjoint_groups(solids, centres, radii)
     assert len(groups) == 3  # the two touching pairs joined, the lone cube as it is
     union = manifold3d.Manifold.compose(groups)
     assert union.volume() == pytest.approx(1.5 + 1.0 + 8.5, rel=1e-12)
     assert weights.union_volume(solids) == pytest.approx(union.volume(), rel=1e-12)
-    assert weights.union_volume([weights.to_manifold(_cube(20.0), np.eye(4))], [union]) == \
-        pytest.approx(8000.0 - 11.0, rel=1e-12)
+    assert weights.union_volume([weights.to_manifold(_cube(20.0), np.eye(4))], [union]) == pytest.approx(
+        8000.0 - 11.0, rel=1e-12
+    )
 
 
 def test_clearances_of_many_pairs_agree_with_one_pair_at_a_time(monkeypatch):
@@ -147,11 +171,13 @@ def test_halo_around_an_oval_raises_no_false_spacing_warning():
 
 def test_planted_overlap_and_tight_spacing_are_found():
     stone = {"cut": "round", "gem": "diamond", "width": 3.0}
-    parts = [{"id": "a", "kind": "stone", "stone": stone},
-             {"id": "b", "kind": "stone", "stone": stone, "location": [2.0, 0, 0]},      # overlaps a
-             {"id": "c", "kind": "stone", "stone": stone, "location": [10.0, 0, 0]},
-             {"id": "d", "kind": "stone", "stone": stone, "location": [13.05, 0, 0]},    # 0.05 mm from c
-             {"id": "e", "kind": "stone", "stone": stone, "location": [30.0, 0, 0]}]     # alone
+    parts = [
+        {"id": "a", "kind": "stone", "stone": stone},
+        {"id": "b", "kind": "stone", "stone": stone, "location": [2.0, 0, 0]},  # overlaps a
+        {"id": "c", "kind": "stone", "stone": stone, "location": [10.0, 0, 0]},
+        {"id": "d", "kind": "stone", "stone": stone, "location": [13.05, 0, 0]},  # 0.05 mm from c
+        {"id": "e", "kind": "stone", "stone": stone, "location": [30.0, 0, 0]},
+    ]  # alone
     w = weights.jewel_weights(jewel(parts, min_gap=0.1))
     kinds = {(tuple(x.parts), x.kind) for x in w.warnings}
     assert (("a", "b"), "overlap") in kinds
@@ -161,11 +187,21 @@ def test_planted_overlap_and_tight_spacing_are_found():
 
 
 def test_a_1000_stone_pave_has_no_spacing_violations():
-    parts = [{"id": "band", "kind": "shank", "ring_size": {"system": "us", "size": 8},
-              "params": {"width": 15.0, "thickness": 2.0, "profile": "court"}},
-             {"id": "pave", "kind": "pave", "parent": "band",
-              "stone": {"cut": "round", "gem": "diamond", "width": 0.8},
-              "params": {"count": 1000, "gap": 0.08, "margin": 0.2, "beads": False}}]
+    parts = [
+        {
+            "id": "band",
+            "kind": "shank",
+            "ring_size": {"system": "us", "size": 8},
+            "params": {"width": 15.0, "thickness": 2.0, "profile": "court"},
+        },
+        {
+            "id": "pave",
+            "kind": "pave",
+            "parent": "band",
+            "stone": {"cut": "round", "gem": "diamond", "width": 0.8},
+            "params": {"count": 1000, "gap": 0.08, "margin": 0.2, "beads": False},
+        },
+    ]
     j = jewel(parts, metal="platinum_950", min_gap=0.08)
     stones = j.part("pave.stones")
     assert len(stones.instances) == 1000
@@ -191,18 +227,27 @@ def test_write_all_is_atomic_per_file(tmp_path):
     j = build.build(config.load(ROOT / "examples" / "signet_ring.json"))
     rep = report.product_report(j, weights.jewel_weights(j))
     paths = report.write_all(rep, tmp_path)
-    assert sorted(p.name for p in paths) == ["signet_ring.report.csv", "signet_ring.report.html",
-                                             "signet_ring.report.json"]
+    assert sorted(p.name for p in paths) == [
+        "signet_ring.report.csv",
+        "signet_ring.report.html",
+        "signet_ring.report.json",
+    ]
     assert rep["stones"] == [] and rep["metals"][0]["grams"] > 5
     assert not list(tmp_path.glob(".*"))
 
 
 def test_scatter_over_a_brooch_keeps_the_gap_and_faces_up():
     data = json.loads((ROOT / "examples" / "crystal_brooch.json").read_text())
-    data["parts"] = [data["parts"][0], {
-        "id": "sparkle", "kind": "scatter", "parent": "plate",
-        "stone": {"cut": "round", "gem": "diamond", "width": 1.0},
-        "params": {"count": 150, "gap": 0.2, "facing": 0.9}}]
+    data["parts"] = [
+        data["parts"][0],
+        {
+            "id": "sparkle",
+            "kind": "scatter",
+            "parent": "plate",
+            "stone": {"cut": "round", "gem": "diamond", "width": 1.0},
+            "params": {"count": 150, "gap": 0.2, "facing": 0.9},
+        },
+    ]
     j = build.build(config.parse(data))
     stones = j.part("sparkle.stones")
     assert len(stones.instances) == 150

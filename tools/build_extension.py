@@ -23,9 +23,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fetch_wheels  # noqa: E402
 
 ROOT = fetch_wheels.ROOT
-STAGE_IGNORE = shutil.ignore_patterns(".git", ".venv", ".venv-*", "node_modules", "wheels", "out", "build",
-                                      "dist", "__pycache__", ".pytest_cache", ".hypothesis",
-                                      ".ruff_cache", "*.blend1")
+STAGE_IGNORE = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    ".venv-*",
+    "node_modules",
+    "wheels",
+    "out",
+    "build",
+    "dist",
+    "__pycache__",
+    ".pytest_cache",
+    ".hypothesis",
+    ".ruff_cache",
+    "*.blend1",
+)
 
 
 def blender_ext() -> Path:
@@ -41,8 +53,7 @@ def blender_ext() -> Path:
 
 def manifest_for_platform(text: str, platform: str) -> str:
     """The manifest text restricted to one platform and its wheels."""
-    wheels = [w for w in fetch_wheels.manifest_wheels()
-              if fetch_wheels.wheel_platform(w) in (None, platform)]
+    wheels = [w for w in fetch_wheels.manifest_wheels() if fetch_wheels.wheel_platform(w) in (None, platform)]
     block = "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]"
     text = re.sub(r"^wheels = \[.*?^\]", block, text, flags=re.S | re.M)
     return re.sub(r"^platforms = \[.*?\]", f'platforms = ["{platform}"]', text, flags=re.M)
@@ -51,8 +62,10 @@ def manifest_for_platform(text: str, platform: str) -> str:
 def build(out: Path, platform: str) -> list[Path]:
     three = ROOT / "runtime" / "vendor" / "three" / "three.module.js"
     if not three.is_file():  # the page would load nothing: refuse rather than ship it broken
-        raise SystemExit(f"error: {three.relative_to(ROOT)} is missing (tools/setup.sh copies it from "
-                         "the pinned npm package three)")
+        raise SystemExit(
+            f"error: {three.relative_to(ROOT)} is missing (tools/setup.sh copies it from "
+            "the pinned npm package three)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     if fetch_wheels.main(["--platform", platform]) != 0:
         raise SystemExit("error: fetching wheels failed")
@@ -66,8 +79,16 @@ def build(out: Path, platform: str) -> list[Path]:
             shutil.copytree(ROOT / "wheels", source / "wheels")
             manifest = source / "blender_manifest.toml"
             manifest.write_text(manifest_for_platform(manifest.read_text(), platform))
-        cmd = [sys.executable, str(blender_ext()), "build", "--source-dir", str(source),
-               "--output-dir", str(out), *extra]
+        cmd = [
+            sys.executable,
+            str(blender_ext()),
+            "build",
+            "--source-dir",
+            str(source),
+            "--output-dir",
+            str(out),
+            *extra,
+        ]
         subprocess.run(cmd, check=True)
     return sorted(set(out.glob("*.zip")) - before) or sorted(out.glob("*.zip"))
 
@@ -75,8 +96,7 @@ def build(out: Path, platform: str) -> list[Path]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "dist")
-    parser.add_argument("--platform", default="linux-x64",
-                        choices=["all", *fetch_wheels.PLATFORM_MARKERS])
+    parser.add_argument("--platform", default="linux-x64", choices=["all", *fetch_wheels.PLATFORM_MARKERS])
     args = parser.parse_args(argv)
     for path in build(args.out, args.platform):
         print(path)

@@ -34,8 +34,7 @@ def wheel_platform(filename: str) -> str | None:
     if tags == "any":
         return None
     for platform, markers in PLATFORM_MARKERS.items():
-        if all(m in tags for m in markers) and not any(
-                m in tags for m in EXCLUDES.get(platform, ())):
+        if all(m in tags for m in markers) and not any(m in tags for m in EXCLUDES.get(platform, ())):
             return platform
     raise ValueError(f"unknown platform in wheel name {filename}")
 
@@ -48,8 +47,18 @@ def manifest_wheels(manifest: Path = ROOT / "blender_manifest.toml") -> list[str
 def fetch(filename: str, dest: Path) -> None:
     name, version, *_ = filename.split("-")
     python_tag, abi_tag, platform_tags = filename[:-4].split("-")[-3:]
-    command = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps",
-               "--only-binary=:all:", "--dest", str(dest), f"{name}=={version}"]
+    command = [
+        sys.executable,
+        "-m",
+        "pip",
+        "download",
+        "--quiet",
+        "--no-deps",
+        "--only-binary=:all:",
+        "--dest",
+        str(dest),
+        f"{name}=={version}",
+    ]
     if platform_tags != "any":
         command += ["--python-version", "3.11", "--implementation", "cp", "--abi", abi_tag]
         for tag in platform_tags.split("."):
@@ -65,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dest", type=Path, default=ROOT / "wheels")
     args = parser.parse_args(argv)
     args.dest.mkdir(parents=True, exist_ok=True)
-    wanted = [w for w in manifest_wheels()
-              if args.platform == "all" or wheel_platform(w) in (None, args.platform)]
+    wanted = [w for w in manifest_wheels() if args.platform == "all" or wheel_platform(w) in (None, args.platform)]
     for i, filename in enumerate(wanted, 1):
         state = "present" if (args.dest / filename).exists() else "fetching"
         print(f"[{i}/{len(wanted)}] {state} {filename}", flush=True)

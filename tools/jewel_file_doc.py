@@ -63,26 +63,32 @@ def render(schema: dict) -> str:
             key = json.dumps(props, sort_keys=True)
             tables[key] = props
             cuts.setdefault(key, []).append(cut)
-    lines += ["### Sweep axes (`sweep`)", "", "| `axis` | `part` | `values` (each) | changes |",
-              "|---|---|---|---|"]
+    lines += ["### Sweep axes (`sweep`)", "", "| `axis` | `part` | `values` (each) | changes |", "|---|---|---|---|"]
     for rule in schema["$defs"]["axis"]["allOf"]:
         then = rule["then"]
         items = then["properties"]["values"]["items"]
-        value = (f"a key of {len(items['enum'])}: " + ", ".join(f"`{v}`" for v in items["enum"])
-                 if "enum" in items else _value(items))
-        part = then["properties"]["part"]["description"] + \
-            ("" if "part" in then["required"] else " (optional)")
-        lines.append(f"| `{rule['if']['properties']['axis']['const']}` | {part} | {value} "
-                     f"| {then['description']} |")
+        value = (
+            f"a key of {len(items['enum'])}: " + ", ".join(f"`{v}`" for v in items["enum"])
+            if "enum" in items
+            else _value(items)
+        )
+        part = then["properties"]["part"]["description"] + ("" if "part" in then["required"] else " (optional)")
+        lines.append(
+            f"| `{rule['if']['properties']['axis']['const']}` | {part} | {value} " f"| {then['description']} |"
+        )
     lines += ["", "### Proportions of each cut (`proportions`)", ""]
     for key, names in cuts.items():
-        lines += [f"**{', '.join(f'`{c}`' if not c.startswith('(') else c for c in names)}**", "",
-                  *_table(tables[key]), ""]
+        lines += [
+            f"**{', '.join(f'`{c}`' if not c.startswith('(') else c for c in names)}**",
+            "",
+            *_table(tables[key]),
+            "",
+        ]
     return "\n".join(lines).rstrip() + "\n"
 
 
 def generated(text: str) -> str:
-    return text[text.index(START) + len(START):text.index(END)].strip("\n") + "\n"
+    return text[text.index(START) + len(START) : text.index(END)].strip("\n") + "\n"
 
 
 def main(argv: list[str]) -> int:

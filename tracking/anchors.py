@@ -29,9 +29,15 @@ def _r(v, nd=6):
 def frame_record(res) -> dict:
     """JSON record of one tracked frame (a ``FrameResult`` or the rigid equivalent)."""
     lost = bool(res.lost) or res.anchor is None
-    rec = {"index": int(res.index), "time": _r(res.time), "lost": lost,
-           "confidence": 0.0 if lost else _r(min(max(res.confidence, 0.0), 1.0), 4),
-           "anchor": None, "homography": None, "rotation": None}
+    rec = {
+        "index": int(res.index),
+        "time": _r(res.time),
+        "lost": lost,
+        "confidence": 0.0 if lost else _r(min(max(res.confidence, 0.0), 1.0), 4),
+        "anchor": None,
+        "homography": None,
+        "rotation": None,
+    }
     if not lost:
         rec["anchor"] = [_r(res.anchor[0], 4), _r(res.anchor[1], 4)]
         if res.homography is not None and np.all(np.isfinite(res.homography)):
@@ -40,8 +46,10 @@ def frame_record(res) -> dict:
             from .homography import quaternion_from_matrix
 
             R = np.asarray(res.rotation, float)
-            rec["rotation"] = {"quaternion": [_r(v, 8) for v in quaternion_from_matrix(R)],
-                               "matrix": [[_r(v, 8) for v in row] for row in R]}
+            rec["rotation"] = {
+                "quaternion": [_r(v, 8) for v in quaternion_from_matrix(R)],
+                "matrix": [[_r(v, 8) for v in row] for row in R],
+            }
         pos = getattr(res, "position", None)
         if pos is not None:
             rec["position_mm"] = [_r(v, 4) for v in pos]
@@ -52,22 +60,40 @@ def frame_record(res) -> dict:
     return rec
 
 
-def build_document(results, *, tracker: str, video: str, frame_size, fps: float, K,
-                   region, anchor, intrinsics_source: str = "", options: dict | None = None,
-                   seconds: float | None = None, radius_mm: float | None = None) -> dict:
+def build_document(
+    results,
+    *,
+    tracker: str,
+    video: str,
+    frame_size,
+    fps: float,
+    K,
+    region,
+    anchor,
+    intrinsics_source: str = "",
+    options: dict | None = None,
+    seconds: float | None = None,
+    radius_mm: float | None = None,
+) -> dict:
     frames = [frame_record(r) for r in results]
     good = [f["confidence"] for f in frames if not f["lost"]]
     doc = {
-        "format": "jewel_mirror.anchors", "version": 1, "tracker": tracker,
+        "format": "jewel_mirror.anchors",
+        "version": 1,
+        "tracker": tracker,
         "video": os.path.basename(str(video)),
         "frame_size": [int(frame_size[0]), int(frame_size[1])],
-        "fps": _r(fps), "frame_count": len(frames),
+        "fps": _r(fps),
+        "frame_count": len(frames),
         "intrinsics": [[_r(v, 6) for v in row] for row in np.asarray(K, float)],
         "intrinsics_source": intrinsics_source,
-        "region": [_r(v, 3) for v in region], "anchor": [_r(v, 3) for v in anchor],
+        "region": [_r(v, 3) for v in region],
+        "anchor": [_r(v, 3) for v in anchor],
         "options": options or {},
-        "summary": {"lost_frames": sum(f["lost"] for f in frames),
-                    "mean_confidence": _r(np.mean(good), 4) if good else 0.0},
+        "summary": {
+            "lost_frames": sum(f["lost"] for f in frames),
+            "mean_confidence": _r(np.mean(good), 4) if good else 0.0,
+        },
         "frames": frames,
     }
     if seconds is not None:
@@ -86,13 +112,16 @@ def validate(doc: dict, file: str | None = None) -> dict:
         jsonschema = None
     if jsonschema is not None:
         schema = json.loads(SCHEMA_PATH.read_text())
-        errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(doc),
-                        key=lambda e: list(e.path))
+        errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(doc), key=lambda e: list(e.path))
         if errors:
             e = errors[0]
             path = ".".join(str(p) for p in e.path) or "(document)"
-            raise JewelError(path, e.instance if not isinstance(e.instance, (dict, list)) else "...",
-                             f"valid ANCHORS.json ({e.message[:160]})", file)
+            raise JewelError(
+                path,
+                e.instance if not isinstance(e.instance, (dict, list)) else "...",
+                f"valid ANCHORS.json ({e.message[:160]})",
+                file,
+            )
     if not isinstance(doc, dict) or not isinstance(doc.get("frames"), list):
         raise JewelError("frames", None, "a list of frame records", file)
     for i, f in enumerate(doc["frames"]):
@@ -109,8 +138,9 @@ def validate(doc: dict, file: str | None = None) -> dict:
             q = np.asarray(rot["quaternion"], float)
             R = np.asarray(rot["matrix"], float)
             if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1) > 1e-4:
-                raise JewelError(f"{where}.rotation.quaternion", rot["quaternion"],
-                                 "a unit quaternion [w, x, y, z]", file)
+                raise JewelError(
+                    f"{where}.rotation.quaternion", rot["quaternion"], "a unit quaternion [w, x, y, z]", file
+                )
             if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
                 raise JewelError(f"{where}.rotation.matrix", "...", "an orthonormal 3x3 matrix", file)
     return doc

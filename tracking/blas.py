@@ -18,8 +18,12 @@ import glob
 import importlib.util
 import os
 
-_SETTERS = ("openblas_set_num_threads64_", "openblas_set_num_threads",
-            "scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads")
+_SETTERS = (
+    "openblas_set_num_threads64_",
+    "openblas_set_num_threads",
+    "scipy_openblas_set_num_threads64_",
+    "scipy_openblas_set_num_threads",
+)
 _libs: list | None = None
 
 
@@ -31,8 +35,7 @@ def _find() -> list:
         if spec is None or not spec.origin:
             continue
         base = os.path.dirname(spec.origin)
-        for pattern in (base + ".libs/*openblas*", base + "/.dylibs/*openblas*",
-                        base + ".libs/libscipy_openblas*"):
+        for pattern in (base + ".libs/*openblas*", base + "/.dylibs/*openblas*", base + ".libs/libscipy_openblas*"):
             for path in sorted(set(glob.glob(pattern))):
                 try:
                     lib = ctypes.CDLL(path)

@@ -78,16 +78,16 @@ def _cloth(scene, tex_path: str, half_w: float, half_h: float, n: int, lit: bool
     ys = np.linspace(-half_h, half_h, n)
     gx, gy = np.meshgrid(xs, ys)
     verts = np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)]
-    faces = [(j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i)
-             for j in range(n - 1) for i in range(n - 1)]
+    faces = [
+        (j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i) for j in range(n - 1) for i in range(n - 1)
+    ]
     mesh = bpy.data.meshes.new("cloth")
     mesh.from_pydata(verts.tolist(), [], faces)
     uv = mesh.uv_layers.new(name="UVMap")
     for poly in mesh.polygons:
         for li in poly.loop_indices:
             v = mesh.loops[li].vertex_index
-            uv.data[li].uv = ((verts[v, 0] + half_w) / (2 * half_w),
-                              (verts[v, 1] + half_h) / (2 * half_h))
+            uv.data[li].uv = ((verts[v, 0] + half_w) / (2 * half_w), (verts[v, 1] + half_h) / (2 * half_h))
     cloth = bpy.data.objects.new("cloth", mesh)
     scene.collection.objects.link(cloth)
     mat = bpy.data.materials.new("cloth")
@@ -131,8 +131,7 @@ def _region(corners, shrink: float = 0.1) -> tuple:
     px, py = [c[0] for c in corners], [c[1] for c in corners]
     x0, x1, y0, y1 = min(px), max(px), min(py), max(py)
     dx, dy = shrink * (x1 - x0), shrink * (y1 - y0)
-    return (float(np.ceil(x0 + dx)), float(np.ceil(y0 + dy)),
-            float(np.floor(x1 - dx)), float(np.floor(y1 - dy)))
+    return (float(np.ceil(x0 + dx)), float(np.ceil(y0 + dy)), float(np.floor(x1 - dx)), float(np.floor(y1 - dy)))
 
 
 def _render(scene, path: str):
@@ -144,9 +143,17 @@ def _render(scene, path: str):
     return cv2.imread(path, cv2.IMREAD_COLOR)
 
 
-def render_sequence(out_dir: str, width: int = 160, height: int = 120, n_frames: int = 8,
-                    samples: int = 1, image: str = "astronaut", wave: float = 0.04,
-                    tilt_deg: float = 12.0, seed: int = 0) -> BlenderSequence:
+def render_sequence(
+    out_dir: str,
+    width: int = 160,
+    height: int = 120,
+    n_frames: int = 8,
+    samples: int = 1,
+    image: str = "astronaut",
+    wave: float = 0.04,
+    tilt_deg: float = 12.0,
+    seed: int = 0,
+) -> BlenderSequence:
     """Render ``n_frames`` of a waving, tilting textured cloth; return frames and ground truth.
     Resets the current Blender session to an empty factory scene."""
     import bpy
@@ -171,16 +178,20 @@ def render_sequence(out_dir: str, width: int = 160, height: int = 120, n_frames:
         z = wave * np.sin(2 * np.pi * (verts[:, 0] / (2 * half_w) + 0.5 * t)) * t
         mesh.vertices.foreach_set("co", np.c_[verts[:, :2], z].ravel())
         mesh.update()
-        cloth.rotation_euler = Euler((np.radians(tilt_deg) * t, np.radians(0.5 * tilt_deg) * t,
-                                      np.radians(tilt_deg) * t), "XYZ")
+        cloth.rotation_euler = Euler(
+            (np.radians(tilt_deg) * t, np.radians(0.5 * tilt_deg) * t, np.radians(tilt_deg) * t), "XYZ"
+        )
         cloth.location = (0.02 * t, -0.01 * t, 0.0)
         bpy.context.view_layer.update()
         frames.append(_render(scene, os.path.join(out_dir, f"frame_{f:04d}.png")))
         if f == 0:  # region: the cloth's projection on the first frame, shrunk by 10 %
-            region = _region([_pixel(scene, cam, cloth.matrix_world @ mesh.vertices[i].co,
-                                     width, height) for i in (0, n - 1, n * (n - 1), n * n - 1)])
-        anchors.append(_pixel(scene, cam, cloth.matrix_world @ mesh.vertices[ai].co,
-                              width, height))
+            region = _region(
+                [
+                    _pixel(scene, cam, cloth.matrix_world @ mesh.vertices[i].co, width, height)
+                    for i in (0, n - 1, n * (n - 1), n * n - 1)
+                ]
+            )
+        anchors.append(_pixel(scene, cam, cloth.matrix_world @ mesh.vertices[ai].co, width, height))
         R = np.array(cloth.matrix_world.to_3x3().normalized())
         rots.append(C @ R @ C)
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -188,11 +199,20 @@ def render_sequence(out_dir: str, width: int = 160, height: int = 120, n_frames:
     return BlenderSequence(frames, np.array(anchors), np.array(rots), K, region, a0)
 
 
-def render_cloth_simulation(out_dir: str, width: int = 320, height: int = 240,
-                            n_frames: int = 60, samples: int = 4, image: str = "astronaut",
-                            seed: int = 0, push: float = 0.5, sway: float = 0.1,
-                            wind: float = 60.0, resolution: int = 40,
-                            progress=None) -> BlenderSequence:
+def render_cloth_simulation(
+    out_dir: str,
+    width: int = 320,
+    height: int = 240,
+    n_frames: int = 60,
+    samples: int = 4,
+    image: str = "astronaut",
+    seed: int = 0,
+    push: float = 0.5,
+    sway: float = 0.1,
+    wind: float = 60.0,
+    resolution: int = 40,
+    progress=None,
+) -> BlenderSequence:
     """A cloth simulated by Blender (its cloth modifier): a square sheet hanging from its
     pinned top edge in front of the camera (gravity along the image's down), the top edge
     swaying by ``sway`` metres, a sphere pushing ``push`` metres into it from behind and a
@@ -242,9 +262,13 @@ def render_cloth_simulation(out_dir: str, width: int = 320, height: int = 240,
     ball.hide_render = True
     p0 = rng.uniform(-0.3, 0.3, 2) * half
     p1 = rng.uniform(-0.3, 0.3, 2) * half
-    for f, z in ((1, -0.6 * half), (n_frames // 4, -0.6 * half),
-                 (n_frames // 2, -0.35 * half + push), (3 * n_frames // 4, -0.35 * half + push),
-                 (n_frames, -0.6 * half)):
+    for f, z in (
+        (1, -0.6 * half),
+        (n_frames // 4, -0.6 * half),
+        (n_frames // 2, -0.35 * half + push),
+        (3 * n_frames // 4, -0.35 * half + push),
+        (n_frames, -0.6 * half),
+    ):
         s = f / n_frames
         ball.location = (p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), z)
         ball.keyframe_insert("location", frame=f)
@@ -268,8 +292,7 @@ def render_cloth_simulation(out_dir: str, width: int = 320, height: int = 240,
         ev.to_mesh_clear()
         frames.append(_render(scene, os.path.join(out_dir, f"frame_{f:04d}.png")))
         if f == 1:
-            region = _region([_pixel(scene, cam, co[i], width, height)
-                              for i in (0, n - 1, n * (n - 1), n * n - 1)])
+            region = _region([_pixel(scene, cam, co[i], width, height) for i in (0, n - 1, n * (n - 1), n * n - 1)])
         p = co[ai]
         anchors.append(_pixel(scene, cam, p, width, height))
         d = p - origin
@@ -280,5 +303,4 @@ def render_cloth_simulation(out_dir: str, width: int = 320, height: int = 240,
     bpy.ops.wm.read_factory_settings(use_empty=True)
     a0 = tuple(float(v) for v in anchors[0])
     rots = np.repeat(np.eye(3)[None], n_frames, axis=0)
-    return BlenderSequence(frames, np.array(anchors), rots, K, region, a0,
-                           visible=np.array(vis))
+    return BlenderSequence(frames, np.array(anchors), rots, K, region, a0, visible=np.array(vis))

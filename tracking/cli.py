@@ -36,21 +36,31 @@ from ..domain.errors import JewelError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("video", help="the recorded mirror video (.mp4, .avi, ...)")
-    parser.add_argument("--region", required=True, metavar="X0,Y0,X1,Y1",
-                        help="tracked region on the first frame, pixels")
-    parser.add_argument("--anchor", required=True, metavar="X,Y",
-                        help="jewel anchor on the first frame, pixels, inside the region")
-    parser.add_argument("--intrinsics", metavar="FILE",
-                        help="camera matrix (JSON or .npy); default focal 1.2*max(w,h), centred")
+    parser.add_argument(
+        "--region", required=True, metavar="X0,Y0,X1,Y1", help="tracked region on the first frame, pixels"
+    )
+    parser.add_argument(
+        "--anchor", required=True, metavar="X,Y", help="jewel anchor on the first frame, pixels, inside the region"
+    )
+    parser.add_argument(
+        "--intrinsics", metavar="FILE", help="camera matrix (JSON or .npy); default focal 1.2*max(w,h), centred"
+    )
     parser.add_argument("--out", required=True, metavar="ANCHORS.json", help="output file")
-    parser.add_argument("--rigid", choices=["cylinder"],
-                        help="rigid wrist/neck tracker with a cylinder model instead of cloth")
-    parser.add_argument("--radius", type=float, default=30.0,
-                        help="cylinder radius in mm for --rigid (default 30, a wrist)")
-    parser.add_argument("--cells", type=int, default=8,
-                        help="mesh cells along the longer region side (cloth; default 8)")
-    parser.add_argument("--flow", choices=["lk", "dis", "farneback", "none"], default="lk",
-                        help="prediction flow method (cloth; default lk)")
+    parser.add_argument(
+        "--rigid", choices=["cylinder"], help="rigid wrist/neck tracker with a cylinder model instead of cloth"
+    )
+    parser.add_argument(
+        "--radius", type=float, default=30.0, help="cylinder radius in mm for --rigid (default 30, a wrist)"
+    )
+    parser.add_argument(
+        "--cells", type=int, default=8, help="mesh cells along the longer region side (cloth; default 8)"
+    )
+    parser.add_argument(
+        "--flow",
+        choices=["lk", "dis", "farneback", "none"],
+        default="lk",
+        help="prediction flow method (cloth; default lk)",
+    )
     parser.add_argument("--levels", type=int, default=3, help="pyramid levels (default 3)")
     parser.add_argument("--max-frames", type=int, default=0, help="stop after N frames (0: all)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -71,8 +81,7 @@ def parse_region(text, width, height):
 
     x0, y0, x1, y1 = _pair(text, "--region", 4)
     if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
-        raise JewelError("--region", text,
-                         f"X0<X1, Y0<Y1 inside the first frame (0..{width}, 0..{height})")
+        raise JewelError("--region", text, f"X0<X1, Y0<Y1 inside the first frame (0..{width}, 0..{height})")
     if x1 - x0 < MIN_REGION or y1 - y0 < MIN_REGION:
         raise JewelError("--region", text, f"at least {MIN_REGION}x{MIN_REGION} pixels")
     return (x0, y0, x1, y1)
@@ -106,10 +115,14 @@ def load_intrinsics(path, width, height):
         raise JewelError("--intrinsics", path, f"a 3x3 camera matrix ({e})") from None
     if K.shape != (3, 3):
         raise JewelError("--intrinsics", f"shape {K.shape}", "a 3x3 camera matrix", path)
-    if not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0 or \
-            not np.allclose(K[2], [0, 0, 1]) or abs(K[1, 0]) > 1e-9:
-        raise JewelError("--intrinsics", K.tolist(),
-                         "[[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0", path)
+    if (
+        not np.all(np.isfinite(K))
+        or K[0, 0] <= 0
+        or K[1, 1] <= 0
+        or not np.allclose(K[2], [0, 0, 1])
+        or abs(K[1, 0]) > 1e-9
+    ):
+        raise JewelError("--intrinsics", K.tolist(), "[[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0", path)
     return K
 
 
@@ -132,8 +145,12 @@ class Progress:
             return
         el = max(time.perf_counter() - self.t0, 1e-9)
         tot = f"/{self.total}" if self.total else ""
-        print(f"track: {self.done}{tot} frames, {self.done / el:.1f} fps, {self.lost} lost"
-              + (" (done)" if final else ""), file=sys.stderr, flush=True)
+        print(
+            f"track: {self.done}{tot} frames, {self.done / el:.1f} fps, {self.lost} lost"
+            + (" (done)" if final else ""),
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def run(args) -> int:
@@ -173,24 +190,36 @@ def _run(args) -> int:
         if args.rigid:
             from .rigid import CylinderTracker
 
-            results = _loop(CylinderTracker, frames, prog,
-                            dict(region=region, anchor=anchor, K=K, radius_mm=args.radius,
-                                 fps=reader.fps))
+            results = _loop(
+                CylinderTracker,
+                frames,
+                prog,
+                dict(region=region, anchor=anchor, K=K, radius_mm=args.radius, fps=reader.fps),
+            )
             tracker, options = "rigid-cylinder", {"model": "cylinder"}
         else:
             from .cloth import ClothTracker, TrackerOptions
 
-            opt = TrackerOptions(cells=max(1, args.cells), flow=args.flow,
-                                 levels=max(1, min(args.levels, 5)))
-            results = _loop(ClothTracker, frames, prog,
-                            dict(region=region, anchor=anchor, K=K, options=opt, fps=reader.fps))
+            opt = TrackerOptions(cells=max(1, args.cells), flow=args.flow, levels=max(1, min(args.levels, 5)))
+            results = _loop(
+                ClothTracker, frames, prog, dict(region=region, anchor=anchor, K=K, options=opt, fps=reader.fps)
+            )
             tracker = "cloth"
             options = {"cells": opt.cells, "flow": opt.flow, "levels": opt.levels}
         prog.line(final=True)
-        doc = build_document(results, tracker=tracker, video=args.video, frame_size=(w, h),
-                             fps=reader.fps, K=K, region=region, anchor=anchor,
-                             intrinsics_source=source, options=options,
-                             radius_mm=args.radius if args.rigid else None)
+        doc = build_document(
+            results,
+            tracker=tracker,
+            video=args.video,
+            frame_size=(w, h),
+            fps=reader.fps,
+            K=K,
+            region=region,
+            anchor=anchor,
+            intrinsics_source=source,
+            options=options,
+            radius_mm=args.radius if args.rigid else None,
+        )
         write_anchors(out, doc)
     finally:
         reader.close()
@@ -226,8 +255,7 @@ def _loop(cls, frames, prog, kwargs):
             from .cloth import FrameResult
 
             tr.lost = True
-            res = FrameResult(tr.index, tr.index / tr.fps, True, 0.0,
-                              note=f"internal error: {type(e).__name__}: {e}")
+            res = FrameResult(tr.index, tr.index / tr.fps, True, 0.0, note=f"internal error: {type(e).__name__}: {e}")
         results.append(res)
         prog(res)
     return results

@@ -133,8 +133,7 @@ class NotEnoughTexture(JewelError):
     """The marked region is too plain to be tracked (the tracker refuses it at the start)."""
 
     def __str__(self) -> str:
-        return (f"{self.field}: cannot track: not enough texture in {self.value} "
-                f"({self.expected})")
+        return f"{self.field}: cannot track: not enough texture in {self.value} " f"({self.expected})"
 
 
 def region_texture(gray: np.ndarray, region) -> float:
@@ -150,8 +149,8 @@ def region_texture(gray: np.ndarray, region) -> float:
     m = int(3 * TEXTURE_SCALE) + 2
     X0, Y0, X1, Y1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, w), min(y1 + m, h)
     f = cv2.GaussianBlur(gray[Y0:Y1, X0:X1].astype(np.float32), (0, 0), TEXTURE_SCALE)
-    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0]
-    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[y0 - Y0:y1 - Y0, x0 - X0:x1 - X0]
+    gx = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
+    gy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
     gx, gy = gx.astype(np.float64), gy.astype(np.float64)
     S = np.array([[np.mean(gx * gx), np.mean(gx * gy)], [np.mean(gx * gy), np.mean(gy * gy)]])
     return float(np.sqrt(max(np.linalg.eigvalsh(S)[0], 0.0)))
@@ -302,16 +301,14 @@ def _areas(V, t):
 
 
 class _Level:
-    def __init__(self, mesh: Mesh, stride: int, sigma: float, T: np.ndarray, sigma_t: float,
-                 raw: np.ndarray):
+    def __init__(self, mesh: Mesh, stride: int, sigma: float, T: np.ndarray, sigma_t: float, raw: np.ndarray):
         self.stride, self.sigma, self.sigma_t = stride, sigma, sigma_t
         self.p, self.idx, self.w = mesh.pixels(stride, T.shape)
         nx = len(np.unique(self.p[:, 0])) if len(self.p) else 0
         self.grid = (len(self.p) // nx, nx) if nx else (0, 0)
         """Rows and columns of the template pixels (a regular grid, row by row)."""
         self.T = T[self.p[:, 1].astype(int), self.p[:, 0].astype(int)].astype(np.float64)
-        self.clipped = clipped_map(raw, sigma_t)[self.p[:, 1].astype(int),
-                                                 self.p[:, 0].astype(int)].astype(np.float64)
+        self.clipped = clipped_map(raw, sigma_t)[self.p[:, 1].astype(int), self.p[:, 0].astype(int)].astype(np.float64)
         """Clipped fraction (:func:`clipped_map`) of each template pixel on the first frame."""
         n = mesh.n
         k = self.idx
@@ -332,19 +329,18 @@ class _Level:
         self.G = sp.csr_matrix((np.ones(len(k)), (inv, np.arange(len(k)))), shape=(len(tri), len(k)))
         u6 = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
         self.w6 = np.stack([self.w[:, a] * self.w[:, b] for a, b in u6], axis=1)
-        self.W6 = sp.csr_matrix((self.w6.ravel(), ((inv[:, None] * 6 + np.arange(6)).ravel(),
-                                                   np.repeat(np.arange(len(k)), 6))),
-                                shape=(len(tri) * 6, len(k)))
+        self.W6 = sp.csr_matrix(
+            (self.w6.ravel(), ((inv[:, None] * 6 + np.arange(6)).ravel(), np.repeat(np.arange(len(k)), 6))),
+            shape=(len(tri) * 6, len(k)),
+        )
         self.scat_col = [u6.index((min(a, b), max(a, b))) for a in range(3) for b in range(3)]
-        self.scat_idx = np.stack([tri[:, a] * n + tri[:, b] for a in range(3) for b in range(3)],
-                                 axis=1).ravel()
+        self.scat_idx = np.stack([tri[:, a] * n + tri[:, b] for a in range(3) for b in range(3)], axis=1).ravel()
 
 
 class ClothTracker:
     """Track a region of the first frame; :meth:`step` per following frame."""
 
-    def __init__(self, first_frame, region, anchor, K=None, options: TrackerOptions | None = None,
-                 fps: float = 30.0):
+    def __init__(self, first_frame, region, anchor, K=None, options: TrackerOptions | None = None, fps: float = 30.0):
         from .blas import one_thread
 
         with one_thread():
@@ -360,21 +356,22 @@ class ClothTracker:
         tex = region_texture(g, region)
         if not tex >= MIN_TEXTURE:
             raise NotEnoughTexture(
-                "--region", ",".join(f"{v:g}" for v in region),
+                "--region",
+                ",".join(f"{v:g}" for v in region),
                 f"gradient {tex:.3f} grey levels/px in its weakest direction, need "
-                f"{MIN_TEXTURE}: mark a region with a visible pattern, print or weave")
+                f"{MIN_TEXTURE}: mark a region with a visible pattern, print or weave",
+            )
         side = max(x1 - x0, y1 - y0)
         spacing = self.opt.spacing or max(side / max(self.opt.cells, 1), 2.0)
         self.mesh = Mesh(region, anchor, spacing, g.shape)
         area = (x1 - x0) * (y1 - y0)
-        self._stride = max(int(self.opt.finest_stride),
-                           int(np.ceil(np.sqrt(area / max(self.opt.max_samples, 1)))), 1)
+        self._stride = max(int(self.opt.finest_stride), int(np.ceil(np.sqrt(area / max(self.opt.max_samples, 1)))), 1)
         self.noise = noise_level(g, region)
         snr = vertex_texture(g, self.mesh.V0, LK_WINDOW, self.noise)
         self._texture = np.clip((snr - 1.5) / 3.0, 0.0, 1.0) ** 2
         """Weight of each vertex's Lucas-Kanade motion: 0 on plain cloth (where the flow
         follows whatever edge passes, an occluder's), 1 on clear texture."""
-        self._prior_scale = (max(self.mesh.nx, self.mesh.ny, 2) - 1) ** 4 / 8.0 ** 4
+        self._prior_scale = (max(self.mesh.nx, self.mesh.ny, 2) - 1) ** 4 / 8.0**4
         self.anchor0 = np.array(anchor, float)
         self.template = g
         self._blurred = {}
@@ -395,8 +392,7 @@ class ClothTracker:
             r = choose_radius(g, anchor, region, self.opt.patch_radius, largest)
             # the smallest patch spans several correlation lengths of the texture: on a
             # coarse (blurry, enlarged) texture a small patch has too little to hold on to
-            smallest = min(max(self.opt.patch_radius, SPAN * correlation_length(g, anchor)),
-                           largest)
+            smallest = min(max(self.opt.patch_radius, SPAN * correlation_length(g, anchor)), largest)
             radii = radius_ladder(smallest, largest, region, self.opt.patch_ladder)
             if r > 0 and len(radii) > 1:
                 self.patch = PatchLadder(g, anchor, radii, region, self.mesh)
@@ -442,8 +438,11 @@ class ClothTracker:
             # a homography fitted to a broken mesh can collapse it onto a plain patch
             scale_ok = 0.5 < self._scale(V) / max(self._scale(self.V), 1e-9) < 2.0
         agrees = inl >= min_inl and ncc >= min_ncc and scale_ok
-        local = self.patch is not None and np.all(np.isfinite(V)) and self.patch.refine(
-            g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
+        local = (
+            self.patch is not None
+            and np.all(np.isfinite(V))
+            and self.patch.refine(g, V, motion=V[self.mesh.anchor_index] - self.V[self.mesh.anchor_index])
+        )
         if not agrees and not (local and self.patch.inliers >= 0.7 and self.patch.ncc >= 0.9):
             # before the cloth is declared gone, it is searched for in this very frame (from
             # the last good mesh and by re-detection): a prediction or a refinement that went
@@ -466,8 +465,7 @@ class ClothTracker:
         Vh = apply_homography(H, self.mesh.V0)
         if not np.all(np.isfinite(Vh)):
             return V, 0.0, 0.0
-        V2, inl, ncc = self._refine(g, Vh) if self.opt.analysis_by_synthesis else (
-            Vh, *self._score(g, Vh))
+        V2, inl, ncc = self._refine(g, Vh) if self.opt.analysis_by_synthesis else (Vh, *self._score(g, Vh))
         if self.mesh.folded(V2) >= self.opt.max_fold or not np.all(np.isfinite(V2)):
             V2 = Vh
             inl, ncc = self._score(g, Vh)
@@ -481,12 +479,10 @@ class ClothTracker:
 
     def _recover(self, g, note) -> FrameResult:
         self.since_lost += 1
-        found = self._search(g, note, "recovered",
-                             self.since_lost % max(self.opt.redetect_every, 1) == 0)
+        found = self._search(g, note, "recovered", self.since_lost % max(self.opt.redetect_every, 1) == 0)
         if found is not None:
             return found
-        return FrameResult(self.index, self.index / self.fps, True, 0.0,
-                           note=(note + "; " if note else "") + "lost")
+        return FrameResult(self.index, self.index / self.fps, True, 0.0, note=(note + "; " if note else "") + "lost")
 
     def _search(self, g, note, what, redetect=True) -> FrameResult | None:
         """The cloth in ``g`` from the last good mesh or (``redetect``) by re-detection against
@@ -509,8 +505,7 @@ class ClothTracker:
                 if self.patch is not None:
                     self.patch.refine(g, V2, reset=True)
                 self.prev_gray = g
-                return self._result(self.index, float(np.clip(inl * ncc, 0, 1)),
-                                    (note + "; " if note else "") + what)
+                return self._result(self.index, float(np.clip(inl * ncc, 0, 1)), (note + "; " if note else "") + what)
         return None
 
     # ------------------------------------------------------------------ prediction
@@ -531,9 +526,14 @@ class ClothTracker:
         pts = (V - [x0, y0]).astype(np.float32)
         if method == "lk":
             nxt, st, err = cv2.calcOpticalFlowPyrLK(
-                a, b,
-                pts.reshape(-1, 1, 2), None, winSize=(21, 21), maxLevel=self.opt.flow_levels,
-                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01))
+                a,
+                b,
+                pts.reshape(-1, 1, 2),
+                None,
+                winSize=(21, 21),
+                maxLevel=self.opt.flow_levels,
+                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01),
+            )
             d = nxt.reshape(-1, 2) - pts
             wts = st.ravel().astype(float)
         else:
@@ -542,8 +542,7 @@ class ClothTracker:
                 dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
                 flow = dis.calc(a8, b8, None)
             elif method == "farneback":
-                flow = cv2.calcOpticalFlowFarneback(a8, b8, None, 0.5, self.opt.flow_levels, 15,
-                                                    3, 5, 1.1, 0)
+                flow = cv2.calcOpticalFlowFarneback(a8, b8, None, 0.5, self.opt.flow_levels, 15, 3, 5, 1.1, 0)
             else:
                 raise ValueError(f"unknown flow method {method!r}")
             fx = cv2.remap(flow[..., 0], pts[:, 0:1], pts[:, 1:2], cv2.INTER_LINEAR)
@@ -559,8 +558,11 @@ class ClothTracker:
             # vertex's own triangles)
             import cv2
 
-            near = cv2.erode(sup.reshape(self.mesh.ny, self.mesh.nx).astype(np.float32),
-                             np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+            near = cv2.erode(
+                sup.reshape(self.mesh.ny, self.mesh.nx).astype(np.float32),
+                np.ones((3, 3), np.uint8),
+                borderType=cv2.BORDER_REPLICATE,
+            )
             wts = wts * np.clip((near.ravel() - 0.3) / 0.5, 0.0, 1.0)
         d = np.nan_to_num(d)
         return V + self._smooth_displacements(V, d, wts)
@@ -618,23 +620,20 @@ class ClothTracker:
         beta = 0.5
         out = []
         for lev in range(self.opt.levels):
-            st = self._stride * 2 ** lev
+            st = self._stride * 2**lev
             if q < 1:
-                st = max(st, int(np.floor(1.0 / q)) * 2 ** lev)
+                st = max(st, int(np.floor(1.0 / q)) * 2**lev)
             sig_i = 0.0 if st * q <= 1.0 else 0.5 * st * q
-            sig_t = 0.0 if sig_i == 0 and q >= 1 else float(
-                np.sqrt(max((sig_i ** 2 + beta ** 2) / q ** 2 - beta ** 2, 0.0)))
+            sig_t = 0.0 if sig_i == 0 and q >= 1 else float(np.sqrt(max((sig_i**2 + beta**2) / q**2 - beta**2, 0.0)))
             sig_t = round(sig_t, 2)
             if sig_t not in self._blurred:
-                self._blurred[sig_t] = (cv2.GaussianBlur(self.template, (0, 0), sig_t)
-                                        if sig_t > 0 else self.template)
+                self._blurred[sig_t] = cv2.GaussianBlur(self.template, (0, 0), sig_t) if sig_t > 0 else self.template
             out.append(_Level(self.mesh, st, sig_i, self._blurred[sig_t], sig_t, self.template))
         out.reverse()
         self._level_cache[key] = out
         return out
 
     def _refine(self, g, V):
-
         V = V.copy()
         Vp = V.copy()  # the prediction: where a vertex without data of its own stays
         self.levels = self._levels_for(V)
@@ -697,8 +696,10 @@ class ClothTracker:
         n = self.mesh.n
         c3 = np.stack([rho * Ix * Ix, rho * Ix * Iy, rho * Iy * Iy], axis=1)
         S = (lev.W6 @ c3).reshape(-1, 6, 3)  # per triangle: 6 unique products x 3 channels
-        Hxx, Hxy, Hyy = (np.bincount(lev.scat_idx, S[:, :, ch][:, lev.scat_col].ravel(),
-                                     minlength=n * n).reshape(n, n) for ch in range(3))
+        Hxx, Hxy, Hyy = (
+            np.bincount(lev.scat_idx, S[:, :, ch][:, lev.scat_col].ravel(), minlength=n * n).reshape(n, n)
+            for ch in range(3)
+        )
         rIx, rIy = rho * Ix, rho * Iy
         C = lev.Bt @ np.stack([-rIx * T, -rIy * T, -rIx, -rIy, rIx * r, rIy * r], axis=1)
         Hxa, Hya, Hxb, Hyb, gxv, gyv = C.T
@@ -707,25 +708,25 @@ class ClothTracker:
         ga, gb = -(rT * r).sum(), -(rho * r).sum()
         m = 2 * n + 2
         Hm = np.zeros((m, m))
-        Hm[:n, :n], Hm[:n, n:2 * n], Hm[n:2 * n, n:2 * n] = Hxx, Hxy, Hyy
-        Hm[n:2 * n, :n] = Hxy.T
-        Hm[:n, 2 * n], Hm[n:2 * n, 2 * n] = Hxa, Hya
-        Hm[:n, 2 * n + 1], Hm[n:2 * n, 2 * n + 1] = Hxb, Hyb
-        Hm[2 * n, :2 * n], Hm[2 * n + 1, :2 * n] = Hm[:2 * n, 2 * n], Hm[:2 * n, 2 * n + 1]
-        Hm[2 * n:, 2 * n:] = [[Haa, Hab], [Hab, Hbb]]
+        Hm[:n, :n], Hm[:n, n : 2 * n], Hm[n : 2 * n, n : 2 * n] = Hxx, Hxy, Hyy
+        Hm[n : 2 * n, :n] = Hxy.T
+        Hm[:n, 2 * n], Hm[n : 2 * n, 2 * n] = Hxa, Hya
+        Hm[:n, 2 * n + 1], Hm[n : 2 * n, 2 * n + 1] = Hxb, Hyb
+        Hm[2 * n, : 2 * n], Hm[2 * n + 1, : 2 * n] = Hm[: 2 * n, 2 * n], Hm[: 2 * n, 2 * n + 1]
+        Hm[2 * n :, 2 * n :] = [[Haa, Hab], [Hab, Hbb]]
         gvec = np.concatenate([gxv, gyv, [ga, gb]])
-        dmean = max(np.trace(Hm[:2 * n, :2 * n]) / (2 * n), 1e-6)
+        dmean = max(np.trace(Hm[: 2 * n, : 2 * n]) / (2 * n), 1e-6)
         # second differences shrink with the spacing h as h^2 and their count grows as 1/h^2:
         # scaling by (cells/8)^4 keeps the prior's strength independent of the mesh resolution
         lam = self.opt.smoothness * dmean * self._prior_scale
         Hm[:n, :n] += lam * self.mesh.DtD
-        Hm[n:2 * n, n:2 * n] += lam * self.mesh.DtD
+        Hm[n : 2 * n, n : 2 * n] += lam * self.mesh.DtD
         gvec[:n] += lam * self.mesh.DtD @ V[:, 0]
-        gvec[n:2 * n] += lam * self.mesh.DtD @ V[:, 1]
+        gvec[n : 2 * n] += lam * self.mesh.DtD @ V[:, 1]
         mu = CARRY * dmean
         Hm[np.diag_indices(2 * n)] += mu
         gvec[:n] += mu * (V[:, 0] - Vp[:, 0])
-        gvec[n:2 * n] += mu * (V[:, 1] - Vp[:, 1])
+        gvec[n : 2 * n] += mu * (V[:, 1] - Vp[:, 1])
         Hm[np.diag_indices(m)] += 1e-3 * dmean + 1e-9
         Hm[2 * n, 2 * n] += 1e-3 * Haa + 1e-9
         Hm[2 * n + 1, 2 * n + 1] += 1e-3 * Hbb + 1e-9
@@ -738,11 +739,10 @@ class ClothTracker:
             else:
                 import scipy.linalg as sl
 
-                d = sl.cho_solve(sl.cho_factor(Hm, check_finite=False), -gvec,
-                                 check_finite=False)
+                d = sl.cho_solve(sl.cho_factor(Hm, check_finite=False), -gvec, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return np.full((n, 2), np.nan), np.nan, np.nan
-        return d[:2 * n].reshape(2, n).T, d[2 * n], d[2 * n + 1]
+        return d[: 2 * n].reshape(2, n).T, d[2 * n], d[2 * n + 1]
 
     def _score(self, g, V):
         """Inlier fraction and NCC of the synthetic frame at ``V`` (without refining)."""
@@ -809,8 +809,7 @@ class ClothTracker:
             H = R = None
         if not np.all(np.isfinite(anchor)):
             return FrameResult(index, index / self.fps, True, 0.0, note="non-finite anchor")
-        return FrameResult(index, index / self.fps, False, confidence, anchor, H, R, cond,
-                           V.copy(), note)
+        return FrameResult(index, index / self.fps, False, confidence, anchor, H, R, cond, V.copy(), note)
 
 
 def local_homography(H, P, X) -> np.ndarray:

@@ -90,8 +90,9 @@ def _dlt(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, f
     return H / H[2, 2], cond
 
 
-def fit_homography(src, dst, weights=None, threshold: float = 2.0, ransac: bool = False,
-                   iterations: int = 3) -> HomographyFit:
+def fit_homography(
+    src, dst, weights=None, threshold: float = 2.0, ransac: bool = False, iterations: int = 3
+) -> HomographyFit:
     """Robust homography mapping ``src`` (N,2) onto ``dst`` (N,2).
 
     ``weights`` are prior confidences in [0, 1]; ``threshold`` is the Huber scale in pixels.
@@ -109,8 +110,7 @@ def fit_homography(src, dst, weights=None, threshold: float = 2.0, ransac: bool 
     if ransac and len(src) >= 8:
         import cv2
 
-        H0, mask = cv2.findHomography(src.astype(np.float32), dst.astype(np.float32),
-                                      cv2.RANSAC, 3.0 * threshold)
+        H0, mask = cv2.findHomography(src.astype(np.float32), dst.astype(np.float32), cv2.RANSAC, 3.0 * threshold)
         if H0 is not None and mask is not None and mask.sum() >= 4:
             inl = mask.ravel().astype(bool)
     ww = w * inl

@@ -131,8 +131,7 @@ def _patch_grid(P) -> tuple:
     return (len(P) // nx, nx) if nx else (0, 0)
 
 
-def anchor_precision(template: np.ndarray, anchor, radius: float, region,
-                     sigma: float = 0.8) -> float:
+def anchor_precision(template: np.ndarray, anchor, radius: float, region, sigma: float = 0.8) -> float:
     """Predicted standard deviation (pixels) of the refined anchor for a patch of ``radius``."""
     f, gx, gy = _gradients(template, sigma)
     P = _patch_pixels(template.shape, anchor, radius, region)
@@ -141,7 +140,7 @@ def anchor_precision(template: np.ndarray, anchor, radius: float, region,
     yi, xi = P[:, 1].astype(int), P[:, 0].astype(int)
     d = (P - np.asarray(anchor, float)) / radius
     B = _basis(d)
-    w = np.exp(-0.5 * (d ** 2).sum(1) / WINDOW ** 2)
+    w = np.exp(-0.5 * (d**2).sum(1) / WINDOW**2)
     Ix, Iy, T = gx[yi, xi].astype(float), gy[yi, xi].astype(float), f[yi, xi].astype(float)
     J = np.c_[Ix[:, None] * B, Iy[:, None] * B, -T, -np.ones_like(T), -T[:, None] * B[:, 1:3]]
     Hm = (J * w[:, None]).T @ J
@@ -159,8 +158,7 @@ PLAIN = 10.0
 :data:`PRECISION` (the anchor's surroundings carry no texture at all)."""
 
 
-def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0,
-                  largest: float = 48.0) -> float:
+def choose_radius(template: np.ndarray, anchor, region, smallest: float = 12.0, largest: float = 48.0) -> float:
     """The smallest patch radius (pixels, ``smallest`` .. ``largest``, at most half the
     region's longer side) whose predicted precision reaches :data:`PRECISION` (else the most
     precise one); 0 when even that one is :data:`PLAIN` times less precise. A patch on an
@@ -185,7 +183,7 @@ def correlation_length(template: np.ndarray, anchor, radius: float = 16.0) -> fl
 
     x, y, r = int(round(anchor[0])), int(round(anchor[1])), int(radius)
     h, w = template.shape
-    p = template[max(y - r, 0):min(y + r + 1, h), max(x - r, 0):min(x + r + 1, w)]
+    p = template[max(y - r, 0) : min(y + r + 1, h), max(x - r, 0) : min(x + r + 1, w)]
     if p.shape[0] < 5 or p.shape[1] < 5:
         return 0.0
     p = p.astype(np.float64)
@@ -224,16 +222,24 @@ def _basis(d: np.ndarray) -> np.ndarray:
 class AnchorPatch:
     """Patch of the first frame around ``anchor``; :meth:`refine` once per tracked frame."""
 
-    def __init__(self, template: np.ndarray, anchor, radius: float, region, mesh,
-                 sigmas=(2.0, 0.8), iterations=(6, 4), quadratic: float = 0.05):
-
+    def __init__(
+        self,
+        template: np.ndarray,
+        anchor,
+        radius: float,
+        region,
+        mesh,
+        sigmas=(2.0, 0.8),
+        iterations=(6, 4),
+        quadratic: float = 0.05,
+    ):
         r = float(radius)
         self.P0 = _patch_pixels(template.shape, anchor, r, region)
         self.a0 = np.array([float(anchor[0]), float(anchor[1])])
         self.radius = r
         d = (self.P0 - self.a0) / r
         self.B = _basis(d)
-        self.window = np.exp(-0.5 * ((d ** 2).sum(1)) / WINDOW ** 2)
+        self.window = np.exp(-0.5 * ((d**2).sum(1)) / WINDOW**2)
         self._core = np.exp(-0.5 * ((self.P0 - self.a0) ** 2).sum(1) / (WINDOW * CORE) ** 2)
         """The window of the smallest patch, for the agreement around the anchor itself."""
         self.grid = _patch_grid(self.P0)
@@ -254,8 +260,7 @@ class AnchorPatch:
         self._crop_at = (cx0, cy0)
         self.T = self._templates(0.0, (1.0, 0.0))
         yi, xi = (self.P0[:, 1] - cy0).astype(int), (self.P0[:, 0] - cx0).astype(int)
-        self.clipped = [clipped_map(self._crop, sg)[yi, xi].astype(np.float64)
-                        for sg in self.sigmas]
+        self.clipped = [clipped_map(self._crop, sg)[yi, xi].astype(np.float64) for sg in self.sigmas]
         """Per level, the clipped fraction of each patch pixel on the first frame."""
         self.quadratic = quadratic
         self.coef = np.zeros((BASIS, 2))
@@ -289,8 +294,7 @@ class AnchorPatch:
             img = cv2.filter2D(img, -1, k / k.sum(), borderType=cv2.BORDER_REFLECT)
         yi = (self.P0[:, 1] - self._crop_at[1]).astype(int)
         xi = (self.P0[:, 0] - self._crop_at[0]).astype(int)
-        return [(cv2.GaussianBlur(img, (0, 0), s) if s > 0 else img)[yi, xi].astype(np.float64)
-                for s in self.sigmas]
+        return [(cv2.GaussianBlur(img, (0, 0), s) if s > 0 else img)[yi, xi].astype(np.float64) for s in self.sigmas]
 
     def mesh_coef(self, V) -> np.ndarray:
         """The mesh warp over the patch as a quadratic field (window-weighted least squares):
@@ -312,11 +316,9 @@ class AnchorPatch:
         """One refinement; a failed start from the last correction is retried from the mesh
         alone, unless it failed for want of usable pixels."""
         self._since += 1
-        return self._refine(gray, V, reset) or (
-            not reset and not self._starved and self._refine(gray, V, True))
+        return self._refine(gray, V, reset) or (not reset and not self._starved and self._refine(gray, V, True))
 
-    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None,
-               smears=None) -> bool:
+    def refine(self, gray: np.ndarray, V, *, reset: bool = False, motion=None, smears=None) -> bool:
         """Refine the correction against ``gray`` (uint8 or float grey frame) for the mesh
         ``V``; True when accepted (then :attr:`coef` holds it), False to keep the last one.
         ``motion``: the anchor's image motion since the previous frame; above 2 pixels the
@@ -349,15 +351,26 @@ class AnchorPatch:
             self.T = self._templates(L / max(np.sqrt(abs(np.linalg.det(J))), 1e-3), d)
             ok = self._attempt(gray, V, reset)
             if ok and (best is None or self._cost < best[0]):
-                best = (self._cost, L, self.coef.copy(), self.gain, self.bias, self.shade,
-                        self.inliers, self.ncc, self.T, self.spread)
+                best = (
+                    self._cost,
+                    L,
+                    self.coef.copy(),
+                    self.gain,
+                    self.bias,
+                    self.shade,
+                    self.inliers,
+                    self.ncc,
+                    self.T,
+                    self.spread,
+                )
         self.accepted = best is not None
         if best is None:
             self.coef, self.gain, self.bias, self.shade = saved
             self._smear, self.T = saved_t
             return False
-        (_, self._smear, self.coef, self.gain, self.bias, self.shade, self.inliers, self.ncc,
-         self.T, self.spread) = best
+        (_, self._smear, self.coef, self.gain, self.bias, self.shade, self.inliers, self.ncc, self.T, self.spread) = (
+            best
+        )
         return True
 
     def local_jacobian(self, V) -> np.ndarray:
@@ -413,14 +426,14 @@ class AnchorPatch:
                 rho = mask_occluder(rho, (np.abs(r) >= c) & valid, self.grid, self.stride)
                 J = np.empty((n, 2 * BASIS + 4))
                 J[:, :BASIS] = Ix[:, None] * self.B
-                J[:, BASIS:2 * BASIS] = Iy[:, None] * self.B
+                J[:, BASIS : 2 * BASIS] = Iy[:, None] * self.B
                 J[:, 2 * BASIS] = -T
                 J[:, 2 * BASIS + 1] = -1.0
-                J[:, 2 * BASIS + 2:] = -T[:, None] * uv  # shading across the patch
+                J[:, 2 * BASIS + 2 :] = -T[:, None] * uv  # shading across the patch
                 Jw = J * rho[:, None]
                 Hm = J.T @ Jw
                 g = Jw.T @ r
-                dmean = max(np.trace(Hm[:2 * BASIS, :2 * BASIS]) / (2 * BASIS), 1e-6)
+                dmean = max(np.trace(Hm[: 2 * BASIS, : 2 * BASIS]) / (2 * BASIS), 1e-6)
                 reg = np.full(2 * BASIS + 4, 1e-4 * dmean)
                 # the mesh, where the patch's texture says nothing (a plain patch) or little
                 # (along an edge: directions the patch knows far less well than its best
@@ -435,26 +448,26 @@ class AnchorPatch:
                 for k in (3, 4, 5):  # a weak pull of the curvature terms towards zero
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
-                reg[2 * BASIS + 2:] = np.diag(Hm)[2 * BASIS + 2:] + 1e-9
+                reg[2 * BASIS + 2 :] = np.diag(Hm)[2 * BASIS + 2 :] + 1e-9
                 Hm[np.diag_indices_from(Hm)] += reg + 1e-9
                 cvec = coef.T.ravel()
-                g[:2 * BASIS] += reg[:2 * BASIS] * cvec
+                g[: 2 * BASIS] += reg[: 2 * BASIS] * cvec
                 for ix, kk, Pm, Pf in prior:
                     Hm[ix] += Pm + Pf
                     g[kk] += Pm @ (cvec[kk] - c_last[kk]) + Pf @ cvec[kk]
-                g[2 * BASIS + 2:] += reg[2 * BASIS + 2:] * shade
+                g[2 * BASIS + 2 :] += reg[2 * BASIS + 2 :] * shade
                 try:
                     delta = -np.linalg.solve(Hm, g)
                 except np.linalg.LinAlgError:
                     return False
                 if not np.all(np.isfinite(delta)):
                     return False
-                step = np.abs(delta[:2 * BASIS]).max()
+                step = np.abs(delta[: 2 * BASIS]).max()
                 if step > 0.5 * self.radius:
                     delta *= 0.5 * self.radius / step
-                coef = coef + delta[:2 * BASIS].reshape(2, BASIS).T
+                coef = coef + delta[: 2 * BASIS].reshape(2, BASIS).T
                 a, b = a + delta[2 * BASIS], b + delta[2 * BASIS + 1]
-                shade = np.clip(shade + delta[2 * BASIS + 2:], -0.5 * a, 0.5 * a)
+                shade = np.clip(shade + delta[2 * BASIS + 2 :], -0.5 * a, 0.5 * a)
                 if not (0.2 < a < 5):
                     return False
                 if step < 0.005:
@@ -467,8 +480,7 @@ class AnchorPatch:
             self.inliers = 0.0
             self._starved = True
         self.ncc = normalized_correlation(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
-        self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9)
-                           + 30.0 * (1.0 - self.inliers))
+        self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9) + 30.0 * (1.0 - self.inliers))
         # and around the anchor itself: a large patch must not answer for a hidden anchor
         core = self._core * valid
         core_in = float((self._core * mk).sum() / max(core.sum(), 1e-9))
@@ -565,12 +577,10 @@ class PatchLadder:
         big = self.patches[-1]
         ok_big = big.refine(gray, V, reset=reset, motion=motion)
         smears = [big._smear] if ok_big else None
-        ok = [p.refine(gray, V, reset=reset, motion=motion, smears=smears)
-              for p in self.patches[:-1]] + [ok_big]
+        ok = [p.refine(gray, V, reset=reset, motion=motion, smears=smears) for p in self.patches[:-1]] + [ok_big]
         good = [p for p, o in zip(self.patches, ok) if o]
         small = self.patches[0]
-        if (not ok[0] and not small._starved
-                and small.radius >= BLUR_RATIO * small._smear):
+        if not ok[0] and not small._starved and small.radius >= BLUR_RATIO * small._smear:
             good = []  # the anchor's own surroundings disagree: no larger patch answers for them
         self.accepted = bool(good)
         if not good:

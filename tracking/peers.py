@@ -20,8 +20,7 @@ from .cloth import FrameResult, to_gray8
 class EccPatchTracker:
     """First-frame patch of ``2 * radius + 1`` pixels around the anchor, affine ECC."""
 
-    def __init__(self, first_frame, region, anchor, K=None, radius: int = 16, fps: float = 30.0,
-                 iterations: int = 50):
+    def __init__(self, first_frame, region, anchor, K=None, radius: int = 16, fps: float = 30.0, iterations: int = 50):
         import cv2
 
         g = to_gray8(first_frame).astype(np.float32)
@@ -45,8 +44,7 @@ class EccPatchTracker:
         g = to_gray8(frame).astype(np.float32)
         W = self.W.copy()
         try:
-            cc, W = cv2.findTransformECC(self.template, g, W, cv2.MOTION_AFFINE, self.criteria,
-                                         None, 5)
+            cc, W = cv2.findTransformECC(self.template, g, W, cv2.MOTION_AFFINE, self.criteria, None, 5)
         except cv2.error:
             self.lost = True
             return FrameResult(self.index, self.index / self.fps, True, 0.0, note="ECC failed")
@@ -61,8 +59,7 @@ class EccPatchTracker:
 class LkPointTracker:
     """Pyramidal Lucas-Kanade (21 x 21 window, 4 levels) on the anchor, frame to frame."""
 
-    def __init__(self, first_frame, region, anchor, K=None, fps: float = 30.0,
-                 window: int = 21, levels: int = 3):
+    def __init__(self, first_frame, region, anchor, K=None, fps: float = 30.0, window: int = 21, levels: int = 3):
         self.prev = to_gray8(first_frame)
         self.p = np.array([[anchor]], np.float32)
         self.window, self.levels = window, levels
@@ -75,12 +72,17 @@ class LkPointTracker:
         self.index += 1
         g = to_gray8(frame)
         nxt, st, _ = cv2.calcOpticalFlowPyrLK(
-            self.prev, g, self.p, None, winSize=(self.window, self.window), maxLevel=self.levels,
-            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01))
+            self.prev,
+            g,
+            self.p,
+            None,
+            winSize=(self.window, self.window),
+            maxLevel=self.levels,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01),
+        )
         self.prev = g
         if st is None or not st.ravel()[0] or not np.all(np.isfinite(nxt)):
             self.lost = True
             return FrameResult(self.index, self.index / self.fps, True, 0.0, note="LK failed")
         self.p, self.lost = nxt, False
-        return FrameResult(self.index, self.index / self.fps, False, 1.0,
-                           nxt.reshape(2).astype(float))
+        return FrameResult(self.index, self.index / self.fps, False, 1.0, nxt.reshape(2).astype(float))

@@ -120,8 +120,14 @@ def cylinder_contours(K, R, t, radius, y0, y1):
     alpha, beta = math.atan2(o[2], o[0]), math.acos(radius / d)
     c1, s1 = math.cos(alpha - beta), math.sin(alpha - beta)
     c2, s2 = math.cos(alpha + beta), math.sin(alpha + beta)
-    P = np.array([[c1 * radius, y0, s1 * radius], [c1 * radius, y1, s1 * radius],
-                  [c2 * radius, y0, s2 * radius], [c2 * radius, y1, s2 * radius]])
+    P = np.array(
+        [
+            [c1 * radius, y0, s1 * radius],
+            [c1 * radius, y1, s1 * radius],
+            [c2 * radius, y0, s2 * radius],
+            [c2 * radius, y1, s2 * radius],
+        ]
+    )
     x = (P @ R.T + t) @ np.asarray(K, float).T
     if np.any(x[:, 2] <= 1e-6):
         return None
@@ -151,11 +157,11 @@ class Silhouette:
         rw = max(x1 - x0, 2.0)
         ya, yb = int(max(0, np.floor(y_range_img[0]))), int(min(h, np.ceil(y_range_img[1])))
         fx0, fx1 = int(np.ceil(x0 + opt.inset * rw)), int(np.floor(x1 - opt.inset * rw))
-        fg = img[int(max(0, y0)):int(min(h, y1)), max(0, fx0):min(w, fx1)].reshape(-1, 3)
+        fg = img[int(max(0, y0)) : int(min(h, y1)), max(0, fx0) : min(w, fx1)].reshape(-1, 3)
         bw = max(int(opt.band * rw), 4)
         gap = 3
-        lb = img[ya:yb, max(0, int(x0) - gap - bw):max(0, int(x0) - gap)].reshape(-1, 3)
-        rb = img[ya:yb, min(w, int(np.ceil(x1)) + gap):min(w, int(np.ceil(x1)) + gap + bw)]
+        lb = img[ya:yb, max(0, int(x0) - gap - bw) : max(0, int(x0) - gap)].reshape(-1, 3)
+        rb = img[ya:yb, min(w, int(np.ceil(x1)) + gap) : min(w, int(np.ceil(x1)) + gap + bw)]
         bg = np.concatenate([lb, rb.reshape(-1, 3)])
         self.ok = len(fg) >= 50 and len(bg) >= 50
         self.why = "" if self.ok else "no room to learn the colour model"
@@ -163,10 +169,10 @@ class Silhouette:
         self.q = 256.0 / nb
         self.nb = nb
         if self.ok:
-            hf = np.bincount(self._index(fg), minlength=nb ** 3).astype(np.float64)
-            hb = np.bincount(self._index(bg), minlength=nb ** 3).astype(np.float64)
-            pf = (hf + 0.1) / (hf.sum() + 0.1 * nb ** 3)
-            pb = (hb + 0.1) / (hb.sum() + 0.1 * nb ** 3)
+            hf = np.bincount(self._index(fg), minlength=nb**3).astype(np.float64)
+            hb = np.bincount(self._index(bg), minlength=nb**3).astype(np.float64)
+            pf = (hf + 0.1) / (hf.sum() + 0.1 * nb**3)
+            pb = (hb + 0.1) / (hb.sum() + 0.1 * nb**3)
             self.lut = (pf / (pf + pb)).astype(np.float32)
 
     @staticmethod
@@ -207,15 +213,17 @@ class Silhouette:
         hi = np.minimum(hi, [w, h])
         if np.any(hi - lo < 4):
             return np.zeros((0, 2)), np.zeros(0, int), np.zeros(2)
-        roi = img[lo[1]:hi[1], lo[0]:hi[0]]
+        roi = img[lo[1] : hi[1], lo[0] : hi[0]]
         pm = self.lut[self._index(roi)]
         pm = cv2.GaussianBlur(pm, (0, 0), 0.7)
         mx = (C[..., 0] - lo[0]).astype(np.float32).reshape(2 * n, -1)
         my = (C[..., 1] - lo[1]).astype(np.float32).reshape(2 * n, -1)
-        prof = cv2.remap(pm, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=np.nan)
-        inside_img = ((C[..., 0] >= 0) & (C[..., 0] <= w - 1) & (C[..., 1] >= 0)
-                      & (C[..., 1] <= h - 1)).reshape(2 * n, -1).all(1)
+        prof = cv2.remap(pm, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+        inside_img = (
+            ((C[..., 0] >= 0) & (C[..., 0] <= w - 1) & (C[..., 1] >= 0) & (C[..., 1] <= h - 1))
+            .reshape(2 * n, -1)
+            .all(1)
+        )
         k = max(int(round(o.window / step)), 1)
         cs = np.concatenate([np.zeros((2 * n, 1)), np.cumsum(np.nan_to_num(prof), 1)], 1)
         L = prof.shape[1]
@@ -226,16 +234,21 @@ class Silhouette:
         j = np.argmax(score, 1)
         best = score[np.arange(2 * n), j]
         jj = np.clip(j, 1, score.shape[1] - 2)
-        sm, s0, sp = (score[np.arange(2 * n), jj - 1], score[np.arange(2 * n), jj],
-                      score[np.arange(2 * n), jj + 1])
+        sm, s0, sp = (score[np.arange(2 * n), jj - 1], score[np.arange(2 * n), jj], score[np.arange(2 * n), jj + 1])
         den = sm - 2 * s0 + sp
         delta = np.where(np.abs(den) > 1e-9, 0.5 * (sm - sp) / np.where(den == 0, 1, den), 0.0)
         delta = np.clip(delta, -0.5, 0.5)
         pos = s[0] + (ks[jj] - 0.5 + delta) * step  # boundary between samples ks-1 and ks
         r_ = np.arange(2 * n)
-        valid = (inside_img & np.isfinite(prof).all(1) & (best >= o.contrast)
-                 & (inner[r_, j] >= o.inside_min) & (outer[r_, j] <= o.outside_max)
-                 & (j > 0) & (j < score.shape[1] - 1))
+        valid = (
+            inside_img
+            & np.isfinite(prof).all(1)
+            & (best >= o.contrast)
+            & (inner[r_, j] >= o.inside_min)
+            & (outer[r_, j] <= o.outside_max)
+            & (j > 0)
+            & (j < score.shape[1] - 1)
+        )
         E = P.reshape(-1, 2) + pos[:, None] * np.repeat(nrm, n, 0)
         side = np.repeat([0, 1], n)
         frac = valid.reshape(2, n).mean(1)
@@ -251,7 +264,7 @@ def backproject_cylinder(pts, K, R, t, radius):
     d_m = d @ R  # R^T d for each row
     a = d_m[:, 0] ** 2 + d_m[:, 2] ** 2
     b = 2 * (o_m[0] * d_m[:, 0] + o_m[2] * d_m[:, 2])
-    c = o_m[0] ** 2 + o_m[2] ** 2 - radius ** 2
+    c = o_m[0] ** 2 + o_m[2] ** 2 - radius**2
     disc = b * b - 4 * a * c
     with np.errstate(invalid="ignore", divide="ignore"):
         s = (-b - np.sqrt(disc)) / (2 * a)
@@ -260,10 +273,17 @@ def backproject_cylinder(pts, K, R, t, radius):
 
 
 class CylinderTracker:
-    def __init__(self, first_frame, region, anchor, K=None, radius_mm: float = 30.0,
-                 fps: float = 30.0, max_points: int = 300,
-                 silhouette: bool | SilhouetteOptions = True):
-
+    def __init__(
+        self,
+        first_frame,
+        region,
+        anchor,
+        K=None,
+        radius_mm: float = 30.0,
+        fps: float = 30.0,
+        max_points: int = 300,
+        silhouette: bool | SilhouetteOptions = True,
+    ):
         g = to_gray(first_frame)
         self.shape = g.shape
         h, w = g.shape
@@ -349,8 +369,7 @@ class CylinderTracker:
         note = ""
         if g.shape != self.shape:
             g = cv2.resize(g, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_AREA)
-            frame = cv2.resize(np.asarray(frame), (self.shape[1], self.shape[0]),
-                               interpolation=cv2.INTER_AREA)
+            frame = cv2.resize(np.asarray(frame), (self.shape[1], self.shape[0]), interpolation=cv2.INTER_AREA)
             note = "frame resized to the first frame's size"
         g8 = np.clip(g, 0, 255).astype(np.uint8)
         if float(g.std()) < 2.0:
@@ -358,8 +377,9 @@ class CylinderTracker:
         if not self.lost and len(self.img) >= 6:
             prev_pose = np.r_[self.rvec.ravel(), self.tvec.ravel()]
             p0 = self.img.astype(np.float32).reshape(-1, 1, 2)
-            lk = dict(winSize=(21, 21), maxLevel=3,
-                      criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01))
+            lk = dict(
+                winSize=(21, 21), maxLevel=3, criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
+            )
             p1, st, _ = cv2.calcOpticalFlowPyrLK(self.prev, g8, p0, None, **lk)
             pb, st2, _ = cv2.calcOpticalFlowPyrLK(g8, self.prev, p1, None, **lk)
             fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
@@ -368,9 +388,9 @@ class CylinderTracker:
                 keep = np.flatnonzero(ok)[self._inl]
                 scale = 1.0
                 if self.sil is not None:
-                    used, why = self._refine_silhouette(frame, self.model[keep],
-                                                        p1.reshape(-1, 2)[keep].astype(float),
-                                                        prev_pose)
+                    used, why = self._refine_silhouette(
+                        frame, self.model[keep], p1.reshape(-1, 2)[keep].astype(float), prev_pose
+                    )
                     sil_note = "points+silhouette" if used else f"points only ({why})"
                     note = (note + "; " if note else "") + sil_note
                     scale = 1.0 if used else 0.9
@@ -398,10 +418,19 @@ class CylinderTracker:
         if len(M) < 6:
             return False
         rv, tv = self.rvec.copy(), self.tvec.copy()
-        ok, rv, tv, inl = cv2.solvePnPRansac(M, p.astype(np.float64), self.K, None, rv, tv,
-                                             useExtrinsicGuess=guess, iterationsCount=100,
-                                             reprojectionError=2.0, confidence=0.99,
-                                             flags=cv2.SOLVEPNP_ITERATIVE)
+        ok, rv, tv, inl = cv2.solvePnPRansac(
+            M,
+            p.astype(np.float64),
+            self.K,
+            None,
+            rv,
+            tv,
+            useExtrinsicGuess=guess,
+            iterationsCount=100,
+            reprojectionError=2.0,
+            confidence=0.99,
+            flags=cv2.SOLVEPNP_ITERATIVE,
+        )
         if not ok or inl is None or len(inl) < max(6, 0.3 * len(M)):
             return False
         inl = inl.ravel()
@@ -472,9 +501,16 @@ class CylinderTracker:
                     Je[:, k] = (edge_res(x + dx) - e0) / h
                 return np.r_[J[:, :6], Je]
 
-            sol = least_squares(fun, x, jac=jac, loss="soft_l1", f_scale=o.f_scale,
-                                method="trf", x_scale=np.r_[np.full(3, 0.01), np.full(3, 1.0)],
-                                max_nfev=50)
+            sol = least_squares(
+                fun,
+                x,
+                jac=jac,
+                loss="soft_l1",
+                f_scale=o.f_scale,
+                method="trf",
+                x_scale=np.r_[np.full(3, 0.01), np.full(3, 1.0)],
+                max_nfev=50,
+            )
             if not np.all(np.isfinite(sol.x)):
                 return False, "silhouette unreliable: fit failed"
             x = sol.x
@@ -537,5 +573,6 @@ class CylinderTracker:
             pass
         if not (np.all(np.isfinite(anchor)) and np.all(np.isfinite(R))):
             return RigidResult(self.index, self.index / self.fps, True, 0.0, note="non-finite pose")
-        return RigidResult(self.index, self.index / self.fps, False, float(confidence), anchor, H,
-                           R, cond, None, note, position=X)
+        return RigidResult(
+            self.index, self.index / self.fps, False, float(confidence), anchor, H, R, cond, None, note, position=X
+        )

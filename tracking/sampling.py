@@ -69,8 +69,9 @@ def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
     if ny * nx != len(rho) or ny < 2 or nx < 2 or not rejected.any():
         return rho
     k = int(min(max(2, round(OCCLUDER_CORE / stride)), ny, nx))
-    core = cv2.erode(rejected.reshape(ny, nx).astype(np.uint8), np.ones((k, k), np.uint8),
-                     borderType=cv2.BORDER_REPLICATE)
+    core = cv2.erode(
+        rejected.reshape(ny, nx).astype(np.uint8), np.ones((k, k), np.uint8), borderType=cv2.BORDER_REPLICATE
+    )
     if not core.any():
         return rho
     reach = max(1, int(round(OCCLUDER_MARGIN / stride)))

@@ -94,22 +94,27 @@ def _sway(w: float, degrees, turns, shifts, rates):
     return R, np.array([a * np.sin(f * w) for a, f in zip(shifts, rates)])
 
 
-def smooth_motion(strength: float = 1.0, bend: float = 3.0, stretch: float = 0.04,
-                  period: float = 150.0) -> Callable[[float], Pose]:
+def smooth_motion(
+    strength: float = 1.0, bend: float = 3.0, stretch: float = 0.04, period: float = 150.0
+) -> Callable[[float], Pose]:
     """Slow periodic out-of-plane tilts (up to ~14 deg), in-plane roll, sway, zoom, bending."""
 
     def motion(t: float) -> Pose:
         w = 2 * np.pi * t / period
         a = strength
-        R, T = _sway(w, (14 * a, 12 * a, 8 * a), (1.0, 0.7, 0.5), (0.04 * a, 0.03 * a, 0.08 * a),
-                     (0.8, 0.6, 0.4))
+        R, T = _sway(w, (14 * a, 12 * a, 8 * a), (1.0, 0.7, 0.5), (0.04 * a, 0.03 * a, 0.08 * a), (0.8, 0.6, 0.4))
         return Pose(R, T, bend * np.sin(0.9 * w) ** 2, 0.3 * t, stretch * np.sin(1.1 * w))
 
     return motion
 
 
-def wave_motion(amplitude: float = 6.0, sway: float = 1.0, speed: float = 0.12,
-                period: float = 300.0, amplitude_period: float = 150.0) -> Callable[[float], Pose]:
+def wave_motion(
+    amplitude: float = 6.0,
+    sway: float = 1.0,
+    speed: float = 0.12,
+    period: float = 300.0,
+    amplitude_period: float = 150.0,
+) -> Callable[[float], Pose]:
     """Cloth swaying (roll up to ~6 deg, scale +-8 %, tilts up to ~6 deg) while a travelling
     wave runs along it: phase ``speed`` rad per frame, amplitude ``amplitude * sin^2`` (0 when
     the cloth is flat, ``amplitude`` pixels at the crest)."""
@@ -117,15 +122,13 @@ def wave_motion(amplitude: float = 6.0, sway: float = 1.0, speed: float = 0.12,
     def motion(t: float) -> Pose:
         w = 2 * np.pi * t / period
         a = sway
-        R, T = _sway(w, (6 * a, 5 * a, 6 * a), (1.0, 0.7, 1.3), (0.03 * a, 0.02 * a, 0.08 * a),
-                     (1.1, 0.9, 0.6))
+        R, T = _sway(w, (6 * a, 5 * a, 6 * a), (1.0, 0.7, 1.3), (0.03 * a, 0.02 * a, 0.08 * a), (1.1, 0.9, 0.6))
         return Pose(R, T, amplitude * np.sin(np.pi * t / amplitude_period) ** 2, speed * t, 0.0)
 
     return motion
 
 
-def fast_motion(pixels_per_frame: float = 12.0, width: int = 640,
-                period: float = 40.0) -> Callable[[float], Pose]:
+def fast_motion(pixels_per_frame: float = 12.0, width: int = 640, period: float = 40.0) -> Callable[[float], Pose]:
     """Fast sway: translation oscillating with a peak speed of ``pixels_per_frame`` (at a frame
     ``width`` wide), with roll and a mild bend."""
 
@@ -144,7 +147,7 @@ def zoom_motion(factor: float = 10.0, frames: int = 60) -> Callable[[float], Pos
 
     def motion(t: float) -> Pose:
         s = min(max(t / frames, 0.0), 1.0)
-        z = factor ** s  # geometric: constant relative speed
+        z = factor**s  # geometric: constant relative speed
         return Pose(np.eye(3), np.array([0.0, 0.0, z - 1.0]))
 
     return motion
@@ -179,8 +182,9 @@ class Sequence:
     forward: Callable = field(default=None, repr=False)
     """``forward(points (M,2), t) -> (M,2)``: ground-truth position of first-frame points."""
 
-    def write_anchors(self, path: str, video: str, *, lost=(), fps: float | None = None,
-                      records: int | None = None, shift=(0.0, 0.0)) -> str:
+    def write_anchors(
+        self, path: str, video: str, *, lost=(), fps: float | None = None, records: int | None = None, shift=(0.0, 0.0)
+    ) -> str:
         """ANCHORS.json of the ground truth, what a perfect tracker would write for ``video``:
         ``records`` records (default one per frame) at ``fps`` (default the sequence's; the
         nearest frame's truth), those in ``lost`` lost, every anchor moved by ``shift`` px."""
@@ -195,21 +199,43 @@ class Sequence:
         for i in range(records or n):
             k = min(int(round(i * self.fps / afps)), n - 1)
             gone = i in lost
-            res.append(FrameResult(i, i / afps, gone, 0.9,
-                                   None if gone else self.anchors[k] + np.asarray(shift, float),
-                                   None if gone else self.homographies[k],
-                                   None if gone else self.rotations[k]))
+            res.append(
+                FrameResult(
+                    i,
+                    i / afps,
+                    gone,
+                    0.9,
+                    None if gone else self.anchors[k] + np.asarray(shift, float),
+                    None if gone else self.homographies[k],
+                    None if gone else self.rotations[k],
+                )
+            )
         h, w = self.frames[0].shape[:2]
-        doc = build_document(res, tracker="cloth", video=os.path.basename(str(video)), frame_size=(w, h),
-                             fps=afps, K=self.K, region=self.region, anchor=self.anchor)
+        doc = build_document(
+            res,
+            tracker="cloth",
+            video=os.path.basename(str(video)),
+            frame_size=(w, h),
+            fps=afps,
+            K=self.K,
+            region=self.region,
+            anchor=self.anchor,
+        )
         return write_anchors(path, doc)
 
     def save(self, video_path: str, npz_path: str | None = None) -> str:
         path = write_video(self.frames, video_path, self.fps)
         if npz_path:
-            np.savez(npz_path, anchors=self.anchors, homographies=self.homographies,
-                     rotations=self.rotations, visible=self.visible, K=self.K,
-                     region=np.array(self.region), anchor=np.array(self.anchor))
+            np.savez(
+                npz_path,
+                anchors=self.anchors,
+                homographies=self.homographies,
+                rotations=self.rotations,
+                visible=self.visible,
+                K=self.K,
+                region=np.array(self.region),
+                anchor=np.array(self.anchor),
+            )
         return path
 
 
@@ -232,10 +258,13 @@ def texture(name: str, width: int, height: int, margin: float) -> np.ndarray:
         img = np.dstack([img] * 3)
     img = img[..., :3][..., ::-1]
     s = max(W / img.shape[1], H / img.shape[0])
-    img = cv2.resize(img, (int(np.ceil(img.shape[1] * s)), int(np.ceil(img.shape[0] * s))),
-                     interpolation=cv2.INTER_CUBIC if s > 1 else cv2.INTER_AREA)
+    img = cv2.resize(
+        img,
+        (int(np.ceil(img.shape[1] * s)), int(np.ceil(img.shape[0] * s))),
+        interpolation=cv2.INTER_CUBIC if s > 1 else cv2.INTER_AREA,
+    )
     y0, x0 = (img.shape[0] - H) // 2, (img.shape[1] - W) // 2
-    img = np.ascontiguousarray(img[y0:y0 + H, x0:x0 + W]).astype(np.float32)
+    img = np.ascontiguousarray(img[y0 : y0 + H, x0 : x0 + W]).astype(np.float32)
     if kind == "weave":
         rng = np.random.default_rng(7)
         ys, xs = np.mgrid[0:H, 0:W].astype(np.float32)
@@ -256,14 +285,27 @@ def texture(name: str, width: int, height: int, margin: float) -> np.ndarray:
     return np.clip(img + 0.5, 0, 255).astype(np.uint8)
 
 
-def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
-                  image: str = "astronaut", motion: Callable[[float], Pose] | None = None,
-                  region: tuple | None = None, anchor: tuple | None = None,
-                  noise: float = 1.0, exposure: float = 0.0, blur: float = 0.0,
-                  occluder: tuple | None = None, black_frames: tuple = (),
-                  seed: int = 0, fps: float = 30.0, wavelength: float = 0.8,
-                  wrinkles: tuple = (), cut: tuple | None = None,
-                  cut_image: str = "rocket") -> Sequence:
+def make_sequence(
+    width: int = 640,
+    height: int = 480,
+    n_frames: int = 60,
+    *,
+    image: str = "astronaut",
+    motion: Callable[[float], Pose] | None = None,
+    region: tuple | None = None,
+    anchor: tuple | None = None,
+    noise: float = 1.0,
+    exposure: float = 0.0,
+    blur: float = 0.0,
+    occluder: tuple | None = None,
+    black_frames: tuple = (),
+    seed: int = 0,
+    fps: float = 30.0,
+    wavelength: float = 0.8,
+    wrinkles: tuple = (),
+    cut: tuple | None = None,
+    cut_image: str = "rocket",
+) -> Sequence:
     """Render a sequence with exact ground truth.
 
     ``wavelength``: of the travelling bend, as a fraction of the region's width;
@@ -285,8 +327,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         x0, y0 = (width - rw) // 2, (height - rh) // 2
         region = (x0, y0, x0 + rw, y0 + rh)
     if anchor is None:
-        anchor = ((region[0] + region[2]) / 2.0 + 0.25 * (region[2] - region[0]) / 2,
-                  (region[1] + region[3]) / 2.0)
+        anchor = ((region[0] + region[2]) / 2.0 + 0.25 * (region[2] - region[0]) / 2, (region[1] + region[3]) / 2.0)
     margin = 0.5
     tex = texture(image, width, height, margin).astype(np.float32)
     off = np.array([width * margin, height * margin], np.float32)
@@ -296,9 +337,14 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
     lam = max(region[2] - region[0], 8) * 0.8  # width of the stretch, pixels
     lam_b = max(region[2] - region[0], 8) * wavelength  # bend wavelength, pixels
     rw_, rh_ = (region[2] - region[0]) / 2.0, (region[3] - region[1]) / 2.0
-    folds = [(np.array([cx_r + wr.centre[0] * rw_, cy_r + wr.centre[1] * rh_]),
-              np.array([np.cos(np.radians(wr.angle)), np.sin(np.radians(wr.angle))]), wr)
-             for wr in wrinkles]
+    folds = [
+        (
+            np.array([cx_r + wr.centre[0] * rw_, cy_r + wr.centre[1] * rh_]),
+            np.array([np.cos(np.radians(wr.angle)), np.sin(np.radians(wr.angle))]),
+            wr,
+        )
+        for wr in wrinkles
+    ]
 
     def hom(pose: Pose) -> np.ndarray:
         H = K @ (pose.R @ Kinv + np.outer(C + pose.T - pose.R @ C, [0, 0, 1]))
@@ -321,7 +367,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         return d, slope
 
     def disp(u: np.ndarray, pose: Pose, t: float) -> np.ndarray:
-        dx = pose.stretch * (u[..., 0] - cx_r) * np.exp(-((u[..., 1] - cy_r) / lam) ** 2)
+        dx = pose.stretch * (u[..., 0] - cx_r) * np.exp(-(((u[..., 1] - cy_r) / lam) ** 2))
         dy = pose.bend * np.sin(2 * np.pi * (u[..., 0] - cx_r) / lam_b + pose.phase)
         d = np.stack([dx, dy], axis=-1).astype(u.dtype)
         if folds:
@@ -349,7 +395,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         sc = np.sqrt(abs(np.linalg.det(np.c_[c[1] - c[0], c[2] - c[0]])))
         src = tex
         if sc < 0.9:
-            sig = round(0.5 * np.sqrt(1 / sc ** 2 - 1), 1)
+            sig = round(0.5 * np.sqrt(1 / sc**2 - 1), 1)
             if sig not in blurred:
                 blurred[sig] = cv2.GaussianBlur(tex, (0, 0), sig)
             src = blurred[sig]
@@ -357,8 +403,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         uh = pix @ Hi.T
         u = (uh[:, :2] / uh[:, 2:3]).reshape(height, width, 2)
         p = u - disp(u, pose, t).astype(np.float32) + off
-        img = cv2.remap(src, p[..., 0], p[..., 1], cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REFLECT)
+        img = cv2.remap(src, p[..., 0], p[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         if folds:
             img = img * (1.0 + fold_terms(u, t)[1])[..., None]
         return img
@@ -374,8 +419,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
             # (5 at least), so that a fast smear is a streak and not a few ghost copies
             ends = forward([anchor], i - 0.5 * blur)[0], forward([anchor], i + 0.5 * blur)[0]
             n_sub = int(np.clip(np.ceil(np.hypot(*(ends[1] - ends[0]))) + 1, 5, 48))
-            img = np.mean([render(i + blur * (k / (n_sub - 1) - 0.5)) for k in range(n_sub)],
-                          axis=0)
+            img = np.mean([render(i + blur * (k / (n_sub - 1) - 0.5)) for k in range(n_sub)], axis=0)
         else:
             img = render(float(i))
         a = forward([anchor], float(i))[0]
@@ -390,7 +434,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
             f = np.asarray(occluder.start) + s * (np.asarray(occluder.end) - np.asarray(occluder.start))
             cx, cy = cx_r + f[0] * rw_, cy_r + f[1] * rh_
             rad = occluder.radius * (region[3] - region[1])
-            mask = ((xs - cx) ** 2 + (ys - cy) ** 2) < rad ** 2
+            mask = ((xs - cx) ** 2 + (ys - cy) ** 2) < rad**2
             if occluder.texture:
                 if hand is None:
                     hand = texture(occluder.texture, width, height, 0.0).astype(np.float32)
@@ -399,7 +443,7 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
                 img[mask] = hand[hy, hx]
             else:
                 img[mask] = (150, 170, 200)
-            visible = (a[0] - cx) ** 2 + (a[1] - cy) ** 2 >= rad ** 2
+            visible = (a[0] - cx) ** 2 + (a[1] - cy) ** 2 >= rad**2
         elif occluder and not isinstance(occluder, Occluder) and occluder[0] <= i <= occluder[1]:
             s = (i - occluder[0]) / max(occluder[1] - occluder[0], 1)
             if occluder[2]:
@@ -411,9 +455,9 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
                 rad = 0.35 * (region[3] - region[1])
                 cx = region[0] - rad + s * (region[2] - region[0] + 2 * rad)
                 cy = (region[1] + region[3]) / 2.0 + 0.3 * (region[3] - region[1])
-            mask = ((xs - cx) ** 2 + (ys - cy) ** 2) < rad ** 2
+            mask = ((xs - cx) ** 2 + (ys - cy) ** 2) < rad**2
             img[mask] = (150, 170, 200)  # skin-ish, flat
-            visible = (a[0] - cx) ** 2 + (a[1] - cy) ** 2 >= rad ** 2
+            visible = (a[0] - cx) ** 2 + (a[1] - cy) ** 2 >= rad**2
         if exposure:
             g = 1.0 + exposure * np.sin(2 * np.pi * i / 90.0)
             img = img * g + 20.0 * (g - 1.0)
@@ -428,8 +472,18 @@ def make_sequence(width: int = 640, height: int = 480, n_frames: int = 60, *,
         Hs.append(hom(pose))
         Rs.append(pose.R)
         vis.append(visible)
-    return Sequence(frames, np.array(anchors), np.array(Hs), np.array(Rs), np.array(vis), K,
-                    tuple(region), tuple(anchor), fps, forward)
+    return Sequence(
+        frames,
+        np.array(anchors),
+        np.array(Hs),
+        np.array(Rs),
+        np.array(vis),
+        K,
+        tuple(region),
+        tuple(anchor),
+        fps,
+        forward,
+    )
 
 
 def write_video(frames, path: str, fps: float = 30.0) -> str:
@@ -466,10 +520,19 @@ class CylinderSequence:
     fps: float = 30.0
 
 
-def make_cylinder_sequence(width: int = 320, height: int = 240, n_frames: int = 30, *,
-                           radius: float = 30.0, depth: float = 400.0, twist: float = 25.0,
-                           tilt: float = 8.0, noise: float = 1.0, seed: int = 0,
-                           fps: float = 30.0) -> CylinderSequence:
+def make_cylinder_sequence(
+    width: int = 320,
+    height: int = 240,
+    n_frames: int = 30,
+    *,
+    radius: float = 30.0,
+    depth: float = 400.0,
+    twist: float = 25.0,
+    tilt: float = 8.0,
+    noise: float = 1.0,
+    seed: int = 0,
+    fps: float = 30.0,
+) -> CylinderSequence:
     """A textured vertical cylinder (wrist/neck, ``radius`` mm, axis at ``depth`` mm) in front
     of a static photograph, twisting about its axis (``twist`` deg amplitude) and tilting.
     Ground truth: the anchor (surface point facing the camera at the image centre row) and the
@@ -496,7 +559,7 @@ def make_cylinder_sequence(width: int = 320, height: int = 240, n_frames: int = 
         d = rays @ R
         a = d[:, 0] ** 2 + d[:, 2] ** 2
         b = 2 * (o[0] * d[:, 0] + o[2] * d[:, 2])
-        c = o[0] ** 2 + o[2] ** 2 - radius ** 2
+        c = o[0] ** 2 + o[2] ** 2 - radius**2
         disc = b * b - 4 * a * c
         s = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
         P = o + s[:, None] * d
@@ -511,7 +574,8 @@ def make_cylinder_sequence(width: int = 320, height: int = 240, n_frames: int = 
         X = K @ (R @ A + t)
         anchors.append(X[:2] / X[2])
         Rs.append(R)
-    half = f * radius / np.sqrt(depth ** 2 - radius ** 2)
+    half = f * radius / np.sqrt(depth**2 - radius**2)
     region = (cx - half, cy - 1.2 * radius * f / depth, cx + half, cy + 1.2 * radius * f / depth)
-    return CylinderSequence(frames, np.array(anchors), np.array(Rs), K,
-                            tuple(float(v) for v in region), (float(cx), float(cy)), radius, fps)
+    return CylinderSequence(
+        frames, np.array(anchors), np.array(Rs), K, tuple(float(v) for v in region), (float(cx), float(cy)), radius, fps
+    )

@@ -52,7 +52,7 @@ def bracket(angles, a: float) -> tuple[int, int, float]:
 def bezier_weight(t, s):
     k = (1 - np.clip(s, 0, 1)) / 3
     u = 1 - t
-    return 3 * k * t * u * u + 3 * (1 - k) * t * t * u + t ** 3
+    return 3 * k * t * u * u + 3 * (1 - k) * t * t * u + t**3
 
 
 def blend(cf: np.ndarray, cc: np.ndarray, t: float, mode: str = "linear", steepness: float = 4.0):
@@ -132,8 +132,13 @@ def _pull(img: np.ndarray, flow: np.ndarray, s: float) -> np.ndarray:
 
     h, w = img.shape[:2]
     gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    return cv2.remap(img.astype(np.float32), gx - s * flow[..., 0], gy - s * flow[..., 1],
-                     PULL_INTERPOLATION, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(
+        img.astype(np.float32),
+        gx - s * flow[..., 0],
+        gy - s * flow[..., 1],
+        PULL_INTERPOLATION,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
 
 
 def warped_pair(model, a: float, i: int, j: int):
@@ -190,11 +195,10 @@ def warped_pair(model, a: float, i: int, j: int):
 
 
 METHODS = ("select", "hull", "flow", "warp", "none")
-SELECT_SIGMA = 20.0   # grey levels (sum of |dR|+|dG|+|dB| over a 5x5 window, mean)
+SELECT_SIGMA = 20.0  # grey levels (sum of |dR|+|dG|+|dB| over a 5x5 window, mean)
 
 
-def render_view(model, a: float, mode: str = "bezier", steepness: float = 4.0,
-                method: str = "select") -> np.ndarray:
+def render_view(model, a: float, mode: str = "bezier", steepness: float = 4.0, method: str = "select") -> np.ndarray:
     """Novel view at turntable angle ``a`` from a :class:`~.pipeline.Model`: disparity-
     compensated interpolation of the two nearest captures f and c.
 

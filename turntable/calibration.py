@@ -50,8 +50,9 @@ def board_points(spec: dict) -> tuple[int, int, float]:
     return cols, rows, float(spec.get("square", 1.0))
 
 
-def intrinsics_from_board(images: list[np.ndarray], spec: dict, view_size: tuple[int, int],
-                          files: list[str] | None = None) -> tuple[np.ndarray, float]:
+def intrinsics_from_board(
+    images: list[np.ndarray], spec: dict, view_size: tuple[int, int], files: list[str] | None = None
+) -> tuple[np.ndarray, float]:
     """K (for images of ``view_size`` = (w, h)) and the RMS reprojection error in pixels."""
     import cv2
 
@@ -64,21 +65,25 @@ def intrinsics_from_board(images: list[np.ndarray], spec: dict, view_size: tuple
         grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * sq
         for img, name in zip(images, files):
             g = _gray(img)
-            ok, corners = cv2.findChessboardCorners(g, (cols, rows), cv2.CALIB_CB_ADAPTIVE_THRESH
-                                                    + cv2.CALIB_CB_NORMALIZE_IMAGE)
+            ok, corners = cv2.findChessboardCorners(
+                g, (cols, rows), cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+            )
             if not ok:
-                raise JewelError("calibration.images", name, f"a photo showing the {cols}x{rows} "
-                                 "chessboard corners", name)
-            corners = cv2.cornerSubPix(g, corners, (5, 5), (-1, -1),
-                                       (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3))
+                raise JewelError(
+                    "calibration.images", name, f"a photo showing the {cols}x{rows} " "chessboard corners", name
+                )
+            corners = cv2.cornerSubPix(
+                g, corners, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+            )
             obj_pts.append(grid)
             img_pts.append(corners)
     elif kind == "charuco":
         aruco = cv2.aruco
         cols, rows = (int(v) for v in spec.get("squares", spec.get("pattern", (0, 0))))
         dictionary = aruco.getPredefinedDictionary(getattr(aruco, spec.get("dictionary", "DICT_4X4_50")))
-        board = aruco.CharucoBoard((cols, rows), float(spec.get("square", 1.0)),
-                                   float(spec.get("marker", 0.7)), dictionary)
+        board = aruco.CharucoBoard(
+            (cols, rows), float(spec.get("square", 1.0)), float(spec.get("marker", 0.7)), dictionary
+        )
         detector = aruco.CharucoDetector(board)
         for img, name in zip(images, files):
             ch_corners, ch_ids, _, _ = detector.detectBoard(_gray(img))
@@ -94,8 +99,9 @@ def intrinsics_from_board(images: list[np.ndarray], spec: dict, view_size: tuple
     if len(images) < 3:
         flags |= cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
     K0 = np.array([[1.2 * max(w, h), 0, (w - 1) / 2], [0, 1.2 * max(w, h), (h - 1) / 2], [0, 0, 1]])
-    rms, K, _dist, _r, _t = cv2.calibrateCamera(obj_pts, img_pts, (w, h), K0, None,
-                                                flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS)
+    rms, K, _dist, _r, _t = cv2.calibrateCamera(
+        obj_pts, img_pts, (w, h), K0, None, flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS
+    )
     sx, sy = view_size[0] / w, view_size[1] / h
     S = np.array([[sx, 0, 0.5 * sx - 0.5], [0, sy, 0.5 * sy - 0.5], [0, 0, 1]])
     return S @ K, float(rms)
@@ -111,8 +117,10 @@ def intrinsics(cap) -> tuple[np.ndarray, str]:
     files = [str(cap.folder / f) for f in spec.get("images", [])]
     if not files:
         raise JewelError("calibration.images", [], "board photos", str(cap.folder / jcap.MANIFEST))
-    imgs = [jcap.read_image(cap.folder / f, f"calibration.images[{i}]", str(cap.folder / jcap.MANIFEST))
-            for i, f in enumerate(spec["images"])]
+    imgs = [
+        jcap.read_image(cap.folder / f, f"calibration.images[{i}]", str(cap.folder / jcap.MANIFEST))
+        for i, f in enumerate(spec["images"])
+    ]
     K, rms = intrinsics_from_board(imgs, spec, cap.size, files)
     return K, f"{spec.get('board', 'chessboard')} ({len(imgs)} photos, rms {rms:.3f} px)"
 
@@ -137,9 +145,19 @@ def silhouette_mismatch(sils, K, camera, angles, volume, resolution=64) -> float
 PARAMS = ("elevation", "offset_x", "offset_y", "roll", "distance")
 
 
-def refine_camera(sils, K, camera: dict, angles, volume, resolution=64, max_views=12,
-                  iterations=120, params=("elevation", "offset_x"),
-                  min_gain=0.2, flat=0.01) -> tuple[dict, float, float]:
+def refine_camera(
+    sils,
+    K,
+    camera: dict,
+    angles,
+    volume,
+    resolution=64,
+    max_views=12,
+    iterations=120,
+    params=("elevation", "offset_x"),
+    min_gain=0.2,
+    flat=0.01,
+) -> tuple[dict, float, float]:
     """The rig parameters minimising :func:`silhouette_mismatch`; (camera, before, after)."""
     from scipy.optimize import minimize
 
@@ -170,9 +188,17 @@ def refine_camera(sils, K, camera: dict, angles, volume, resolution=64, max_view
         return f(x)
 
     before = g(np.zeros(len(free)))
-    res = minimize(g, np.zeros(len(free)), method="Nelder-Mead",
-                   options={"maxfev": iterations, "xatol": 0.02, "fatol": 1e-4,
-                            "initial_simplex": np.vstack([np.zeros(len(free)), np.eye(len(free)) * 1.5])})
+    res = minimize(
+        g,
+        np.zeros(len(free)),
+        method="Nelder-Mead",
+        options={
+            "maxfev": iterations,
+            "xatol": 0.02,
+            "fatol": 1e-4,
+            "initial_simplex": np.vstack([np.zeros(len(free)), np.eye(len(free)) * 1.5]),
+        },
+    )
     if res.fun < (1 - min_gain) * before:  # only a clear improvement moves the rig
         y, best = np.array(res.x, float), float(res.fun)
         for k in range(len(free)):  # a parameter the mismatch hardly sees keeps its given value

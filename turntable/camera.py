@@ -44,8 +44,7 @@ def view_pose(camera: dict, angle: float, tilt: float = 0.0) -> np.ndarray:
     T[:3, :3] = rz(angle)
     if tilt:
         t = math.radians(tilt)
-        T[:3, :3] = T[:3, :3] @ np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)],
-                                          [0, math.sin(t), math.cos(t)]])
+        T[:3, :3] = T[:3, :3] @ np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
     return rig_pose(camera) @ T
 
 

@@ -65,11 +65,11 @@ MANIFEST = "manifest.json"
 @dataclass
 class Capture:
     folder: Path
-    angles: np.ndarray                 # (N,) degrees, strictly increasing
-    images: list[np.ndarray]           # N x (H, W, 3) uint8 RGB
+    angles: np.ndarray  # (N,) degrees, strictly increasing
+    images: list[np.ndarray]  # N x (H, W, 3) uint8 RGB
     files: list[str]
-    background: np.ndarray             # (H, W, 3) uint8 RGB
-    K: np.ndarray | None               # 3x3 or None (then from the calibration board)
+    background: np.ndarray  # (H, W, 3) uint8 RGB
+    K: np.ndarray | None  # 3x3 or None (then from the calibration board)
     camera: dict
     axis: np.ndarray
     calibration: dict | None = None
@@ -168,11 +168,19 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
     names = [f for f, _ in views]
     for i in range(1, len(views)):
         if angles[i] == angles[i - 1]:
-            raise JewelError(f"views[{i}].angle", angles[i], f"an angle different from views[{i-1}] "
-                             f"({names[i-1]}): duplicated view {names[i]}", file)
+            raise JewelError(
+                f"views[{i}].angle",
+                angles[i],
+                f"an angle different from views[{i-1}] " f"({names[i-1]}): duplicated view {names[i]}",
+                file,
+            )
         if angles[i] < angles[i - 1]:
-            raise JewelError(f"views[{i}].angle", angles[i], f"strictly increasing angles "
-                             f"(after {angles[i-1]:g} of {names[i-1]}): {names[i]} is out of order", file)
+            raise JewelError(
+                f"views[{i}].angle",
+                angles[i],
+                f"strictly increasing angles " f"(after {angles[i-1]:g} of {names[i-1]}): {names[i]} is out of order",
+                file,
+            )
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise JewelError("views", dup, "each image file listed once (duplicated view)", file)
@@ -186,9 +194,12 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
     def view_image(name: str, field_name: str) -> np.ndarray:
         img = read_image(folder / name, field_name, file)
         if img.shape[:2] != (h, w):
-            raise JewelError(field_name, str(folder / name),
-                             f"an image of {w}x{h} like the background (got {img.shape[1]}x{img.shape[0]})",
-                             str(folder / name))
+            raise JewelError(
+                field_name,
+                str(folder / name),
+                f"an image of {w}x{h} like the background (got {img.shape[1]}x{img.shape[0]})",
+                str(folder / name),
+            )
         return img
 
     images = [view_image(name, f"views[{i}].file") for i, name in enumerate(names)]
@@ -214,16 +225,31 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
         if name in seen:
             raise JewelError(f"tilted[{i}].file", name, "an image file listed once (duplicated view)", file)
         if any(a == a2 and tilt == t2 for a2, t2, _, _ in tilted):
-            raise JewelError(f"tilted[{i}]", {"angle": a, "tilt": tilt},
-                             f"each angle and tilt once: duplicated view {name}", file)
+            raise JewelError(
+                f"tilted[{i}]", {"angle": a, "tilt": tilt}, f"each angle and tilt once: duplicated view {name}", file
+            )
         seen.add(name)
         tilted.append((a, tilt, view_image(name, f"tilted[{i}].file"), name))
     heldout = []
     if with_heldout:
         for i, (name, a) in enumerate(_views(m.get("heldout", []), "heldout", folder, file)):
             heldout.append((a, view_image(name, f"heldout[{i}].file"), name))
-    return Capture(folder, angles, images, names, background, K, camera, axis, calib,
-                   m.get("volume"), heldout, m.get("truth"), m, tilted)
+    return Capture(
+        folder,
+        angles,
+        images,
+        names,
+        background,
+        K,
+        camera,
+        axis,
+        calib,
+        m.get("volume"),
+        heldout,
+        m.get("truth"),
+        m,
+        tilted,
+    )
 
 
 def write_manifest(folder: Path, manifest: dict) -> Path:
@@ -241,7 +267,7 @@ def write_image(path: Path, rgb: np.ndarray) -> None:
 
     from ..domain.config import write_atomic
 
-    bgr = rgb[:, :, [2, 1, 0, 3][:rgb.shape[2]]]  # OpenCV's channel order; alpha stays last
+    bgr = rgb[:, :, [2, 1, 0, 3][: rgb.shape[2]]]  # OpenCV's channel order; alpha stays last
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(bgr))
     assert ok
     write_atomic(path, buf.tobytes())
@@ -250,7 +276,19 @@ def write_image(path: Path, rgb: np.ndarray) -> None:
 def subset(cap: Capture, keep: np.ndarray, tilted: bool = True) -> Capture:
     """The capture restricted to the views ``keep`` (indices), with its tilted views or not."""
     keep = list(keep)
-    return Capture(cap.folder, cap.angles[keep], [cap.images[i] for i in keep],
-                   [cap.files[i] for i in keep], cap.background, cap.K, cap.camera, cap.axis,
-                   cap.calibration, cap.volume, cap.heldout, cap.truth, cap.manifest,
-                   list(cap.tilted) if tilted else [])
+    return Capture(
+        cap.folder,
+        cap.angles[keep],
+        [cap.images[i] for i in keep],
+        [cap.files[i] for i in keep],
+        cap.background,
+        cap.K,
+        cap.camera,
+        cap.axis,
+        cap.calibration,
+        cap.volume,
+        cap.heldout,
+        cap.truth,
+        cap.manifest,
+        list(cap.tilted) if tilted else [],
+    )

@@ -24,15 +24,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("capture", help="capture folder with manifest.json")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--resolution", type=int, default=64, help="voxels along the longest side (default 64)")
-    parser.add_argument("--carving", choices=["subpixel", "footprint", "centre"], default="subpixel",
-                        help="subpixel: signed-distance field, 0.25 px guard (default); footprint: "
-                             "voxel bounding spheres (looser); centre: centre test (not covering)")
+    parser.add_argument(
+        "--carving",
+        choices=["subpixel", "footprint", "centre"],
+        default="subpixel",
+        help="subpixel: signed-distance field, 0.25 px guard (default); footprint: "
+        "voxel bounding spheres (looser); centre: centre test (not covering)",
+    )
     parser.add_argument("--triangles", type=int, default=5000, help="triangle budget (default 5000)")
     parser.add_argument("--atlas", type=int, default=256, help="atlas texels per view tile (default 256)")
     parser.add_argument("--blend", choices=["nearest", "linear", "bezier"], default="bezier")
     parser.add_argument("--steepness", type=float, default=4.0, help="Bezier steepness per grey level")
-    parser.add_argument("--no-refine", action="store_true",
-                        help="keep the rig of the manifest (no silhouette-mismatch refinement)")
+    parser.add_argument(
+        "--no-refine", action="store_true", help="keep the rig of the manifest (no silhouette-mismatch refinement)"
+    )
     parser.add_argument("--no-blender", action="store_true", help="skip jewel.glb / jewel.blend")
     parser.add_argument("--threshold", type=float, default=0.08, help="segmentation threshold (0..1)")
 
@@ -49,10 +54,16 @@ def run(args) -> int:
     def progress(stage, message):
         print(f"[{time.perf_counter() - t0:6.1f}s] {stage}: {message}", file=sys.stderr, flush=True)
 
-    opts = pipeline.Options(resolution=args.resolution, triangles=args.triangles, atlas_size=args.atlas,
-                            refine=not args.no_refine, blend=args.blend, steepness=args.steepness,
-                            carving=args.carving,
-                            segment=SegmentParams(threshold=args.threshold))
+    opts = pipeline.Options(
+        resolution=args.resolution,
+        triangles=args.triangles,
+        atlas_size=args.atlas,
+        refine=not args.no_refine,
+        blend=args.blend,
+        steepness=args.steepness,
+        carving=args.carving,
+        segment=SegmentParams(threshold=args.threshold),
+    )
     model = pipeline.reconstruct(args.capture, opts, progress)
     st = pipeline.Staging(args.out)
     try:
@@ -62,8 +73,11 @@ def run(args) -> int:
             # a child process: bpy and pymeshlab bundle clashing native libraries
             import subprocess
 
-            r = subprocess.run([sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
-                               capture_output=True, text=True)
+            r = subprocess.run(
+                [sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
+                capture_output=True,
+                text=True,
+            )
             if r.returncode != 0 or not st.path("jewel.glb").is_file():
                 raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])
         done = st.commit()

@@ -11,7 +11,7 @@ import numpy as np
 def psnr(a, b, mask=None) -> float:
     d = (a.astype(np.float64) - b.astype(np.float64)) ** 2
     mse = d[mask].mean() if mask is not None else d.mean()
-    return float("inf") if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0**2 / mse))
 
 
 def ssim(a, b) -> float:
@@ -88,8 +88,11 @@ def exact_visual_hull_of_rigs(K, rigs, size, vertices, faces, scale=4, resolutio
 
     K = scaled_intrinsics(K, scale)
     w, h = size
-    Ps = [P for camera, angles, *tilt in rigs
-          for P in projections(K, camera, angles, [tilt[0] if tilt else 0.0] * len(angles))]
+    Ps = [
+        P
+        for camera, angles, *tilt in rigs
+        for P in projections(K, camera, angles, [tilt[0] if tilt else 0.0] * len(angles))
+    ]
     sils = [mesh_mask(vertices, faces, P, (h * scale, w * scale)) for P in Ps]
     lo, hi = np.min(vertices, 0), np.max(vertices, 0)
     vol = {"center": ((lo + hi) / 2).tolist(), "size": (hi - lo + 0.1 * (hi - lo).max()).tolist()}

@@ -57,20 +57,28 @@ def load_reconstruction(path, name: str | None = None) -> ImageBasedJewel:
     try:
         m = json.loads(mpath.read_text(encoding="utf-8"))
     except OSError as e:
-        raise JewelError("jewel", str(path), "a jewel file or a turntable reconstruction folder "
-                         f"with model.json ({e.strerror})", str(mpath)) from None
+        raise JewelError(
+            "jewel",
+            str(path),
+            "a jewel file or a turntable reconstruction folder " f"with model.json ({e.strerror})",
+            str(mpath),
+        ) from None
     except ValueError as e:
         raise JewelError("model.json", str(mpath), f"JSON ({e})", str(mpath)) from None
     if not isinstance(m, dict) or m.get("format") != MODEL_FORMAT:
-        raise JewelError("model.json.format", m.get("format") if isinstance(m, dict) else m,
-                         MODEL_FORMAT, str(mpath))
+        raise JewelError("model.json.format", m.get("format") if isinstance(m, dict) else m, MODEL_FORMAT, str(mpath))
     node = m.get("pass_node")
     if not isinstance(node, dict) or not node.get("capture_angles"):
-        raise JewelError("model.json.pass_node", node, "the image_based pass node with its "
-                         "capture angles", str(mpath))
+        raise JewelError(
+            "model.json.pass_node", node, "the image_based pass node with its " "capture angles", str(mpath)
+        )
     if not isinstance(m.get("layout"), dict):
-        raise JewelError("model.json.layout", m.get("layout"), "the view strip's layout (a "
-                         "reconstruction with textures)", str(mpath))
+        raise JewelError(
+            "model.json.layout",
+            m.get("layout"),
+            "the view strip's layout (a " "reconstruction with textures)",
+            str(mpath),
+        )
     for key in ("mesh", "strip"):
         f = folder / str(m.get(key, ""))
         if not m.get(key) or not f.is_file():
@@ -103,27 +111,57 @@ def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
     from ..domain.decomposition import LogEntry
 
     screen = (int(screen[0]), int(screen[1]))
-    strip = pg.Resource(f"tex.strip:{name}", "texture", "RGBA8", _strip_size(node), "static",
-                        uri=node["textures"]["strip"])
+    strip = pg.Resource(
+        f"tex.strip:{name}", "texture", "RGBA8", _strip_size(node), "static", uri=node["textures"]["strip"]
+    )
     video = pg.Resource("video.mirror", "video", "RGB8", screen, "live")
     colour = pg.Resource(f"rt.colour:{name}", "target", "RGBA16F", screen, "rendered")
-    params = {"capture_angles": [pg._q(a) for a in node["capture_angles"]], "blend": node["blend"],
-              "steepness": pg._q(node["steepness"]), "axis": [pg._q(x) for x in node["axis"]],
-              "layout": node.get("layout"), "geometry": node.get("geometry", "")}
+    params = {
+        "capture_angles": [pg._q(a) for a in node["capture_angles"]],
+        "blend": node["blend"],
+        "steepness": pg._q(node["steepness"]),
+        "axis": [pg._q(x) for x in node["axis"]],
+        "layout": node.get("layout"),
+        "geometry": node.get("geometry", ""),
+    }
     passes = [
-        pg.Pass(f"image_based:{name}", "image_based", name, (pg.PassInput(strip.id, "views"),), (name,),
-                "jm_image_based", params, colour.id),
-        pg.Pass("composite", "composite", pg.SHARED,
-                (pg.PassInput(video.id, "video"), pg.PassInput(colour.id, "colour")), (),
-                "jm_composite_back_to_front",
-                {"layers": [{"colour": colour.id, "mask": None, "branch": name}], "shadows": [],
-                 "premultiplied": True}, pg.SCREEN),
+        pg.Pass(
+            f"image_based:{name}",
+            "image_based",
+            name,
+            (pg.PassInput(strip.id, "views"),),
+            (name,),
+            "jm_image_based",
+            params,
+            colour.id,
+        ),
+        pg.Pass(
+            "composite",
+            "composite",
+            pg.SHARED,
+            (pg.PassInput(video.id, "video"), pg.PassInput(colour.id, "colour")),
+            (),
+            "jm_composite_back_to_front",
+            {"layers": [{"colour": colour.id, "mask": None, "branch": name}], "shadows": [], "premultiplied": True},
+            pg.SCREEN,
+        ),
     ]
-    log = [LogEntry("image_based", (name,), "captured lighting: no environment cube map, no "
-                    "masks, no shadow layers; the two captures nearest the view angle are blended")]
-    graph = pg.PassGraph(passes=passes, resources=sorted([strip, video, colour], key=lambda r: r.id),
-                         nodes=[pg.Node(name, name, "other", "image_based")],
-                         branches=[pg.Branch(name, (name,))], log=log, screen=screen)
+    log = [
+        LogEntry(
+            "image_based",
+            (name,),
+            "captured lighting: no environment cube map, no "
+            "masks, no shadow layers; the two captures nearest the view angle are blended",
+        )
+    ]
+    graph = pg.PassGraph(
+        passes=passes,
+        resources=sorted([strip, video, colour], key=lambda r: r.id),
+        nodes=[pg.Node(name, name, "other", "image_based")],
+        branches=[pg.Branch(name, (name,))],
+        log=log,
+        screen=screen,
+    )
     pg.validate(graph)
     return graph
 

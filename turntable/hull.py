@@ -53,9 +53,9 @@ from .camera import project
 
 @dataclass
 class Grid:
-    occupancy: np.ndarray   # (nx, ny, nz) bool
-    origin: np.ndarray      # centre of voxel (0, 0, 0), mm
-    h: float                # voxel edge, mm
+    occupancy: np.ndarray  # (nx, ny, nz) bool
+    origin: np.ndarray  # centre of voxel (0, 0, 0), mm
+    h: float  # voxel edge, mm
 
     def centres(self, idx=None) -> np.ndarray:
         if idx is None:
@@ -76,8 +76,16 @@ def make_grid(volume: dict, resolution: int) -> Grid:
     return Grid(np.ones(tuple(n), bool), origin, h)
 
 
-def carve(sils, Ps, volume: dict, resolution: int = 64, margin: float = 0.75, grid: Grid | None = None,
-          outside_keeps: bool = True, conservative: bool = True) -> Grid:
+def carve(
+    sils,
+    Ps,
+    volume: dict,
+    resolution: int = 64,
+    margin: float = 0.75,
+    grid: Grid | None = None,
+    outside_keeps: bool = True,
+    conservative: bool = True,
+) -> Grid:
     """Conservative carving of ``grid`` (or a new one over ``volume``) by the silhouettes
     (``conservative=False``: the classic centre test, a voxel survives when its centre projects
     inside every silhouette - tighter, may lose thin parts; for comparison only)."""
@@ -156,8 +164,9 @@ def distance_field(sils, Ps, g: Grid, outside_keeps: bool = True, outline_px: fl
         sd = signed_distance(sil, outline_px)
         uv, z = project(P, X)
         f = _footprint(P, np.ones(1), 1.0)[0] / 0.8660254  # focal length, px
-        inside = (z > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w_img - 0.5) & \
-            (uv[:, 1] >= -0.5) & (uv[:, 1] <= h_img - 0.5)
+        inside = (
+            (z > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w_img - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h_img - 0.5)
+        )
         d = np.full(len(X), -np.inf if outside_keeps else np.inf)
         if inside.any():
             v = sample(sd[:, :, None], uv[inside])[:, 0]
@@ -166,8 +175,15 @@ def distance_field(sils, Ps, g: Grid, outside_keeps: bool = True, outline_px: fl
     return phi.reshape(g.occupancy.shape)
 
 
-def carve_subpixel(sils, Ps, volume: dict, resolution: int = 64, guard_px: float = 0.25,
-                   outside_keeps: bool = True, outline_px: float = OUTLINE_PX) -> tuple[Grid, np.ndarray, float]:
+def carve_subpixel(
+    sils,
+    Ps,
+    volume: dict,
+    resolution: int = 64,
+    guard_px: float = 0.25,
+    outside_keeps: bool = True,
+    outline_px: float = OUTLINE_PX,
+) -> tuple[Grid, np.ndarray, float]:
     """Sub-pixel conservative carving: (grid, field, level). The field is :func:`distance_field`
     and the surface its ``level`` set, ``level`` = ``guard_px`` pixels (in mm at the volume's
     depth) outside the outline: the outline itself is only known to half a pixel, and the
@@ -224,8 +240,12 @@ def auto_volume(sils, K, camera, angles) -> dict:
 
     g = carve(sils, projections(K, camera, angles), vol, 48, outside_keeps=False)
     if not g.occupancy.any():
-        raise JewelError("silhouettes", "empty hull", "silhouettes that agree with the camera "
-                         "(carving removed everything: check the intrinsics, the camera rig and the background)")
+        raise JewelError(
+            "silhouettes",
+            "empty hull",
+            "silhouettes that agree with the camera "
+            "(carving removed everything: check the intrinsics, the camera rig and the background)",
+        )
     idx = np.argwhere(g.occupancy)
     lo = g.origin + (idx.min(0) - 2) * g.h
     hi = g.origin + (idx.max(0) + 2) * g.h
@@ -237,9 +257,9 @@ class HullResult:
     vertices: np.ndarray
     faces: np.ndarray
     grid: Grid
-    coverage: np.ndarray            # per carving view: fraction of the silhouette covered
+    coverage: np.ndarray  # per carving view: fraction of the silhouette covered
     notes: list[str] = field(default_factory=list)
-    uv: np.ndarray | None = None    # per vertex (after the atlas split)
+    uv: np.ndarray | None = None  # per vertex (after the atlas split)
 
 
 def marching(g: Grid, level: float = 0.3, field: np.ndarray | None = None):
@@ -266,8 +286,7 @@ def marching(g: Grid, level: float = 0.3, field: np.ndarray | None = None):
     return v.astype(np.float64), f.astype(np.int64)
 
 
-def _seen_on_uncovered(g: Grid, vertices, faces, sils, Ps, cov, min_coverage: float,
-                       reach_px: int = 2) -> np.ndarray:
+def _seen_on_uncovered(g: Grid, vertices, faces, sils, Ps, cov, min_coverage: float, reach_px: int = 2) -> np.ndarray:
     """Grid nodes that some view whose silhouette the mesh covers less than ``min_coverage``
     sees within ``reach_px`` pixels of a silhouette pixel the mesh leaves uncovered: where
     moving the surface out covers it."""
@@ -310,7 +329,8 @@ def cleanup(vertices, faces, triangles=5000, min_component=0.02, smooth=True, ho
     ms.meshing_remove_duplicate_vertices()
     if min_component > 0:
         ms.meshing_remove_connected_component_by_diameter(
-            mincomponentdiag=pymeshlab.PercentageValue(100 * min_component))
+            mincomponentdiag=pymeshlab.PercentageValue(100 * min_component)
+        )
     try:
         ms.meshing_close_holes(maxholesize=hole_edges)
     except pymeshlab.PyMeshLabException:
@@ -318,8 +338,9 @@ def cleanup(vertices, faces, triangles=5000, min_component=0.02, smooth=True, ho
     if smooth:
         ms.apply_coord_taubin_smoothing(stepsmoothnum=6)
     if ms.current_mesh().face_number() > triangles:
-        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(triangles), preservenormal=True,
-                                                    preservetopology=True, planarquadric=True)
+        ms.meshing_decimation_quadric_edge_collapse(
+            targetfacenum=int(triangles), preservenormal=True, preservetopology=True, planarquadric=True
+        )
     ms.meshing_remove_unreferenced_vertices()
     m = ms.current_mesh()
     return np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), np.int64)
@@ -328,8 +349,18 @@ def cleanup(vertices, faces, triangles=5000, min_component=0.02, smooth=True, ho
 CARVINGS = ("subpixel", "footprint", "centre")
 
 
-def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_coverage=0.98,
-                cleanup_mesh=True, carving="subpixel", guard_px=0.25) -> HullResult:
+def reconstruct(
+    sils,
+    Ps,
+    volume,
+    resolution=64,
+    triangles=5000,
+    level=0.3,
+    min_coverage=0.98,
+    cleanup_mesh=True,
+    carving="subpixel",
+    guard_px=0.25,
+) -> HullResult:
     """``carving``: ``subpixel`` (default: :func:`carve_subpixel`, the distance field's level
     set), ``footprint`` (voxels whose bounding sphere meets a silhouette, iso ``level``) or
     ``centre`` (the classic centre test, iso 0.5; not covering, for comparison)."""
@@ -344,8 +375,9 @@ def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_
             level = 0.5
     n = int(g.occupancy.sum())
     if n == 0:
-        raise JewelError("silhouettes", "empty hull", "silhouettes consistent with the camera "
-                         "(carving removed every voxel)")
+        raise JewelError(
+            "silhouettes", "empty hull", "silhouettes consistent with the camera " "(carving removed every voxel)"
+        )
     v, f = marching(g, level, field)
     notes = [f"{n} voxels of {g.h:.3f} mm kept ({resolution} along the longest side)"]
     raw_cov = coverage(v, f, sils, Ps)
@@ -364,8 +396,10 @@ def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_
                 break
             v, f, raw_cov, field, local = v2, f2, cov2, grown, k
         if local:
-            notes.append(f"surface moved out by up to {0.25 * local:.2f} voxel where silhouettes "
-                         f"were uncovered (coverage {100 * raw_cov.min():.1f}%)")
+            notes.append(
+                f"surface moved out by up to {0.25 * local:.2f} voxel where silhouettes "
+                f"were uncovered (coverage {100 * raw_cov.min():.1f}%)"
+            )
         for k in range(1, 5):
             if raw_cov.min() >= min_coverage:
                 break
@@ -373,8 +407,10 @@ def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_
             cov2 = coverage(v2, f2, sils, Ps)
             if cov2.min() > raw_cov.min():
                 v, f, raw_cov = v2, f2, cov2
-                notes.append(f"surface moved out by {0.25 * k:.2f} voxel to cover the silhouettes "
-                             f"(coverage {100 * cov2.min():.1f}%)")
+                notes.append(
+                    f"surface moved out by {0.25 * k:.2f} voxel to cover the silhouettes "
+                    f"(coverage {100 * cov2.min():.1f}%)"
+                )
     if cleanup_mesh:
         for attempt, kwargs in enumerate(({}, {"min_component": 0.0, "smooth": False}, None)):
             if kwargs is None:
@@ -394,8 +430,10 @@ def reconstruct(sils, Ps, volume, resolution=64, triangles=5000, level=0.3, min_
         raise JewelError("hull", "empty mesh", "a non-empty visual hull")
     if cov.min() < min_coverage:
         worst = int(np.argmin(cov))
-        notes.append(f"warning: the hull covers only {100 * cov[worst]:.1f}% of carving view "
-                     f"{worst}'s silhouette: raise the resolution")
+        notes.append(
+            f"warning: the hull covers only {100 * cov[worst]:.1f}% of carving view "
+            f"{worst}'s silhouette: raise the resolution"
+        )
     if not np.isfinite(v).all():
         raise JewelError("hull", "NaN vertices", "finite vertex positions")
     return HullResult(v, f, g, cov, notes)

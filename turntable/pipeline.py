@@ -40,8 +40,8 @@ class Options:
     steepness: float = 4.0
     segment: jsil.SegmentParams = field(default_factory=jsil.SegmentParams)
     textures: bool = True
-    carving: str = "subpixel"   # or "footprint", "centre" (hull.CARVINGS; centre: not covering)
-    guard_px: float = 0.25      # subpixel carving: surface this far outside the outline
+    carving: str = "subpixel"  # or "footprint", "centre" (hull.CARVINGS; centre: not covering)
+    guard_px: float = 0.25  # subpixel carving: surface this far outside the outline
 
 
 @dataclass
@@ -81,8 +81,9 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
     if not isinstance(cap, jcap.Capture):
         progress("load", f"reading {cap}")
         cap = jcap.load(cap)
-    progress("load", f"{len(cap.angles)} views {cap.angles[0]:g}..{cap.angles[-1]:g} deg, "
-             f"{cap.size[0]}x{cap.size[1]} px")
+    progress(
+        "load", f"{len(cap.angles)} views {cap.angles[0]:g}..{cap.angles[-1]:g} deg, " f"{cap.size[0]}x{cap.size[1]} px"
+    )
     K, how = jcal.intrinsics(cap)
     progress("intrinsics", f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} cx {K[0, 2]:.1f} cy {K[1, 2]:.1f} ({how})")
     timings["intrinsics"] = time.perf_counter() - t0
@@ -94,11 +95,18 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         progress("silhouettes", f"view {cap.files[i]} ({cap.angles[i]:g} deg) left out of the carving: {r}")
     good = [i for i in range(len(sils)) if i not in bad]
     if len(good) < 2:
-        raise JewelError("views", f"{len(good)} usable silhouettes", "at least 2 views that segment "
-                         "against the background", str(cap.folder / jcap.MANIFEST))
+        raise JewelError(
+            "views",
+            f"{len(good)} usable silhouettes",
+            "at least 2 views that segment " "against the background",
+            str(cap.folder / jcap.MANIFEST),
+        )
     border = [cap.files[i] for i in good if jsil.touches_border(sils[i])]
-    progress("silhouettes", f"{len(good)} usable, mean area {np.mean([sils[i].sum() for i in good]):.0f} px"
-             + (f"; {len(border)} touch the border (kept: outside the image is unknown)" if border else ""))
+    progress(
+        "silhouettes",
+        f"{len(good)} usable, mean area {np.mean([sils[i].sum() for i in good]):.0f} px"
+        + (f"; {len(border)} touch the border (kept: outside the image is unknown)" if border else ""),
+    )
     timings["silhouettes"] = time.perf_counter() - t
     camera = dict(cap.camera)
     angles_g = cap.angles[good]
@@ -107,9 +115,12 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
     volume = cap.volume or jhull.auto_volume(sils_g, K, camera, angles_g)
     if o.refine and len(good) >= 3:
         camera, before, after = jcal.refine_camera(sils_g, K, camera, angles_g, volume)
-        progress("refine", f"silhouette mismatch {before:.4f} -> {after:.4f} (elevation "
-                 f"{camera['elevation']:.2f} deg, offset {camera.get('offset', [0, 0])[0]:.3f},"
-                 f"{camera.get('offset', [0, 0])[1]:.3f} mm, roll {camera.get('roll', 0):.2f} deg)")
+        progress(
+            "refine",
+            f"silhouette mismatch {before:.4f} -> {after:.4f} (elevation "
+            f"{camera['elevation']:.2f} deg, offset {camera.get('offset', [0, 0])[0]:.3f},"
+            f"{camera.get('offset', [0, 0])[1]:.3f} mm, roll {camera.get('roll', 0):.2f} deg)",
+        )
         if cap.volume is None:
             volume = jhull.auto_volume(sils_g, K, camera, angles_g)
     else:
@@ -123,20 +134,27 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         t_flags = jsil.check_views(t_sils)
         for (a, tilt, _, name), r in zip(cap.tilted, t_flags):
             if r:
-                progress("silhouettes", f"tilted view {name} ({a:g} deg, tilt {tilt:g}) left out "
-                         f"of the carving: {r}")
+                progress(
+                    "silhouettes", f"tilted view {name} ({a:g} deg, tilt {tilt:g}) left out " f"of the carving: {r}"
+                )
         use = [k for k, r in enumerate(t_flags) if not r]
         carve_sils = sils_g + [t_sils[k] for k in use]
-        carve_Ps += list(jcal.projections(K, camera, [cap.tilted[k][0] for k in use],
-                                          [cap.tilted[k][1] for k in use]))
-        progress("hull", f"{len(use)} tilted views carve too (tilts "
-                 f"{', '.join(f'{x:g}' for x in sorted({cap.tilted[k][1] for k in use}))} deg)")
-    res = jhull.reconstruct(carve_sils, np.asarray(carve_Ps), volume, o.resolution, o.triangles,
-                           carving=o.carving, guard_px=o.guard_px)
+        carve_Ps += list(jcal.projections(K, camera, [cap.tilted[k][0] for k in use], [cap.tilted[k][1] for k in use]))
+        progress(
+            "hull",
+            f"{len(use)} tilted views carve too (tilts "
+            f"{', '.join(f'{x:g}' for x in sorted({cap.tilted[k][1] for k in use}))} deg)",
+        )
+    res = jhull.reconstruct(
+        carve_sils, np.asarray(carve_Ps), volume, o.resolution, o.triangles, carving=o.carving, guard_px=o.guard_px
+    )
     for n in res.notes:
         progress("hull", n)
-    progress("hull", f"{len(res.vertices)} vertices, {len(res.faces)} triangles, silhouette coverage "
-             f"min {100 * res.coverage.min():.1f}%")
+    progress(
+        "hull",
+        f"{len(res.vertices)} vertices, {len(res.faces)} triangles, silhouette coverage "
+        f"min {100 * res.coverage.min():.1f}%",
+    )
     timings["hull"] = time.perf_counter() - t
     uv = strip = None
     v, f = res.vertices, res.faces
@@ -151,8 +169,25 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         strip = jtex.project_views(v, f, uv, cap.images, Ps, o.atlas_size, alpha)
         progress("textures", f"strip {strip.cols}x{strip.rows} tiles of {strip.tile} px")
         timings["textures"] = time.perf_counter() - t
-    return Model(cap.angles, K, camera, Ps, cap.images, cap.background, v, f, uv, strip, sils,
-                 bad, res.notes, res.coverage, timings, o, volume)
+    return Model(
+        cap.angles,
+        K,
+        camera,
+        Ps,
+        cap.images,
+        cap.background,
+        v,
+        f,
+        uv,
+        strip,
+        sils,
+        bad,
+        res.notes,
+        res.coverage,
+        timings,
+        o,
+        volume,
+    )
 
 
 def obj_text(vertices, faces, uv=None) -> str:
@@ -169,17 +204,26 @@ def obj_text(vertices, faces, uv=None) -> str:
 def model_json(m: Model) -> dict:
     from .export import MODEL_FORMAT
 
-    return {"format": MODEL_FORMAT, "version": 1, "units": "mm",
-            "angles": [float(a) for a in m.angles],
-            "intrinsics": {"fx": m.K[0, 0], "fy": m.K[1, 1], "cx": m.K[0, 2], "cy": m.K[1, 2]},
-            "image_size": [int(m.background.shape[1]), int(m.background.shape[0])],
-            "camera": m.camera, "mesh": "hull.obj", "strip": "strip.png",
-            "layout": m.strip.layout() if m.strip else None,
-            "blend": m.options.blend, "steepness": m.options.steepness,
-            "resolution": m.options.resolution, "volume": m.volume,
-            "bad_views": {str(k): v for k, v in m.bad_views.items()},
-            "coverage_min": float(m.coverage.min()), "notes": m.notes,
-            "pass_node": m.pass_node({"strip": "strip.png", "mesh": "hull.obj"})}
+    return {
+        "format": MODEL_FORMAT,
+        "version": 1,
+        "units": "mm",
+        "angles": [float(a) for a in m.angles],
+        "intrinsics": {"fx": m.K[0, 0], "fy": m.K[1, 1], "cx": m.K[0, 2], "cy": m.K[1, 2]},
+        "image_size": [int(m.background.shape[1]), int(m.background.shape[0])],
+        "camera": m.camera,
+        "mesh": "hull.obj",
+        "strip": "strip.png",
+        "layout": m.strip.layout() if m.strip else None,
+        "blend": m.options.blend,
+        "steepness": m.options.steepness,
+        "resolution": m.options.resolution,
+        "volume": m.volume,
+        "bad_views": {str(k): v for k, v in m.bad_views.items()},
+        "coverage_min": float(m.coverage.min()),
+        "notes": m.notes,
+        "pass_node": m.pass_node({"strip": "strip.png", "mesh": "hull.obj"}),
+    }
 
 
 class Staging:
@@ -219,5 +263,6 @@ def write_model_files(m: Model, st: Staging) -> None:
     from ..domain.passgraph import to_json
     from .export import passgraph_of
 
-    st.path("jewel.passgraph.json").write_text(to_json(passgraph_of(model_json(m)["pass_node"], "jewel")),
-                                               encoding="utf-8")
+    st.path("jewel.passgraph.json").write_text(
+        to_json(passgraph_of(model_json(m)["pass_node"], "jewel")), encoding="utf-8"
+    )

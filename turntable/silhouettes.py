@@ -64,7 +64,7 @@ def segment(img: np.ndarray, background: np.ndarray, p: SegmentParams | None = N
     if p.close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * p.close_px + 1,) * 2)
         padded = cv2.copyMakeBorder(fg, p.close_px, p.close_px, p.close_px, p.close_px, cv2.BORDER_REPLICATE)
-        fg = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, k)[p.close_px:-p.close_px, p.close_px:-p.close_px]
+        fg = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, k)[p.close_px : -p.close_px, p.close_px : -p.close_px]
     fg = fg.astype(bool)
     if p.max_hole_px > 0:
         holes, n = ndimage.label(~fg)
@@ -102,7 +102,7 @@ def check_views(masks, low=0.35, high=2.5, window=3) -> list[str | None]:
         if a == 0:
             out.append("empty silhouette")
             continue
-        nb = np.concatenate([areas[max(0, i - window):i], areas[i + 1:i + 1 + window]])
+        nb = np.concatenate([areas[max(0, i - window) : i], areas[i + 1 : i + 1 + window]])
         nb = nb[nb > 0]
         if nb.size >= 2:
             med = float(np.median(nb))

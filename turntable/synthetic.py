@@ -21,8 +21,9 @@ def background(w, h):
     return (bg * 255).astype(np.uint8)
 
 
-def render(vertices, faces, K, camera, angle, size, base=(0.85, 0.7, 0.3), shininess=60.0,
-           bg=None, specular=0.9, tilt=0.0):
+def render(
+    vertices, faces, K, camera, angle, size, base=(0.85, 0.7, 0.3), shininess=60.0, bg=None, specular=0.9, tilt=0.0
+):
     w, h = size
     T = view_pose(camera, angle, tilt)
     P = K @ T[:3]
@@ -57,8 +58,20 @@ def default_camera(radius_mm: float, size: int, fill: float = 0.7):
     return K, {"distance": d, "elevation": 20.0, "offset": [0.0, 0.0], "roll": 0.0}
 
 
-def write_capture(folder, vertices, faces, angles, size=96, heldout=(), camera=None, K=None,
-                  frames=None, manifest_extra=None, names=None, tilted=()):
+def write_capture(
+    folder,
+    vertices,
+    faces,
+    angles,
+    size=96,
+    heldout=(),
+    camera=None,
+    K=None,
+    frames=None,
+    manifest_extra=None,
+    names=None,
+    tilted=(),
+):
     """A capture folder of the mesh (``frames`` overrides some views' images by index;
     ``tilted``: (angle, tilt) views of the second axis)."""
     folder = Path(folder)
@@ -86,14 +99,20 @@ def write_capture(folder, vertices, faces, angles, size=96, heldout=(), camera=N
     for j, (a, tilt) in enumerate(tilted):
         name = f"tilted/tilted_{j:03d}.png"
         (folder / "tilted").mkdir(exist_ok=True)
-        jcap.write_image(folder / name, render(vertices, faces, K, camera, a, (size, size), bg=bg,
-                                               tilt=tilt))
+        jcap.write_image(folder / name, render(vertices, faces, K, camera, a, (size, size), bg=bg, tilt=tilt))
         tilt_views.append({"file": name, "angle": float(a), "tilt": float(tilt)})
     np.savez(folder / "truth.npz", vertices=vertices, faces=faces)
-    m = {"axis": [0, 0, 1], "views": views, "background": "background.png",
-         "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-         "camera": camera, "heldout": held, "truth": "truth.npz",
-         **({"tilted": tilt_views} if tilt_views else {}), **(manifest_extra or {})}
+    m = {
+        "axis": [0, 0, 1],
+        "views": views,
+        "background": "background.png",
+        "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+        "camera": camera,
+        "heldout": held,
+        "truth": "truth.npz",
+        **({"tilted": tilt_views} if tilt_views else {}),
+        **(manifest_extra or {}),
+    }
     jcap.write_manifest(folder, m)
     return folder
 
@@ -153,7 +172,7 @@ def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboar
         for r in range(rows):
             for c in range(cols):
                 if (r + c) % 2 == 0:
-                    tex[(r + 1) * px:(r + 2) * px, (c + 1) * px:(c + 2) * px] = 0
+                    tex[(r + 1) * px : (r + 2) * px, (c + 1) * px : (c + 2) * px] = 0
     files = []
     sq = 1.0  # board units: one square
     board_w = (cols + 2) * sq
@@ -173,6 +192,12 @@ def board_images(K, size, folder: Path, pattern=(7, 5), count=3, kind="chessboar
         jcap.write_image(folder / name, np.repeat(img[:, :, None], 3, axis=2))
         files.append(name)
     if kind == "charuco":
-        return {"board": "charuco", "images": files, "squares": list(pattern), "square": 1.0,
-                "marker": 0.7, "dictionary": "DICT_4X4_50"}
+        return {
+            "board": "charuco",
+            "images": files,
+            "squares": list(pattern),
+            "square": 1.0,
+            "marker": 0.7,
+            "dictionary": "DICT_4X4_50",
+        }
     return {"board": "chessboard", "images": files, "pattern": list(pattern), "square": 1.0}

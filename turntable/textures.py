@@ -26,12 +26,12 @@ from .raster import barycentric, triangle_ids
 
 @dataclass
 class Strip:
-    image: np.ndarray       # (rows*S, cols*S, 3) uint8, or 4 with the silhouettes as alpha
+    image: np.ndarray  # (rows*S, cols*S, 3) uint8, or 4 with the silhouettes as alpha
     tile: int
     cols: int
     rows: int
     count: int
-    visible: np.ndarray     # per view: fraction of texels the hull shows to that view
+    visible: np.ndarray  # per view: fraction of texels the hull shows to that view
 
     def layout(self) -> dict:
         return {"tile": self.tile, "cols": self.cols, "rows": self.rows, "count": self.count}
@@ -66,8 +66,7 @@ def sample(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     m = np.zeros((rows * width, 2), np.float32)
     m[:n] = uv
     m = m.reshape(rows, width, 2)
-    out = cv2.remap(img.astype(np.float32), m[..., 0], m[..., 1], cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
+    out = cv2.remap(img.astype(np.float32), m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(-1, img.shape[2])[:n]
 
 
@@ -115,7 +114,7 @@ def project_views(vertices, faces, uv, images, Ps, size=256, silhouettes=None) -
         tile[rr, cc] = sample(img, pix)
         tile = fill_empty(tile, mask)
         r0, c0 = (k // cols) * size, (k % cols) * size
-        strip[r0:r0 + size, c0:c0 + size] = np.clip(tile + 0.5, 0, 255).astype(np.uint8)
+        strip[r0 : r0 + size, c0 : c0 + size] = np.clip(tile + 0.5, 0, 255).astype(np.uint8)
     return Strip(strip, size, cols, rows, n, visible)
 
 

@@ -50,9 +50,14 @@ def _hull_of_mesh(mesh) -> tuple[np.ndarray, np.ndarray | None]:
     return hull, outer
 
 
-def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
-                     to_mirror=None, node_id: str = "{jewel}/{part}",
-                     instance_id: str = "{jewel}/{part}#{k:04d}") -> Scene:
+def scene_from_built(
+    jewels,
+    material_of,
+    options: SceneOptions | None = None,
+    to_mirror=None,
+    node_id: str = "{jewel}/{part}",
+    instance_id: str = "{jewel}/{part}#{k:04d}",
+) -> Scene:
     """A :class:`Scene` from built jewels (duck-typed on :class:`~.build.BuiltJewel`:
     ``config.name`` and ``parts``, each with ``id``, ``role``, ``material``, ``mesh.vertices``,
     ``instances`` and ``world_matrices()``).
@@ -66,7 +71,7 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
     """
     to_mirror = np.eye(4) if to_mirror is None else np.asarray(to_mirror, dtype=np.float64)
     parts = []
-    for jewel in (jewels if isinstance(jewels, (list, tuple)) else [jewels]):
+    for jewel in jewels if isinstance(jewels, (list, tuple)) else [jewels]:
         jid = jewel.config.name
         for bp in jewel.parts:
             hull, outer = _hull_of_mesh(bp.mesh)  # once per mesh, shared by its instances
@@ -82,18 +87,20 @@ def scene_from_built(jewels, material_of, options: SceneOptions | None = None,
             # contiguous once for all instances: each Geometry then takes its rows as they are
             # (a strided view per instance was copied by Geometry, 1000 small copies)
             pts_all = np.ascontiguousarray(cols.transpose(0, 2, 1))
-            out_all = None if outer is None else \
-                np.ascontiguousarray((rot @ outer.T + shift).transpose(0, 2, 1))
+            out_all = None if outer is None else np.ascontiguousarray((rot @ outer.T + shift).transpose(0, 2, 1))
             convex = role == "stone"
             part_id = bp.id
             outs = itertools.repeat(None) if out_all is None else out_all
             local = hull if outer is None else outer
             rotations, shifts = np.ascontiguousarray(rot), np.ascontiguousarray(shift[:, :, 0])
             for k, (pts, bnd, out) in enumerate(zip(pts_all, bounds_all, outs)):
-                pid = node_id.format(jewel=jid, part=part_id) if single else \
-                    instance_id.format(jewel=jid, part=part_id, k=k)
+                pid = (
+                    node_id.format(jewel=jid, part=part_id)
+                    if single
+                    else instance_id.format(jewel=jid, part=part_id, k=k)
+                )
                 frame = None if single else (local, rotations, shifts, k)
-                parts.append(Part(pid, jid, role, material,
-                                  _geometry_of_rows(pts, bnd, convex, out, frame),
-                                  instance_of=group))
+                parts.append(
+                    Part(pid, jid, role, material, _geometry_of_rows(pts, bnd, convex, out, frame), instance_of=group)
+                )
     return Scene(parts, options or SceneOptions())

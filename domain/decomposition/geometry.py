@@ -92,7 +92,7 @@ class _Projected:
             idx = np.flatnonzero((ext_counts == c) & loose)
             step = max(1, _PROJECT_CHUNK // (int(c) * 5 * k))
             for s in range(0, len(idx), step):
-                sel = idx[s:s + step]
+                sel = idx[s : s + step]
                 rows = (ext_offsets[sel][:, None] + np.arange(c)).ravel()
                 proj = (ext_points[rows] @ cols).reshape(len(sel), int(c), 5, k)
                 self.lo[sel] = proj.min(axis=1)
@@ -102,8 +102,7 @@ class _Projected:
         """Project instances of one mesh per distinct rotation; False (nothing done) when
         more than half of them have a rotation of their own (no gain)."""
         local, rotations, shifts, _ = parts[members[0]].geometry.frame
-        ks = np.fromiter((parts[i].geometry.frame[3] for i in members), dtype=np.int64,
-                         count=len(members))
+        ks = np.fromiter((parts[i].geometry.frame[3] for i in members), dtype=np.int64, count=len(members))
         distinct, which = np.unique(rotations.reshape(-1, 9)[ks], axis=0, return_inverse=True)
         if 2 * len(distinct) > len(members):
             return False
@@ -111,10 +110,10 @@ class _Projected:
         local_hi = np.empty((len(distinct), 5 * k))
         step = max(1, _PROJECT_CHUNK // (len(local) * 5 * k))
         for s in range(0, len(distinct), step):
-            r = distinct[s:s + step].reshape(-1, 3, 3)
+            r = distinct[s : s + step].reshape(-1, 3, 3)
             proj = local @ (r.transpose(0, 2, 1) @ cols)  # (rotations, points, 5k)
-            local_lo[s:s + step] = proj.min(axis=1)
-            local_hi[s:s + step] = proj.max(axis=1)
+            local_lo[s : s + step] = proj.min(axis=1)
+            local_hi[s : s + step] = proj.max(axis=1)
         moved = shifts[ks] @ cols  # (m, 5k)
         which = which.reshape(-1)
         self.lo[members] = (local_lo[which] + moved).reshape(-1, 5, k)
@@ -122,8 +121,13 @@ class _Projected:
         return True
 
 
-def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
-                     group_of: np.ndarray | None = None, deferred: dict | None = None) -> np.ndarray:
+def _candidate_pairs(
+    proj: _Projected,
+    members: np.ndarray,
+    view: ViewRange,
+    group_of: np.ndarray | None = None,
+    deferred: dict | None = None,
+) -> np.ndarray:
     """(m, 2) pairs i < j among ``members`` that may overlap on screen for some direction.
 
     Continuous and conservative: projecting along ``d`` onto the plane ``y = 0`` (an oblique
@@ -158,8 +162,7 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
         a, b = keys // n_total, keys % n_total
         delta = c[b] - c[a]
         dy = np.abs(delta[:, 1])
-        keep = (np.abs(delta[:, 0]) <= tx * dy + wx[a] + wx[b]) & \
-               (np.abs(delta[:, 2]) <= tz * dy + wz[a] + wz[b])
+        keep = (np.abs(delta[:, 0]) <= tx * dy + wx[a] + wx[b]) & (np.abs(delta[:, 2]) <= tz * dy + wz[a] + wz[b])
         keys = np.sort(keys[keep])  # a canonical order, whatever the search returned
         return np.stack([keys // n_total, keys % n_total], axis=1)
 
@@ -172,8 +175,7 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
         hz = tz * depth_span + 2 * float(wz[small_idx].max())
         scaled = np.stack([c[small_idx, 0] / hx, c[small_idx, 2] / hz], 1)
         labels = np.full(len(small_idx), -1) if group_of is None else group_of[small_idx]
-        trees = {int(g): (cKDTree(scaled[labels == g]), small_idx[labels == g])
-                 for g in np.unique(labels)}
+        trees = {int(g): (cKDTree(scaled[labels == g]), small_idx[labels == g]) for g in np.unique(labels)}
         order = sorted(trees)
         for i, g in enumerate(order):
             tree_g, idx_g = trees[g]
@@ -188,17 +190,19 @@ def _candidate_pairs(proj: _Projected, members: np.ndarray, view: ViewRange,
                     if not len(found):
                         return np.zeros((0, 2), dtype=np.int64)
                     return finish([key_of(idx_g[found[:, 0]], idx_g[found[:, 1]])])
+
                 if deferred is not None:
                     deferred[g] = rest
             if len(pairs):
                 keys.append(key_of(idx_g[pairs[:, 0]], idx_g[pairs[:, 1]]))
-            for h in order[i + 1:]:  # across groups (and the ungrouped)
+            for h in order[i + 1 :]:  # across groups (and the ungrouped)
                 tree_h, idx_h = trees[h]
                 hits = tree_g.query_ball_tree(tree_h, 1.0, p=np.inf)
                 counts = np.fromiter(map(len, hits), dtype=np.int64, count=len(hits))
                 if counts.sum():
-                    other = idx_h[np.fromiter((j for hit in hits for j in hit), dtype=np.int64,
-                                              count=int(counts.sum()))]
+                    other = idx_h[
+                        np.fromiter((j for hit in hits for j in hit), dtype=np.int64, count=int(counts.sum()))
+                    ]
                     keys.append(key_of(np.repeat(idx_g, counts), other))
     is_big = np.zeros(n_total, dtype=bool)
     is_big[big_idx] = True
@@ -237,8 +241,7 @@ def _separation(proj: _Projected, pairs: np.ndarray) -> tuple[np.ndarray, np.nda
     return sep_n, found
 
 
-def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float,
-                 dirs: np.ndarray | None = None):
+def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float, dirs: np.ndarray | None = None):
     """For each pair (a, b): whether b lies behind a (a in front, overlapping on screen) for
     some sampled direction, whether a lies behind b, and whether one may contain the other's
     silhouette for every direction (8-DOP test; confirmed on hulls by :func:`_contained`).
@@ -278,16 +281,23 @@ def _order_pairs(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     else:
         lo, hi, d_test = proj.lo[:, :, dirs], proj.hi[:, :, dirs], d[dirs]
     for s in range(0, len(rest), _CHUNK):
-        idx = rest[s:s + _CHUNK]
-        r = _order_chunk(proj, pairs[idx], d_test, alpha, sep_n[idx], found[idx], lo, hi,
-                         contain=dirs is None)
+        idx = rest[s : s + _CHUNK]
+        r = _order_chunk(proj, pairs[idx], d_test, alpha, sep_n[idx], found[idx], lo, hi, contain=dirs is None)
         out_ba[idx], out_ab[idx], in_ab[idx], in_ba[idx], pad_out[idx] = r
     return out_ba, out_ab, in_ab, in_ba, pad_out
 
 
-def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: float,
-                 sep_n: np.ndarray, found: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 contain: bool = True):
+def _order_chunk(
+    proj: _Projected,
+    pairs: np.ndarray,
+    d: np.ndarray,
+    alpha: float,
+    sep_n: np.ndarray,
+    found: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    contain: bool = True,
+):
     """:func:`_order_pairs` on pairs without a fixed order, per direction of ``d``, whose
     projections are ``lo`` and ``hi`` (:class:`_Projected`'s, or those directions' of them);
     no containment unless ``contain``."""
@@ -297,9 +307,11 @@ def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
     # Between samples the screen offset of the centres moves by at most
     # alpha * (|delta . d| + alpha |delta|) + alpha^2 / 2 |delta|, each part's extents by alpha r.
     along = np.abs(delta @ d.T)  # (m, k)
-    pad = (alpha * (proj.radius[a][:, None] + proj.radius[b][:, None] + along
-                    + alpha * dist[:, None]) + 0.5 * alpha * alpha * dist[:, None]
-           + 1e-6).astype(np.float32)
+    pad = (
+        alpha * (proj.radius[a][:, None] + proj.radius[b][:, None] + along + alpha * dist[:, None])
+        + 0.5 * alpha * alpha * dist[:, None]
+        + 1e-6
+    ).astype(np.float32)
     lo_a, hi_a = lo[a, :4], hi[a, :4]  # (m, 4, k): the 2D 8-DOP
     lo_b, hi_b = lo[b, :4], hi[b, :4]
     overlap = np.ones(pad.shape, dtype=bool)
@@ -327,21 +339,24 @@ def _order_chunk(proj: _Projected, pairs: np.ndarray, d: np.ndarray, alpha: floa
         la, ha, lb, hb = lo_a[rows, :, 0], hi_a[rows, :, 0], lo_b[rows, :, 0], hi_b[rows, :, 0]
         a_in_b[rows] = np.all((la >= lb + p0) & (ha <= hb - p0), axis=1)
         b_in_a[rows] = np.all((lb >= la + p0) & (hb <= ha - p0), axis=1)
-        for inside, lo_i, hi_i, lo_o, hi_o in ((a_in_b, lo_a, hi_a, lo_b, hi_b),
-                                               (b_in_a, lo_b, hi_b, lo_a, hi_a)):
+        for inside, lo_i, hi_i, lo_o, hi_o in ((a_in_b, lo_a, hi_a, lo_b, hi_b), (b_in_a, lo_b, hi_b, lo_a, hi_a)):
             sel = np.flatnonzero(inside)
             if len(sel):
                 p = pad[sel][:, None, :]
-                inside[sel] = np.all((lo_i[sel] >= lo_o[sel] + p) & (hi_i[sel] <= hi_o[sel] - p),
-                                     axis=(1, 2))
-    return (np.any(overlap & b_behind, axis=1), np.any(overlap & a_behind, axis=1),
-            a_in_b, b_in_a, pad.max(axis=1).astype(np.float64))
+                inside[sel] = np.all((lo_i[sel] >= lo_o[sel] + p) & (hi_i[sel] <= hi_o[sel] - p), axis=(1, 2))
+    return (
+        np.any(overlap & b_behind, axis=1),
+        np.any(overlap & a_behind, axis=1),
+        a_in_b,
+        b_in_a,
+        pad.max(axis=1).astype(np.float64),
+    )
 
 
 def _contained(proj: _Projected, inner: int, outer: int, pad: float) -> bool:
     """True if part ``inner``'s silhouette lies inside convex part ``outer``'s for every
     sampled direction, with margin ``pad``. The outer hulls are cached per direction."""
-    pts_in = proj.points[proj.offsets[inner]:proj.offsets[inner] + proj.counts[inner]]
+    pts_in = proj.points[proj.offsets[inner] : proj.offsets[inner] + proj.counts[inner]]
     for j in range(proj.axes.shape[0]):
         eq = _hull_2d(proj, outer, j)
         if eq is None:
@@ -358,7 +373,7 @@ def _hull_2d(proj: _Projected, part: int, j: int) -> np.ndarray | None:
     cache = proj.__dict__.setdefault("hulls", {})
     key = (part, j)
     if key not in cache:
-        pts = proj.points[proj.offsets[part]:proj.offsets[part] + proj.counts[part]]
+        pts = proj.points[proj.offsets[part] : proj.offsets[part] + proj.counts[part]]
         try:
             cache[key] = ConvexHull(pts @ proj.axes[j, :2].T).equations
         except (QhullError, ValueError):
@@ -387,8 +402,17 @@ def _instance_groups(parts: list[Part], refr: np.ndarray, cycle_rule: str) -> np
     return group_of
 
 
-def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.ndarray,
-                  alpha: float, refr: np.ndarray, group_of: np.ndarray, deferred: dict, log: list):
+def _tested_pairs(
+    proj: _Projected,
+    parts: list[Part],
+    pairs: np.ndarray,
+    d: np.ndarray,
+    alpha: float,
+    refr: np.ndarray,
+    group_of: np.ndarray,
+    deferred: dict,
+    log: list,
+):
     """The narrow phase (:func:`_order_pairs`) on the candidate pairs, with one shortcut for
     identical instances (:attr:`Part.instance_of`: a pave's stones) under the ``merge`` rule.
 
@@ -430,10 +454,15 @@ def _tested_pairs(proj: _Projected, parts: list[Part], pairs: np.ndarray, d: np.
     for g in sorted(deferred):
         members = np.flatnonzero(group_of == g)
         if len(np.unique(comp[members])) == 1:
-            log.append(LogEntry("instances_one_cycle", (parts[members[0]].instance_of,),
-                                f"{len(members)} identical instances seen through each other "
-                                "already among neighbours: one merged unit, the other pairs "
-                                "inside it neither searched nor tested"))
+            log.append(
+                LogEntry(
+                    "instances_one_cycle",
+                    (parts[members[0]].instance_of,),
+                    f"{len(members)} identical instances seen through each other "
+                    "already among neighbours: one merged unit, the other pairs "
+                    "inside it neither searched nor tested",
+                )
+            )
             continue
         redo |= inner & (group_of[a] == g)
         more = deferred[g]()

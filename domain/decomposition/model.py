@@ -93,8 +93,9 @@ class Geometry:
             self.bounds = np.asarray(b, dtype=np.float64).reshape(2, 3)
 
 
-def _geometry_of_rows(points: np.ndarray, bounds: np.ndarray, convex: bool,
-                      outer: np.ndarray | None, frame=None) -> Geometry:
+def _geometry_of_rows(
+    points: np.ndarray, bounds: np.ndarray, convex: bool, outer: np.ndarray | None, frame=None
+) -> Geometry:
     """A :class:`Geometry` of arrays already in its form (C-contiguous float64 (n, 3) rows and
     (2, 3) bounds, as :func:`.from_built.scene_from_built` cuts them for every instance at once): what
     ``__post_init__`` would leave as it is, without checking it again per instance (a
@@ -107,8 +108,7 @@ def _geometry_of_rows(points: np.ndarray, bounds: np.ndarray, convex: bool,
 def _rows3(a) -> np.ndarray:
     """``a`` as a C-contiguous float64 (n, 3) array; ``a`` itself when it already is one
     (:func:`.from_built.scene_from_built` hands every instance such rows: no conversion per instance)."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 3 \
-            and a.flags.c_contiguous:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 3 and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3)
 
@@ -314,15 +314,18 @@ def _check_finite(scene: Scene, proj) -> None:
     """Every point of every part of ``scene`` finite: the visible parts' checked at once on the
     projections' concatenation of them (``proj``, None when no part is visible), before
     anything is computed from them."""
+
     def finite(p: Part) -> bool:
         return bool(np.isfinite(p.geometry.points).all() and np.isfinite(p.geometry.bounds).all())
 
-    if (proj is None or (np.isfinite(proj.points).all() and np.isfinite(proj.bounds).all())) \
-            and all(finite(p) for p in scene.parts if not p.visible):
+    if (proj is None or (np.isfinite(proj.points).all() and np.isfinite(proj.bounds).all())) and all(
+        finite(p) for p in scene.parts if not p.visible
+    ):
         return
     i = next(i for i, p in enumerate(scene.parts) if not finite(p))
-    raise JewelError(f"parts[{i}].geometry.points", scene.parts[i].geometry.points.shape,
-                     "a non-empty finite (n, 3) set")
+    raise JewelError(
+        f"parts[{i}].geometry.points", scene.parts[i].geometry.points.shape, "a non-empty finite (n, 3) set"
+    )
 
 
 def classify(material: Material) -> str:
@@ -340,4 +343,4 @@ def _grouped(src: np.ndarray, dst: np.ndarray, ids: list[str]) -> dict[str, tupl
     s_sorted, t_sorted = src[order], dst[order]
     cuts = np.searchsorted(s_sorted, np.arange(len(ids) + 1))
     t_list = t_sorted.tolist()
-    return {ids[i]: tuple(ids[t] for t in t_list[cuts[i]:cuts[i + 1]]) for i in range(len(ids))}
+    return {ids[i]: tuple(ids[t] for t in t_list[cuts[i] : cuts[i + 1]]) for i in range(len(ids))}

@@ -53,8 +53,7 @@ def decompose(scene: Scene) -> Decomposition:
     if n == 0:
         _check_finite(scene, None)
         empty = np.zeros(0, dtype=np.int64)
-        return Decomposition([], shading, ([], empty, empty, empty.astype(bool)), {}, log, opts, d,
-                             jewel_of, role_of)
+        return Decomposition([], shading, ([], empty, empty, empty.astype(bool)), {}, log, opts, d, jewel_of, role_of)
     proj = _Projected(parts, d, u, v)
     _check_finite(scene, proj)
 
@@ -62,21 +61,34 @@ def decompose(scene: Scene) -> Decomposition:
     jewels = sorted({p.jewel for p in parts})
     jindex = {j: i for i, j in enumerate(jewels)}
     part_jewel = np.array([jindex[p.jewel] for p in parts])
-    jb = np.stack([np.stack([proj.bounds[part_jewel == i, 0].min(0),
-                             proj.bounds[part_jewel == i, 1].max(0)]) for i in range(len(jewels))])
+    jb = np.stack(
+        [
+            np.stack([proj.bounds[part_jewel == i, 0].min(0), proj.bounds[part_jewel == i, 1].max(0)])
+            for i in range(len(jewels))
+        ]
+    )
     gap = np.maximum(0.0, np.maximum(jb[None, :, 0] - jb[:, None, 1], jb[:, None, 0] - jb[None, :, 1]))
     near = np.linalg.norm(gap, axis=2) <= opts.jewel_distance_mm
     n_cl, cluster_of_jewel = _components(near)
-    far_pairs = [(jewels[i], jewels[k]) for i in range(len(jewels))
-                 for k in range(i + 1, len(jewels)) if cluster_of_jewel[i] != cluster_of_jewel[k]]
+    far_pairs = [
+        (jewels[i], jewels[k])
+        for i in range(len(jewels))
+        for k in range(i + 1, len(jewels))
+        if cluster_of_jewel[i] != cluster_of_jewel[k]
+    ]
     if far_pairs and len(far_pairs) <= 64:
         for ja, jk in far_pairs:
-            log.append(LogEntry("distant_jewels", (ja, jk),
-                                f"farther apart than {opts.jewel_distance_mm:g} mm: not tested"))
+            log.append(
+                LogEntry("distant_jewels", (ja, jk), f"farther apart than {opts.jewel_distance_mm:g} mm: not tested")
+            )
     elif far_pairs:
-        log.append(LogEntry("distant_jewels", tuple(jewels),
-                            f"{len(far_pairs)} jewel pairs farther apart than "
-                            f"{opts.jewel_distance_mm:g} mm: not tested"))
+        log.append(
+            LogEntry(
+                "distant_jewels",
+                tuple(jewels),
+                f"{len(far_pairs)} jewel pairs farther apart than " f"{opts.jewel_distance_mm:g} mm: not tested",
+            )
+        )
 
     refr = np.array([shading[i] == "refractive" for i in ids])
     group_of = _instance_groups(parts, refr, opts.cycle_rule)
@@ -87,7 +99,8 @@ def decompose(scene: Scene) -> Decomposition:
         pair_list.append(_candidate_pairs(proj, members, opts.view, group_of, deferred))
     pairs = np.concatenate(pair_list) if pair_list else np.zeros((0, 2), dtype=np.int64)
     pairs, (b_behind_a, a_behind_b, a_in_b, b_in_a, pad) = _tested_pairs(
-        proj, parts, pairs, d, alpha, refr, group_of, deferred, log)
+        proj, parts, pairs, d, alpha, refr, group_of, deferred, log
+    )
     src = np.concatenate([pairs[b_behind_a, 0], pairs[a_behind_b, 1]])
     dst = np.concatenate([pairs[b_behind_a, 1], pairs[a_behind_b, 0]])
     dep_mask = refr[src]
@@ -104,9 +117,13 @@ def decompose(scene: Scene) -> Decomposition:
                 video_edge[inner] = False
     inside = [ids[i] for i in np.flatnonzero(~video_edge)]
     if inside:
-        log.append(LogEntry("inside_silhouette", tuple(inside),
-                            "silhouette inside a convex part's for every direction: "
-                            "no edge against the video"))
+        log.append(
+            LogEntry(
+                "inside_silhouette",
+                tuple(inside),
+                "silhouette inside a convex part's for every direction: " "no edge against the video",
+            )
+        )
 
     # Mutual dependencies.
     graph = coo_matrix((np.ones(len(dsrc)), (dsrc, ddst)), shape=(n, n)).tocsr()
@@ -124,18 +141,26 @@ def decompose(scene: Scene) -> Decomposition:
         names = tuple(ids[i] for i in members)
         if opts.cycle_rule == "merge":
             unit_of[members] = members[0]
-            log.append(LogEntry("cycle_merge", names,
-                                f"{len(members)} parts seen through each other: drawn in one pass "
-                                "with the depth buffer, refracting only what lies behind them all"))
+            log.append(
+                LogEntry(
+                    "cycle_merge",
+                    names,
+                    f"{len(members)} parts seen through each other: drawn in one pass "
+                    "with the depth buffer, refracting only what lies behind them all",
+                )
+            )
         else:
-            here = (comp[dsrc] == comp[members[0]]) & (comp[ddst] == comp[members[0]]) \
-                & (rank_of[ddst] > rank_of[dsrc])
+            here = (comp[dsrc] == comp[members[0]]) & (comp[ddst] == comp[members[0]]) & (rank_of[ddst] > rank_of[dsrc])
             cut |= here
             cuts = sorted((ids[s], ids[t]) for s, t in zip(dsrc[here].tolist(), ddst[here].tolist()))
             shown = ", ".join(f"{s}<-{t}" for s, t in cuts[:32]) + (", ..." if len(cuts) > 32 else "")
-            log.append(LogEntry("cycle_impostor", names,
-                                f"{len(cuts)} dependencies read from the previous frame "
-                                f"(reader<-nearer part): {shown}"))
+            log.append(
+                LogEntry(
+                    "cycle_impostor",
+                    names,
+                    f"{len(cuts)} dependencies read from the previous frame " f"(reader<-nearer part): {shown}",
+                )
+            )
 
     # Units.
     order_idx = np.argsort(unit_of, kind="stable")
@@ -166,8 +191,7 @@ def decompose(scene: Scene) -> Decomposition:
         branch_name[b] = name
         branches[name] = tuple(js)
         if len(js) > 1:
-            log.append(LogEntry("jewels_interact", tuple(js),
-                                "close and seen through each other: one branch"))
+            log.append(LogEntry("jewels_interact", tuple(js), "close and seen through each other: one branch"))
     # (a merged unit never spans branches: its parts depend on each other)
 
     units_by_idx = {}
@@ -186,20 +210,30 @@ def decompose(scene: Scene) -> Decomposition:
             depth=float(depth[mem].mean()),
         )
     trial: list[LogEntry] = []
-    units = _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst,
-                         bool(opts.batch), trial)
+    units = _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, bool(opts.batch), trial)
     samplers = 1 + 2 * len(units)  # video + colour and blurred mask per layer (upper bound)
     if opts.batch is None and samplers > opts.composite_samplers:
         trial = []
         units = _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, True, trial)
-        log.append(LogEntry("sampler_budget", (), f"up to {samplers} textures for the composition "
-                            f"(budget {opts.composite_samplers}): units batched"))
+        log.append(
+            LogEntry(
+                "sampler_budget",
+                (),
+                f"up to {samplers} textures for the composition " f"(budget {opts.composite_samplers}): units batched",
+            )
+        )
     log.extend(trial)
     samplers = 1 + 2 * len(units)
     if samplers > opts.composite_samplers:
-        log.append(LogEntry("sampler_budget_exceeded", (), f"the composition may read up to "
-                            f"{samplers} textures (budget {opts.composite_samplers}): the runtime "
-                            "must compose in several passes"))
+        log.append(
+            LogEntry(
+                "sampler_budget_exceeded",
+                (),
+                f"the composition may read up to "
+                f"{samplers} textures (budget {opts.composite_samplers}): the runtime "
+                "must compose in several passes",
+            )
+        )
     return Decomposition(
         units=units,
         shading=shading,
@@ -210,9 +244,14 @@ def decompose(scene: Scene) -> Decomposition:
         directions=d,
         jewel_of=jewel_of,
         role_of=role_of,
-        stats={"parts": n, "directions": len(d), "candidate_pairs": len(pairs),
-               "behind_relations": int(len(src)), "dependencies": int(len(dsrc)),
-               "units": len(units)},
+        stats={
+            "parts": n,
+            "directions": len(d),
+            "candidate_pairs": len(pairs),
+            "behind_relations": int(len(src)),
+            "dependencies": int(len(dsrc)),
+            "units": len(units),
+        },
     )
 
 
@@ -252,8 +291,7 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
     us, ut = pos_arr[unit_of[src]], pos_arr[unit_of[dst]]  # ut lies behind us
     diff = us != ut
     occ = _unique_pairs(ut[diff], us[diff], m)
-    dep = np.array([(pos[r], pos[u]) for u, rs in reads.items() for r in rs],
-                   dtype=np.int64).reshape(-1, 2)
+    dep = np.array([(pos[r], pos[u]) for u, rs in reads.items() for r in rs], dtype=np.int64).reshape(-1, 2)
     both = np.concatenate([occ, dep])
     graph = coo_matrix((np.ones(len(both)), (both[:, 0], both[:, 1])), shape=(m, m)).tocsr()
     _, scc = connected_components(graph, directed=True, connection="strong")
@@ -270,15 +308,14 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
     while len(frontier):
         lv[frontier] = depth_now
         lens = dep_start[frontier + 1] - dep_start[frontier]
-        hit = dep_target[np.repeat(dep_start[frontier] - (np.cumsum(lens) - lens), lens)
-                         + np.arange(int(lens.sum()))]
+        hit = dep_target[np.repeat(dep_start[frontier] - (np.cumsum(lens) - lens), lens) + np.arange(int(lens.sum()))]
         np.subtract.at(remaining, hit, 1)
         frontier = np.unique(hit[remaining[hit] == 0])
         depth_now += 1
     level = {u: int(lv[i]) for i, u in enumerate(keys)}
     starts, targets = _adjacency(edges, m)
     starts, targets = starts.tolist(), targets.tolist()
-    after = {i: targets[starts[i]:starts[i + 1]] for i in range(m)}
+    after = {i: targets[starts[i] : starts[i + 1]] for i in range(m)}
     indeg = np.bincount(edges[:, 1], minlength=m).tolist() if len(edges) else [0] * m
 
     def key(i):
@@ -309,10 +346,15 @@ def _order_units(units_by_idx, reads, reads_prev, name_of, unit_of, src, dst, ba
         units.append(u)
     for g in range(len(groups)):
         members = tuple(p for u in units if u.depth_group == g for p in u.parts)
-        log.append(LogEntry("mutual_occlusion", members,
-                            f"{len(members)} parts each in front of another for some direction: "
-                            "their colour passes write depth, the composition orders them per "
-                            f"pixel (depth group {g})"))
+        log.append(
+            LogEntry(
+                "mutual_occlusion",
+                members,
+                f"{len(members)} parts each in front of another for some direction: "
+                "their colour passes write depth, the composition orders them per "
+                f"pixel (depth group {g})",
+            )
+        )
     if batch:
         units = _batch(units, log)
     return units
@@ -331,9 +373,13 @@ def _batch(units: list[Unit], log) -> list[Unit]:
     runs: list[list[Unit]] = []
     for u in units:
         last = runs[-1][-1] if runs else None
-        if last is not None and (last.branch, last.shading, last.dispersive, last.level,
-                                 last.depth_group) == (u.branch, u.shading, u.dispersive,
-                                                       u.level, u.depth_group):
+        if last is not None and (last.branch, last.shading, last.dispersive, last.level, last.depth_group) == (
+            u.branch,
+            u.shading,
+            u.dispersive,
+            u.level,
+            u.depth_group,
+        ):
             runs[-1].append(u)
         else:
             runs.append([u])
@@ -351,14 +397,25 @@ def _batch(units: list[Unit], log) -> list[Unit]:
             out.append(u)
             continue
         parts = tuple(p for u in run for p in u.parts)
-        out.append(Unit(
-            id=new_id[run[0].id], parts=parts, branch=run[0].branch, shading=run[0].shading,
-            dispersive=run[0].dispersive,
-            reads=tuple(sorted({new_id[r] for u in run for r in u.reads})),
-            reads_previous=tuple(sorted({new_id[r] for u in run for r in u.reads_previous})),
-            video_edge=any(u.video_edge for u in run), casts_shadow=any(u.casts_shadow for u in run),
-            depth=float(np.mean([u.depth for u in run])), level=run[0].level,
-            depth_group=run[0].depth_group))
-        log.append(LogEntry("batched", tuple(u.id for u in run),
-                            f"{len(run)} units of one level and shading drawn in one pass"))
+        out.append(
+            Unit(
+                id=new_id[run[0].id],
+                parts=parts,
+                branch=run[0].branch,
+                shading=run[0].shading,
+                dispersive=run[0].dispersive,
+                reads=tuple(sorted({new_id[r] for u in run for r in u.reads})),
+                reads_previous=tuple(sorted({new_id[r] for u in run for r in u.reads_previous})),
+                video_edge=any(u.video_edge for u in run),
+                casts_shadow=any(u.casts_shadow for u in run),
+                depth=float(np.mean([u.depth for u in run])),
+                level=run[0].level,
+                depth_group=run[0].depth_group,
+            )
+        )
+        log.append(
+            LogEntry(
+                "batched", tuple(u.id for u in run), f"{len(run)} units of one level and shading drawn in one pass"
+            )
+        )
     return out

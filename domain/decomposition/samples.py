@@ -36,25 +36,29 @@ def disc_points(centre, radius: float, thickness: float, segments: int = 24) -> 
     return np.asarray(centre, dtype=np.float64) + np.concatenate([ring, back])
 
 
-GOLD = Material("metal", ior=1.5, metallic=1.0, roughness=0.15, base_colour=(1.0, 0.78, 0.34),
-                name="gold_750_yellow")
+GOLD = Material("metal", ior=1.5, metallic=1.0, roughness=0.15, base_colour=(1.0, 0.78, 0.34), name="gold_750_yellow")
 CRYSTAL = Material("gem", ior=1.544, transmission=1.0, abbe=70.0, roughness=0.0, name="quartz")
 DIAMOND = Material("gem", ior=2.417, transmission=1.0, dispersion_bg=0.044, name="diamond")
 
 
-def brooch_scene(options: SceneOptions | None = None, crystal_diameter: float = 12.0,
-                 plate_convex: bool = True) -> Scene:
+def brooch_scene(
+    options: SceneOptions | None = None, crystal_diameter: float = 12.0, plate_convex: bool = True
+) -> Scene:
     """The paper's Fig. 4: a reflective metal part under a refractive, reflective crystal."""
-    metal = Part("brooch/metal", "brooch", "metal", GOLD,
-                 Geometry(disc_points((0, 0, 0), 8.0, 1.5), convex=plate_convex))
-    crystal = Part("brooch/crystal", "brooch", "stone", CRYSTAL,
-                   Geometry(round_stone_points((0, 0.5 + 0.43 * crystal_diameter, 0),
-                                               crystal_diameter), convex=True))
+    metal = Part(
+        "brooch/metal", "brooch", "metal", GOLD, Geometry(disc_points((0, 0, 0), 8.0, 1.5), convex=plate_convex)
+    )
+    crystal = Part(
+        "brooch/crystal",
+        "brooch",
+        "stone",
+        CRYSTAL,
+        Geometry(round_stone_points((0, 0.5 + 0.43 * crystal_diameter, 0), crystal_diameter), convex=True),
+    )
     return Scene([metal, crystal], options or SceneOptions())
 
 
-def pave_band_scene(n_parts: int, options: SceneOptions | None = None,
-                    stone_diameter: float = 1.3) -> Scene:
+def pave_band_scene(n_parts: int, options: SceneOptions | None = None, stone_diameter: float = 1.3) -> Scene:
     """A band (axis X, outer radius 9 mm) paved with ``n_parts - 1`` round stones in rows around
     it, plus the band itself as one metal part. Stones sit on the surface with a 0.15 mm gap."""
     n_stones = max(0, n_parts - 1)
@@ -74,7 +78,14 @@ def pave_band_scene(n_parts: int, options: SceneOptions | None = None,
         normal = np.array([0.0, np.cos(ang), np.sin(ang)])
         x = -width / 2 + (row + 0.5) * pitch
         centre = np.array([x, 0, 0]) + normal * (radius + 0.43 * stone_diameter - 0.3)
-        parts.append(Part(f"band/stone_{k:05d}", "band", "stone", DIAMOND,
-                          Geometry(round_stone_points(centre, stone_diameter, normal, 12),
-                                   convex=True), instance_of="band/stone"))
+        parts.append(
+            Part(
+                f"band/stone_{k:05d}",
+                "band",
+                "stone",
+                DIAMOND,
+                Geometry(round_stone_points(centre, stone_diameter, normal, 12), convex=True),
+                instance_of="band/stone",
+            )
+        )
     return Scene(parts, options or SceneOptions())

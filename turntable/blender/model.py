@@ -60,9 +60,14 @@ def import_model(folder, name: str | None = None, blend: str | None = None, stee
     bpy.context.scene.collection.objects.link(obj)
     img = bpy.data.images.load(str((folder / m["strip"]).resolve()), check_existing=False)
     img.pack()
-    mat = ibr.image_based_material(f"JM Image-Based {name}", m["angles"], m["layout"], img,
-                                   blend or m.get("blend", "bezier"),
-                                   m.get("steepness", 4.0) if steepness is None else steepness)
+    mat = ibr.image_based_material(
+        f"JM Image-Based {name}",
+        m["angles"],
+        m["layout"],
+        img,
+        blend or m.get("blend", "bezier"),
+        m.get("steepness", 4.0) if steepness is None else steepness,
+    )
     me.materials.append(mat)
     obj["jm_image_based"] = json.dumps(m["pass_node"])
     obj[CAPTURE_FOLDER] = str(folder.resolve())  # what the Mirror Preview re-imports
@@ -104,8 +109,11 @@ def _strip_fed_to_emission(mat):
     tree = mat.node_tree if mat is not None else None
     group = ibr.group_node(mat) if tree is not None else None
     emission = next((n for n in tree.nodes if n.type == "EMISSION"), None) if tree is not None else None
-    strip = next((n for n in group.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None),
-                 None) if group is not None and group.node_tree is not None else None
+    strip = (
+        next((n for n in group.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None), None)
+        if group is not None and group.node_tree is not None
+        else None
+    )
     if emission is None or strip is None:
         yield
         return
@@ -132,6 +140,7 @@ def export_glb(obj, path, node: dict | None = None) -> str:
     obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
     with _strip_fed_to_emission(obj.active_material):
-        bpy.ops.export_scene.gltf(filepath=str(path), export_format="GLB", use_selection=True,
-                                  export_extras=True, export_yup=True)
+        bpy.ops.export_scene.gltf(
+            filepath=str(path), export_format="GLB", use_selection=True, export_extras=True, export_yup=True
+        )
     return str(path)

@@ -32,8 +32,21 @@ SENSOR_MM = 36.0
 LENS_MM = 85.0  # = addon.reporting.STUDIO_LENS_MM
 
 
-def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, heldout=None,
-           upright="auto", elevation=20.0, progress=print, denoise=True, seed=0, tilted=()):
+def render(
+    config,
+    folder,
+    step=2.0,
+    half_range=90.0,
+    size=128,
+    samples=16,
+    heldout=None,
+    upright="auto",
+    elevation=20.0,
+    progress=print,
+    denoise=True,
+    seed=0,
+    tilted=(),
+):
     import bpy
     from mathutils import Euler, Vector
 
@@ -94,10 +107,20 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
     sc.world = world
     # the report's studio rig (85 mm lens, three area lights), framing the jewel to 80 %
     e = math.radians(elevation)
-    reporting.studio_rig(sc, "JM Capture", (0.0, 0.0, 0.0), radius_m, (0.0, -math.cos(e), math.sin(e)),
-                         (((1.0, -1.5, 1.5), 1.0), ((-1.5, -1.0, 0.5), 0.5), ((0.3, 1.0, 2.0), 0.6)),
-                         energy=40.0, light_size=1.0, light_distance=4.0, lens=LENS_MM, sensor=SENSOR_MM,
-                         fill=0.8)
+    reporting.studio_rig(
+        sc,
+        "JM Capture",
+        (0.0, 0.0, 0.0),
+        radius_m,
+        (0.0, -math.cos(e), math.sin(e)),
+        (((1.0, -1.5, 1.5), 1.0), ((-1.5, -1.0, 0.5), 0.5), ((0.3, 1.0, 2.0), 0.6)),
+        energy=40.0,
+        light_size=1.0,
+        light_distance=4.0,
+        lens=LENS_MM,
+        sensor=SENSOR_MM,
+        fill=0.8,
+    )
     d_m = sc.camera.location.length
     f_px = LENS_MM / SENSOR_MM * size
     K = np.array([[f_px, 0, size / 2 - 0.5], [0, f_px, size / 2 - 0.5], [0, 0, 1.0]])
@@ -124,7 +147,7 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
         views.append({"file": name, "angle": a})
         progress(f"view {i + 1}/{n} at {a:g} deg")
     if heldout is None:
-        heldout = [a + step / 2 for a in angles[:-1:max(1, len(angles) // 4)]]
+        heldout = [a + step / 2 for a in angles[: -1 : max(1, len(angles) // 4)]]
     held = []
     for a in heldout:
         name = f"heldout/held_{a:+07.2f}.png"
@@ -165,12 +188,21 @@ def render(config, folder, step=2.0, half_range=90.0, size=128, samples=16, held
         bpy.data.objects[name].hide_render = True
     shot("background.png")
     calib = board_images(K, size, folder)
-    jcap.write_manifest(folder, {
-        "axis": [0, 0, 1], "views": views, "background": "background.png",
-        "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
-        "calibration": calib, "camera": camera, "heldout": held, "truth": "truth.npz",
-        **({"tilted": tilt_views} if tilt_views else {}),
-        "source": {"jewel": cfg.name, "samples": samples, "renderer": "Cycles CPU"}})
+    jcap.write_manifest(
+        folder,
+        {
+            "axis": [0, 0, 1],
+            "views": views,
+            "background": "background.png",
+            "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+            "calibration": calib,
+            "camera": camera,
+            "heldout": held,
+            "truth": "truth.npz",
+            **({"tilted": tilt_views} if tilt_views else {}),
+            "source": {"jewel": cfg.name, "samples": samples, "renderer": "Cycles CPU"},
+        },
+    )
     progress(f"wrote {folder}")
     return folder
 
@@ -187,14 +219,24 @@ if __name__ == "__main__":
     p.add_argument("--half-range", type=float, default=90.0)
     p.add_argument("--size", type=int, default=128)
     p.add_argument("--samples", type=int, default=16)
-    p.add_argument("--tilts", default="", help="second axis: tilts in degrees, e.g. -60,60, each "
-                   "a full turn of tilted views (for the visual hull)")
+    p.add_argument(
+        "--tilts",
+        default="",
+        help="second axis: tilts in degrees, e.g. -60,60, each " "a full turn of tilted views (for the visual hull)",
+    )
     p.add_argument("--tilt-step", type=float, default=8.0)
     a = p.parse_args()
     tilts = [float(x) for x in a.tilts.split(",") if x.strip()]
     n = max(1, int(round(360.0 / a.tilt_step)))
-    render(a.config, a.folder, a.step, a.half_range, a.size, a.samples,
-           progress=lambda m: print(m, file=sys.stderr, flush=True),
-           tilted=[(-180.0 + k * 360.0 / n, t) for t in tilts for k in range(n)])
+    render(
+        a.config,
+        a.folder,
+        a.step,
+        a.half_range,
+        a.size,
+        a.samples,
+        progress=lambda m: print(m, file=sys.stderr, flush=True),
+        tilted=[(-180.0 + k * 360.0 / n, t) for t in tilts for k in range(n)],
+    )
     sys.stdout.flush()
     os._exit(0)
