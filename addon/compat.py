@@ -92,6 +92,19 @@ def _module_exists(name: str) -> bool:
         return False
 
 
+GLTF_EXPORT_MODULES = ("io_scene_gltf2.blender.exp.export", "io_scene_gltf2.blender.exp.gltf2_blender_export")
+"""The glTF exporter's export module: its name from Blender 4.3 on, and in 4.2."""
+
+
+def import_gltf_exporter():
+    """The glTF exporter's export module, imported (what a warm worker loads before its first
+    job), whichever Blender's name it has."""
+    import importlib
+
+    name = next((m for m in GLTF_EXPORT_MODULES if _module_exists(m)), GLTF_EXPORT_MODULES[0])
+    return importlib.import_module(name)
+
+
 def _exporter_source() -> str:
     """The text of io_scene_gltf2's operator module (where it calls the export hooks)."""
     import importlib.util

@@ -321,14 +321,14 @@ def _warm() -> None:
     """Load ``bpy`` and what every first job would import or load (the exporter, scipy for the
     decomposition, the catalogues)."""
     _session()
-    import io_scene_gltf2.blender.exp.export  # noqa: F401
     import scipy.sparse.csgraph  # noqa: F401
     import scipy.spatial  # noqa: F401
 
-    from ..addon import scene  # noqa: F401
+    from ..addon import compat, scene  # noqa: F401
     from ..domain import catalogue, report, weights  # noqa: F401
     from . import gltf, selection  # noqa: F401
 
+    compat.import_gltf_exporter()
     catalogue.metals()
     catalogue.stones()
 
