@@ -592,7 +592,7 @@ LOD_STONES = (
 """The level of detail's stones: its least bounce limit was chosen on the round diamond, the
 next three were looked at while choosing, the last two never."""
 LOD_MIN_BOUNCES = 4
-"""runtime/src/gems.js's least bounce limit of the level of detail."""
+"""runtime/src/gems.js's least bounce limit of the level of detail of a loose stone."""
 
 
 def lod_bounces(px: float, floor: int = LOD_MIN_BOUNCES, limit: int = 8) -> int:

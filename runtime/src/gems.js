@@ -26,12 +26,13 @@
 //   own channel; left out per stone below a B-G threshold, and for stones small on screen.
 //
 // Level of detail by the stone's size on the picture, s pixels (its bounding diameter): the
-// bounce limit is min(limit, max(4, ceil(2 log2 s) - 7)) (4 up to 45 px; 64 px: 5; 181 px: 8,
-// the mirror's limit; 512 px: 11; a path cut short leaves along its next direction) and
-// dispersion only from 16 pixels up. A small stone's light needs its bounces as much as a big
-// one's (a diamond's returns after 3 or 4: with fewer, its pixels are 7-11 dB further from the
-// full trace, whatever its size) while costing few pixels; benchmarks/bench_gems.py measures
-// what the rule costs in error and time.
+// bounce limit is min(limit, max(m, ceil(2 log2 s) - 7)) (64 px: 5; 181 px: 8, the mirror's
+// limit; 512 px: 11; a path cut short leaves along its next direction) and dispersion only from
+// 16 pixels up. m is 4 for a loose stone: a small stone's light needs its bounces as much as a
+// big one's (a diamond's returns after 3 or 4: with fewer, its pixels are 7-11 dB further from
+// the full trace, whatever its size) while costing few pixels; m is 0 for a set stone (up to 11
+// px none: what lies behind it, its seat, which a small set stone shows most). benchmarks/
+// bench_gems.py measures what the rule costs in error and time.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT } from './glsl.js';
 
@@ -40,7 +41,7 @@ export const MAX_PLANES = 200;
 export const DISPERSION_MIN_BG = 0.02;
 /** Stones below this many pixels across are traced without dispersion. */
 export const DISPERSION_MIN_PX = 16;
-/** The level of detail's least bounce limit, however small the stone (see above). */
+/** The level of detail's least bounce limit of a loose stone, however small (see above). */
 export const LOD_MIN_BOUNCES = 4;
 
 const VERTEX = /* glsl */ `
@@ -286,7 +287,10 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     stoneRadius: { value: radius },
     bounceLimit: { value: bounceLimit },
     lod: { value: lod ? 1 : 0 },
-    lodMinBounces: { value: Math.max(0, Number(lodMinBounces)) },
+    // a set stone small on the picture shows mostly its seat (what lies behind it): the least
+    // limit is a loose stone's (a pave of melee with 4 bounces measured further from Cycles in
+    // the mirror, and 3x the time)
+    lodMinBounces: { value: count > 0 ? 0 : Math.max(0, Number(lodMinBounces)) },
     qualityBounces: { value: 1e9 },
     qualityDispersion: { value: 1 },
     probe: { value: null },
