@@ -502,23 +502,36 @@ def convex_planes(vertices, polygons, tolerance: float = 1e-6) -> tuple[np.ndarr
     if not np.isfinite(size) or size <= 0:
         return None, "no extent"
     tol = tolerance * size
-    planes: list[np.ndarray] = []
-    for k, loop in enumerate(polygons):
-        p = v[np.asarray(loop, dtype=np.int64)]
-        n = np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)  # Newell: the loop's area vector
-        length = float(np.linalg.norm(n))
-        if not length > tol * tol:
+    loops = [np.asarray(loop, dtype=np.int64) for loop in polygons]
+    count = len(loops)
+    normals, offsets, spread = np.empty((count, 3)), np.empty(count), np.empty(count)
+    lengths = np.array([len(loop) for loop in loops])
+    for n_sides in np.unique(lengths):  # the polygons of one size at once
+        which = np.flatnonzero(lengths == n_sides)
+        p = v[np.stack([loops[k] for k in which])]
+        normals[which] = np.cross(p, np.roll(p, -1, axis=1)).sum(axis=1)  # Newell: the area vectors
+    area = np.linalg.norm(normals, axis=1)
+    flat = ~(area > tol * tol)
+    normals /= np.where(flat, 1.0, area)[:, None]
+    for n_sides in np.unique(lengths):
+        which = np.flatnonzero(lengths == n_sides)
+        d = np.einsum("pli,pi->pl", v[np.stack([loops[k] for k in which])], normals[which])
+        offsets[which], spread[which] = d.mean(axis=1), np.ptp(d, axis=1)
+    bad = np.flatnonzero(flat | (spread > 2 * tol))
+    if len(bad):
+        k = int(bad[0])
+        if flat[k]:
             return None, f"polygon {k} has no area"
-        n = n / length
-        d = p @ n
-        if float(np.ptp(d)) > 2 * tol:
-            return None, f"polygon {k} is not planar ({float(np.ptp(d)) / size:.2g} of the size)"
-        plane = np.append(n, d.mean())
-        if not any(float(q[:3] @ n) > 1 - 1e-9 and abs(q[3] - plane[3]) <= tol for q in planes):
-            planes.append(plane)
-    if len(planes) < 4:
-        return None, f"{len(planes)} planes bound no volume"
-    table = np.array(planes)
+        return None, f"polygon {k} is not planar ({float(spread[k]) / size:.2g} of the size)"
+    # one plane per distinct plane, in the polygons' order: a polygon is kept unless an earlier
+    # kept one lies in its plane
+    same = (normals @ normals.T > 1 - 1e-9) & (np.abs(offsets[:, None] - offsets[None, :]) <= tol)
+    kept = np.zeros(count, bool)
+    for k in range(count):
+        kept[k] = not np.any(same[k, :k] & kept[:k])
+    if kept.sum() < 4:
+        return None, f"{int(kept.sum())} planes bound no volume"
+    table = np.column_stack([normals[kept], offsets[kept]])
     outside = float((v @ table[:, :3].T - table[:, 3]).max())
     if outside > tol:
         return None, f"not convex (a vertex {outside / size:.2g} of the size outside a facet's plane)"

@@ -33,9 +33,10 @@ from :mod:`.gltf`, the pass graph of the export (:data:`CONTEXT`).
   A designer's own material (:mod:`.selection`) gets dispersion (and the volume it needs) from
   its Abbe number, and its pass ids.
 * ``gather_mesh_hook``: a stone's mesh gets its facet planes (``extras.jewel_mirror.planes``,
-  :func:`stone_planes`), or the reason it has none.
-* ``gather_gltf_extensions_hook``: ``extras.jewel_mirror`` at the root: format, version, the
-  pass graph's file name, the variants.
+  :func:`stone_planes`), or the reason it has none; they are put on the mesh by
+* ``gather_gltf_extensions_hook``, after the exporter's walk over its tree (which went through a
+  mesh's extras again for every node using it), with ``extras.jewel_mirror`` at the root:
+  format, version, the pass graph's file name, the variants.
 
 Hook exceptions are swallowed by the exporter (it only logs them); every hook here records its
 exception in :data:`ERRORS`, and :mod:`.gltf` fails the export when any was recorded.
@@ -213,6 +214,9 @@ def _extras(target) -> dict:
 class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks for
     def __init__(self):
         self.context = CONTEXT
+        self.stone_meshes = []
+        """(glTF mesh, its ``extras.jewel_mirror``) of the stones: written after the exporter
+        has walked its tree (:meth:`gather_gltf_extensions_hook`)."""
 
     def pre_export_hook(self, export_settings):
         """Our exports (:mod:`.gltf`): the exporter's log on stderr, warnings and errors only,
@@ -357,11 +361,17 @@ class glTF2ExportUserExtension:  # noqa: N801 - the name io_scene_gltf2 looks fo
             if planes is None
             else {"planes": [[float(f"{x:.9g}") for x in row] for row in planes]}
         )
-        _extras(gltf2_mesh)[EXTRAS_KEY] = info
+        self.stone_meshes.append((gltf2_mesh, info))
 
     # --- root --------------------------------------------------------------------------------
     @_recorded
     def gather_gltf_extensions_hook(self, gltf2_plan, export_settings):
+        """Called once the exporter has walked its tree (the nodes, meshes, materials, buffers):
+        the stones' facet planes go onto their meshes now, as the walk went through a mesh's
+        extras again for every node that uses it (a pave's 1000 copies of 100-odd planes made
+        its export 3 times the bare exporter's); and the root's extras."""
+        for mesh, info in self.stone_meshes:
+            _extras(mesh)[EXTRAS_KEY] = info
         if self.context is None or self.context.bare or not self.context.root_extras:
             return
         _extras(gltf2_plan)[EXTRAS_KEY] = dict(self.context.root_extras)
