@@ -527,9 +527,9 @@ def _mirror_frame(glb, video, anchors, keep, size, native, stones, n=1, page_opt
         native[key] = bench_runtime.runtime_frames(
             glb, video, anchors, 4, "swiftshader", keep, stones=stones, page_options=page_options or {}
         )
-    ms, _passes, pic, _gpu = native[key]
+    ms, _passes, pic, *_ = native[key]
     if n > 1:
-        _ms, _passes, big, _gpu = bench_runtime.runtime_frames(
+        _ms, _passes, big, *_ = bench_runtime.runtime_frames(
             glb,
             video,
             anchors,
@@ -567,7 +567,7 @@ def band_table(tmp, args):
             ("single refraction", "simple", {}),
             ("three.js transmission", "threejs", {}),
         ):
-            ms, _p, pics[label], _g, _s = bench_runtime.runtime_frames(
+            ms, _p, pics[label], *_ = bench_runtime.runtime_frames(
                 glb, video, anchors, "auto", "swiftshader", keep, stones=mode, **opts
             )
             rows.append({"size": f"{w}x{h}", "mode": label, "ms": ms})
