@@ -442,15 +442,24 @@ class Cluster:
 
 
 def _dashboard(client, remote: bool) -> str:
-    """The dashboard's address: the scheduler's own (if it serves one), or the embedded
-    cluster's (with bokeh installed)."""
-    if remote:
-        if client.run_on_scheduler(_has_bokeh):
-            return client.dashboard_link
-        return "unavailable (the scheduler's Python has no bokeh, which Dask's dashboard needs)"
-    if not _has_bokeh():
+    """The dashboard's address once its status page answers, or why there is none (a
+    scheduler's HTTP server answers 404 there when started with ``--no-dashboard`` or without
+    bokeh)."""
+    import urllib.error
+    import urllib.request
+
+    if not remote and not _has_bokeh():
         return "unavailable (Dask's dashboard needs bokeh: pip install bokeh)"
-    return client.dashboard_link
+    link = client.dashboard_link
+    try:
+        with urllib.request.urlopen(link, timeout=10):
+            return link
+    except urllib.error.HTTPError:
+        if client.run_on_scheduler(_has_bokeh):
+            return "unavailable (the scheduler serves none: it was started with --no-dashboard)"
+        return "unavailable (the scheduler's Python has no bokeh, which Dask's dashboard needs)"
+    except OSError as err:
+        return f"{link} (not answering from here: {err})"
 
 
 @contextlib.contextmanager

@@ -200,12 +200,17 @@ class DaskProcesses:
     """A ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1 (random ports), each in
     a process group of its own, ended at the end with everything they started."""
 
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, dashboard: bool = True):
         self.tmp, self.procs = tmp / "dask", []  # a working folder of their own
         self.tmp.mkdir()
         tmp = self.tmp
         file = tmp / "scheduler.json"
-        self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", file)
+        self._start(
+            "scheduler",
+            *("--host", "127.0.0.1", "--port", "0"),
+            *(("--dashboard-address", "127.0.0.1:0") if dashboard else ("--no-dashboard",)),
+            *("--scheduler-file", file),
+        )
         deadline = time.monotonic() + 60
         while not file.exists() or not file.read_text().strip():
             assert time.monotonic() < deadline, "the scheduler did not start"
@@ -296,6 +301,42 @@ def _check_whole(out: Path, names) -> None:
     assert not list(out.glob(".*")), "a half-written temporary left in the output folder"
 
 
+def _assert_dashboard_answers(text: str):
+    """The dashboard address printed in ``text`` serves Dask's status page."""
+    import re
+    import urllib.request
+
+    found = re.search(r"Dask dashboard: (http://\S+)", text)
+    assert found, f"no dashboard address printed: {text[-500:]}"
+    with urllib.request.urlopen(found[1], timeout=30) as reply:  # redirected to /status
+        assert reply.status == 200
+        assert b"Dask" in reply.read()
+
+
+@pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
+def test_the_embedded_clusters_dashboard_answers_while_the_batch_runs():
+    from jewel_mirror.export import batch
+
+    with batch.cluster(workers=1) as c:
+        assert c.description == "1 worker on this machine"
+        _assert_dashboard_answers(f"Dask dashboard: {c.dashboard}")
+
+
+@pytest.mark.slow
+@pytest.mark.blender  # in the worker processes
+def test_a_scheduler_without_dashboard_is_said_so_not_given_a_dead_address(tmp_path):
+    from jewel_mirror.export import batch
+
+    procs = DaskProcesses(tmp_path, dashboard=False)
+    try:
+        procs.worker()
+        with batch.cluster(scheduler=procs.address) as c:
+            assert c.dashboard == "unavailable (the scheduler serves none: it was started with --no-dashboard)"
+    finally:
+        procs.close()
+
+
 @pytest.mark.slow
 @pytest.mark.blender  # in the worker processes
 def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_path, dask_processes):
@@ -308,13 +349,7 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     proc = _run("export", path.name, "--out", "remote", "--scheduler", dask_processes.address, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert f"on the scheduler at {dask_processes.address}" in proc.stderr
-    import importlib.util
-
-    assert (
-        "Dask dashboard: http://127.0.0.1:"
-        if importlib.util.find_spec("bokeh")
-        else "Dask dashboard: unavailable (the scheduler's Python has no bokeh"
-    ) in proc.stderr
+    _assert_dashboard_answers(proc.stderr)  # the scheduler's own, still running
     files = ["signet_ring--us7", "signet_ring--us9_5"]
     assert sorted(line.split("\t")[0] for line in proc.stdout.splitlines()) == files
     assert all(line.split("\t")[1].startswith("remote/") for line in proc.stdout.splitlines())
@@ -328,11 +363,7 @@ def test_sweep_on_a_scheduler_with_two_workers_equals_the_embedded_cluster(tmp_p
     proc = _run("export", path, "--out", local, "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     assert "on 2 workers on this machine" in proc.stderr
-    assert (
-        "Dask dashboard: http://127.0.0.1:"
-        if importlib.util.find_spec("bokeh")
-        else "Dask dashboard: unavailable (Dask's dashboard needs bokeh"
-    ) in proc.stderr
+    assert "Dask dashboard: http://127.0.0.1:" in proc.stderr
     assert _outputs(remote) == _outputs(local)  # pass graphs and reports, byte for byte
     assert dask_processes.worker_pids(2) == pids  # the same warm workers, none restarted
 
