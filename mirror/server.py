@@ -10,7 +10,9 @@ Routes (nothing else is served; files only from the folders registered, never ab
 * ``/files/K/NAME``: files of a registered folder K (a jewel's export, anchors, an overlay);
 * ``/video/K/info`` and ``/video/K/frame/I``: the frame server of a registered video, decoded
   with OpenCV (the frames the Blender preview reads): ``info`` is JSON ``{name, width, height,
-  fps, frames}``, a frame is ``width * height`` RGBA bytes, top row first; a video that does not
+  fps, frames}``, a frame is ``width * height`` RGBA bytes, top row first; ``/video/K/mirrored/I``
+  is the same frame as the mirror shows it, flipped left to right, bottom row first (the order of
+  a WebGL texture's rows: the page uploads it straight into its picture); a video that does not
   decode answers 400 with ``{file, field, got, expected}``;
 * ``POST /sink/I``: frame I's pixels from a headless page, handed to :meth:`MirrorServer.take`.
 """
@@ -97,7 +99,9 @@ class VideoFrames:
                 }
             return self._info
 
-    def frame(self, index: int) -> bytes:
+    def frame(self, index: int, mirrored: bool = False) -> bytes:
+        """Frame ``index`` as RGBA bytes, top row first; ``mirrored``: flipped left to right and
+        bottom row first."""
         from ..preview.media import read_frame_rgb
 
         info = self.info()
@@ -110,7 +114,7 @@ class VideoFrames:
 
             rgb = cv2.resize(rgb, (info["width"], info["height"]))
         rgba = np.empty((info["height"], info["width"], 4), np.uint8)
-        rgba[..., :3] = rgb
+        rgba[..., :3] = rgb[::-1, ::-1] if mirrored else rgb
         rgba[..., 3] = 255
         return rgba.tobytes()
 
@@ -243,8 +247,8 @@ def _handler(server: MirrorServer):
             try:
                 if rest == ["info"]:
                     self._json(200, video.info())
-                elif len(rest) == 2 and rest[0] == "frame" and rest[1].isdigit():
-                    self._send(200, video.frame(int(rest[1])))
+                elif len(rest) == 2 and rest[0] in ("frame", "mirrored") and rest[1].isdigit():
+                    self._send(200, video.frame(int(rest[1]), mirrored=rest[0] == "mirrored"))
                 else:
                     self._json(404, {"error": "not found"})
             except LookupError as e:

@@ -175,7 +175,7 @@ export class Executor {
     };
   }
 
-  renderEnvironment(videoTexture, liveOnly) {
+  renderEnvironment(frame, liveOnly) {
     const env = this.environment;
     const m = this.materials.face;
     const u = m.uniforms;
@@ -184,9 +184,7 @@ export class Executor {
       u.shots.value[i] = env.textures[f] || BLANK;
       u.hasShot.value[i] = env.textures[f] ? 1 : 0;
     });
-    u.video.value = videoTexture;
-    u.videoEncoded.value = videoTexture?.isVideoTexture ? 1 : 0;
-    u.videoSize.value.set(this.videoSize[0], this.videoSize[1]);
+    bindVideo(u, frame, this.videoSize);
     const K = mirroredK(this.cameraDoc);
     u.K.value.set(K[0][0], K[0][1], K[0][2], K[1][0], K[1][1], K[1][2], K[2][0], K[2][1], K[2][2]);
     u.liveBack.value = env.live['y-'] > 0 ? 1 : 0;
@@ -441,11 +439,9 @@ export class Executor {
    * (gl.finish() does not wait in Chromium). */
   waitForGpu() {
     const r = this.renderer;
-    if (!this.sync) {
-      this.sync = new THREE.WebGLRenderTarget(1, 1, { depthBuffer: false });
-      r.setRenderTarget(this.sync);
-      r.clear(true, false, false);
-    }
+    this.sync ||= new THREE.WebGLRenderTarget(1, 1, { depthBuffer: false });
+    r.setRenderTarget(this.sync); // drawn now: what it waits for comes after everything else
+    r.clear(true, false, false);
     r.setRenderTarget(null); // (three.js binds the current target again after reading: not a cube's face)
     r.readRenderTargetPixels(this.sync, 0, 0, 1, 1, this.syncPixel ||= new Uint8Array(4));
   }
@@ -569,19 +565,17 @@ export class Executor {
       // where the jewel's bounds project (pixel centres, unclipped): what tests compare
       bounds[inst.key] = inst.pose && inst.corners ? projectedExtent(this.K, transformCorners(inst.corners, inst.pose)) : null;
     }
-    if (passMs && video) { // the frame's upload, on its own
-      r.initTexture(video);
-      timed('video upload');
-    }
+    const frame = this.uploadFrame(video);
+    if (frame) timed('video upload');
     // the environment
     const env = this.environment;
     if (env) {
       if (!env.staticDone) {
-        this.renderEnvironment(video, false);
+        this.renderEnvironment(frame, false);
         env.staticDone = true;
         ran.push(env.pass || 'environment (static)');
       } else if (env.liveFaces.length && this.instances.some((i) => i.visible)) {
-        this.renderEnvironment(video, true);
+        this.renderEnvironment(frame, true);
         ran.push(env.pass || 'environment');
       }
       timed('environment');
@@ -598,7 +592,7 @@ export class Executor {
       for (const u of inst.units.values()) boxes[inst.key] = unionBox(boxes[inst.key], u.outBox || u.box);
     }
     // the composition over the mirrored video, to the screen
-    const shadowBoxes = this.compose(video);
+    const shadowBoxes = this.compose(frame);
     for (const [key, box] of Object.entries(shadowBoxes)) boxes[key] = unionBox(boxes[key], box);
     ran.push('composite');
     timed('composite');
@@ -724,7 +718,7 @@ export class Executor {
   }
 
   /** The composite pass: video, shadows, layers; returns the shadows' boxes per jewel. */
-  compose(video) {
+  compose(frame) {
     const r = this.renderer;
     const [W, H] = this.size;
     // 1. the mirrored video (and the cloth passes on their regions) into the picture: an sRGB
@@ -738,12 +732,10 @@ export class Executor {
       bu.size.value.set(W, H);
       this.screen.draw(r, bg, this.picture, null);
     } else {
-      this.copyVideo(video);
+      this.copyVideo(frame);
     }
-    bu.video.value = video;
-    bu.videoEncoded.value = video?.isVideoTexture ? 1 : 0;
+    bindVideo(bu, frame, this.videoSize);
     bu.size.value.set(W, H);
-    bu.videoSize.value.set(this.videoSize[0], this.videoSize[1]);
     bu.recolour.value = 0;
     bu.overlay.value = 0;
     let clothBox = null;
@@ -834,29 +826,58 @@ export class Executor {
   }
 
   /**
-   * The mirrored video into the picture: a copy flipped about both axes (mirror, and the
-   * frame's rows stored top first) when the sizes agree, else drawn scaled.
+   * This frame's video where the passes read it ({texture, mirrored, encoded, inPicture}). A
+   * frame server's frame in the picture's own layout (mirrored, the bottom row first) and size
+   * is uploaded straight into the picture, whose texture is then the video the passes read
+   * until the composition draws over it: no copy of a whole frame on the GPU (on a CPU's WebGL
+   * the costliest step of a frame). Any other frame (a browser-played video, another size, a
+   * cloth pass that reads the video while drawing into the picture) is uploaded as its own
+   * texture and copied or drawn into the picture by the composition.
    */
-  copyVideo(video) {
+  uploadFrame(video) {
+    if (!video) return null;
+    const r = this.renderer;
+    const [W, H] = this.size;
+    const mirrored = video.userData?.mirrored ? 1 : 0;
+    const inPicture = Boolean(mirrored && video.isDataTexture && !this.options.studio && !this.extras?.length
+      && video.image.width === W && video.image.height === H && W === this.videoSize[0] && H === this.videoSize[1]);
+    if (!inPicture) {
+      r.initTexture(video); // uploads the new frame
+      return { texture: video, mirrored, encoded: video.isVideoTexture ? 1 : 0, inPicture };
+    }
+    const gl = r.getContext();
+    r.initRenderTarget(this.picture);
+    r.state.bindTexture(gl.TEXTURE_2D, r.properties.get(this.picture.texture).__webglTexture);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, W, H, gl.RGBA, gl.UNSIGNED_BYTE, video.image.data);
+    r.state.unbindTexture();
+    return { texture: this.picture.texture, mirrored, encoded: 0, inPicture };
+  }
+
+  /**
+   * The mirrored video into the picture (unless it is there already): a frame server's frame of
+   * the picture's size copied (flipped about both axes when stored top row first and unmirrored),
+   * any other drawn by the shader.
+   */
+  copyVideo(frame) {
+    if (!frame || frame.inPicture) return;
     const r = this.renderer;
     const gl = r.getContext();
     const [W, H] = this.size;
     const [Wv, Hv] = this.videoSize;
-    // a frame server's frame (a data texture of the picture's size) is copied; a browser-played
-    // video, or another size, is drawn by the shader
+    const video = frame.texture;
     if (!video.isDataTexture || video.image.width !== W || video.image.height !== H || W !== Wv || H !== Hv) {
       const bg = this.materials.background;
-      bg.uniforms.video.value = video;
-      bg.uniforms.videoEncoded.value = video.isVideoTexture ? 1 : 0;
+      bindVideo(bg.uniforms, frame, this.videoSize);
       bg.uniforms.size.value.set(W, H);
-      bg.uniforms.videoSize.value.set(Wv, Hv);
       bg.uniforms.recolour.value = 0;
       bg.uniforms.overlay.value = 0;
       bindStudio(bg, null);
       this.screen.draw(r, bg, this.picture, null);
       return;
     }
-    r.initTexture(video); // uploads the new frame
     const tex = r.properties.get(video).__webglTexture;
     if (!this.videoRead || this.videoRead.tex !== tex || !gl.isFramebuffer(this.videoRead.fbo)) {
       const fbo = gl.createFramebuffer();
@@ -869,7 +890,8 @@ export class Executor {
     r.state.bindFramebuffer(gl.READ_FRAMEBUFFER, this.videoRead.fbo);
     r.state.bindFramebuffer(gl.DRAW_FRAMEBUFFER, r.properties.get(this.picture).__webglFramebuffer);
     r.state.disable(gl.SCISSOR_TEST);
-    gl.blitFramebuffer(0, 0, Wv, Hv, W, H, 0, 0, gl.COLOR_BUFFER_BIT, gl.NEAREST);
+    if (frame.mirrored) gl.blitFramebuffer(0, 0, Wv, Hv, 0, 0, W, H, gl.COLOR_BUFFER_BIT, gl.NEAREST);
+    else gl.blitFramebuffer(0, 0, Wv, Hv, W, H, 0, 0, gl.COLOR_BUFFER_BIT, gl.NEAREST);
     r.state.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
     r.state.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
     r.setRenderTarget(null);
@@ -1076,3 +1098,11 @@ function latticeTexture() {
 }
 
 export { SHARED };
+
+/** A shader's video uniforms (video, videoEncoded, videoMirrored, videoSize) for this frame. */
+function bindVideo(u, frame, videoSize) {
+  u.video.value = frame?.texture ?? null;
+  u.videoEncoded.value = frame?.encoded ?? 0;
+  u.videoMirrored.value = frame?.mirrored ?? 0;
+  u.videoSize.value.set(videoSize[0], videoSize[1]);
+}

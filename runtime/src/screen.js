@@ -63,6 +63,16 @@ function screenMaterial(name, fragmentShader, uniforms, extra = {}) {
 /** Blending that mixes the picture towards the shader's colour by its alpha: mix(dst, src, a). */
 const MIX = { blending: THREE.CustomBlending, blendEquation: THREE.AddEquation, blendSrc: THREE.SrcAlphaFactor, blendDst: THREE.OneMinusSrcAlphaFactor, blendSrcAlpha: THREE.ZeroFactor, blendDstAlpha: THREE.OneFactor };
 
+/** The texture coordinate of the mirrored picture's video pixel (x right, y down, pixel
+ * centres at integers) in a frame stored top row first, or (videoMirrored) already mirrored
+ * and bottom row first. */
+const VIDEO_UV = /* glsl */ `
+vec2 videoUv(vec2 p) {
+  vec2 uv = (p + 0.5) / videoSize;
+  return videoMirrored == 1 ? vec2(uv.x, 1.0 - uv.y) : vec2(1.0 - uv.x, uv.y);
+}
+`;
+
 /**
  * One face of the environment cube map (paper, Fig. 3), for the direction of each of its
  * texels (the GL cube-face table, in the camera's frame: x+ right, y- behind the jewel = -Z,
@@ -78,6 +88,7 @@ export function cubeFaceMaterial() {
     hasShot: { value: [0, 0, 0, 0, 0, 0] },
     video: { value: null },
     videoEncoded: { value: 0 },
+    videoMirrored: { value: 0 },
     videoSize: { value: new THREE.Vector2(1, 1) },
     K: { value: new THREE.Matrix3() },
     liveBack: { value: 0 },
@@ -92,9 +103,11 @@ uniform sampler2D shots[6];
 uniform int hasShot[6];
 uniform sampler2D video;
 uniform int videoEncoded;
+uniform int videoMirrored;
 uniform vec2 videoSize;
 uniform mat3 K;
 ${COLOUR}
+${VIDEO_UV}
 uniform float liveBack;
 uniform float liveFront;
 ${STUDIO}
@@ -111,7 +124,7 @@ vec2 st(float a, float b, float m) { return vec2(0.5 * (a / (m + 1e-9) + 1.0), 0
 vec3 live(float px, float py) {
   px = clamp(px, 0.0, videoSize.x - 1.0);
   py = clamp(py, 0.0, videoSize.y - 1.0);
-  vec3 c = texture(video, vec2((videoSize.x - 1.0 - px + 0.5) / videoSize.x, (py + 0.5) / videoSize.y)).rgb;
+  vec3 c = texture(video, videoUv(vec2(px, py))).rgb;
   return videoEncoded == 1 ? srgbToLinear(c) : c;
 }
 void main() {
@@ -235,6 +248,7 @@ export function backgroundMaterial() {
   const uniforms = {
     video: { value: null },
     videoEncoded: { value: 0 },
+    videoMirrored: { value: 0 },
     size: { value: new THREE.Vector2(1, 1) },
     videoSize: { value: new THREE.Vector2(1, 1) },
     recolour: { value: 0 },
@@ -254,8 +268,10 @@ export function backgroundMaterial() {
   const fragment = /* glsl */ `
 uniform sampler2D video;
 uniform int videoEncoded;
+uniform int videoMirrored;
 uniform vec2 size;
 uniform vec2 videoSize;
+${VIDEO_UV}
 uniform int recolour;
 uniform float hueShift;
 uniform float saturation;
@@ -310,8 +326,7 @@ void main() {
     return;
   }
   vec2 pv = pix * videoSize / size - 0.5;                             // the video's pixel (mirrored)
-  vec2 uv = vec2((videoSize.x - pv.x - 0.5) / videoSize.x, (pv.y + 0.5) / videoSize.y);
-  vec3 c = texture(video, uv).rgb;
+  vec3 c = texture(video, videoUv(pv)).rgb;
   if (videoEncoded == 1) c = srgbToLinear(c);
   if (recolour == 1) {
     float k = cover(recolourToRegion, recolourRegion, pv);

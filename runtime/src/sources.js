@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // Camera sources: where the mirror's frames come from. Every source has the same shape,
 //
-//   {name, width, height, fps, frames, async frame(i) -> THREE.Texture (sRGB, top row first)}
+//   {name, width, height, fps, frames, async frame(i) -> THREE.Texture (sRGB; the top row first,
+//    or, with `userData.mirrored`, flipped left to right and the bottom row first)}
 //
 // so that the mirror does not care whether a frame was decoded by the local frame server
 // (any video OpenCV reads, frame-exact: the headless command and `--serve`), by the browser
@@ -10,9 +11,11 @@ import * as THREE from 'three';
 import { MirrorInputError } from './formats.js';
 
 /**
- * Frames decoded by the local frame server of `python -m jewel_mirror mirror` (docs/runtime.md):
- * GET BASE/info -> {width, height, fps, frames, name}; GET BASE/frame/I -> width x height RGBA
- * bytes, the top row first.
+ * Frames decoded by the local frame server of `python -m jewel_mirror mirror` (mirror/server.py):
+ * GET BASE/info -> {width, height, fps, frames, name}; GET BASE/mirrored/I -> width x height RGBA
+ * bytes of the frame as the mirror shows it (flipped left to right), the bottom row first: a
+ * texture in the picture's own layout (`userData.mirrored`), which the executor uploads straight
+ * into its picture (no copy of a whole frame on the GPU).
  */
 export class FrameServerSource {
   static async open(base) {
@@ -27,12 +30,13 @@ export class FrameServerSource {
     const data = new Uint8Array(this.width * this.height * 4);
     this.texture = new THREE.DataTexture(data, this.width, this.height, THREE.RGBAFormat, THREE.UnsignedByteType);
     Object.assign(this.texture, { flipY: false, colorSpace: THREE.SRGBColorSpace, minFilter: THREE.LinearFilter, magFilter: THREE.LinearFilter, generateMipmaps: false });
+    this.texture.userData.mirrored = true;
     this.pending = new Map();
   }
 
   fetchFrame(i) {
     if (!this.pending.has(i)) {
-      this.pending.set(i, fetch(`${this.base}/frame/${i}`).then(async (res) => {
+      this.pending.set(i, fetch(`${this.base}/mirrored/${i}`).then(async (res) => {
         if (!res.ok) throw new MirrorInputError(this.name, `frame ${i}`, res.status, 'a frame the video decodes');
         return new Uint8Array(await res.arrayBuffer());
       }));
