@@ -2,8 +2,22 @@
 """Benchmark of the image-based jewel: held-out view error against capture density, blend mode
 and run time; visual hull IoU / Chamfer against voxel resolution and reconstruction time.
 
-    .venv/bin/python benchmarks/bench_turntable.py [--jewel crystal_brooch] [--size 128]
+    .venv/bin/python benchmarks/bench_turntable.py [--jewels crystal_brooch,glass_pendant,solitaire_ring]
+        [--report-only]
+    .venv/bin/python benchmarks/bench_turntable.py --detail [--jewel crystal_brooch] [--size 128]
         [--samples 64] [--out benchmarks/out] [--views-only]
+
+The default run (its section of benchmarks/README.md, through benchmarks/readme.py; results in
+benchmarks/out/bench_turntable.json): every jewel of :data:`JEWELS` (the brooch, a pendant with
+a pale stone in an open bezel against a grey backdrop seen through it, with a second backdrop
+per view, and the solitaire ring, held out of every choice of the code), each captured by
+Cycles with the held-out views below; per density (91, 46, 23, 12 views) the naive blend and
+ours (with and without its fallback to the naive blend), linear and Bezier, on the same 18
+held-out views, Bezier against linear on highlights, and the hull (64 voxels) against the true
+mesh and the exact visual hull of the same views (the pendant's also without its second
+backdrop).
+
+``--detail``: one jewel in detail, printed only (the former full analysis):
 
 A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.blender.render_capture`: 91 views,
 2 degrees, +-90, camera raised 20 degrees, denoised, in a child process) plus held-out views at
@@ -34,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -46,6 +61,27 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))
 
 from jewel_mirror.turntable import blending, capture, evaluate, pipeline  # noqa: E402
+
+sys.path.insert(0, HERE)
+from readme import parse_args, publish  # noqa: E402
+
+SECTION = "bench_turntable"
+"""Its section of benchmarks/README.md and its results, benchmarks/out/bench_turntable.json."""
+JEWELS = {
+    "crystal_brooch": dict(description="the paper's brooch: a silver plate under an emerald-cut topaz; green backdrop"),
+    "glass_pendant": dict(
+        description="a pale glass-like stone (aquamarine, IOR 1.58) in an open-backed gold bezel with a bail "
+        "(benchmarks/jewels/glass_pendant.json); grey backdrop seen through the stone, a second "
+        "(green) backdrop per view",
+        render=dict(backdrop=(0.5, 0.5, 0.5), second_backdrop=(0.05, 0.35, 0.08), see_through=True),
+    ),
+    "solitaire_ring": dict(
+        description="a diamond solitaire ring (the ring's hole must stay open); green backdrop", held_out=True
+    ),
+}
+"""The benchmark's jewels; ``held_out``: no choice of the code (segmentation, fallback rule)
+was tuned on it."""
+VIEW_METHODS = ("naive-linear", "naive-bezier", "ours-linear", "ours-bezier", "select-linear")
 
 HELDOUT_ODD = [-83.0, -61.0, -37.0, -13.0, 3.0, 21.0, 45.0, 67.0, 85.0]
 HELDOUT_BETWEEN = [-74.5, -52.5, -29.5, -8.5, 9.5, 30.5, 51.5, 72.5, 88.5]
@@ -84,7 +120,7 @@ def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> Non
     args = ", ".join(f"{k}={v!r}" for k, v in kw.items())
     code = (
         "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
-        f"r.render({os.path.join(os.path.dirname(HERE), 'examples', a.jewel + '.json')!r}, {folder!r}, "
+        f"r.render({_jewel_file(a.jewel)!r}, {folder!r}, "
         f"{step}, {half_range}, {a.size}, {a.samples}, {args}, progress=lambda m: None); "
         "sys.stdout.flush(); os._exit(0)"
     )
@@ -149,8 +185,11 @@ def _where_the_iou_goes(cap, tilted, truth) -> None:
     print(f"  {'exact visual hull of this rig (the bound)':<44} IoU {evaluate.iou(*vb, v, f):.3f}")
 
 
-def main(argv=None):
+def detail(argv=None):
+    """The one-jewel analysis (``--detail``): every method and ablation, the tilted rig, the
+    noise floor, hull resolutions, the IoU's losses step by step and the plot."""
     p = argparse.ArgumentParser()
+    p.add_argument("--detail", action="store_true")
     p.add_argument("--jewel", default="crystal_brooch")
     p.add_argument("--size", type=int, default=128)
     p.add_argument("--samples", type=int, default=64)
@@ -164,8 +203,8 @@ def main(argv=None):
     a = p.parse_args(argv)
     methods = [m for m in METHODS if not (a.views_only and m.startswith("tilted"))]
     # "_n": every shot rendered with its own seed (independent noise, as photographs)
-    folder = os.path.join(a.out, f"turntable_capture_{a.jewel}_{a.size}px_{a.samples}spp_e20_h{len(HELDOUT)}_n")
-    _cached_capture(a, folder, 2.0, 90.0, heldout=HELDOUT)
+    folder = _capture_folder(a.out, a.jewel, a.size, a.samples)
+    _cached_capture(a, folder, 2.0, 90.0, heldout=HELDOUT, **JEWELS.get(a.jewel, {}).get("render", {}))
     full = capture.load(folder)
     truth = np.load(os.path.join(folder, "truth.npz"))
     rows = []
@@ -358,6 +397,207 @@ def main(argv=None):
         print(f"\nplot: {path}")
     except ImportError:
         pass
+    return 0
+
+
+def _capture_folder(out: str, jewel: str, size: int, samples: int) -> str:
+    # "_n": every shot rendered with its own seed (independent noise, as photographs)
+    return os.path.join(out, f"turntable_capture_{jewel}_{size}px_{samples}spp_e20_h{len(HELDOUT)}_n")
+
+
+def _jewel_file(jewel: str) -> str:
+    bundled = os.path.join(os.path.dirname(HERE), "examples", jewel + ".json")
+    return bundled if os.path.isfile(bundled) else os.path.join(HERE, "jewels", jewel + ".json")
+
+
+def _contained(v, f, tv, tf) -> float:
+    """The share of the true volume inside the hull (a conservative hull: 1)."""
+    from jewel_mirror.turntable.evaluate import _manifold
+
+    a, b = _manifold(v, f, 1), _manifold(tv, tf, 2)
+    return float((a ^ b).volume() / b.volume())
+
+
+def measure_jewel(a, jewel: str) -> dict:
+    """One jewel: held-out views at every density (naive and ours, linear and Bezier; ours
+    without its fallback to the naive blend beside it) and the hull against the truth and the
+    exact visual hull at every density (for a capture with a second backdrop: with it and
+    without it)."""
+    spec = JEWELS[jewel]
+    folder = _capture_folder(a.out, jewel, a.size, a.samples)
+    _cached_capture(
+        argparse.Namespace(jewel=jewel, size=a.size, samples=a.samples),
+        folder,
+        2.0,
+        90.0,
+        heldout=HELDOUT,
+        **spec.get("render", {}),
+    )
+    full = capture.load(folder)
+    truth = np.load(os.path.join(folder, "truth.npz"))
+    tv, tf = truth["vertices"], truth["faces"]
+    views, hulls = [], []
+    for every in (1, 2, 4, 8):
+        keep = np.arange(0, len(full.angles), every)
+        cap = capture.subset(full, keep)
+        t = time.perf_counter()
+        notes = []
+        model = pipeline.reconstruct(cap, pipeline.Options(textures=False), progress=lambda s, m: notes.append(m))
+        dt = time.perf_counter() - t
+        exact = evaluate.exact_visual_hull(cap.K, cap.camera, cap.angles, cap.size, tv, tf)
+        variants = [("ours", model, dt, notes)]
+        if cap.second is not None:  # the same capture without its second backdrop
+            one = dataclasses.replace(cap, second=None)
+            t = time.perf_counter()
+            notes1 = []
+            m1 = pipeline.reconstruct(one, pipeline.Options(textures=False), progress=lambda s, m: notes1.append(m))
+            variants.append(("one backdrop", m1, time.perf_counter() - t, notes1))
+        for label, m, secs, nn in variants:
+            uncertain = next((n for n in nn if n.startswith("uncertain")), "")
+            hulls.append(
+                dict(
+                    views=len(keep),
+                    silhouettes=label if cap.second is not None else "one backdrop",
+                    iou_exact=evaluate.iou(m.vertices, m.faces, *exact),
+                    iou_truth=evaluate.iou(m.vertices, m.faces, tv, tf),
+                    contained=_contained(m.vertices, m.faces, tv, tf),
+                    exact_contained=_contained(*exact, tv, tf),
+                    cover=float(m.coverage.min()),
+                    seconds=secs,
+                    uncertain=int(uncertain.split(" in ")[-1].split(" views")[0]) if uncertain else 0,
+                )
+            )
+            print(json.dumps({"jewel": jewel, **hulls[-1]}), flush=True)
+        for method in VIEW_METHODS:
+            how, mode = method.split("-")
+            each = []
+            for ang, img, _ in full.heldout:
+                t = time.perf_counter()
+                if how == "naive":
+                    out = blending.naive_view(cap.images, cap.angles, ang, mode)
+                else:
+                    out = blending.render_view(model, ang, mode, method="select", fallback=how == "ours")
+                ms = 1000 * (time.perf_counter() - t)
+                hl = evaluate.highlight_mask(img, full.background)
+                each.append(dict(angle=ang, psnr=evaluate.psnr(out, img), psnr_hl=evaluate.psnr(out, img, hl), ms=ms))
+            views.append(
+                dict(
+                    views=len(keep),
+                    method=method,
+                    psnr=float(np.mean([e["psnr"] for e in each])),
+                    psnr_each=[e["psnr"] for e in each],
+                    psnr_hl_each=[e["psnr_hl"] for e in each],
+                    ms=float(np.median([e["ms"] for e in each])),
+                )
+            )
+            print(f"{jewel} {len(keep)} {method} {views[-1]['psnr']:.2f} dB {views[-1]['ms']:.0f} ms", flush=True)
+    return dict(
+        jewel=jewel, held_out=bool(spec.get("held_out")), description=spec["description"], views=views, hulls=hulls
+    )
+
+
+def render_section(results: dict) -> str:
+    lines = [
+        "## Image-based jewels from turntable captures: held-out views and the visual hull, three jewels",
+        "",
+        f"Machine: {results['machine']}. Command: `{results['command']}` ({results['seconds'] / 60:.1f} min, "
+        "the captures cached). Captures rendered by Cycles (`turntable/blender/render_capture.py`), "
+        f"{results['size']} px, {results['samples']} spp denoised, 91 views at 2 deg over +-90 deg; 46, 23 "
+        "and 12 views are every 2nd, 4th, 8th of them. Held-out views: 18 at angles no capture has "
+        "(odd degrees and quarter steps). The held-out jewel's rows (*held out*) come from a jewel no "
+        "choice of the code was tuned on.",
+        "",
+    ]
+    for r in results["jewels"]:
+        lines.append(f"- {r['jewel']}{' (held out)' if r['held_out'] else ''}: {r['description']}")
+    lines += [
+        "",
+        "Held-out PSNR (full frame, dB): naive = the two nearest captures blended; ours = "
+        "`blending.render_view` (hull warp + flow, flow, raw, per pixel by photo-consistency) "
+        "with its fallback to the naive blend where the hull does not explain the captures' "
+        "motion; *no fallback* = the same without it. Goals: ours >= naive - 0.05 dB everywhere, "
+        ">= +2 dB at 23 and 12 views.",
+        "",
+        "| jewel | views | naive linear | ours linear | vs naive | no fallback vs naive | naive Bezier "
+        "| ours Bezier | vs naive | worst view vs naive | ms/view ours |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["jewels"]:
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for v in (91, 46, 23, 12):
+            row = {x["method"]: x for x in r["views"] if x["views"] == v}
+            if not row:
+                continue
+            nl, ol, sl = row["naive-linear"], row["ours-linear"], row["select-linear"]
+            nb, ob = row["naive-bezier"], row["ours-bezier"]
+            worst = min(np.array(ol["psnr_each"]) - np.array(nl["psnr_each"]))
+            lines.append(
+                f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {ol['psnr'] - nl['psnr']:+.2f} "
+                f"| {sl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} "
+                f"| {ob['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {ol['ms']:.0f} |"
+            )
+    lines += [
+        "",
+        "Bezier against linear on the highlights (the brightest 10 % of the jewel's pixels), ours, "
+        "dB: mean over the held-out views, and the single-view extremes.",
+        "",
+        "| jewel | views | mean | worst view | best view |",
+        "|---|---|---|---|---|",
+    ]
+    for r in results["jewels"]:
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for v in (91, 46, 23, 12):
+            row = {x["method"]: x for x in r["views"] if x["views"] == v}
+            if not row:
+                continue
+            d = np.array(row["ours-bezier"]["psnr_hl_each"]) - np.array(row["ours-linear"]["psnr_hl_each"])
+            lines.append(f"| {name} | {v} | {d.mean():+.3f} | {d.min():+.3f} | {d.max():+.3f} |")
+    lines += [
+        "",
+        "Visual hull (64 voxels, the pipeline's segmentation, carving and meshing) against the true "
+        "mesh and the *exact visual hull* of the true mesh from the same views "
+        "(`evaluate.exact_visual_hull`: what no silhouette method can exceed). Goals: the hull "
+        "contains >= 99 % of the true volume, IoU with the exact visual hull >= 0.9. *one backdrop*: "
+        "the capture's second backdrop ignored (holes through stones filled by their cues); "
+        "uncertain = views the log names as uncertain.",
+        "",
+        "| jewel | views | silhouettes | true volume inside | IoU exact VH | IoU true mesh "
+        "| exact VH: true volume inside | silhouette cover | uncertain views | s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["jewels"]:
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for h in r["hulls"]:
+            lines.append(
+                f"| {name} | {h['views']} | {h['silhouettes']} | {100 * h['contained']:.1f} % "
+                f"| {h['iou_exact']:.3f} | {h['iou_truth']:.3f} | {100 * h['exact_contained']:.1f} % "
+                f"| {100 * h['cover']:.1f} % | {h['uncertain']} | {h['seconds']:.1f} |"
+            )
+    lines += [
+        "",
+        "One jewel in detail (ablations, the tilted rig, the noise floor, voxel resolutions): "
+        "`benchmarks/bench_turntable.py --detail [--jewel NAME]`, printed only.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if "--detail" in argv:
+        return detail(argv)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--jewels", default=",".join(JEWELS))
+    p.add_argument("--size", type=int, default=128)
+    p.add_argument("--samples", type=int, default=64)
+    p.add_argument("--out", default=os.path.join(HERE, "out"))
+    p.add_argument("--detail", action="store_true", help="one jewel in detail (--jewel), printed only")
+    a = parse_args(p, argv, SECTION, render_section)
+    t = time.perf_counter()
+    jewels = [measure_jewel(a, j) for j in a.jewels.split(",")]
+    command = "benchmarks/bench_turntable.py" + ("" if a.jewels == ",".join(JEWELS) else f" --jewels {a.jewels}")
+    results = dict(jewels=jewels, size=a.size, samples=a.samples, command=command, seconds=time.perf_counter() - t)
+    print(publish(SECTION, results, render_section))
     return 0
 
 

@@ -406,3 +406,126 @@ def test_intrinsics_from_the_manifest_board(broken):
     K2, how = calibration.intrinsics(capture.load(broken))
     assert "chessboard" in how and abs(K2[0, 0] - K[0, 0]) / K[0, 0] < 0.03
     assert abs(K2[0, 2] - K[0, 2]) < 1.5
+
+
+# --- transparent stones: two backdrops, holes through a stone, the second-backdrop set checked ---
+def _glass_views():
+    """One view in front of two backdrops: a metal ring (opaque), its open hole, and beside it
+    a clear stone in a collar that passes 70 % of the backdrop and reflects exactly what makes
+    it look like the first backdrop (I = F + 0.7 B with F = 0.3 B_1)."""
+    b1 = np.full((64, 96, 3), 128, np.uint8)
+    b2 = np.zeros_like(b1)
+    b2[:] = (20, 160, 40)
+    yy, xx = np.mgrid[:64, :96]
+    i1, i2 = b1.copy(), b2.copy()
+    ring = (np.hypot(yy - 32, xx - 24) < 16) & (np.hypot(yy - 32, xx - 24) > 8)
+    collar = (np.hypot(yy - 32, xx - 70) < 16) & (np.hypot(yy - 32, xx - 70) > 11)
+    stone = np.hypot(yy - 32, xx - 70) <= 11
+    for m in (ring, collar):
+        i1[m], i2[m] = (200, 170, 60), (200, 170, 60)
+    lin = silhouettes._linear
+    F = 0.3 * lin(b1)
+    for img, b in ((i1, b1), (i2, b2)):
+        comp = F + 0.7 * lin(b)
+        srgb = np.where(comp <= 0.0031308, comp * 12.92, 1.055 * comp ** (1 / 2.4) - 0.055)
+        img[stone] = np.clip(srgb * 255 + 0.5, 0, 255).astype(np.uint8)[stone]
+    hole = np.hypot(yy - 32, xx - 24) < 6
+    return i1, b1, i2, b2, hole, stone
+
+
+def test_two_backdrops_keep_a_clear_stone_and_a_ring_hole():
+    i1, b1, i2, b2, hole, stone = _glass_views()
+    one = silhouettes.segment(i1, b1, silhouettes.SegmentParams(max_hole_px=0))
+    assert not one[stone].any()  # one backdrop: the stone is a hole (what carving would remove)
+    alpha = silhouettes.matte(i1, b1, i2, b2)
+    assert abs(np.median(alpha[stone]) - 0.3) < 0.05 and np.median(alpha[hole]) < 0.02
+    two = silhouettes.segment_matted(i1, b1, i2, b2)
+    assert two[stone].all() and not two[hole].any()
+
+
+def test_one_backdrop_keeps_a_stone_that_looks_like_a_shadow_and_a_ring_hole_open():
+    """The backdrop through a stone in a collar, darkened with its colour kept, as a shadow
+    is: filled as a hole inside the outline (the ring's hole, the backdrop itself, stays
+    open); facetted, it is no shadow at all, while a smooth shadow beside the jewel is."""
+    i1, b1, _, _, hole, stone = _glass_views()
+    rng = np.random.default_rng(0)
+    i1 = np.clip(i1.astype(int) + rng.integers(-1, 2, i1.shape), 0, 255).astype(np.uint8)  # noise
+    i1[stone] = (b1[stone] * 0.6).astype(np.uint8)
+    shadow = np.zeros(stone.shape, bool)
+    shadow[52:60, 30:60] = True  # cast on the backdrop below the jewel
+    i1[shadow] = (b1[shadow] * 0.6).astype(np.uint8)
+    smooth = silhouettes.SegmentParams(shadow_texture=0.0, max_hole_px=0)
+    m = silhouettes.segment(i1, b1, smooth)
+    assert not m[stone].any() and not m[shadow].any()
+    filled, n, unsure = silhouettes.fill_see_through(m, i1, b1, smooth)
+    assert filled[stone].all() and not filled[hole].any() and not filled[shadow].any() and n == stone.sum()
+    yy, xx = np.mgrid[:64, :96]
+    facets = stone & ((xx + yy) % 4 == 0)
+    i1[facets] = (b1[facets] * 0.4).astype(np.uint8)
+    m = silhouettes.segment(i1, b1, silhouettes.SegmentParams(max_hole_px=0))
+    assert m[stone].mean() > 0.95 and not m[shadow].any() and not m[hole].any()
+
+
+def _with_second_backdrop(d):
+    """The capture's views again as a second-backdrop set (the same images: a valid layout)."""
+    m = _manifest(d)
+    (d / "second").mkdir()
+    shutil.copy(d / m["background"], d / "second" / "background.png")
+    views = []
+    for k, v in enumerate(m["views"]):
+        shutil.copy(d / v["file"], d / "second" / f"v{k}.png")
+        views.append({"file": f"second/v{k}.png", "angle": v["angle"]})
+    m["second_backdrop"] = {"background": "second/background.png", "views": views}
+    (d / "manifest.json").write_text(json.dumps(m))
+    return m
+
+
+def test_second_backdrop_set_is_read(broken):
+    _with_second_backdrop(broken)
+    cap = capture.load(broken)
+    assert cap.second is not None and len(cap.second[1]) == len(cap.angles)
+    sub = capture.subset(cap, [0, 2])
+    assert len(sub.second[1]) == 2 and np.array_equal(sub.second[1][1], cap.second[1][2])
+
+
+@pytest.mark.parametrize("what", ["count", "angle", "size"])
+def test_second_backdrop_that_does_not_match_the_views(broken, tmp_path, capsys, what):
+    m = _with_second_backdrop(broken)
+    sb = m["second_backdrop"]
+    if what == "count":
+        sb["views"].pop()
+    elif what == "angle":
+        sb["views"][3]["angle"] += 1.0
+    else:
+        capture.write_image(broken / sb["views"][5]["file"], np.zeros((50, 70, 3), np.uint8))
+    (broken / "manifest.json").write_text(json.dumps(m))
+    rc, err = _cli(broken, tmp_path / "out", capsys)
+    assert rc == 2 and not (tmp_path / "out").exists()
+    assert "second_backdrop" in err and ("manifest.json" in err or sb["views"][5]["file"] in err)
+    assert err.count("\n") <= 2  # one message, no traceback
+
+
+def test_fallback_where_the_flow_contradicts_itself_on_a_small_motion():
+    """A highlight in one capture only: the flow that moves it away does not come back
+    (forward-backward check), and where the hull predicts the captures about a pixel apart
+    the plain blend is kept; a consistent flow, or a large predicted motion, is believed."""
+    A = np.zeros((32, 32, 2), np.float32)
+    F = A.copy()
+    F[8:16, 8:16] = (4.5, 1.5)  # the flash "moves" 4.7 px one way, nothing comes back
+    err = blending.flow_check(F, A)
+    small, large = np.full((32, 32), 0.6, np.float32), np.full((32, 32), 3.0, np.float32)
+    assert blending.flow_trust(err, small)[10:14, 10:14].max() < 1e-3
+    assert blending.flow_trust(err, small)[24:, 24:].min() == 1.0  # no motion, consistent
+    assert blending.flow_trust(err, large).min() == 1.0
+    F[:] = (1.0, 0.5)  # a real motion and its way back: consistent
+    assert blending.flow_check(F, -F).max() < 1e-6
+
+
+def test_fallback_is_never_far_below_naive_on_a_dense_capture(gem_model, gem_capture):
+    """The held-out views of the 8-degree gem with the fallback on still gain (the fallback
+    gives up nothing where the hull moves the captures pixels apart)."""
+    cap = capture.load(gem_capture)
+    for a, img, _ in cap.heldout:
+        on = evaluate.psnr(blending.render_view(gem_model, a, "linear"), img)
+        off = evaluate.psnr(blending.render_view(gem_model, a, "linear", fallback=False), img)
+        assert on > off - 0.3, a

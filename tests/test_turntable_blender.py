@@ -236,3 +236,29 @@ def _khronos_valid(glb):
     issues = json.loads(proc.stdout)[str(glb)]["issues"]
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
     assert {m["code"] for m in issues["messages"]} <= {"IMAGE_NPOT_DIMENSIONS"}, issues["messages"]
+
+
+def test_a_second_backdrop_keeps_a_stone_the_backdrop_shows_through(tmp_path):
+    """The pendant with a pale stone in an open bezel, against a grey backdrop seen through
+    it, captured again in front of a green one: the capture reads the second set, and the
+    silhouettes from the two backdrops cover the true mesh's silhouette."""
+    from jewel_mirror.turntable import calibration, capture, silhouettes
+    from jewel_mirror.turntable.raster import mesh_mask
+
+    d = tmp_path / "pendant"
+    code = (
+        "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
+        f"r.render({str(ROOT / 'benchmarks' / 'jewels' / 'glass_pendant.json')!r}, {str(d)!r}, 90.0, 90.0, 64, 4, "
+        "heldout=[], backdrop=(0.5, 0.5, 0.5), second_backdrop=(0.05, 0.35, 0.08), see_through=True, "
+        "progress=lambda m: None); sys.stdout.flush(); os._exit(0)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
+    cap = capture.load(d)
+    assert cap.second is not None and len(cap.second[1]) == len(cap.angles) == 3
+    assert np.abs(cap.second[0].astype(int) - cap.background.astype(int)).max() > 50  # another backdrop
+    truth = np.load(d / "truth.npz")
+    Ps = calibration.projections(cap.K, cap.camera, cap.angles)
+    for k in range(3):
+        true = mesh_mask(truth["vertices"], truth["faces"], Ps[k], cap.background.shape[:2])
+        two = silhouettes.segment_matted(cap.images[k], cap.background, cap.second[1][k], cap.second[0])
+        assert (two & true).sum() >= 0.97 * true.sum(), cap.angles[k]

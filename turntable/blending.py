@@ -117,10 +117,34 @@ def _flow(a: np.ndarray, b: np.ndarray, up: int = 2) -> np.ndarray:
     return F
 
 
-def flow_pair(A: np.ndarray, B: np.ndarray, t: float):
+def flow_pair(A: np.ndarray, B: np.ndarray, t: float, checked: bool = False):
     """Two frames moved toward the in-between position ``t`` along their dense flow (both
-    directions): A at ``p - t F_AB(p)``, B at ``p - (1 - t) F_BA(p)``."""
-    return _pull(A, _flow(A, B), t), _pull(B, _flow(B, A), 1 - t)
+    directions): A at ``p - t F_AB(p)``, B at ``p - (1 - t) F_BA(p)``. ``checked``: also the
+    flows' forward-backward disagreement per pixel (:func:`flow_check`)."""
+    F, G = _flow(A, B), _flow(B, A)
+    pair = (_pull(A, F, t), _pull(B, G, 1 - t))
+    return (*pair, flow_check(F, G)) if checked else pair
+
+
+def flow_check(F: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """How much the two flows contradict each other, per pixel, against the tolerance of the
+    forward-backward check of Sundaram, Brox and Keutzer (2010):
+    ``|F(p) + G(p + F(p))|^2 / (0.01 (|F|^2 + |G(p + F(p))|^2) + 0.5)``, the larger of the two
+    directions (a flow that follows real motion comes back to where it started, within a
+    tolerance that grows with the motion; one fitted to a highlight that appears in one frame
+    only does not). Below 1: consistent."""
+    import cv2
+
+    h, w = F.shape[:2]
+    gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+
+    def check(X, Y):
+        Yx = cv2.remap(
+            Y.astype(np.float32), gx + X[..., 0], gy + X[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        return ((X + Yx) ** 2).sum(2) / (0.01 * ((X**2).sum(2) + (Yx**2).sum(2)) + 0.5)
+
+    return np.maximum(check(F, G), check(G, F))
 
 
 PULL_INTERPOLATION = 2  # cv2.INTER_CUBIC: bilinear smooths sub-pixel shifts as much as naive blending
@@ -141,14 +165,15 @@ def _pull(img: np.ndarray, flow: np.ndarray, s: float) -> np.ndarray:
     )
 
 
-def warped_pair(model, a: float, i: int, j: int):
+def warped_pair(model, a: float, i: int, j: int, motion: bool = False):
     """The captures ``i`` and ``j`` warped into the view at angle ``a`` through the hull
     (disparity compensation): rasterise the hull in the target view, intersect each pixel's
     ray with its triangle (the surface point X), project X into both captures with their
     calibration and sample there; where the hull hides X from one capture (depth test against
     that capture's hull depth buffer) the other one's sample is used for both. Returns
     (W_i, W_j, mask): float RGB frames (the backdrop outside the hull, the captures themselves
-    in a 2 px band around it) and the hull's mask in the view."""
+    in a 2 px band around it) and the hull's mask in the view; ``motion``: also the distance
+    between the two captures' pixels of each surface point (the motion the hull predicts)."""
     import cv2
 
     from .calibration import project, view_pose
@@ -191,14 +216,49 @@ def warped_pair(model, a: float, i: int, j: int):
     Wi[band], Wj[band] = model.images[i][band], model.images[j][band]
     Wi[rr, cc] = ci
     Wj[rr, cc] = cj
-    return Wi, Wj, mask
+    if not motion:
+        return Wi, Wj, mask
+    # the motion the hull predicts between the two captures (pixels; the backdrop: none)
+    M = np.zeros((h, w), np.float32)
+    if j != i:
+        M[rr, cc] = np.linalg.norm(pi - pj, axis=1)
+    return Wi, Wj, mask, M
 
 
 METHODS = ("select", "hull", "flow", "warp", "none")
 SELECT_SIGMA = 20.0  # grey levels (sum of |dR|+|dG|+|dB| over a 5x5 window, mean)
 
 
-def render_view(model, a: float, mode: str = "bezier", steepness: float = 4.0, method: str = "select") -> np.ndarray:
+FLOW_CHECK = 1.0
+"""A flow is believed where it agrees forward and backward (weight ``exp(-e / FLOW_CHECK)``,
+``e`` of :func:`flow_check`: 1 at the check's tolerance)."""
+FLOW_TRUST_PX = 2.0
+"""Where the hull predicts the two captures this many pixels apart, the flow is believed
+whatever its check says (the check fails at every occlusion of a large motion, and the
+plain blend there is two copies of everything that moved)."""
+
+
+def _disagreement(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Local disagreement of two frames: ``|dR| + |dG| + |dB|``, mean over a 5x5 window."""
+    import cv2
+
+    return cv2.blur(np.abs(p - q).sum(2), (5, 5))
+
+
+def flow_trust(err: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+    """Where the flow step is believed (0..1): its two flows agree forward and backward
+    (``err`` from :func:`flow_check`), or the hull predicts the two captures at least
+    :data:`FLOW_TRUST_PX` pixels apart there (``predicted``; fading in over the pixel below).
+    The rest is where a dense capture's two images are about a pixel apart and the flow
+    claims more: a highlight that appears in one of them only, which the flow moves away
+    (and photo-consistency then prefers, both frames dark) though the plain blend keeps it."""
+    consistent = np.exp(-err / FLOW_CHECK)
+    return np.maximum(consistent, np.clip(predicted - (FLOW_TRUST_PX - 1.0), 0.0, 1.0))
+
+
+def render_view(
+    model, a: float, mode: str = "bezier", steepness: float = 4.0, method: str = "select", fallback: bool = True
+) -> np.ndarray:
     """Novel view at turntable angle ``a`` from a :class:`~.pipeline.Model`: disparity-
     compensated interpolation of the two nearest captures f and c.
 
@@ -216,7 +276,12 @@ def render_view(model, a: float, mode: str = "bezier", steepness: float = 4.0, m
     ``e_h`` the local disagreement of hypothesis h's two frames (photo-consistency, as a plane
     sweep picks depths): a hypothesis under which f and c agree is believed. ``warp``: the
     hull-warped frames without flow. An angle equal to a capture angle gives that capture
-    exactly; beyond the captured range the end capture is used (warped to the angle)."""
+    exactly; beyond the captured range the end capture is used (warped to the angle).
+
+    ``fallback`` (``select`` only): per pixel back to the plain blend of the two captures
+    where the flow step is not believed (:func:`flow_trust`: its forward-backward check fails
+    where the hull predicts a small motion), a rule of the flows and the hull alone (no view
+    it is measured on enters it)."""
     import cv2
 
     if mode not in MODES:
@@ -239,17 +304,25 @@ def render_view(model, a: float, mode: str = "bezier", steepness: float = 4.0, m
     pairs = {}
     if method in ("select", "none"):
         pairs["none"] = (A, B)
+    trust = {}  # the hull flow's forward-backward check (fallback only)
     if method in ("select", "flow"):
         pairs["flow"] = flow_pair(A, B, t)
     if method in ("select", "hull", "warp"):
-        Wi, Wj, mask = warped_pair(model, a, i, j)
-        pairs["hull"] = flow_pair(Wi, Wj, t) if method != "warp" and mask.any() else (Wi, Wj)
+        Wi, Wj, mask, predicted = warped_pair(model, a, i, j, motion=True)
+        if method != "warp" and mask.any():
+            *pairs["hull"], err = flow_pair(Wi, Wj, t, checked=True)
+            trust["hull"] = err
+        else:
+            pairs["hull"] = (Wi, Wj)
     outs = [blend(p.astype(np.float64), q.astype(np.float64), t, mode, steepness) for p, q in pairs.values()]
     if len(outs) == 1:
         out = outs[0]
     else:
-        e = np.stack([cv2.blur(np.abs(p - q).sum(2), (5, 5)) for p, q in pairs.values()])
+        e = np.stack([_disagreement(p, q) for p, q in pairs.values()])
         w = np.exp(-(e - e.min(0)) / SELECT_SIGMA)
         w /= w.sum(0)
         out = sum(wk[..., None] * o for wk, o in zip(w, outs))
+        if fallback and "hull" in trust:  # the plain blend where the hull's flow is not believed
+            wn = 1.0 - flow_trust(trust["hull"], cv2.dilate(predicted, np.ones((5, 5), np.uint8)))
+            out = wn[..., None] * outs[0] + (1 - wn[..., None]) * out
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)

@@ -28,6 +28,7 @@ Layout (paths inside the manifest are relative to the folder)::
       "volume": {"center": [x, y, z], "size": mm},               optional carving box
       "heldout": [{"file": .., "angle": ..}],                      optional
       "tilted": [{"file": .., "angle": .., "tilt": ..}],           optional, see below
+      "second_backdrop": {"background": .., "views": [{"file": .., "angle": ..}]},  optional
       "truth": "truth.npz"                                         optional
     }
 
@@ -45,6 +46,14 @@ angle 0), then turned by ``angle`` (the pose is composed in
 any order, each (angle, tilt) once. They carve the visual hull with the views (a single ring
 never looks along what lies beside a stone on a plate); the view-dependent blending, the
 textures and the export use the ``views`` ring.
+
+A second known backdrop: ``second_backdrop`` holds the empty rig and every view of ``views``
+photographed again in front of another backdrop (another colour, the jewel and the camera not
+moved): one entry per view, in the same order, at the same angles, images of the same size.
+Two backdrops give each pixel's opacity (triangulation matting, Smith and Blinn 1996), so a
+transparent stone through which the backdrop shows is still jewel in the silhouette
+(:func:`jewel_mirror.turntable.silhouettes.segment_matted`). A set that does not match the views
+(count, angles, size) is refused with the file named.
 """
 
 from __future__ import annotations
@@ -79,6 +88,8 @@ class Capture:
     manifest: dict = field(default_factory=dict)
     tilted: list[tuple[float, float, np.ndarray, str]] = field(default_factory=list)
     """Views of a second rotation axis: (angle, tilt, image, file), for the visual hull."""
+    second: tuple[np.ndarray, list[np.ndarray]] | None = None
+    """The second backdrop: (its empty background, the views in front of it, one per view)."""
 
     @property
     def size(self) -> tuple[int, int]:
@@ -230,6 +241,9 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
             )
         seen.add(name)
         tilted.append((a, tilt, view_image(name, f"tilted[{i}].file"), name))
+    second = None
+    if "second_backdrop" in m:
+        second = _second_backdrop(m["second_backdrop"], angles, folder, file, view_image)
     heldout = []
     if with_heldout:
         for i, (name, a) in enumerate(_views(m.get("heldout", []), "heldout", folder, file)):
@@ -249,7 +263,33 @@ def load(folder: str | Path, with_heldout: bool = True) -> Capture:
         m.get("truth"),
         m,
         tilted,
+        second,
     )
+
+
+def _second_backdrop(sb, angles, folder, file, view_image):
+    """The ``second_backdrop`` set, checked against the views: (background, images)."""
+    if not isinstance(sb, dict) or "background" not in sb or "views" not in sb:
+        raise JewelError("second_backdrop", sb, "an object {background, views}", file)
+    entries = _views(sb["views"], "second_backdrop.views", folder, file)
+    if len(entries) != len(angles):
+        raise JewelError(
+            "second_backdrop.views",
+            f"{len(entries)} views",
+            f"one view per capture view ({len(angles)}, the same angles in the same order)",
+            file,
+        )
+    for i, ((name, a), a0) in enumerate(zip(entries, angles)):
+        if abs(a - float(a0)) > 1e-6:
+            raise JewelError(
+                f"second_backdrop.views[{i}].angle",
+                a,
+                f"{float(a0):g}, the angle of views[{i}] ({name} must show the same view)",
+                file,
+            )
+    background = view_image(str(sb["background"]), "second_backdrop.background")
+    images = [view_image(name, f"second_backdrop.views[{i}].file") for i, (name, _) in enumerate(entries)]
+    return background, images
 
 
 def write_manifest(folder: Path, manifest: dict) -> Path:
@@ -291,4 +331,5 @@ def subset(cap: Capture, keep: np.ndarray, tilted: bool = True) -> Capture:
         cap.truth,
         cap.manifest,
         list(cap.tilted) if tilted else [],
+        None if cap.second is None else (cap.second[0], [cap.second[1][i] for i in keep]),
     )

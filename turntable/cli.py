@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--carving",
         choices=["subpixel", "footprint", "centre"],
         default="subpixel",
-        help="subpixel: signed-distance field, 0.25 px guard (default); footprint: "
+        help="subpixel: signed-distance field, surface on the outline (default); footprint: "
         "voxel bounding spheres (looser); centre: centre test (not covering)",
     )
     parser.add_argument("--triangles", type=int, default=5000, help="triangle budget (default 5000)")

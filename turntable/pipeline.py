@@ -41,7 +41,8 @@ class Options:
     segment: jsil.SegmentParams = field(default_factory=jsil.SegmentParams)
     textures: bool = True
     carving: str = "subpixel"  # or "footprint", "centre" (hull.CARVINGS; centre: not covering)
-    guard_px: float = 0.25  # subpixel carving: surface this far outside the outline
+    guard_px: float = 0.0  # subpixel carving: surface this far outside the outline (px)
+    see_through: bool = True  # one backdrop: fill holes that look like a transparent stone
 
 
 @dataclass
@@ -88,7 +89,9 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
     progress("intrinsics", f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} cx {K[0, 2]:.1f} cy {K[1, 2]:.1f} ({how})")
     timings["intrinsics"] = time.perf_counter() - t0
     t = time.perf_counter()
-    sils = jsil.segment_all(cap.images, cap.background, o.segment)
+    sils, seg_notes = _silhouettes(cap, o)
+    for n in seg_notes:
+        progress("silhouettes", n)
     flags = jsil.check_views(sils)
     bad = {i: r for i, r in enumerate(flags) if r}
     for i, r in bad.items():
@@ -182,12 +185,44 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         strip,
         sils,
         bad,
-        res.notes,
+        seg_notes + res.notes,
         res.coverage,
         timings,
         o,
         volume,
     )
+
+
+def _silhouettes(cap: jcap.Capture, o: Options) -> tuple[list, list[str]]:
+    """The views' silhouettes and what to say about them: with a second backdrop by
+    triangulation matting; with one, holes through transparent stones filled
+    (:func:`~.silhouettes.fill_see_through`), naming the views where that was uncertain."""
+    if cap.second is not None:
+        bg2, images2 = cap.second
+        sils = [jsil.segment_matted(a, cap.background, b, bg2, o.segment) for a, b in zip(cap.images, images2)]
+        return sils, ["two backdrops: silhouettes from each pixel's opacity (triangulation matting)"]
+    sils = jsil.segment_all(cap.images, cap.background, o.segment)
+    if not o.see_through:
+        return sils, []
+    filled, uncertain = [], []
+    for k, img in enumerate(cap.images):
+        sils[k], n, unsure = jsil.fill_see_through(sils[k], img, cap.background, o.segment)
+        if n:
+            filled.append(n)
+        if unsure:
+            uncertain.append(f"{cap.files[k]} ({cap.angles[k]:g} deg)")
+    notes = []
+    if filled:
+        notes.append(
+            f"{len(filled)} views: holes inside the outline filled as seen through a stone "
+            f"({int(np.sum(filled))} px in all)"
+        )
+    if uncertain:
+        notes.append(
+            "uncertain silhouettes (a hole inside the outline that may be a clear stone or the open "
+            f"backdrop; left open: a second backdrop tells) in {len(uncertain)} views: " + ", ".join(uncertain)
+        )
+    return sils, notes
 
 
 def obj_text(vertices, faces, uv=None) -> str:

@@ -11,10 +11,15 @@ slightly down at the jewel) and fixed lights (the report's studio rig,
 (the paper: 2 degrees over +-90, 91 views), held-out views at other angles, the empty background
 (the jewel hidden), calibration board photos (a chessboard through the same intrinsics, drawn
 with OpenCV at 4x the size), and ``truth.npz`` (the true mesh in mm in the turntable frame at
-angle 0). Writes a capture folder (:mod:`jewel_mirror.turntable.capture`) with the intrinsics and the rig given.
+angle 0). ``backdrop``: the backdrop's linear RGB colour; ``see_through``: the backdrop is seen
+through the stones too (a real backdrop behind the jewel; by default only camera rays see it and
+refractions see the studio); ``second_backdrop``: a colour, every view rendered again in front
+of it (the capture's ``second_backdrop`` set, for triangulation matting). Writes a capture
+folder (:mod:`jewel_mirror.turntable.capture`) with the intrinsics and the rig given.
 
 Command line: ``python -m jewel_mirror.turntable.blender.render_capture CONFIG FOLDER [--step 8]
-[--half-range 88] [--size 96] [--samples 8]``.
+[--half-range 88] [--size 96] [--samples 8] [--backdrop R,G,B] [--second-backdrop R,G,B]
+[--see-through]``.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ from ...addon.output import quiet_stdout
 from ..synthetic import board_images
 
 SENSOR_MM = 36.0
+BACKDROP = (0.05, 0.35, 0.08)
+"""The backdrop's colour (linear RGB): green, as a chroma-key cloth."""
 LENS_MM = 85.0  # = addon.reporting.STUDIO_LENS_MM
 
 
@@ -46,6 +53,9 @@ def render(
     denoise=True,
     seed=0,
     tilted=(),
+    backdrop=BACKDROP,
+    second_backdrop=None,
+    see_through=False,
 ):
     import bpy
     from mathutils import Euler, Vector
@@ -96,13 +106,20 @@ def render(
     wn, wl = world.node_tree.nodes, world.node_tree.links
     studio = wn["Background"]
     studio.inputs["Color"].default_value = (0.6, 0.6, 0.62, 1.0)
-    backdrop = wn.new("ShaderNodeBackground")
-    backdrop.inputs["Color"].default_value = (0.05, 0.35, 0.08, 1.0)
+    backdrop_node = wn.new("ShaderNodeBackground")
+    backdrop_node.inputs["Color"].default_value = (*backdrop, 1.0)
     lp = wn.new("ShaderNodeLightPath")
     mix = wn.new("ShaderNodeMixShader")
-    wl.new(lp.outputs["Is Camera Ray"], mix.inputs[0])
+    if see_through:  # a real backdrop behind the jewel: seen through its stones too
+        seen = wn.new("ShaderNodeMath")
+        seen.operation = "MAXIMUM"
+        wl.new(lp.outputs["Is Camera Ray"], seen.inputs[0])
+        wl.new(lp.outputs["Is Transmission Ray"], seen.inputs[1])
+        wl.new(seen.outputs[0], mix.inputs[0])
+    else:
+        wl.new(lp.outputs["Is Camera Ray"], mix.inputs[0])
     wl.new(studio.outputs[0], mix.inputs[1])
-    wl.new(backdrop.outputs[0], mix.inputs[2])
+    wl.new(backdrop_node.outputs[0], mix.inputs[2])
     wl.new(mix.outputs[0], wn["World Output"].inputs["Surface"])
     sc.world = world
     # the report's studio rig (85 mm lens, three area lights), framing the jewel to 80 %
@@ -187,6 +204,18 @@ def render(
     for name in names:
         bpy.data.objects[name].hide_render = True
     shot("background.png")
+    second = None
+    if second_backdrop is not None:  # every view again in front of the second backdrop
+        backdrop_node.inputs["Color"].default_value = (*second_backdrop, 1.0)
+        shot("second_backdrop/background.png")
+        for name in names:
+            bpy.data.objects[name].hide_render = False
+        second = {"background": "second_backdrop/background.png", "views": []}
+        for v in views:
+            name = v["file"].replace("views/", "second_backdrop/", 1)
+            shot(name, v["angle"])
+            second["views"].append({"file": name, "angle": v["angle"]})
+        progress(f"{len(views)} views in front of the second backdrop")
     calib = board_images(K, size, folder)
     jcap.write_manifest(
         folder,
@@ -200,6 +229,7 @@ def render(
             "heldout": held,
             "truth": "truth.npz",
             **({"tilted": tilt_views} if tilt_views else {}),
+            **({"second_backdrop": second} if second else {}),
             "source": {"jewel": cfg.name, "samples": samples, "renderer": "Cycles CPU"},
         },
     )
@@ -225,7 +255,14 @@ if __name__ == "__main__":
         help="second axis: tilts in degrees, e.g. -60,60, each " "a full turn of tilted views (for the visual hull)",
     )
     p.add_argument("--tilt-step", type=float, default=8.0)
+    p.add_argument("--backdrop", default=",".join(map(str, BACKDROP)), help="linear R,G,B of the backdrop")
+    p.add_argument("--second-backdrop", default="", help="R,G,B: every view again in front of it (matting)")
+    p.add_argument("--see-through", action="store_true", help="the backdrop seen through the stones too")
     a = p.parse_args()
+
+    def rgb(text):
+        return tuple(float(x) for x in text.split(","))
+
     tilts = [float(x) for x in a.tilts.split(",") if x.strip()]
     n = max(1, int(round(360.0 / a.tilt_step)))
     render(
@@ -237,6 +274,9 @@ if __name__ == "__main__":
         a.samples,
         progress=lambda m: print(m, file=sys.stderr, flush=True),
         tilted=[(-180.0 + k * 360.0 / n, t) for t in tilts for k in range(n)],
+        backdrop=rgb(a.backdrop),
+        second_backdrop=rgb(a.second_backdrop) if a.second_backdrop else None,
+        see_through=a.see_through,
     )
     sys.stdout.flush()
     os._exit(0)
