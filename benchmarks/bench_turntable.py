@@ -514,8 +514,9 @@ def render_section(results: dict) -> str:
         "",
         "Held-out PSNR (full frame, dB): naive = the two nearest captures blended; ours = "
         "`blending.render_view` (hull warp + flow, flow, raw, per pixel by photo-consistency) "
-        "with its fallback to the naive blend where the hull does not explain the captures' "
-        "motion; *no fallback* = the same without it. Goals: ours >= naive - 0.05 dB everywhere, "
+        "with its fallback to the naive blend where the hull's flow fails its forward-backward check "
+        "while the hull predicts the two captures less than 2 px apart; *no fallback* = the same "
+        "without it. Goals: ours >= naive - 0.05 dB everywhere, "
         ">= +2 dB at 23 and 12 views.",
         "",
         "| jewel | views | naive linear | ours linear | vs naive | no fallback vs naive | naive Bezier "
@@ -568,8 +569,9 @@ def render_section(results: dict) -> str:
     for r in results["jewels"]:
         name = r["jewel"] + (" *held out*" if r["held_out"] else "")
         for h in r["hulls"]:
+            sils = "two backdrops" if h["silhouettes"] == "ours" else h["silhouettes"]
             lines.append(
-                f"| {name} | {h['views']} | {h['silhouettes']} | {100 * h['contained']:.1f} % "
+                f"| {name} | {h['views']} | {sils} | {100 * h['contained']:.1f} % "
                 f"| {h['iou_exact']:.3f} | {h['iou_truth']:.3f} | {100 * h['exact_contained']:.1f} % "
                 f"| {100 * h['cover']:.1f} % | {h['uncertain']} | {h['seconds']:.1f} |"
             )

@@ -441,6 +441,12 @@ def test_two_backdrops_keep_a_clear_stone_and_a_ring_hole():
     assert abs(np.median(alpha[stone]) - 0.3) < 0.05 and np.median(alpha[hole]) < 0.02
     two = silhouettes.segment_matted(i1, b1, i2, b2)
     assert two[stone].all() and not two[hole].any()
+    # a loose clear stone, no metal at all: invisible against one backdrop, found with two
+    loose1, loose2 = b1.copy(), b2.copy()
+    loose1[stone], loose2[stone] = i1[stone], i2[stone]
+    assert not silhouettes.segment(loose1, b1).any()
+    found = silhouettes.segment_matted(loose1, b1, loose2, b2)
+    assert found[stone].all() and found.sum() == stone.sum()
 
 
 def test_one_backdrop_keeps_a_stone_that_looks_like_a_shadow_and_a_ring_hole_open():
