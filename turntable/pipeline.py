@@ -214,8 +214,8 @@ def _silhouettes(cap: jcap.Capture, o: Options) -> tuple[list, list[str]]:
     notes = []
     if filled:
         notes.append(
-            f"{len(filled)} views: holes inside the outline filled as seen through a stone "
-            f"({int(np.sum(filled))} px in all)"
+            f"{len(filled)} views: silhouettes kept where the backdrop may show through a stone (holes "
+            f"and faint differences inside the outline: {int(np.sum(filled))} px in all)"
         )
     if uncertain:
         notes.append(

@@ -174,7 +174,11 @@ def fill_see_through(mask: np.ndarray, img: np.ndarray, background: np.ndarray, 
     whose mean difference is above ``p.see_through`` times the segmentation threshold is
     filled; one between the noise and that (or with the open backdrop's colour but cut by
     edges, as a facetted stone is) is left as it is and its view reported as uncertain.
-    Returns (mask, filled pixels, uncertain)."""
+    In a view with such a hole (the backdrop seen through the jewel somewhere), also what the
+    shadow rule took inside the convex outline, and what differs from the background by more
+    than three times the open backdrop's noise (at least half the threshold) inside it or one
+    pixel out from the outline (a pale stone's faint rim). Returns (mask, added pixels,
+    uncertain)."""
     from scipy import ndimage
 
     p = p or SegmentParams()
@@ -182,7 +186,7 @@ def fill_see_through(mask: np.ndarray, img: np.ndarray, background: np.ndarray, 
     inner = np.ones(n + 1, bool)
     inner[0] = False
     inner[border] = False
-    if not inner[1:].any():
+    if not inner[1:].any():  # no backdrop seen through the jewel anywhere: nothing to keep
         return mask, 0, False
     I = img.astype(np.float32) / 255.0
     B = background.astype(np.float32) / 255.0
@@ -198,7 +202,8 @@ def fill_see_through(mask: np.ndarray, img: np.ndarray, background: np.ndarray, 
     colour = np.zeros(n + 1)
     colour[1:] = ndimage.mean(d, holes, idx)
     edges = np.zeros(n + 1)
-    edges[1:] = np.nan_to_num(ndimage.mean((g > g_open).astype(float), core, idx))
+    with np.errstate(invalid="ignore", divide="ignore"):  # a hole that is all edge: no cue
+        edges[1:] = np.nan_to_num(ndimage.mean((g > g_open).astype(float), core, idx))
     fill = inner & (colour > p.see_through * p.threshold)
     unsure = inner & ~fill & ((colour > 2 * d_noise + 1 / 255) | (edges > 0.5))
     out = mask | fill[holes]
@@ -216,6 +221,8 @@ def fill_see_through(mask: np.ndarray, img: np.ndarray, background: np.ndarray, 
             env = np.zeros(mask.shape, np.uint8)
             cv2.fillConvexPoly(env, cv2.convexHull(pts), 1)
             out = out | (extra & env.astype(bool))
+        # and at the outline itself, one pixel out: its faint edge (a pale stone's rim)
+        out = out | (extra & ndimage.binary_dilation(out))
     return out, int(out.sum() - mask.sum()), bool(unsure.any())
 
 
