@@ -496,6 +496,16 @@ def measure_jewel(a, jewel: str) -> dict:
     )
 
 
+def _density_rows(results: dict):
+    """(jewel's name, views, {method: result}) for every jewel and density measured."""
+    for r in results["jewels"]:
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for v in (91, 46, 23, 12):
+            row = {x["method"]: x for x in r["views"] if x["views"] == v}
+            if row:
+                yield name, v, row
+
+
 def render_section(results: dict) -> str:
     lines = [
         "## Image-based jewels from turntable captures: held-out views and the visual hull, three jewels",
@@ -523,20 +533,15 @@ def render_section(results: dict) -> str:
         "| ours Bezier | vs naive | worst view vs naive | ms/view ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in results["jewels"]:
-        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
-        for v in (91, 46, 23, 12):
-            row = {x["method"]: x for x in r["views"] if x["views"] == v}
-            if not row:
-                continue
-            nl, ol, sl = row["naive-linear"], row["ours-linear"], row["select-linear"]
-            nb, ob = row["naive-bezier"], row["ours-bezier"]
-            worst = min(np.array(ol["psnr_each"]) - np.array(nl["psnr_each"]))
-            lines.append(
-                f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {ol['psnr'] - nl['psnr']:+.2f} "
-                f"| {sl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} "
-                f"| {ob['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {ol['ms']:.0f} |"
-            )
+    for name, v, row in _density_rows(results):
+        nl, ol, sl = row["naive-linear"], row["ours-linear"], row["select-linear"]
+        nb, ob = row["naive-bezier"], row["ours-bezier"]
+        worst = min(np.array(ol["psnr_each"]) - np.array(nl["psnr_each"]))
+        lines.append(
+            f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {ol['psnr'] - nl['psnr']:+.2f} "
+            f"| {sl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} "
+            f"| {ob['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {ol['ms']:.0f} |"
+        )
     lines += [
         "",
         "Bezier against linear on the highlights (the brightest 10 % of the jewel's pixels), ours, "
@@ -545,14 +550,9 @@ def render_section(results: dict) -> str:
         "| jewel | views | mean | worst view | best view |",
         "|---|---|---|---|---|",
     ]
-    for r in results["jewels"]:
-        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
-        for v in (91, 46, 23, 12):
-            row = {x["method"]: x for x in r["views"] if x["views"] == v}
-            if not row:
-                continue
-            d = np.array(row["ours-bezier"]["psnr_hl_each"]) - np.array(row["ours-linear"]["psnr_hl_each"])
-            lines.append(f"| {name} | {v} | {d.mean():+.3f} | {d.min():+.3f} | {d.max():+.3f} |")
+    for name, v, row in _density_rows(results):
+        d = np.array(row["ours-bezier"]["psnr_hl_each"]) - np.array(row["ours-linear"]["psnr_hl_each"])
+        lines.append(f"| {name} | {v} | {d.mean():+.3f} | {d.min():+.3f} | {d.max():+.3f} |")
     lines += [
         "",
         "Visual hull (64 voxels, the pipeline's segmentation, carving and meshing) against the true "

@@ -122,14 +122,22 @@ def blender_capture(tmp_path_factory):
     """One small Cycles capture (7 views at 30 deg, 64 px, 4 samples, 2 views tilted by 60 deg)
     in a child process."""
     d = tmp_path_factory.mktemp("cycles_capture")
+    _render_capture(
+        ROOT / "examples" / "crystal_brooch.json",
+        d,
+        "30.0, 90.0, 64, 4, heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)]",
+    )
+    return d
+
+
+def _render_capture(jewel: Path, folder: Path, arguments: str) -> None:
+    """``render_capture.render(jewel, folder, ARGUMENTS)`` in a child process (Blender's own)."""
     code = (
         "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
-        f"r.render({str(ROOT / 'examples' / 'crystal_brooch.json')!r}, {str(d)!r}, 30.0, 90.0, 64, 4, "
-        "heldout=[15.0], tilted=[(0.0, 60.0), (90.0, -60.0)], progress=lambda m: None); "
+        f"r.render({str(jewel)!r}, {str(folder)!r}, {arguments}, progress=lambda m: None); "
         "sys.stdout.flush(); os._exit(0)"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
-    return d
 
 
 def test_tilted_views_have_the_pose_of_calibration(blender_capture):
@@ -246,13 +254,11 @@ def test_a_second_backdrop_keeps_a_stone_the_backdrop_shows_through(tmp_path):
     from jewel_mirror.turntable.raster import mesh_mask
 
     d = tmp_path / "pendant"
-    code = (
-        "import sys,os; from jewel_mirror.turntable.blender import render_capture as r; "
-        f"r.render({str(ROOT / 'benchmarks' / 'jewels' / 'glass_pendant.json')!r}, {str(d)!r}, 90.0, 90.0, 64, 4, "
-        "heldout=[], backdrop=(0.5, 0.5, 0.5), second_backdrop=(0.05, 0.35, 0.08), see_through=True, "
-        "progress=lambda m: None); sys.stdout.flush(); os._exit(0)"
+    _render_capture(
+        ROOT / "benchmarks" / "jewels" / "glass_pendant.json",
+        d,
+        "90.0, 90.0, 64, 4, heldout=[], backdrop=(0.5, 0.5, 0.5), second_backdrop=(0.05, 0.35, 0.08), see_through=True",
     )
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=300)
     cap = capture.load(d)
     assert cap.second is not None and len(cap.second[1]) == len(cap.angles) == 3
     assert np.abs(cap.second[0].astype(int) - cap.background.astype(int)).max() > 50  # another backdrop
