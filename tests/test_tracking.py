@@ -390,3 +390,33 @@ def test_cli_unwritable_out_is_one_message(video, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --out")
     assert out.is_dir() and not [p for p in os.listdir(tmp_path) if p.startswith(".anchors-")]
+
+
+def test_closing_a_reader_while_its_prefetch_thread_decodes_does_not_crash(tmp_path):
+    """The tracker's caller closes the video (its `finally`) while the prefetching generator is
+    still open, as when a texture-less region is refused after two frames: the decoding thread
+    finishes its frame and stops; nothing is freed under it (a segmentation fault before).
+    In a child process, so that a crash fails this test instead of the whole run."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "noise.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480))
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        writer.write(rng.integers(0, 255, (480, 640, 3), np.uint8))
+    writer.release()
+    code = (
+        "from jewel_mirror.tracking.video import VideoReader\n"
+        "keep = []\n"
+        "for _ in range(40):\n"
+        f"    r = VideoReader({str(path)!r})\n"
+        "    it = r.prefetch()\n"
+        "    next(it); next(it)\n"
+        "    r.close()\n"
+        "    keep.append(it)\n"
+        "print('closed 40 times')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert "closed 40 times" in proc.stdout

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 
 import numpy as np
 
@@ -36,12 +37,19 @@ class VideoReader:
         n = cap.get(cv2.CAP_PROP_FRAME_COUNT)
         self.frame_count = int(n) if n and math.isfinite(n) and n > 0 else None
         self.failed_reads = 0
+        self._lock = threading.Lock()
+        """Held while a frame is decoded: :meth:`close` never frees the capture under a read."""
+        self._stop: threading.Event | None = None
+        """Set by :meth:`close`: a :meth:`prefetch` thread stops."""
 
     def __iter__(self):
-        """Yield every frame, starting with the first."""
+        """Yield every frame, starting with the first (until the end or :meth:`close`)."""
         yield self.first
         while True:
-            ok, f = self._cap.read()
+            with self._lock:
+                if self._cap is None:  # closed meanwhile (by another thread)
+                    return
+                ok, f = self._cap.read()
             if not ok or f is None:
                 break
             if f.ndim == 2:
@@ -56,7 +64,7 @@ class VideoReader:
         import threading
 
         q: queue.Queue = queue.Queue(maxsize=depth)
-        stop = threading.Event()
+        stop = self._stop = threading.Event()
         end = object()
 
         def work():
@@ -90,9 +98,14 @@ class VideoReader:
                     th.join(0.05)
 
     def close(self):
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None
+        """Free the capture: a prefetch thread still decoding finishes its frame first, and
+        stops (a caller may close the reader before the generator it iterated is closed)."""
+        if self._stop is not None:
+            self._stop.set()
+        with self._lock:
+            if self._cap is not None:
+                self._cap.release()
+                self._cap = None
 
     def __enter__(self):
         return self
