@@ -441,6 +441,12 @@ class Cluster:
     """Worker address -> :func:`worker_state` (when the batch started)."""
 
 
+DASHBOARD_TIMEOUT = 30.0
+"""Seconds the dashboard's status page is waited for."""
+DASHBOARD_404_S = 3.0
+"""Seconds of "404 Not Found" after which a scheduler is taken to serve no dashboard."""
+
+
 def _dashboard(client, remote: bool) -> str:
     """The dashboard's address once its status page answers, or why there is none (a
     scheduler's HTTP server answers 404 there when started with ``--no-dashboard`` or without
@@ -451,15 +457,22 @@ def _dashboard(client, remote: bool) -> str:
     if not remote and not _has_bokeh():
         return "unavailable (Dask's dashboard needs bokeh: pip install bokeh)"
     link = client.dashboard_link
-    try:
-        with urllib.request.urlopen(link, timeout=10):
-            return link
-    except urllib.error.HTTPError:
-        if client.run_on_scheduler(_has_bokeh):
-            return "unavailable (the scheduler serves none: it was started with --no-dashboard)"
-        return "unavailable (the scheduler's Python has no bokeh, which Dask's dashboard needs)"
-    except OSError as err:
-        return f"{link} (not answering from here: {err})"
+    start = time.monotonic()
+    while True:  # its first page can take seconds on a busy machine (bokeh's imports)
+        try:
+            with urllib.request.urlopen(link, timeout=DASHBOARD_TIMEOUT):
+                return link
+        except urllib.error.HTTPError as err:
+            if err.code == 404 and time.monotonic() - start > DASHBOARD_404_S:
+                if client.run_on_scheduler(_has_bokeh):
+                    return "unavailable (the scheduler serves none: it was started with --no-dashboard)"
+                return "unavailable (the scheduler's Python has no bokeh, which Dask's dashboard needs)"
+            last = err
+        except OSError as err:
+            last = err
+        if time.monotonic() - start > DASHBOARD_TIMEOUT:
+            return f"{link} (not answering from here: {last})"
+        time.sleep(0.25)
 
 
 @contextlib.contextmanager

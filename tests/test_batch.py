@@ -308,7 +308,7 @@ def _assert_dashboard_answers(text: str):
 
     found = re.search(r"Dask dashboard: (http://\S+)", text)
     assert found, f"no dashboard address printed: {text[-500:]}"
-    with urllib.request.urlopen(found[1], timeout=30) as reply:  # redirected to /status
+    with urllib.request.urlopen(found[1], timeout=60) as reply:
         assert reply.status == 200
         assert b"Dask" in reply.read()
 
@@ -316,11 +316,19 @@ def _assert_dashboard_answers(text: str):
 @pytest.mark.slow
 @pytest.mark.blender  # in the worker processes
 def test_the_embedded_clusters_dashboard_answers_while_the_batch_runs():
-    from jewel_mirror.export import batch
-
-    with batch.cluster(workers=1) as c:
-        assert c.description == "1 worker on this machine"
-        _assert_dashboard_answers(f"Dask dashboard: {c.dashboard}")
+    # in a child process, as the command runs it (its workers spawned from a plain interpreter)
+    code = (
+        "import sys\n"
+        "sys.path.insert(0, {tests!r})\n"
+        "from test_batch import _assert_dashboard_answers\n"
+        "from jewel_mirror.export import batch\n"
+        "with batch.cluster(workers=1) as c:\n"
+        "    assert c.description == '1 worker on this machine', c.description\n"
+        "    _assert_dashboard_answers(f'Dask dashboard: {{c.dashboard}}')\n"
+        "print('answered')\n"
+    ).format(tests=str(ROOT / "tests"))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0 and "answered" in proc.stdout, proc.stderr[-3000:]
 
 
 @pytest.mark.slow
