@@ -837,10 +837,8 @@ export class Executor {
   uploadFrame(video) {
     if (!video) return null;
     const r = this.renderer;
-    const [W, H] = this.size;
     const mirrored = video.userData?.mirrored ? 1 : 0;
-    const inPicture = Boolean(mirrored && video.isDataTexture && !this.options.studio && !this.extras?.length
-      && video.image.width === W && video.image.height === H && W === this.videoSize[0] && H === this.videoSize[1]);
+    const inPicture = Boolean(mirrored && this.isPictureSized(video) && !this.options.studio && !this.extras?.length);
     if (!inPicture) {
       r.initTexture(video); // uploads the new frame
       return { texture: video, mirrored, encoded: video.isVideoTexture ? 1 : 0, inPicture };
@@ -851,9 +849,16 @@ export class Executor {
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, W, H, gl.RGBA, gl.UNSIGNED_BYTE, video.image.data);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, this.size[0], this.size[1], gl.RGBA, gl.UNSIGNED_BYTE, video.image.data);
     r.state.unbindTexture();
     return { texture: this.picture.texture, mirrored, encoded: 0, inPicture };
+  }
+
+  /** Whether `video` holds its bytes (a frame server's frame) at the picture's and the video's size. */
+  isPictureSized(video) {
+    const [W, H] = this.size;
+    return Boolean(video.isDataTexture && video.image.width === W && video.image.height === H
+      && W === this.videoSize[0] && H === this.videoSize[1]);
   }
 
   /**
@@ -868,7 +873,7 @@ export class Executor {
     const [W, H] = this.size;
     const [Wv, Hv] = this.videoSize;
     const video = frame.texture;
-    if (!video.isDataTexture || video.image.width !== W || video.image.height !== H || W !== Wv || H !== Hv) {
+    if (!this.isPictureSized(video)) {
       const bg = this.materials.background;
       bindVideo(bg.uniforms, frame, this.videoSize);
       bg.uniforms.size.value.set(W, H);
@@ -890,8 +895,8 @@ export class Executor {
     r.state.bindFramebuffer(gl.READ_FRAMEBUFFER, this.videoRead.fbo);
     r.state.bindFramebuffer(gl.DRAW_FRAMEBUFFER, r.properties.get(this.picture).__webglFramebuffer);
     r.state.disable(gl.SCISSOR_TEST);
-    if (frame.mirrored) gl.blitFramebuffer(0, 0, Wv, Hv, 0, 0, W, H, gl.COLOR_BUFFER_BIT, gl.NEAREST);
-    else gl.blitFramebuffer(0, 0, Wv, Hv, W, H, 0, 0, gl.COLOR_BUFFER_BIT, gl.NEAREST);
+    const [x0, y0, x1, y1] = frame.mirrored ? [0, 0, W, H] : [W, H, 0, 0];
+    gl.blitFramebuffer(0, 0, Wv, Hv, x0, y0, x1, y1, gl.COLOR_BUFFER_BIT, gl.NEAREST);
     r.state.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
     r.state.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
     r.setRenderTarget(null);
