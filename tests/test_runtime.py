@@ -652,7 +652,8 @@ def test_a_frame_budget_steps_the_stones_down_and_a_met_one_changes_nothing(expo
     assert [st["quality"]["level"] for _, st in met] == [0] * 7
     for (a, _), (b, _) in zip(full, met):
         assert np.array_equal(a, b)
-    # the first frame compiles the shaders and does not count; then one level down a frame
+    # the first frame compiles the shaders and does not count; then one level down a frame (the
+    # stones' programs without dispersion were compiled when the page opened)
     assert [st["quality"]["level"] for _, st in missed] == [0, 0, 1, 2, 3, 4, 5]
     assert missed[-1][1]["quality"]["stones"] == "no internal bounce, no dispersion"
     key = next(iter(full[-1][1]["boxes"]))
@@ -691,7 +692,7 @@ def test_budget_and_profile_arguments(exports, clip, tmp_path, capsys):
     ) as s:
         _rgb, stats = s.render(1)
         assert "frame budget 33.333 ms" in "\n".join(s.log)  # the clip's 30 fps
-    assert {"environment", "composite"} <= set(stats["passMs"])
+    assert {"environment faces", "environment mean", "composite"} <= set(stats["passMs"])
     assert all(ms >= 0 for ms in stats["passMs"].values())
 
 

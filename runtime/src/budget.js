@@ -2,7 +2,9 @@
 // A frame-time budget for the stones: while frames take longer than the budget the traced gems
 // step down a ladder of levels (fewer internal bounces, then no dispersion, down to the entry's
 // reflection and refraction alone), and step up again when the level above is known to fit.
-// Only uniforms change: no shader is compiled again, a step costs nothing.
+// Bounce limits are uniforms; dispersion in or out is one of two programs per stone (./gems.js),
+// both compiled when the mirror opens with a budget; a frame that compiles a shader anyway (the
+// first) does not count.
 
 /** The ladder, best first: the bounce limit per stone (its own level of detail still applies
  * below it) and whether dispersive stones trace three wavelengths. */
@@ -37,10 +39,12 @@ export class FrameBudget {
     this.frames = 0;
   }
 
-  /** The frame just rendered at `this.level` took `ms`: the level of the next one. */
-  update(ms) {
-    // the first frame compiles the shaders: not the level's cost
-    if (this.frames++ === 0) return this.level;
+  /** The frame just rendered at `this.level` took `ms` (`compiled`: it compiled a shader, as the
+   * first does): the level of the next one. */
+  update(ms, compiled = false) {
+    // a frame that compiles shaders (the first, the first at a level with another program) is
+    // not the level's cost
+    if (this.frames++ === 0 || compiled) return this.level;
     this.last[this.level] = ms;
     if (ms > this.ms) {
       this.calm = 0;

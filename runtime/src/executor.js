@@ -61,7 +61,7 @@ export class Executor {
     this.scene.matrixWorldAutoUpdate = false;
     this.camera = new THREE.Camera();
     this.materials = {
-      face: cubeFaceMaterial(), mask: maskMaterial(), blur: blurMaterial(), background: backgroundMaterial(),
+      faces: {}, mask: maskMaterial(), blur: blurMaterial(), background: backgroundMaterial(),
       shadow: shadowMaterial(), accumulate: accumulateMaterial(), output: outputMaterial(), layers: new Map(),
     };
     this.notes = [];
@@ -175,24 +175,22 @@ export class Executor {
     };
   }
 
-  renderEnvironment(frame, liveOnly) {
+  renderEnvironment(frame, liveOnly, timed = () => {}) {
     const env = this.environment;
-    const m = this.materials.face;
-    const u = m.uniforms;
-    u.faceSize.value = env.target.width;
-    FACES.forEach((f, i) => {
-      u.shots.value[i] = env.textures[f] || BLANK;
-      u.hasShot.value[i] = env.textures[f] ? 1 : 0;
-    });
-    bindVideo(u, frame, this.videoSize);
+    const studio = Boolean(this.options.studio);
     const K = mirroredK(this.cameraDoc);
-    u.K.value.set(K[0][0], K[0][1], K[0][2], K[1][0], K[1][1], K[1][2], K[2][0], K[2][1], K[2][2]);
-    u.liveBack.value = env.live['y-'] > 0 ? 1 : 0;
-    u.liveFront.value = env.live['y+'] || 0;
-    bindStudio(m, this.options.studio);
     const faces = liveOnly ? env.liveFaces : env.faces;
     for (const f of faces) {
-      u.face.value = GL_FACE[f];
+      const m = (this.materials.faces[f] ||= cubeFaceMaterial(GL_FACE[f], studio));
+      const u = m.uniforms;
+      u.faceSize.value = env.target.width;
+      u.shot.value = env.textures[f] || BLANK;
+      u.hasShot.value = env.textures[f] ? 1 : 0;
+      bindVideo(u, frame, this.videoSize);
+      u.K.value.set(K[0][0], K[0][1], K[0][2], K[1][0], K[1][1], K[1][2], K[2][0], K[2][1], K[2][2]);
+      u.liveBack.value = env.live['y-'] > 0 ? 1 : 0;
+      u.liveFront.value = env.live['y+'] || 0;
+      bindStudio(m, this.options.studio);
       this.screen.mesh.material = m;
       env.target.scissor.set(0, 0, env.target.width, env.target.height);
       env.target.scissorTest = false;
@@ -207,16 +205,19 @@ export class Executor {
       this.renderer.render(this.screen.mesh, this.screen.camera);
     }
     env.target.scissorTest = false;
+    timed('environment faces');
     if (env.mipmaps) { // the mip levels once for the faces drawn (rough metals read them)
       const gl = this.renderer.getContext();
       const tex = this.renderer.properties.get(env.target.texture).__webglTexture;
       this.renderer.state.bindTexture(gl.TEXTURE_CUBE_MAP, tex);
       gl.generateMipmap(gl.TEXTURE_CUBE_MAP);
       this.renderer.state.unbindTexture();
+      timed('environment mip levels');
     }
     if (env.mean) {
       this.materials.mean.uniforms.envMap.value = env.target.texture;
       this.screen.draw(this.renderer, this.materials.mean, env.mean, null);
+      timed('environment mean');
     }
   }
 
@@ -456,6 +457,18 @@ export class Executor {
     for (const p of this.parts()) p.setQuality?.(level);
   }
 
+  /**
+   * Every program the budget's levels switch the stones between compiled now (a dispersive
+   * stone's with and without dispersion), so that no frame of the play pays for a compile.
+   */
+  compileGemQualities(levels) {
+    if (!this.parts().some((p) => p.setQuality)) return;
+    for (const level of [...levels].reverse()) {
+      this.setGemQuality(level);
+      this.renderer.compile(this.scene, this.camera);
+    }
+  }
+
   /** Every GPU resource of this execution given back (a page that opens other files). */
   dispose() {
     this.disposeTargets();
@@ -472,7 +485,7 @@ export class Executor {
         for (const p of u.probes || []) p.target.dispose();
       }
     }
-    for (const m of Object.values(this.materials)) m?.dispose?.();
+    for (const m of [...Object.values(this.materials), ...Object.values(this.materials.faces)]) m?.dispose?.();
   }
 
   disposeTargets() {
@@ -571,14 +584,13 @@ export class Executor {
     const env = this.environment;
     if (env) {
       if (!env.staticDone) {
-        this.renderEnvironment(frame, false);
+        this.renderEnvironment(frame, false, timed);
         env.staticDone = true;
         ran.push(env.pass || 'environment (static)');
       } else if (env.liveFaces.length && this.instances.some((i) => i.visible)) {
-        this.renderEnvironment(frame, true);
+        this.renderEnvironment(frame, true, timed);
         ran.push(env.pass || 'environment');
       }
-      timed('environment');
     }
     // per jewel, in each graph's order
     for (const inst of this.instances) {

@@ -107,9 +107,7 @@ uniform float iorD;          // n_D: the stone traced once, without dispersion
 uniform vec3 tint;           // sqrt(base colour): every crossing of the surface
 uniform vec3 sigma;          // absorption per metre of path, per channel
 uniform float thickness;     // metres: how far behind the stone the parts it refracts lie
-uniform float dispersiveStone;
 uniform float dispersionMinPx;
-uniform float qualityDispersion; // 0: the frame budget leaves dispersion out (./budget.js)
 #if BACKGROUNDS > 0
 uniform sampler2D backgrounds[BACKGROUNDS];
 #endif
@@ -147,73 +145,71 @@ ${unrolled}
   return env;
 }
 
-// what a stone too small for its light to be traced shows through it: a loose stone the
-// environment's mean; a set one what lies behind it along the refracted ray (its seat, mostly)
-vec3 inside(vec3 Tw, vec3 Pw) {
-#if BACKGROUNDS > 0
-  return seen(Tw, Pw);
-#else
-  return environmentMean();
-#endif
-}
-
-// radiance towards the camera of the ray entering at the pixel, at refractive index n
+// radiance towards the camera of the ray entering at the pixel, at refractive index n. What is
+// left of the light at the end of the path leaves once, after the loop, along \`leave\` from
+// \`from\` (or, \`mean\`, shows the environment's mean): SwiftShader runs every branch's reads, so
+// a pixel pays one lookup per bounce (its exit) and one at the end, not one per way a path ends
 vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, int bounces) {
   float cosi = clamp(dot(-Dw, Nw), 0.0, 1.0);
   float F = fresnelDielectric(cosi, n);
   vec3 result = F * environment(reflect(Dw, Nw));
   vec3 w = (1.0 - F) * tint;
   vec3 Tw = refract(Dw, Nw, 1.0 / n);
-  // no internal path traced (the level of detail of a stone a few pixels across): the light
-  // refracted in shows the environment's mean, absorbed over the stone's mean chord (4/3 of its
-  // radius) and tinted again on its way out: a clear stone in a uniform environment stays exact
-  if (bounces <= 0) return result + w * tint * exp(-sigma * (stoneRadius * scale * 4.0 / 3.0)) * inside(Tw, Pw);
+  vec3 leave = Tw;
+  vec3 from = Pw;
+  bool mean = false;
   vec3 t = Linv * Tw;
   float tl = length(t);
-  if (!(tl > 0.0)) return result + w * seen(Dw, Pw);
-  t /= tl;
-  vec3 p = vLocalPos;
-  for (int b = 0; b < MAX_BOUNCES; b++) {
-    float sMin = 3.0e38;
-    int j = -1;
-    for (int i = 0; i < ${planes}; i++) {
-      float den = dot(planes[i].xyz, t);
-      if (den > 1e-7) {
-        float s = max((planes[i].w - dot(planes[i].xyz, p)) / den, 0.0);
-        if (s < sMin) { sMin = s; j = i; }
+  if (bounces <= 0) {
+    // no internal path traced (the level of detail of a stone a few pixels across): the light
+    // refracted in shows, a loose stone, the environment's mean, a set one what lies behind it
+    // along the refracted ray (its seat, mostly), absorbed over the stone's mean chord (4/3 of
+    // its radius) and tinted again on its way out: a clear stone in a uniform environment stays exact
+    w *= tint * exp(-sigma * (stoneRadius * scale * 4.0 / 3.0));
+    mean = BACKGROUNDS == 0;
+  } else if (!(tl > 0.0)) {
+    leave = Dw;
+  } else {
+    t /= tl;
+    vec3 p = vLocalPos;
+    for (int b = 0; b < MAX_BOUNCES; b++) {
+      float sMin = 3.0e38;
+      int j = -1;
+      for (int i = 0; i < ${planes}; i++) {
+        float den = dot(planes[i].xyz, t);
+        if (den > 1e-7) {
+          float s = max((planes[i].w - dot(planes[i].xyz, p)) / den, 0.0);
+          if (s < sMin) { sMin = s; j = i; }
+        }
+      }
+      if (j < 0) { // a closed polytope always has one: numerical guard only
+        w = vec3(0.0);
+        break;
+      }
+      p += t * sMin;
+      w *= exp(-sigma * (sMin * scale));
+      vec3 nl = planes[j].xyz;
+      vec3 nw = normalize(L * nl);
+      vec3 tw = normalize(L * t);
+      vec3 pw = L * p + vOrigin;
+      float Fi = fresnelDielectric(clamp(dot(tw, nw), 0.0, 1.0), 1.0 / n);
+      if (Fi < 1.0) result += w * (1.0 - Fi) * tint * seen(refract(tw, -nw, n), pw);
+      w *= Fi;
+      t = reflect(t, nl);
+      leave = normalize(L * t);
+      from = pw;
+      // once under a thousandth, what is left leaves along its next way, and so in a set stone
+      // where the level of detail cuts the path short (its seat, what it would meet first);
+      // otherwise after the limit it shows the environment's mean (where a long trapped path
+      // leaves is anyone's guess): accounted for, not dropped
+      if (max(w.r, max(w.g, w.b)) < 1e-3) break;
+      if (b + 1 >= bounces) {
+        mean = BACKGROUNDS == 0 || bounces >= MAX_BOUNCES;
+        break;
       }
     }
-    if (j < 0) break; // a closed polytope always has one: numerical guard only
-    p += t * sMin;
-    w *= exp(-sigma * (sMin * scale));
-    vec3 nl = planes[j].xyz;
-    vec3 nw = normalize(L * nl);
-    vec3 tw = normalize(L * t);
-    vec3 pw = L * p + vOrigin;
-    float Fi = fresnelDielectric(clamp(dot(tw, nw), 0.0, 1.0), 1.0 / n);
-    if (Fi < 1.0) result += w * (1.0 - Fi) * tint * seen(refract(tw, -nw, n), pw);
-    w *= Fi;
-    t = reflect(t, nl);
-    // once under a thousandth, what is left leaves along its next way, and so in a set stone
-    // where the level of detail cuts the path short (its seat, what it would meet first);
-    // otherwise after the limit it shows the environment's mean (where a long trapped path
-    // leaves is anyone's guess): accounted for, not dropped
-    if (max(w.r, max(w.g, w.b)) < 1e-3) {
-      result += w * seen(normalize(L * t), pw);
-      w = vec3(0.0);
-      break;
-    }
-    if (b + 1 >= bounces) {
-#if BACKGROUNDS > 0
-      result += w * (bounces < MAX_BOUNCES ? seen(normalize(L * t), pw) : environmentMean());
-#else
-      result += w * environmentMean();
-#endif
-      w = vec3(0.0);
-      break;
-    }
   }
-  return result;
+  return result + w * (mean ? environmentMean() : seen(leave, from));
 }
 
 void main() {
@@ -224,14 +220,20 @@ void main() {
   mat3 Linv = transpose(L) / s2;            // rotations with an even scale
   float scale = sqrt(s2);
   int bounces = int(vBounces);
+  // dispersion (a trace per channel at its IOR) compiled in or out, not chosen by a uniform:
+  // SwiftShader would pay for the traces of both sides
   vec3 colour;
-  if (dispersiveStone * qualityDispersion > 0.5 && vSize >= dispersionMinPx) {
+#if DISPERSION == 1
+  if (vSize >= dispersionMinPx) {
     colour.r = trace(iors.r, vWorldPos, Dw, Nw, L, Linv, scale, bounces).r;
     colour.g = trace(iors.g, vWorldPos, Dw, Nw, L, Linv, scale, bounces).g;
     colour.b = trace(iors.b, vWorldPos, Dw, Nw, L, Linv, scale, bounces).b;
   } else {
     colour = trace(iorD, vWorldPos, Dw, Nw, L, Linv, scale, bounces);
   }
+#else
+  colour = trace(iorD, vWorldPos, Dw, Nw, L, Linv, scale, bounces);
+#endif
   // never a NaN on the picture: a numerical failure shows the environment behind (or, for the
   // tests, magenta)
   if (any(isnan(colour)) || any(isinf(colour))) {
@@ -279,7 +281,6 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     tint: { value: new THREE.Vector3(...(gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [1, 1, 1]).map(Math.sqrt)) },
     sigma: { value: new THREE.Vector3(...sigma) },
     thickness: { value: Math.max(Number(gltfMaterial.thickness ?? 0.001), 0) },
-    dispersiveStone: { value: dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1 ? 1 : 0 },
     dispersionMinPx: { value: DISPERSION_MIN_PX },
     backgrounds: { value: new Array(Math.max(count, 1)).fill(null) },
     envMean: { value: null },
@@ -292,10 +293,10 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     // the mirror, and 3x the time)
     lodMinBounces: { value: count > 0 ? 0 : Math.max(0, Number(lodMinBounces)) },
     qualityBounces: { value: 1e9 },
-    qualityDispersion: { value: 1 },
     probe: { value: null },
   };
-  const defines = { BACKGROUNDS: count };
+  const dispersiveStone = Boolean(dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1);
+  const defines = { BACKGROUNDS: count, DISPERSION: dispersiveStone ? 1 : 0 };
   if (flagNonFinite) defines.FLAG_NONFINITE = '';
   if (probe && count > 0) defines.PROBE = '';
   const material = new THREE.ShaderMaterial({
@@ -307,7 +308,7 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     defines,
     side: THREE.FrontSide,
   });
-  const disp = uniforms.dispersiveStone.value
+  const disp = dispersiveStone
     ? `dispersion at n = ${iors.map((n) => n.toFixed(4)).join(', ')} (from ${DISPERSION_MIN_PX} px across)` : `at n = ${nD.toFixed(4)}`;
   return {
     material,
@@ -319,7 +320,11 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     /** The frame budget's level (./budget.js): {bounces, dispersion}. */
     setQuality({ bounces, dispersion }) {
       uniforms.qualityBounces.value = Number.isFinite(bounces) ? bounces : 1e9;
-      uniforms.qualityDispersion.value = dispersion ? 1 : 0;
+      const traced = dispersiveStone && dispersion ? 1 : 0;
+      if (material.defines.DISPERSION !== traced) { // the other program (compiled once, then kept)
+        material.defines.DISPERSION = traced;
+        material.needsUpdate = true;
+      }
     },
     bindProbe(texture) {
       uniforms.probe.value = texture;

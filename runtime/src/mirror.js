@@ -140,6 +140,7 @@ export class Mirror {
       const ms = budget === 'auto' ? 1000 / this.source.fps : Number(budget);
       if (!(ms > 0 && ms < 1e6)) throw new MirrorInputError(null, 'budget', budget, "a frame budget in ms (> 0), or 'auto' (the video's frame interval)");
       this.budget = new FrameBudget(ms);
+      this.executor.compileGemQualities(LEVELS); // ends at the first level's programs
     }
     this.log = [
       `video: ${this.source.name}, ${this.source.width}x${this.source.height}, ${this.source.frames} frames at ${round(this.source.fps)} fps; rendering frames ${this.range[0]}:${this.range[1]} at ${this.size[0]}x${this.size[1]}`,
@@ -197,14 +198,16 @@ export class Mirror {
     if (this.lost) throw new Error('the WebGL context is lost (waiting for the browser to restore it)');
     const texture = await this.source.frame(i);
     const t0 = performance.now();
+    const programs = this.renderer.info.programs?.length ?? 0;
     const stats = this.executor.render(i, texture);
     this.executor.waitForGpu(); // the frame's GPU work done
     stats.ms = performance.now() - t0;
+    stats.compiled = (this.renderer.info.programs?.length ?? 0) > programs; // a shader compiled in it
     stats.frame = i;
     if (this.budget) { // the stones of the next frame at the level this one's time calls for
       const level = this.budget.level;
       stats.quality = { level, stones: describeLevel(level), budgetMs: this.budget.ms };
-      if (this.budget.update(stats.ms) !== level) this.executor.setGemQuality(LEVELS[this.budget.level]);
+      if (this.budget.update(stats.ms, stats.compiled) !== level) this.executor.setGemQuality(LEVELS[this.budget.level]);
     }
     return stats;
   }

@@ -80,12 +80,11 @@ vec2 videoUv(vec2 p) {
  * the mirrored live video looked up through the camera matrix (y- whole; the centred fraction of
  * y+ that the graph gives: the user seen from the jewel), the frame's border extended.
  */
-export function cubeFaceMaterial() {
+export function cubeFaceMaterial(face, studio) {
   const uniforms = {
-    face: { value: 0 },
     faceSize: { value: 256 },
-    shots: { value: [null, null, null, null, null, null] },
-    hasShot: { value: [0, 0, 0, 0, 0, 0] },
+    shot: { value: null },
+    hasShot: { value: 0 },
     video: { value: null },
     videoEncoded: { value: 0 },
     videoMirrored: { value: 0 },
@@ -95,12 +94,14 @@ export function cubeFaceMaterial() {
     liveFront: { value: 0 },
     ...studioUniforms(),
   };
-  // shots[]: 0 x+, 1 x-, 2 y+, 3 y-, 4 z+, 5 z- (the pass graph's face order)
+  // FACE: 0 x+, 1 x-, 2 y+, 3 y-, 4 z+, 5 z- (GL's cube faces), one program each: SwiftShader
+  // runs every side of a branch, so a face chosen by a uniform would pay for six shots' reads
   const fragment = /* glsl */ `
-uniform int face;
+#define FACE ${face}
+#define STUDIO_RENDER ${studio ? 1 : 0}
 uniform float faceSize;
-uniform sampler2D shots[6];
-uniform int hasShot[6];
+uniform sampler2D shot;
+uniform int hasShot;
 uniform sampler2D video;
 uniform int videoEncoded;
 uniform int videoMirrored;
@@ -111,14 +112,7 @@ ${VIDEO_UV}
 uniform float liveBack;
 uniform float liveFront;
 ${STUDIO}
-vec3 shot(int i, vec2 uvs) {
-  if (i == 0) return hasShot[0] == 1 ? texture(shots[0], uvs).rgb : vec3(0.0);
-  if (i == 1) return hasShot[1] == 1 ? texture(shots[1], uvs).rgb : vec3(0.0);
-  if (i == 2) return hasShot[2] == 1 ? texture(shots[2], uvs).rgb : vec3(0.0);
-  if (i == 3) return hasShot[3] == 1 ? texture(shots[3], uvs).rgb : vec3(0.0);
-  if (i == 4) return hasShot[4] == 1 ? texture(shots[4], uvs).rgb : vec3(0.0);
-  return hasShot[5] == 1 ? texture(shots[5], uvs).rgb : vec3(0.0);
-}
+vec3 shotAt(vec2 uvs) { return hasShot == 1 ? texture(shot, uvs).rgb : vec3(0.0); }
 vec2 st(float a, float b, float m) { return vec2(0.5 * (a / (m + 1e-9) + 1.0), 0.5 * (1.0 - b / (m + 1e-9))); }
 // the mirrored frame's pixel (px, py) -> the stored frame's texture coordinate
 vec3 live(float px, float py) {
@@ -131,40 +125,51 @@ void main() {
   vec2 s = gl_FragCoord.xy / faceSize;
   float sc = 2.0 * s.x - 1.0;
   float tc = 2.0 * s.y - 1.0;
-  vec3 d;
-  if (face == 0) d = vec3(1.0, -tc, -sc);
-  else if (face == 1) d = vec3(-1.0, -tc, sc);
-  else if (face == 2) d = vec3(sc, 1.0, tc);
-  else if (face == 3) d = vec3(sc, -1.0, -tc);
-  else if (face == 4) d = vec3(sc, -tc, 1.0);
-  else d = vec3(-sc, -tc, -1.0);
+#if FACE == 0
+  vec3 d = vec3(1.0, -tc, -sc);
+#elif FACE == 1
+  vec3 d = vec3(-1.0, -tc, sc);
+#elif FACE == 2
+  vec3 d = vec3(sc, 1.0, tc);
+#elif FACE == 3
+  vec3 d = vec3(sc, -1.0, -tc);
+#elif FACE == 4
+  vec3 d = vec3(sc, -tc, 1.0);
+#else
+  vec3 d = vec3(-sc, -tc, -1.0);
+#endif
   d = normalize(d);
-  if (studio == 1) {
-    outColor = vec4(studioEnvironment(d), 1.0);
-    return;
-  }
+#if STUDIO_RENDER == 1
+  outColor = vec4(studioEnvironment(d), 1.0);
+#else
   float x = d.x, y = d.y, z = d.z;
+#if FACE == 0
+  vec3 c = shotAt(st(-z, y, abs(x)));
+#elif FACE == 1
+  vec3 c = shotAt(st(z, y, abs(x)));
+#elif FACE == 2
+  vec3 c = shotAt(st(x, z, abs(y)));
+#elif FACE == 3
+  vec3 c = shotAt(st(x, -z, abs(y)));
+#elif FACE == 4
+  vec2 q = st(-x, y, abs(z));
   vec3 c;
-  if (face == 0) c = shot(0, st(-z, y, abs(x)));
-  else if (face == 1) c = shot(1, st(z, y, abs(x)));
-  else if (face == 2) c = shot(4, st(x, z, abs(y)));
-  else if (face == 3) c = shot(5, st(x, -z, abs(y)));
-  else if (face == 4) {
-    vec2 q = st(-x, y, abs(z));
-    c = shot(2, q);
-    float half_ = sqrt(min(liveFront, 1.0));
-    if (liveFront > 0.0 && abs(q.x - 0.5) <= half_ / 2.0 && abs(q.y - 0.5) <= half_ / 2.0) {
-      c = live(K[0][0] * (-x / z) + K[1][0] * (-y / z) + K[2][0], K[1][1] * (-y / z) + K[2][1]);
-    }
+  float half_ = sqrt(min(liveFront, 1.0));
+  if (liveFront > 0.0 && abs(q.x - 0.5) <= half_ / 2.0 && abs(q.y - 0.5) <= half_ / 2.0) {
+    c = live(K[0][0] * (-x / z) + K[1][0] * (-y / z) + K[2][0], K[1][1] * (-y / z) + K[2][1]);
   } else {
-    float zz = min(z, -1e-9);
-    c = liveBack > 0.0 ? live(K[0][0] * (x / -zz) + K[1][0] * (-y / -zz) + K[2][0], K[1][1] * (-y / -zz) + K[2][1])
-                       : shot(3, st(x, y, abs(z)));
+    c = shotAt(q);
   }
+#else
+  float zz = min(z, -1e-9);
+  vec3 c = liveBack > 0.0 ? live(K[0][0] * (x / -zz) + K[1][0] * (-y / -zz) + K[2][0], K[1][1] * (-y / -zz) + K[2][1])
+                          : shotAt(st(x, y, abs(z)));
+#endif
   outColor = vec4(clamp(c, 0.0, 1.0), 1.0);
+#endif
 }
 `;
-  return screenMaterial('jm_cubemap_compose', fragment, uniforms);
+  return screenMaterial(`jm_cubemap_compose_${face}${studio ? '_studio' : ''}`, fragment, uniforms);
 }
 
 /**
