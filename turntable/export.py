@@ -22,7 +22,12 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..domain.errors import JewelError
+
+GROW_PX = 1.0
+"""How much larger the runtime draws the hull, capture pixels (:func:`capture_camera`)."""
 
 MODEL_FORMAT = "jewel_mirror.turntable_model"
 """``format`` of a reconstruction folder's ``model.json`` (:func:`~.pipeline.model_json`)."""
@@ -88,8 +93,34 @@ def load_reconstruction(path, name: str | None = None) -> ImageBasedJewel:
     return ImageBasedJewel(folder.resolve(), name, node)
 
 
-def pass_node(model, textures: dict | None = None, node_id: str = "image_based") -> dict:
+def capture_camera(model) -> dict:
+    """The capture camera of the ``views`` ring, as the runtime's projective lookups use it:
+    ``intrinsics`` (3x3, pixels, OpenCV: x right, y down, pixel centres at integers),
+    ``image_size`` [W, H], ``rig`` (4x4 row-major, millimetres: the jewel at angle 0 in its own
+    frame - Blender's axes, Z up - to the camera's OpenCV axes). The view at capture angle
+    ``a`` is ``rig @ Rz(a)`` (:func:`~.camera.view_pose` with no tilt). ``grow``: the hull is
+    drawn scaled by ``scale`` about ``centre`` (mm), :data:`GROW_PX` capture pixels larger at
+    its widest: a GPU draws a pixel whose centre the hull covers, and the outline's pixels
+    of a hull carved to the silhouettes' own outline lie half outside it (the silhouettes'
+    alpha trims what the growth adds)."""
+    from .camera import rig_pose
+
+    K = np.asarray(model.K, float)
+    v = np.asarray(model.vertices, float)
+    lo, hi = v.min(0), v.max(0)
+    half = max(float((hi - lo).max()) / 2, 1e-6)
+    px_mm = float(model.camera["distance"]) / max(float(K[0, 0]), 1e-9)  # a pixel at the axis
     return {
+        "intrinsics": [[float(x) for x in row] for row in K],
+        "image_size": [int(model.background.shape[1]), int(model.background.shape[0])],
+        "rig": [[float(x) for x in row] for row in rig_pose(model.camera)],
+        "units": "mm",
+        "grow": {"centre": [float(c) for c in (lo + hi) / 2], "scale": 1.0 + GROW_PX * px_mm / half},
+    }
+
+
+def pass_node(model, textures: dict | None = None, node_id: str = "image_based") -> dict:
+    node = {
         "id": node_id,
         "kind": "image_based",
         "inputs": [],
@@ -102,6 +133,14 @@ def pass_node(model, textures: dict | None = None, node_id: str = "image_based")
         "layout": model.strip.layout() if model.strip is not None else None,
         "output": "screen",
     }
+    captures = getattr(model, "captures", None)
+    if captures is not None and (textures or {}).get("captures"):
+        node["textures"]["captures"] = textures["captures"]
+        if textures.get("capture_depth"):
+            node["textures"]["capture_depth"] = textures["capture_depth"]
+        node["capture_layout"] = captures.layout()
+        node["camera"] = capture_camera(model)
+    return node
 
 
 def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
@@ -124,12 +163,31 @@ def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
         "layout": node.get("layout"),
         "geometry": node.get("geometry", ""),
     }
+    inputs = [pg.PassInput(strip.id, "views")]
+    resources = [strip, video, colour]
+    if node["textures"].get("captures") and node.get("camera") and node.get("capture_layout"):
+        lay = node["capture_layout"]
+        size = (int(lay["tile"][0] * lay["cols"]), int(lay["tile"][1] * lay["rows"]))
+        caps = pg.Resource(f"tex.captures:{name}", "texture", "RGBA8", size, "static", uri=node["textures"]["captures"])
+        resources.append(caps)
+        inputs.append(pg.PassInput(caps.id, "captures"))
+        if node["textures"].get("capture_depth"):
+            dep = pg.Resource(
+                f"tex.capture_depth:{name}", "texture", "RGBA8", size, "static", uri=node["textures"]["capture_depth"]
+            )
+            resources.append(dep)
+            inputs.append(pg.PassInput(dep.id, "capture_depth"))
+        params["capture_layout"] = lay
+        params["camera"] = {
+            k: ([[pg._q(x) for x in row] for row in v] if k in ("intrinsics", "rig") else v)
+            for k, v in node["camera"].items()
+        }
     passes = [
         pg.Pass(
             f"image_based:{name}",
             "image_based",
             name,
-            (pg.PassInput(strip.id, "views"),),
+            tuple(inputs),
             (name,),
             "jm_image_based",
             params,
@@ -156,7 +214,7 @@ def passgraph_of(node: dict, name: str = "jewel", screen=(1280, 720)):
     ]
     graph = pg.PassGraph(
         passes=passes,
-        resources=sorted([strip, video, colour], key=lambda r: r.id),
+        resources=sorted(resources, key=lambda r: r.id),
         nodes=[pg.Node(name, name, "other", "image_based")],
         branches=[pg.Branch(name, (name,))],
         log=log,

@@ -64,6 +64,7 @@ class Model:
     timings: dict
     options: Options
     volume: dict
+    captures: jtex.CaptureStrip | None = None
 
     def pass_node(self, textures: dict | None = None) -> dict:
         from .export import pass_node
@@ -159,7 +160,7 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         f"min {100 * res.coverage.min():.1f}%",
     )
     timings["hull"] = time.perf_counter() - t
-    uv = strip = None
+    uv = strip = captures = None
     v, f = res.vertices, res.faces
     if o.textures:
         t = time.perf_counter()
@@ -171,6 +172,9 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         alpha = [np.ones_like(s) if i in bad else s for i, s in enumerate(sils)]
         strip = jtex.project_views(v, f, uv, cap.images, Ps, o.atlas_size, alpha)
         progress("textures", f"strip {strip.cols}x{strip.rows} tiles of {strip.tile} px")
+        captures = jtex.capture_strip(cap.images, alpha, Ps, v, f, cap.background)
+        tw, th = captures.tile
+        progress("textures", f"captures {captures.cols}x{captures.rows} tiles of {tw}x{th} px (the runtime's lookups)")
         timings["textures"] = time.perf_counter() - t
     return Model(
         cap.angles,
@@ -190,6 +194,7 @@ def reconstruct(cap: jcap.Capture | str | Path, options: Options | None = None, 
         timings,
         o,
         volume,
+        captures,
     )
 
 
@@ -257,8 +262,17 @@ def model_json(m: Model) -> dict:
         "bad_views": {str(k): v for k, v in m.bad_views.items()},
         "coverage_min": float(m.coverage.min()),
         "notes": m.notes,
-        "pass_node": m.pass_node({"strip": "strip.png", "mesh": "hull.obj"}),
+        "pass_node": m.pass_node(_texture_files(m)),
     }
+
+
+def _texture_files(m: Model) -> dict:
+    files = {"strip": "strip.png", "mesh": "hull.obj"}
+    if m.captures is not None:
+        files["captures"] = "captures.png"
+        if m.captures.depth is not None:
+            files["capture_depth"] = "capture_depth.png"
+    return files
 
 
 class Staging:
@@ -292,6 +306,10 @@ def write_model_files(m: Model, st: Staging) -> None:
     st.path("hull.obj").write_text(obj_text(m.vertices, m.faces, m.uv), encoding="utf-8")
     if m.strip is not None:
         write_image(st.path("strip.png"), m.strip.image)
+    if m.captures is not None:
+        write_image(st.path("captures.png"), m.captures.image)
+        if m.captures.depth is not None:
+            write_image(st.path("capture_depth.png"), np.repeat(m.captures.depth[:, :, None], 3, axis=2))
     sil = np.concatenate([s.astype(np.uint8) * 255 for s in m.silhouettes], axis=1)
     write_image(st.path("silhouettes.png"), np.repeat(sil[:, :, None], 3, axis=2))
     st.path("model.json").write_text(json.dumps(model_json(m), indent=1, default=float), encoding="utf-8")

@@ -294,8 +294,8 @@ export class Executor {
     for (const { mesh, shading, matrices } of groups.values()) {
       let made;
       if (pass.kind === 'image_based') {
-        const strip = pass.inputs.find((i) => i.role === 'views');
-        made = imageBasedMaterial(pass.params, strip ? jewel.textures.get(strip.resource) : null);
+        const input = (role) => jewel.textures.get(pass.inputs.find((i) => i.role === role)?.resource) ?? null;
+        made = imageBasedMaterial(pass.params, input('views'), { captures: input('captures'), depth: input('capture_depth') });
       } else if (shading === 'refractive') {
         made = this.stoneMaterial(jewel, mesh, pass, backgrounds.length, matrices.some(unevenScale), matrices.length === 1);
       } else if (shading === 'reflective') {

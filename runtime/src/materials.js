@@ -7,6 +7,7 @@
 // colour pass writes premultiplied linear colour and coverage (alpha) into its RGBA16F target.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT, PART_VERTEX } from './glsl.js';
+import { hasCaptureCameras, projectiveImageBasedMaterial } from './imagebased.js';
 
 /** The catalogue's metal: conductor n, k per channel at these wavelengths (docs/export.md). */
 export const METAL_WAVELENGTHS_NM = [650, 550, 450];
@@ -116,7 +117,10 @@ void main() {
 }
 
 /**
- * An image-based jewel (jm_image_based, paper section 2): the vertex stage finds the view angle
+ * An image-based jewel (jm_image_based, paper section 2). With the captures' strip and their
+ * cameras (pass graph 1.1.1: inputs `captures`, `capture_depth`, params `camera`, `capture_layout`): the paper's
+ * projective lookups through the hull (./imagebased.js). Without them (an older export): the
+ * per-view atlas strip on the hull's own texture coordinates, as follows: the vertex stage finds the view angle
  * of the camera in the object's frame (as the Blender node group "JM Image-Based": the capture
  * convention turns the jewel by +a about its up axis, the camera looking from its -Y, Blender's
  * frame; the glTF frame's -Z), the two captures just below and above it and their tiles' texture
@@ -124,7 +128,8 @@ void main() {
  * Bezier with a steepness from the grey-level difference) and takes the strip's alpha (the views'
  * silhouettes, blended alike) as coverage. The captures hold the lighting: no environment.
  */
-export function imageBasedMaterial(params, strip) {
+export function imageBasedMaterial(params, strip, { captures = null, depth = null } = {}) {
+  if (captures && hasCaptureCameras(params)) return projectiveImageBasedMaterial(params, captures, { depth });
   const angles = params.capture_angles;
   const N = angles.length;
   const layout = params.layout || { cols: 1, rows: 1 };
