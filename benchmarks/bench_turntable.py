@@ -496,6 +496,127 @@ def measure_jewel(a, jewel: str) -> dict:
     )
 
 
+RUNTIME_METHODS = ("naive-linear", "naive-bezier", "ours-linear", "ours-bezier", "runtime-linear", "runtime-bezier")
+"""The runtime rows (``--runtime``): the peers on the same views in the same run."""
+
+
+def measure_runtime(a, jewel: str) -> dict:
+    """One jewel's runtime rows: per density the reconstruction exported as the turntable
+    command does (jewel.glb by the Blender stage), its held-out views drawn by the runtime
+    mirror in headless Chromium from the capture camera (:mod:`jewel_mirror.turntable.mirror_views`)
+    composited on the capture's backdrop, beside the naive blend and ``render_view`` on the same
+    views; and the runtime at three of the density's own capture angles against those captures."""
+    from jewel_mirror.turntable import mirror_views
+
+    spec = JEWELS[jewel]
+    folder = _capture_folder(a.out, jewel, a.size, a.samples)
+    _cached_capture(
+        argparse.Namespace(jewel=jewel, size=a.size, samples=a.samples),
+        folder,
+        2.0,
+        90.0,
+        heldout=HELDOUT,
+        **spec.get("render", {}),
+    )
+    full = capture.load(folder)
+    rows, checks = [], []
+    angles = [ang for ang, _, _ in full.heldout]
+    for every in (1, 2, 4, 8):
+        keep = np.arange(0, len(full.angles), every)
+        cap = capture.subset(full, keep)
+        model = pipeline.reconstruct(cap, pipeline.Options(atlas_size=64))
+        out = os.path.join(a.out, f"turntable_runtime_{jewel}_{len(keep)}")
+        t = time.perf_counter()
+        mirror_views.export(model, out)
+        export_s = time.perf_counter() - t
+        own = [int(len(keep) * q) for q in (0.25, 0.5, 0.75)]
+        frames = {}
+        for mode in ("linear", "bezier"):
+            mirror_views.set_blend(out, mode)
+            views, ms = mirror_views.render(out, angles + [float(cap.angles[k]) for k in own])
+            frames[mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
+        check = [evaluate.psnr(frames["bezier"][0][len(angles) + i], cap.images[k]) for i, k in enumerate(own)]
+        checks.append(dict(views=len(keep), angles=[float(cap.angles[k]) for k in own], psnr=check))
+        print(
+            f"{jewel} {len(keep)} runtime at its capture angles: {', '.join(f'{x:.1f}' for x in check)} dB", flush=True
+        )
+        for method in RUNTIME_METHODS:
+            how, mode = method.split("-")
+            each = []
+            for n, (ang, img, _) in enumerate(full.heldout):
+                if how == "naive":
+                    img_out = blending.naive_view(cap.images, cap.angles, ang, mode)
+                elif how == "ours":
+                    img_out = blending.render_view(model, ang, mode, method="select", fallback=True)
+                else:
+                    img_out = frames[mode][0][n]
+                each.append(evaluate.psnr(img_out, img))
+            rows.append(
+                dict(
+                    views=len(keep),
+                    method=method,
+                    psnr=float(np.mean(each)),
+                    psnr_each=each,
+                    ms=frames[mode][1] if how == "runtime" else None,
+                    export_s=export_s,
+                )
+            )
+            print(f"{jewel} {len(keep)} {method} {rows[-1]['psnr']:.2f} dB", flush=True)
+    return dict(jewel=jewel, held_out=bool(spec.get("held_out")), views=rows, checks=checks)
+
+
+def render_runtime(results: dict) -> list[str]:
+    """The runtime rows' tables (empty without ``--runtime`` results)."""
+    rt = results.get("runtime")
+    if not rt:
+        return []
+    lines = [
+        "",
+        f"The runtime mirror's frames (`{rt['command']}`, {rt['seconds'] / 60:.1f} min, "
+        f"{rt['machine']}): the reconstruction exported as `turntable` does, its image-based pass "
+        "(projective lookups through the hull from the two capture cameras nearest the view "
+        "angle, occlusion by the hull's depth, per-pixel fallback to the raw captures' blend) drawn "
+        "by headless Chromium (SwiftShader) from the capture camera at the 18 held-out angles, "
+        "composited on the capture's backdrop; the Python reference (`render_view`) and the naive "
+        "blend on the same views in the same run. Held-out PSNR (dB, full frame):",
+        "",
+        "| jewel | views | naive linear | ours linear | runtime linear | runtime vs naive "
+        "| naive Bezier | ours Bezier | runtime Bezier | runtime vs naive | worst view vs naive "
+        "| runtime ms/frame |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rt["jewels"], key=lambda r: r["held_out"]):
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for v in (91, 46, 23, 12):
+            row = {x["method"]: x for x in r["views"] if x["views"] == v}
+            if not row:
+                continue
+            nl, ol, rl = row["naive-linear"], row["ours-linear"], row["runtime-linear"]
+            nb, ob, rb = row["naive-bezier"], row["ours-bezier"], row["runtime-bezier"]
+            worst = min(np.array(rb["psnr_each"]) - np.array(nb["psnr_each"]))
+            lines.append(
+                f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {rl['psnr']:.2f} "
+                f"| {rl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} | {rb['psnr']:.2f} "
+                f"| {rb['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {rb['ms']:.0f} |"
+            )
+    lines += [
+        "",
+        "The camera conventions checked: the runtime at three of each density's own capture "
+        "angles against those captures (PSNR, dB; the Python reference gives them back exactly).",
+        "",
+        "| jewel | views | angles | PSNR |",
+        "|---|---|---|---|",
+    ]
+    for r in sorted(rt["jewels"], key=lambda r: r["held_out"]):
+        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
+        for c in r["checks"]:
+            lines.append(
+                f"| {name} | {c['views']} | {', '.join(f'{x:g}' for x in c['angles'])} "
+                f"| {', '.join(f'{x:.1f}' for x in c['psnr'])} |"
+            )
+    return lines
+
+
 def _density_rows(results: dict):
     """(jewel's name, views, {method: result}) for every jewel and density measured."""
     for r in results["jewels"]:
@@ -575,6 +696,7 @@ def render_section(results: dict) -> str:
                 f"| {h['iou_exact']:.3f} | {h['iou_truth']:.3f} | {100 * h['exact_contained']:.1f} % "
                 f"| {100 * h['cover']:.1f} % | {h['uncertain']} | {h['seconds']:.1f} |"
             )
+    lines += render_runtime(results)
     lines += [
         "",
         "One jewel in detail (ablations, the tilted rig, the noise floor, voxel resolutions): "
@@ -594,8 +716,35 @@ def main(argv=None) -> int:
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--out", default=os.path.join(HERE, "out"))
     p.add_argument("--detail", action="store_true", help="one jewel in detail (--jewel), printed only")
+    p.add_argument(
+        "--runtime",
+        action="store_true",
+        help="only the runtime mirror's rows (headless Chromium), added to the saved results",
+    )
     a = parse_args(p, argv, SECTION, render_section)
     t = time.perf_counter()
+    if a.runtime:
+        from readme import load_results, machine
+
+        saved = load_results(SECTION)
+        if saved is None:
+            p.error("--runtime adds to the saved results: run the benchmark without it first")
+        jewels = [measure_runtime(a, j) for j in a.jewels.split(",")]
+        command = "benchmarks/bench_turntable.py --runtime" + (
+            "" if a.jewels == ",".join(JEWELS) else f" --jewels {a.jewels}"
+        )
+        # a run of some jewels replaces theirs and keeps the others' (runs in parts add up)
+        before = saved.get("runtime") or dict(jewels=[], seconds=0.0)
+        names = {r["jewel"] for r in jewels}
+        jewels = [r for r in before["jewels"] if r["jewel"] not in names] + jewels
+        order = list(JEWELS)
+        jewels.sort(key=lambda r: order.index(r["jewel"]) if r["jewel"] in order else len(order))
+        seconds = (before["seconds"] if before["jewels"] else 0.0) + time.perf_counter() - t
+        if {r["jewel"] for r in jewels} == set(JEWELS):
+            command = "benchmarks/bench_turntable.py --runtime"
+        saved["runtime"] = dict(jewels=jewels, command=command, seconds=seconds, machine=machine())
+        print(publish(SECTION, saved, render_section))
+        return 0
     jewels = [measure_jewel(a, j) for j in a.jewels.split(",")]
     command = "benchmarks/bench_turntable.py" + ("" if a.jewels == ",".join(JEWELS) else f" --jewels {a.jewels}")
     results = dict(jewels=jewels, size=a.size, samples=a.samples, command=command, seconds=time.perf_counter() - t)

@@ -148,3 +148,41 @@ def over(colour, alpha, backdrop) -> np.ndarray:
     """The runtime's view (:func:`render`) on ``backdrop`` (RGB uint8), composited in linear
     light as the page composites it over the video: an sRGB uint8 picture."""
     return linear_to_srgb(colour + (1.0 - alpha)[..., None] * srgb_to_linear(backdrop))
+
+
+def export(model, out) -> Path:
+    """A reconstruction folder as ``python -m jewel_mirror turntable`` writes it (model files,
+    then ``jewel.glb`` by the Blender stage in a child process) for a :class:`~.pipeline.Model`
+    already made (e.g. of a subset of a capture's views)."""
+    import subprocess
+    import sys
+
+    from . import pipeline
+
+    st = pipeline.Staging(Path(out))
+    try:
+        pipeline.write_model_files(model, st)
+        r = subprocess.run(
+            [sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
+            capture_output=True,
+            text=True,
+        )
+        if r.returncode != 0 or not st.path("jewel.glb").is_file():
+            raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])
+        st.commit()
+    except BaseException:
+        st.discard()
+        raise
+    return Path(out)
+
+
+def set_blend(folder, mode: str) -> None:
+    """The reconstruction's pass graph with another blend mode (what the runtime reads)."""
+    import json
+
+    p = Path(folder) / "jewel.passgraph.json"
+    g = json.loads(p.read_text(encoding="utf-8"))
+    for q in g["passes"]:
+        if q["kind"] == "image_based":
+            q["params"]["blend"] = mode
+    p.write_text(json.dumps(g), encoding="utf-8")

@@ -53,7 +53,7 @@ export function projectiveImageBasedMaterial(params, captures, { depth = null, f
     captures.magFilter = THREE.LinearFilter;
     captures.needsUpdate = true;
   }
-  const occlusion = !!(depth && Array.isArray(lay.depth_range));
+  const occlusion = !!(depth && Array.isArray(lay.depth_range)) && params.occlusion !== false;
   if (occlusion) {
     depth.colorSpace = THREE.NoColorSpace;
     depth.generateMipmaps = false;
@@ -73,7 +73,7 @@ export function projectiveImageBasedMaterial(params, captures, { depth = null, f
     grid: { value: new THREE.Vector2(Number(lay.cols), Number(lay.rows)) },
     mode: { value: { nearest: 0, linear: 1, bezier: 2 }[params.blend] },
     steepness: { value: Number(params.steepness ?? 4) },
-    fallback: { value: fallback },
+    fallback: { value: fallback && params.fallback !== false },
     depthMap: { value: occlusion ? depth : null },
     occlusion: { value: occlusion },
     depthRange: { value: new THREE.Vector2(...(occlusion ? lay.depth_range.map(Number) : [0, 1])) },
@@ -112,7 +112,8 @@ void main() {
   gl_Position = projectionMatrix * (viewMatrix * (model * vec4(grown, 1.0)));
   // the camera in the object's frame (glTF axes); its azimuth in Blender's axes (x, -z)
   vec3 eye = (inverse(model) * vec4(cameraPosition, 1.0)).xyz;
-  float view = degrees(atan(-eye.x, eye.z)) - azimuth0;
+  // (+1e-20: SwiftShader's atan(y, x) gives NaN for y exactly 0, the view from the front)
+  float view = degrees(atan(1e-20 - eye.x, eye.z)) - azimuth0;
   view = mod(view + 180.0, 360.0) - 180.0;
   float c = clamp(view, angles[0], angles[N_ANGLES - 1]);
   float f = 0.0;

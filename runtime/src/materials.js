@@ -161,7 +161,7 @@ void main() {
   gl_Position = projectionMatrix * viewMatrix * wp;
   // the camera in the object's frame (glTF axes; Blender's x = x, y = -z)
   vec3 cam = (inverse(modelMatrix) * vec4(cameraPosition, 1.0)).xyz;
-  float theta = degrees(atan(-cam.x, cam.z));
+  float theta = degrees(atan(1e-20 - cam.x, cam.z)); // SwiftShader: NaN for y exactly 0
   float c = clamp(theta, angles[0], angles[N_ANGLES - 1]);
   float f = 0.0;
   float af = angles[0];
