@@ -45,8 +45,10 @@ from .decomposition import (
 from .errors import JewelError
 
 FORMAT = "jewel_mirror.passgraph"
-VERSION = "1.1.0"
-"""1.1.0 added the ``image_based`` pass kind and shading; a reader takes any 1.x up to its own."""
+VERSION = "1.1.1"
+"""1.1.0 added the ``image_based`` pass kind and shading; 1.1.1 its optional capture cameras
+(inputs ``captures``, ``capture_depth``, params ``camera``, ``capture_layout``: what a 1.1 reader
+may ignore and draw the view strip instead); a reader takes any 1.x up to its own."""
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "schemas" / "passgraph.schema.json"
 PASS_KINDS = ("environment_cubemap", "colour", "mask", "blur", "shadow", "composite", "image_based")
 """``shadow`` is reserved (a separate shadow-accumulation pass); 1.x never writes one: as in
