@@ -138,3 +138,21 @@ def test_an_export_without_the_capture_cameras_is_still_drawn_from_its_atlas(jew
     p = evaluate.psnr(frame, cap.images[k])
     # drawn, the right view, but through the atlas's resampling: below the projective lookups
     assert 20.0 < p < evaluate.psnr(jewel["frames"][1], cap.images[k])
+
+
+def test_a_malformed_capture_camera_is_named_and_the_strip_drawn_instead(jewel, tmp_path):
+    import shutil
+
+    folder = tmp_path / "bad"
+    shutil.copytree(jewel["folder"], folder)
+    g = json.loads((folder / "jewel.passgraph.json").read_text())
+    for q in g["passes"]:
+        if q["kind"] == "image_based":
+            q["params"]["camera"]["rig"] = [[1.0, 0.0, 0.0]]
+    (folder / "jewel.passgraph.json").write_text(json.dumps(g))
+    cap, log = jewel["cap"], []
+    k = jewel["own"][1]
+    (c, a), *_ = mirror_views.render(folder, [float(cap.angles[k])], log=log)[0]
+    assert any("params.camera.rig" in line and "view strip" in line for line in log), log
+    assert a.max() > 0.99 and np.isfinite(c).all()
+    assert evaluate.psnr(mirror_views.over(c, a, cap.background), cap.images[k]) > 20.0

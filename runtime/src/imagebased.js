@@ -230,9 +230,21 @@ void main() {
   };
 }
 
-/** Whether a pass's params carry what the projective lookups need (format 1.1.1). */
-export function hasCaptureCameras(params) {
+/**
+ * What is wrong with a pass's capture cameras for the projective lookups (pass graph 1.1.1),
+ * as `params.FIELD: expected`, or null when they are usable.
+ */
+export function captureCameraProblem(params) {
   const c = params?.camera;
   const l = params?.capture_layout;
-  return !!(c && Array.isArray(c.intrinsics) && Array.isArray(c.rig) && l && Array.isArray(l.crop) && Array.isArray(l.tile));
+  const finite = (x) => typeof x === 'number' && Number.isFinite(x);
+  const matrix = (m, n) => Array.isArray(m) && m.length === n && m.every((r) => Array.isArray(r) && r.length === n && r.every(finite));
+  if (!c || typeof c !== 'object') return 'params.camera: the capture camera (intrinsics, image_size, rig)';
+  if (!matrix(c.intrinsics, 3) || !(c.intrinsics[0][0] > 0) || !(c.intrinsics[1][1] > 0)) return 'params.camera.intrinsics: a 3x3 camera matrix with fx, fy > 0';
+  if (!matrix(c.rig, 4)) return 'params.camera.rig: a 4x4 row-major matrix of finite numbers';
+  if (!l || typeof l !== 'object') return 'params.capture_layout: the captures strip layout (crop, tile, cols, rows, count)';
+  if (!Array.isArray(l.crop) || l.crop.length !== 4 || !l.crop.every(finite) || !(l.crop[2] > l.crop[0]) || !(l.crop[3] > l.crop[1])) return 'params.capture_layout.crop: [x0, y0, x1, y1] with x1 > x0, y1 > y0';
+  if (!Array.isArray(l.tile) || l.tile.length !== 2 || !l.tile.every((x) => finite(x) && x >= 1)) return 'params.capture_layout.tile: [width, height] of at least 1 texel';
+  if (!(l.cols >= 1) || !(l.rows >= 1) || l.cols * l.rows < params.capture_angles.length) return 'params.capture_layout.cols, rows: a grid with a tile for every capture angle';
+  return null;
 }

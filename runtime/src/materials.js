@@ -7,7 +7,7 @@
 // colour pass writes premultiplied linear colour and coverage (alpha) into its RGBA16F target.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT, PART_VERTEX } from './glsl.js';
-import { hasCaptureCameras, projectiveImageBasedMaterial } from './imagebased.js';
+import { captureCameraProblem, projectiveImageBasedMaterial } from './imagebased.js';
 
 /** The catalogue's metal: conductor n, k per channel at these wavelengths (docs/export.md). */
 export const METAL_WAVELENGTHS_NM = [650, 550, 450];
@@ -129,7 +129,17 @@ void main() {
  * silhouettes, blended alike) as coverage. The captures hold the lighting: no environment.
  */
 export function imageBasedMaterial(params, strip, { captures = null, depth = null } = {}) {
-  if (captures && hasCaptureCameras(params)) return projectiveImageBasedMaterial(params, captures, { depth });
+  let why = null;
+  if (captures) {
+    why = captureCameraProblem(params);
+    if (!why) return projectiveImageBasedMaterial(params, captures, { depth });
+  }
+  const made = atlasImageBasedMaterial(params, strip);
+  if (why) made.note = `jm_image_based: ${why} expected; drawn from the view strip instead`;
+  return made;
+}
+
+function atlasImageBasedMaterial(params, strip) {
   const angles = params.capture_angles;
   const N = angles.length;
   const layout = params.layout || { cols: 1, rows: 1 };
