@@ -3,8 +3,10 @@
 .glb of the imported Blender object is :func:`jewel_mirror.turntable.blender.model.export_glb`).
 
 The pass node (``kind: "image_based"``) is what the pass graph needs to schedule the jewel as
-one pass: its textures (the per-view atlas strip, the hull mesh), the capture angles, the blend
-mode and steepness, the strip layout and the capture calibration. :func:`passgraph_of` puts it
+one pass: its textures (the per-view atlas strip, the hull mesh; with the captures strip and
+the hull's depth per capture, ``captures``, ``capture_depth``), the capture angles, the blend
+mode and steepness, the strip layout and, for the runtime's projective lookups, the capture
+camera (:func:`capture_camera`) and the captures strip's layout (``capture_layout``). :func:`passgraph_of` puts it
 into the domain pass graph (:mod:`jewel_mirror.domain.passgraph`, schema
 ``schemas/passgraph.schema.json``): one ``image_based`` pass drawing the jewel's glTF node with
 the strip texture into a colour target, and the composition over the mirror video - no
