@@ -2,7 +2,9 @@
 """``python -m jewel_mirror turntable CAPTURE_DIR --out DIR``: reconstruct an image-based jewel.
 
 Writes into DIR: ``hull.obj`` (visual hull, mm, atlas uv), ``strip.png`` (each view projected
-into the atlas, tiles in angle order), ``silhouettes.png``, ``model.json`` (angles, intrinsics,
+into the atlas, tiles in angle order), ``captures.png`` and ``capture_depth.png`` (the captures
+cropped, one tile per view, and the hull's depth in them: the runtime's projective lookups),
+``silhouettes.png``, ``model.json`` (angles, intrinsics,
 refined rig, strip layout, blend mode, the ``image_based`` pass node), ``jewel.passgraph.json``
 (the pass graph drawing the glTF node ``jewel`` with an ``image_based`` pass) and, unless
 ``--no-blender``, ``jewel.glb`` and ``jewel.blend`` with the "JM Image-Based" material ready to

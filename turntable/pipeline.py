@@ -3,7 +3,8 @@
 
 Stages: ``load`` -> ``intrinsics`` -> ``silhouettes`` -> ``refine`` -> ``hull`` -> ``atlas`` ->
 ``textures``; :func:`write_model_files` then writes ``hull.obj`` (with atlas uv), ``strip.png``
-(per-view atlas tiles), ``silhouettes.png``, ``model.json`` (angles, intrinsics, rig,
+(per-view atlas tiles), ``captures.png`` and ``capture_depth.png`` (the captures and the hull's
+depth, a tile per view), ``silhouettes.png``, ``model.json`` (angles, intrinsics, rig,
 layout, blend mode, the image-based pass node) and ``jewel.passgraph.json`` (the domain pass
 graph with that node as an ``image_based`` pass drawing the glTF node ``jewel``), all or
 nothing. The capture's tilted views (a second rotation axis, :mod:`.capture`) carve the hull
