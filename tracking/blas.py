@@ -17,6 +17,7 @@ import ctypes
 import glob
 import importlib.util
 import os
+import threading
 
 _SETTERS = (
     "openblas_set_num_threads64_",
@@ -52,10 +53,21 @@ def _find() -> list:
     return out
 
 
+_depth = threading.local()
+
+
 @contextlib.contextmanager
 def one_thread():
-    """Within the block, numpy's and scipy's OpenBLAS run on one thread."""
+    """Within the block, numpy's and scipy's OpenBLAS run on one thread. Nested blocks (a
+    tracker's frames inside a caller's loop that holds one) cost nothing."""
     global _libs
+    if getattr(_depth, "n", 0):
+        _depth.n += 1
+        try:
+            yield
+        finally:
+            _depth.n -= 1
+        return
     if _libs is None:
         try:
             _libs = _find()
@@ -65,9 +77,11 @@ def one_thread():
     for s, n in saved:
         if n != 1:
             s(1)
+    _depth.n = 1
     try:
         yield
     finally:
+        _depth.n = 0
         for s, n in saved:
             if n != 1:
                 s(n)

@@ -182,7 +182,12 @@ def _run(args) -> int:
             source = "default: focal = 1.2 * max(width, height) px, principal point at the centre"
         if args.rigid and not (args.radius > 0 and math.isfinite(args.radius)):
             raise JewelError("--radius", args.radius, "a positive radius in mm")
-        frames = reader.prefetch()
+        if args.rigid:
+            frames = reader.prefetch()
+        else:  # the cloth tracker works on grey frames: converted on the decoding thread
+            from .cloth import to_gray8
+
+            frames = reader.prefetch(convert=to_gray8)
         if args.max_frames and args.max_frames > 0:
             frames = _take(frames, args.max_frames)
         prog = Progress(args.quiet, reader.frame_count)
@@ -243,6 +248,13 @@ def _take(it, n):
 def _loop(cls, frames, prog, kwargs):
     """Run a tracker; a frame that raises unexpectedly is recorded as lost (with the reason)
     rather than aborting the run."""
+    from .blas import one_thread
+
+    with one_thread():  # once for the whole run, not once a frame
+        return _loop_frames(cls, frames, prog, kwargs)
+
+
+def _loop_frames(cls, frames, prog, kwargs):
     it = iter(frames)
     first = next(it)
     tr = cls(first, **kwargs)

@@ -414,6 +414,8 @@ class ClothTracker:
         self.index += 1
         note = ""
         g = to_gray8(frame)
+        if self.patch is not None:
+            self.patch.stacks.clear()
         if g.shape != self.shape:
             g = cv2.resize(g, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_AREA)
             note = "frame resized to the first frame's size"

@@ -53,8 +53,14 @@ def _normaliser(pts: np.ndarray) -> np.ndarray:
     return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
 
 
+def _homogeneous(pts: np.ndarray) -> np.ndarray:
+    out = np.ones((len(pts), 3))
+    out[:, :2] = pts
+    return out
+
+
 def _apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    ph = np.c_[pts, np.ones(len(pts))] @ H.T
+    ph = _homogeneous(pts) @ H.T
     w = ph[:, 2:3]
     with np.errstate(divide="ignore", invalid="ignore"):
         return ph[:, :2] / w
@@ -65,17 +71,25 @@ def apply_homography(H: np.ndarray, pts) -> np.ndarray:
     return _apply(np.asarray(H, float), np.asarray(pts, float).reshape(-1, 2))
 
 
-def _dlt(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float]:
+def _dlt_system(src: np.ndarray, dst: np.ndarray) -> tuple:
+    """The normalisers and the direct linear transform's matrix of a correspondence (the
+    weights apart: they change between the robust fit's iterations, these do not)."""
     Ts, Td = _normaliser(src), _normaliser(dst)
     s = _apply(Ts, src)
     d = _apply(Td, dst)
     n = len(s)
     A = np.zeros((2 * n, 9))
-    x, y, u, v = s[:, 0], s[:, 1], d[:, 0], d[:, 1]
-    A[0::2, 0:3] = np.c_[x, y, np.ones(n)]
-    A[0::2, 6:9] = -u[:, None] * np.c_[x, y, np.ones(n)]
-    A[1::2, 3:6] = np.c_[x, y, np.ones(n)]
-    A[1::2, 6:9] = -v[:, None] * np.c_[x, y, np.ones(n)]
+    xy1 = _homogeneous(s)
+    u, v = d[:, 0], d[:, 1]
+    A[0::2, 0:3] = xy1
+    A[0::2, 6:9] = -u[:, None] * xy1
+    A[1::2, 3:6] = xy1
+    A[1::2, 6:9] = -v[:, None] * xy1
+    return Ts, Td, A
+
+
+def _dlt_solve(system: tuple, w: np.ndarray) -> tuple[np.ndarray, float]:
+    Ts, Td, A = system
     sw = np.sqrt(np.repeat(w, 2))[:, None]
     _, sv, vt = np.linalg.svd(A * sw, full_matrices=False)
     if len(sv) < 9:
@@ -88,6 +102,10 @@ def _dlt(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, f
     if abs(H[2, 2]) < 1e-12 or not np.all(np.isfinite(H)):
         raise DegenerateHomography("homography maps the origin to infinity")
     return H / H[2, 2], cond
+
+
+def _dlt(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float]:
+    return _dlt_solve(_dlt_system(src, dst), w)
 
 
 def fit_homography(
@@ -114,7 +132,8 @@ def fit_homography(
         if H0 is not None and mask is not None and mask.sum() >= 4:
             inl = mask.ravel().astype(bool)
     ww = w * inl
-    H, cond = _dlt(src, dst, ww)
+    system = _dlt_system(src, dst)
+    H, cond = _dlt_solve(system, ww)
     for _ in range(iterations):
         e = np.linalg.norm(_apply(H, src) - dst, axis=1)
         e = np.where(np.isfinite(e), e, 1e9)
@@ -122,7 +141,7 @@ def fit_homography(
         ww = w * huber * (e < 10 * threshold)
         if (ww > 0).sum() < 4:
             break
-        H, cond = _dlt(src, dst, ww)
+        H, cond = _dlt_solve(system, ww)
     e = np.linalg.norm(_apply(H, src) - dst, axis=1)
     inliers = np.zeros(len(good), bool)
     inliers[np.flatnonzero(good)] = e < 3 * threshold

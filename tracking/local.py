@@ -40,7 +40,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sampling import CLIP_TOLERANCE, bilinear, clipped_map, image_stack, mask_occluder, normalized_correlation
+from .sampling import (
+    CLIP_TOLERANCE,
+    StackCache,
+    bilinear,
+    clipped_map,
+    mask_occluder,
+    normalized_correlation,
+)
 
 BASIS = 6
 WINDOW = 0.6
@@ -247,6 +254,11 @@ class AnchorPatch:
         self.idx, self.wts = mesh.barycentric(self.P0)
         sw = np.sqrt(self.window)[:, None]
         self._fit = np.linalg.pinv(self.B * sw) * sw.T  # (BASIS, N)
+        self._affine_of_coef = np.linalg.pinv(np.c_[self.P0 - self.a0, np.ones(len(self.P0))]) @ self.B  # (3, BASIS)
+        self._coef_of = (None, None, None)
+        self.stacks = StackCache()
+        """The frame's blurred stacks by region and blur (a ladder shares one)."""
+        """The last mesh (bytes) with its :meth:`mesh_coef` and :meth:`base`."""
         self.mesh = mesh
         self.sigmas, self.iterations = tuple(sigmas), tuple(iterations)
         t = template.astype(np.float32)
@@ -258,7 +270,7 @@ class AnchorPatch:
         cy1 = int(min(self.P0[:, 1].max() + m - r + 1, h))
         self._crop = np.ascontiguousarray(t[cy0:cy1, cx0:cx1])
         self._crop_at = (cx0, cy0)
-        self.T = self._templates(0.0, (1.0, 0.0))
+        self.T = self._T0 = self._templates(0.0, (1.0, 0.0))
         yi, xi = (self.P0[:, 1] - cy0).astype(int), (self.P0[:, 0] - cx0).astype(int)
         self.clipped = [clipped_map(self._crop, sg)[yi, xi].astype(np.float64) for sg in self.sigmas]
         """Per level, the clipped fraction of each patch pixel on the first frame."""
@@ -284,6 +296,8 @@ class AnchorPatch:
         import cv2
 
         img = self._crop
+        if length < 1.0 and getattr(self, "_T0", None) is not None:
+            return self._T0
         if length >= 1.0:
             n = int(np.ceil(length)) | 1
             k = np.zeros((n, n), np.float32)
@@ -298,12 +312,22 @@ class AnchorPatch:
 
     def mesh_coef(self, V) -> np.ndarray:
         """The mesh warp over the patch as a quadratic field (window-weighted least squares):
-        the refinement starts from the mesh without its kinks between triangles."""
-        return self._fit @ self.mesh.warp(V, self.idx, self.wts)
+        the refinement starts from the mesh without its kinks between triangles. Read-only;
+        the last mesh's is kept (a frame asks for it several times)."""
+        V = np.asarray(V, float)
+        key = V.tobytes()
+        if self._coef_of[0] != key:
+            c = self._fit @ self.mesh.warp(V, self.idx, self.wts)
+            b = self.B @ c
+            c.setflags(write=False)
+            b.setflags(write=False)
+            self._coef_of = (key, c, b)
+        return self._coef_of[1]
 
     def base(self, V) -> np.ndarray:
-        """Positions of the patch pixels under the (smoothed) mesh warp ``V`` (N, 2)."""
-        return self.B @ self.mesh_coef(V)
+        """Positions of the patch pixels under the (smoothed) mesh warp ``V`` (N, 2); read-only."""
+        self.mesh_coef(V)
+        return self._coef_of[2]
 
     def positions(self, V, coef=None) -> np.ndarray:
         return self.base(V) + self.B @ (self.coef if coef is None else coef)
@@ -333,7 +357,7 @@ class AnchorPatch:
                 if speed > 2.0:
                     smears += [min(0.5 * speed, MAX_SMEAR), min(speed, MAX_SMEAR)]
         if list(smears) == [0.0] or motion is None or not np.all(np.isfinite(motion)):
-            self.T = self._templates(0.0, (1.0, 0.0)) if self._smear else self.T
+            self.T = self._T0 if self._smear else self.T
             self._smear = 0.0
             self.accepted = self._attempt(gray, V, reset)
             return self.accepted
@@ -374,10 +398,9 @@ class AnchorPatch:
         return True
 
     def local_jacobian(self, V) -> np.ndarray:
-        """2x2 derivative of the mesh warp over the patch (least squares)."""
-        X = self.base(V)
-        A, *_ = np.linalg.lstsq(np.c_[self.P0 - self.a0, np.ones(len(X))], X, rcond=None)
-        return A[:2].T
+        """2x2 derivative of the mesh warp over the patch (least squares: the affine fit to the
+        smoothed warp's positions is a fixed linear map of its quadratic coefficients)."""
+        return (self._affine_of_coef @ self.mesh_coef(V))[:2].T
 
     def _refine(self, gray: np.ndarray, V, reset: bool) -> bool:
         self._starved = True
@@ -403,9 +426,13 @@ class AnchorPatch:
             y1 = int(min(np.ceil(X[:, 1].max()) + m + 1, h))
             if x1 - x0 < 8 or y1 - y0 < 8:
                 return False
-            stack = image_stack(gray[y0:y1, x0:x1], sig)
+            stack = self.stacks.get(gray, (x0, y0, x1, y1), sig)
             rh, rw = stack.shape[:2]
             prior = sc = None
+            J = np.empty((n, 2 * BASIS + 4))
+            J[:, 2 * BASIS] = -T
+            J[:, 2 * BASIS + 1] = -1.0
+            J[:, 2 * BASIS + 2 :] = -T[:, None] * uv  # shading across the patch
             for _ in range(iters):
                 X = base + self.B @ coef - [x0, y0]
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
@@ -424,12 +451,8 @@ class AnchorPatch:
                 c = 4.685 * sc
                 rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
                 rho = mask_occluder(rho, (np.abs(r) >= c) & valid, self.grid, self.stride)
-                J = np.empty((n, 2 * BASIS + 4))
-                J[:, :BASIS] = Ix[:, None] * self.B
-                J[:, BASIS : 2 * BASIS] = Iy[:, None] * self.B
-                J[:, 2 * BASIS] = -T
-                J[:, 2 * BASIS + 1] = -1.0
-                J[:, 2 * BASIS + 2 :] = -T[:, None] * uv  # shading across the patch
+                np.multiply(Ix[:, None], self.B, out=J[:, :BASIS])
+                np.multiply(Iy[:, None], self.B, out=J[:, BASIS : 2 * BASIS])
                 Jw = J * rho[:, None]
                 Hm = J.T @ Jw
                 g = Jw.T @ r
@@ -449,7 +472,7 @@ class AnchorPatch:
                     reg[k] = reg[BASIS + k] = self.quadratic * dmean
                 # shading across the patch: held near zero unless the data insist
                 reg[2 * BASIS + 2 :] = np.diag(Hm)[2 * BASIS + 2 :] + 1e-9
-                Hm[np.diag_indices_from(Hm)] += reg + 1e-9
+                Hm.flat[:: len(Hm) + 1] += reg + 1e-9
                 cvec = coef.T.ravel()
                 g[: 2 * BASIS] += reg[: 2 * BASIS] * cvec
                 for ix, kk, Pm, Pf in prior:
@@ -557,8 +580,14 @@ class PatchLadder:
 
     def __init__(self, template: np.ndarray, anchor, radii, region, mesh):
         self.patches = [AnchorPatch(template, anchor, r, region, mesh) for r in sorted(radii)]
+        for p in self.patches[1:]:
+            p.stacks = self.patches[0].stacks
         self.chosen = self.patches[-1]
         self.accepted = False
+
+    @property
+    def stacks(self):
+        return self.patches[0].stacks
 
     @property
     def radius(self) -> float:

@@ -58,6 +58,31 @@ def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.merge([f, gx, gy, clipped_map(raw, sigma)])
 
 
+class StackCache:
+    """:func:`image_stack` of regions of one frame, computed once: the refinements of a frame
+    (each patch of a ladder, each motion blur tried) ask for the same region again. Another
+    array empties it; :meth:`clear` for a frame decoded into the same array."""
+
+    def __init__(self):
+        self._frame = None
+        self._stacks: dict = {}
+
+    def clear(self):
+        """Forget the frame (its array may be reused for the next one)."""
+        self._frame, self._stacks = None, {}
+
+    def get(self, gray: np.ndarray, roi, sigma: float) -> np.ndarray:
+        """``image_stack(gray[y0:y1, x0:x1], sigma)`` for ``roi = (x0, y0, x1, y1)``."""
+        if gray is not self._frame:
+            self._frame, self._stacks = gray, {}
+        key = (*roi, float(sigma))
+        out = self._stacks.get(key)
+        if out is None:
+            x0, y0, x1, y1 = roi
+            out = self._stacks[key] = image_stack(gray[y0:y1, x0:x1], sigma)
+        return out
+
+
 def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
     """Weights ``rho`` of template pixels on a regular ``grid`` (rows, columns; ``stride``
     pixels apart) with the surroundings of every solid group of ``rejected`` pixels (one that

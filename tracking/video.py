@@ -57,9 +57,10 @@ class VideoReader:
             yield f
         self.close()
 
-    def prefetch(self, depth: int = 4):
+    def prefetch(self, depth: int = 4, convert=None):
         """Like iterating, but decoding runs in a background thread (OpenCV releases the GIL
-        while decoding), overlapping with tracking on a second core."""
+        while decoding), overlapping with tracking on a second core; ``convert`` (a function of
+        a frame, e.g. to grey) runs there too."""
         import queue
         import threading
 
@@ -70,6 +71,8 @@ class VideoReader:
         def work():
             try:
                 for f in self:
+                    if convert is not None:
+                        f = convert(f)
                     while not stop.is_set():
                         try:
                             q.put(f, timeout=0.1)
