@@ -54,7 +54,15 @@ from .local import (
     correlation_length,
     radius_ladder,
 )
-from .sampling import CLIP_TOLERANCE, bilinear, clipped_map, image_stack, mask_occluder, normalized_correlation
+from .sampling import (
+    CLIP_TOLERANCE,
+    bilinear,
+    clipped_map,
+    image_stack,
+    mask_occluder,
+    normalized_correlation,
+    tukey,
+)
 
 MIN_REGION = 8
 """Smallest accepted region side in pixels."""
@@ -652,10 +660,11 @@ class ClothTracker:
             rh, rw = stack.shape[:2]
             last = li == len(self.levels) - 1
             rho = sc = None
+            off = np.array([x0, y0], float)
             for _ in range(iters[li]):
-                P = lev.B @ V - [x0, y0]
+                P = lev.B @ V - off
                 inside = (P[:, 0] >= 0) & (P[:, 0] <= rw - 1) & (P[:, 1] >= 0) & (P[:, 1] <= rh - 1)
-                if inside.mean() < 0.2:
+                if np.count_nonzero(inside) / len(inside) < 0.2:
                     return V, 0.0, 0.0
                 s = bilinear(stack, P).astype(np.float64)
                 Iw, Ix, Iy = s[:, 0], s[:, 1], s[:, 2]
@@ -667,8 +676,10 @@ class ClothTracker:
                 if sc is None:  # the residuals' scale, once per level
                     sc = max(1.4826 * np.median(np.abs(r[valid] - np.median(r[valid]))), 2.0)
                 c = 4.685 * sc
-                rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid
-                rho = mask_occluder(rho, (np.abs(r) >= c) & valid, lev.grid, lev.stride)
+                ar = np.abs(r)
+                rho = tukey(r, c, ar < c)
+                rho *= valid
+                rho = mask_occluder(rho, (ar >= c) & valid, lev.grid, lev.stride)
                 dV, da, db = self._gn_step(lev, Ix, Iy, T, r, rho, V, Vp)
                 if not (np.all(np.isfinite(dV)) and np.isfinite(da) and np.isfinite(db)):
                     return V, 0.0, 0.0

@@ -47,6 +47,7 @@ from .sampling import (
     clipped_map,
     mask_occluder,
     normalized_correlation,
+    tukey,
 )
 
 BASIS = 6
@@ -433,15 +434,16 @@ class AnchorPatch:
             J[:, 2 * BASIS] = -T
             J[:, 2 * BASIS + 1] = -1.0
             J[:, 2 * BASIS + 2 :] = -T[:, None] * uv  # shading across the patch
+            off = np.array([x0, y0], float)
             for _ in range(iters):
-                X = base + self.B @ coef - [x0, y0]
+                X = base + self.B @ coef - off
                 valid = (X[:, 0] >= 0) & (X[:, 0] <= rw - 1) & (X[:, 1] >= 0) & (X[:, 1] <= rh - 1)
-                if valid.mean() < 0.5:
+                if np.count_nonzero(valid) / n < 0.5:
                     return False
                 smp = bilinear(stack, X).astype(np.float64)
                 Iw, Ix, Iy = smp[:, 0], smp[:, 1], smp[:, 2]
                 valid &= np.abs(smp[:, 3] - clipped) < CLIP_TOLERANCE
-                if valid.sum() < 25:
+                if np.count_nonzero(valid) < 25:
                     return False
                 self._starved = False
                 r = Iw - ((a + uv @ shade) * T + b)
@@ -449,8 +451,11 @@ class AnchorPatch:
                     rv = r[valid]
                     sc = max(1.4826 * np.median(np.abs(rv - np.median(rv))), 1.5)
                 c = 4.685 * sc
-                rho = np.where(np.abs(r) < c, (1 - (r / c) ** 2) ** 2, 0.0) * valid * self.window
-                rho = mask_occluder(rho, (np.abs(r) >= c) & valid, self.grid, self.stride)
+                ar = np.abs(r)
+                rho = tukey(r, c, ar < c)
+                rho *= valid
+                rho *= self.window
+                rho = mask_occluder(rho, (ar >= c) & valid, self.grid, self.stride)
                 np.multiply(Ix[:, None], self.B, out=J[:, :BASIS])
                 np.multiply(Iy[:, None], self.B, out=J[:, BASIS : 2 * BASIS])
                 Jw = J * rho[:, None]

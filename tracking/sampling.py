@@ -120,6 +120,16 @@ def bilinear(img, P) -> np.ndarray:
     return out.reshape(rows * cols, ch)[:n]
 
 
+def tukey(r: np.ndarray, c: float, inside: np.ndarray) -> np.ndarray:
+    """Tukey's biweight ``(1 - (r / c)^2)^2`` where ``inside`` (``|r| < c``), else 0."""
+    u = r / c
+    np.multiply(u, u, out=u)
+    np.subtract(1.0, u, out=u)
+    np.multiply(u, u, out=u)
+    u[~inside] = 0.0
+    return u
+
+
 def normalized_correlation(a, b) -> float:
     """Normalised cross-correlation of two samplings of the same points (0 where either is
     flat)."""
