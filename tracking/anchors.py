@@ -111,8 +111,7 @@ def validate(doc: dict, file: str | None = None) -> dict:
     except ImportError:  # e.g. inside Blender: the numeric checks below still run
         jsonschema = None
     if jsonschema is not None:
-        schema = json.loads(SCHEMA_PATH.read_text())
-        errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(doc), key=lambda e: list(e.path))
+        errors = sorted(_validator(jsonschema).iter_errors(doc), key=lambda e: list(e.path))
         if errors:
             e = errors[0]
             path = ".".join(str(p) for p in e.path) or "(document)"
@@ -144,6 +143,44 @@ def validate(doc: dict, file: str | None = None) -> dict:
             if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
                 raise JewelError(f"{where}.rotation.matrix", "...", "an orthonormal 3x3 matrix", file)
     return doc
+
+
+_VALIDATOR = None
+
+
+def _validator(jsonschema):
+    """The schema's validator, made once, with its local references (``#/$defs/...``) written
+    out in place: the same checks and messages, without resolving a reference at every frame
+    (the references are not recursive)."""
+    global _VALIDATOR
+    if _VALIDATOR is None:
+        schema = json.loads(SCHEMA_PATH.read_text())
+        defs = schema.get("$defs", {})
+
+        def inline(node, depth=0):
+            if depth > 20:
+                raise ValueError("recursive schema references")
+            if isinstance(node, list):
+                return [inline(v, depth) for v in node]
+            if not isinstance(node, dict):
+                return node
+            node = {k: inline(v, depth) for k, v in node.items()}
+            ref = node.get("$ref")
+            if isinstance(ref, str) and ref.startswith("#/$defs/") and ref[8:] in defs:
+                target = inline(defs[ref[8:]], depth + 1)
+                del node["$ref"]
+                if set(node) - {"description"} or not isinstance(target, dict):
+                    node["allOf"] = [target]  # other keywords beside the reference: both apply
+                else:
+                    node = {**target, **node}
+            return node
+
+        try:
+            flat = inline(schema)
+        except ValueError:
+            flat = schema
+        _VALIDATOR = jsonschema.Draft202012Validator(flat)
+    return _VALIDATOR
 
 
 def _finite(v) -> bool:

@@ -105,11 +105,15 @@ def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
 
 
 def bilinear(img, P) -> np.ndarray:
-    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. The map is
-    folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
+    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. A longer map
+    is folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
     import cv2
 
     n = len(P)
+    if 0 < n <= 32767:  # one row of points: no padding, no folding
+        m = np.asarray(P, np.float32).reshape(1, n, 2)
+        out = cv2.remap(img, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(n, img.shape[2] if img.ndim == 3 else 1)
     cols = 512
     rows = max(1, -(-n // cols))
     m = np.zeros((rows * cols, 2), np.float32)
