@@ -533,12 +533,12 @@ def forward_backward(cls, frames, region, anchor):
     return dict(fb=float(np.mean(d)) if d else np.nan, fb0=float(fb0), lost=lost, ms=ms)
 
 
-def end_to_end(seq):
+def end_to_end(seq, vid=None):
     """The command line on an mp4 file: decode (prefetch thread) + track + write, frames/s."""
     from jewel_mirror.tracking import cli
 
     d = tempfile.mkdtemp()
-    vid = write_video(seq.frames, os.path.join(d, "clip.mp4"))
+    vid = vid or write_video(seq.frames, os.path.join(d, "clip.mp4"))
     p = argparse.ArgumentParser()
     cli.add_arguments(p)
     reg = ",".join(str(int(v)) for v in seq.region)
@@ -558,6 +558,98 @@ def end_to_end(seq):
     rc = cli.run(args)
     el = time.perf_counter() - t0
     return len(seq.frames) / el, rc, len(seq.frames)
+
+
+STAGES = [
+    "prediction (Lucas-Kanade flow of the vertices)",
+    "mesh refinement (analysis by synthesis)",
+    "anchor patches (local refinement)",
+    "orientation (homography, rotation)",
+    "tracker start (first frame)",
+    "writing ANCHORS.json (document, check, file)",
+]
+"""The stages :func:`stage_times` clocks; the first four make up a frame."""
+
+
+def stage_times(seq, repeat=1):
+    """Where a frame's time goes on the command line at 1280x720 (:func:`end_to_end`, the
+    same code, with a clock around each stage): ms per frame and share of the whole run.
+    Decoding and the grey conversion run on the prefetch thread (timed apart, alone)."""
+    import jewel_mirror.tracking.anchors as anchors_mod
+    import jewel_mirror.tracking.cloth as cloth_mod
+    import jewel_mirror.tracking.local as local_mod
+    from jewel_mirror.tracking.video import VideoReader
+
+    d = tempfile.mkdtemp()
+    vid = write_video(seq.frames, os.path.join(d, "clip.mp4"))
+    n = len(seq.frames)
+    t0 = time.perf_counter()
+    with VideoReader(vid) as r:
+        for f in r:
+            cloth_mod.to_gray8(f)
+    decode = time.perf_counter() - t0
+    spent, cpu = {}, {}
+    saved = []
+
+    def clock(owner, name, label):
+        f = getattr(owner, name)
+        saved.append((owner, name, f))
+
+        def timed(*a, **k):
+            t, c = time.perf_counter(), time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t
+                cpu[label] = cpu.get(label, 0.0) + time.thread_time() - c
+
+        setattr(owner, name, timed)
+
+    clock(cloth_mod.ClothTracker, "_predict", STAGES[0])
+    clock(cloth_mod.ClothTracker, "_refine", STAGES[1])
+    clock(local_mod.PatchLadder, "refine", STAGES[2])
+    clock(cloth_mod.ClothTracker, "_result", STAGES[3])
+    clock(cloth_mod.ClothTracker, "__init__", STAGES[4])
+    clock(cloth_mod.ClothTracker, "step", "a frame")
+    clock(anchors_mod, "write_anchors", STAGES[5])
+    clock(anchors_mod, "build_document", STAGES[5])
+    try:
+        best = None
+        for _ in range(repeat):
+            spent.clear()
+            cpu.clear()
+            c0 = time.process_time()
+            fps, rc, _ = end_to_end(seq, vid)
+            used = time.process_time() - c0
+            if best is None or fps > best[0]:
+                best = (fps, rc, dict(spent), dict(cpu), used)
+    finally:
+        for owner, name, f in reversed(saved):
+            setattr(owner, name, f)
+    fps, rc, spent, cpu, used = best
+    whole = n / fps
+
+    def table(t, total):
+        frame = t.get("a frame", 0.0)
+        parts = sum(t.get(k, 0.0) for k in STAGES[:4])
+        once = sum(t.get(k, 0.0) for k in STAGES[4:])
+        rows = [t.get(k, 0.0) for k in STAGES[:4]] + [frame - parts] + [t.get(k, 0.0) for k in STAGES[4:]]
+        return rows + [total - frame - once, total]
+
+    names = STAGES[:4] + ["rest of a frame (blank test, fold test, bookkeeping)"] + STAGES[4:]
+    names += ["rest of the run (opening the video, waiting for frames; CPU: the decoding thread)", "whole run"]
+    lines = [
+        f"1280x720, {n} frames, end to end {fps:.1f} frames/s (exit code {rc}), the fastest of {repeat} "
+        f"run(s); decoding + grey alone {1000 * decode / n:.2f} ms a frame (on the prefetch thread)",
+        "",
+        "| stage | ms a frame (wall) | share | ms a frame (CPU) | share |",
+        "|---|---|---|---|---|",
+    ]
+    for k, w, c in zip(names, table(spent, whole), table(cpu, used)):
+        lines.append(
+            f"| {k} | {1000 * w / n:.2f} | {100 * w / whole:.0f} % | {1000 * c / n:.2f} | {100 * c / used:.0f} % |"
+        )
+    return "\n".join(lines)
 
 
 def rigid_rows(n):
@@ -777,7 +869,18 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(HERE, "out"))
     ap.add_argument("--no-readme", action="store_true")
     ap.add_argument("--report-only", action="store_true", help="write the README section again from the saved results")
+    ap.add_argument(
+        "--stages",
+        type=int,
+        default=0,
+        metavar="RUNS",
+        help="only where a 1280x720 frame's time goes end to end (the fastest of RUNS runs; no README update)",
+    )
     a = ap.parse_args(argv)
+    if a.stages:
+        build = next(b for name, _, _, b in SEQUENCES if name == "wave 1/2 720p")
+        print(stage_times(build(60 if a.quick else 150), a.stages))
+        return 0
     if a.report_only:
         from readme import report_only
 
