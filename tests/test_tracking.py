@@ -420,3 +420,70 @@ def test_closing_a_reader_while_its_prefetch_thread_decodes_does_not_crash(tmp_p
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert "closed 40 times" in proc.stdout
+
+
+def test_the_command_line_tracks_what_the_tracker_tracks_on_the_decoded_frames(video, tmp_path):
+    """The command line converts frames to grey on its decoding thread and switches BLAS to one
+    thread once a run: the anchors it writes are those of the tracker on the very frames."""
+    s, path = video
+    reg, anc = region_arg(s)
+    out = tmp_path / "A.json"
+    assert cli.run(parse([path, "--region", reg, "--anchor", anc, "--out", str(out), "--quiet"])) == 0
+    cap = cv2.VideoCapture(path)
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    ref = track_frames(frames, s.region, s.anchor)
+    doc = read_anchors(out)
+    assert [f["lost"] for f in doc["frames"]] == [r.lost for r in ref]
+    for f, r in zip(doc["frames"], ref):
+        if not r.lost:
+            assert np.abs(np.array(f["anchor"]) - r.anchor).max() < 1e-3  # the file's rounding
+
+
+def test_anchors_check_names_the_field_the_schema_names():
+    """ANCHORS.json is checked with the schema's references written out: every broken field is
+    reported as the schema itself reports it."""
+    import copy
+
+    import jsonschema
+
+    from jewel_mirror.tracking.anchors import SCHEMA_PATH, build_document
+    from jewel_mirror.tracking.homography import default_intrinsics
+
+    s = make_sequence(W, H, 3)
+    res = track_frames(s.frames, s.region, s.anchor)
+    doc = build_document(
+        res,
+        tracker="cloth",
+        video="clip.avi",
+        frame_size=(W, H),
+        fps=30.0,
+        K=default_intrinsics(W, H),
+        region=s.region,
+        anchor=s.anchor,
+        intrinsics_source="default",
+        options={},
+    )
+    validate(copy.deepcopy(doc))
+    plain = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+    breaks = [
+        lambda d: d["frames"][1].__setitem__("anchor", [1.0]),
+        lambda d: d["frames"][2]["rotation"].__setitem__("matrix", [[1, 0, 0]]),
+        lambda d: d["frames"][1]["rotation"].__setitem__("quaternion", [2, 0, 0, 0]),
+        lambda d: d["frames"][2].__setitem__("homography", "x"),
+        lambda d: d.__setitem__("frame_size", [0, 3]),
+        lambda d: d.__setitem__("intrinsics", [[1, 0, 0], [0, 1]]),
+        lambda d: d["frames"][1].__setitem__("lost", True),
+    ]
+    for k, brk in enumerate(breaks):
+        d = copy.deepcopy(doc)
+        brk(d)
+        first = sorted(plain.iter_errors(d), key=lambda e: list(e.path))[0]
+        with pytest.raises(JewelError) as e:
+            validate(d)
+        assert e.value.field == ".".join(str(p) for p in first.path), k
+        assert first.message[:160] in str(e.value), k
