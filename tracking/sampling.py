@@ -58,6 +58,31 @@ def image_stack(gray: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.merge([f, gx, gy, clipped_map(raw, sigma)])
 
 
+class StackCache:
+    """:func:`image_stack` of regions of one frame, computed once: the refinements of a frame
+    (each patch of a ladder, each motion blur tried) ask for the same region again. Another
+    array empties it; :meth:`clear` for a frame decoded into the same array."""
+
+    def __init__(self):
+        self._frame = None
+        self._stacks: dict = {}
+
+    def clear(self):
+        """Forget the frame (its array may be reused for the next one)."""
+        self._frame, self._stacks = None, {}
+
+    def get(self, gray: np.ndarray, roi, sigma: float) -> np.ndarray:
+        """``image_stack(gray[y0:y1, x0:x1], sigma)`` for ``roi = (x0, y0, x1, y1)``."""
+        if gray is not self._frame:
+            self._frame, self._stacks = gray, {}
+        key = (*roi, float(sigma))
+        out = self._stacks.get(key)
+        if out is None:
+            x0, y0, x1, y1 = roi
+            out = self._stacks[key] = image_stack(gray[y0:y1, x0:x1], sigma)
+        return out
+
+
 def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
     """Weights ``rho`` of template pixels on a regular ``grid`` (rows, columns; ``stride``
     pixels apart) with the surroundings of every solid group of ``rejected`` pixels (one that
@@ -80,11 +105,15 @@ def mask_occluder(rho, rejected, grid, stride: float) -> np.ndarray:
 
 
 def bilinear(img, P) -> np.ndarray:
-    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. The map is
-    folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
+    """Bilinear samples of ``img`` (H,W[,C]) at points ``P`` (N,2): (N,C) float32. A longer map
+    is folded into 2D rows of 512 because OpenCV's remap limits each side to 32767."""
     import cv2
 
     n = len(P)
+    if 0 < n <= 32767:  # one row of points: no padding, no folding
+        m = np.asarray(P, np.float32).reshape(1, n, 2)
+        out = cv2.remap(img, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(n, img.shape[2] if img.ndim == 3 else 1)
     cols = 512
     rows = max(1, -(-n // cols))
     m = np.zeros((rows * cols, 2), np.float32)
@@ -93,6 +122,16 @@ def bilinear(img, P) -> np.ndarray:
     out = cv2.remap(img, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     ch = img.shape[2] if img.ndim == 3 else 1
     return out.reshape(rows * cols, ch)[:n]
+
+
+def tukey(r: np.ndarray, c: float, inside: np.ndarray) -> np.ndarray:
+    """Tukey's biweight ``(1 - (r / c)^2)^2`` where ``inside`` (``|r| < c``), else 0."""
+    u = r / c
+    np.multiply(u, u, out=u)
+    np.subtract(1.0, u, out=u)
+    np.multiply(u, u, out=u)
+    u[~inside] = 0.0
+    return u
 
 
 def normalized_correlation(a, b) -> float:
