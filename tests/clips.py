@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Generated mirror recordings for the tests: a textured cloth moving (the tracking module's
-synthetic sequences, exact ground truth), written as a real video, with its ANCHORS.json from the
-ground truth (no tracking run)."""
+"""Generated inputs for the tests: mirror recordings (a textured cloth moving: the tracking
+module's synthetic sequences, exact ground truth, written as a real video, with its ANCHORS.json
+from the ground truth, no tracking run) and image-based jewels reconstructed from a capture."""
 
 from __future__ import annotations
 
@@ -55,3 +55,14 @@ def second_anchors(anchors, shift, name):
     path = os.path.join(os.path.dirname(anchors), f"{name}.ANCHORS.json")
     write_anchors(path, doc)
     return path
+
+
+def reconstruct(capture, out, *options, timeout=600):
+    """``python -m jewel_mirror turntable CAPTURE --out OUT`` at the tests' small sizes (32 voxels,
+    a 64 px atlas) and ``options``: the finished process, its output captured."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "jewel_mirror", "turntable", str(capture), "--out", str(out)]
+    cmd += [*options, "--resolution", "32", "--atlas", "64"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)

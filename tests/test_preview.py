@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from clips import make_clip, second_anchors
+from clips import make_clip, reconstruct, second_anchors
 
 from jewel_mirror.domain.errors import JewelError
 
@@ -669,33 +669,13 @@ def test_several_jewels_ordered_per_pixel_by_depth(bpy_empty, tmp_path):
 def reconstruction(tmp_path_factory):
     """A turntable reconstruction of the synthetic gem (23 views at 8 deg, 64 px), made by the
     command line in a child process (pymeshlab and Blender's libraries clash in one)."""
-    import subprocess
-    import sys
 
     from jewel_mirror.turntable import synthetic
 
     d = tmp_path_factory.mktemp("turntable")
     v, f = synthetic.gem_mesh()
     synthetic.write_capture(d / "capture", v, f, np.arange(-88, 89, 8.0), 64)
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "jewel_mirror",
-            "turntable",
-            str(d / "capture"),
-            "--out",
-            str(d / "gem"),
-            "--no-blender",
-            "--resolution",
-            "32",
-            "--atlas",
-            "64",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = reconstruct(d / "capture", d / "gem", "--no-blender", timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     return d / "gem"
 

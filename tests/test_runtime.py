@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from clips import make_clip, second_anchors
+from clips import make_clip, reconstruct, second_anchors
 
 from jewel_mirror.mirror.chromium import executable
 from jewel_mirror.mirror.cli import PageError, Session
@@ -63,24 +63,7 @@ def turntable_jewel(tmp_path_factory):
     d = tmp_path_factory.mktemp("turntable")
     v, f = synthetic.gem_mesh()
     synthetic.write_capture(d / "capture", v, f, np.arange(-88, 89, 8.0), 64)
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "jewel_mirror",
-            "turntable",
-            str(d / "capture"),
-            "--out",
-            str(d / "gem"),
-            "--resolution",
-            "32",
-            "--atlas",
-            "64",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = reconstruct(d / "capture", d / "gem")
     assert r.returncode == 0, r.stderr[-3000:]
     return d / "gem" / "jewel.glb"
 

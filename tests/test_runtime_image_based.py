@@ -8,11 +8,10 @@ the capture cameras it projects through."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from clips import reconstruct
 
 from jewel_mirror.turntable import blending, capture, evaluate, mirror_views, synthetic
 from jewel_mirror.turntable.camera import rz
@@ -36,24 +35,7 @@ def jewel(tmp_path_factory):
     d = tmp_path_factory.mktemp("ibr")
     v, f = synthetic.gem_mesh()
     synthetic.write_capture(d / "capture", v, f, ANGLES, 64, heldout=HELDOUT)
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "jewel_mirror",
-            "turntable",
-            str(d / "capture"),
-            "--out",
-            str(d / "gem"),
-            "--resolution",
-            "32",
-            "--atlas",
-            "64",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = reconstruct(d / "capture", d / "gem")
     assert r.returncode == 0, r.stderr[-3000:]
     cap = capture.load(d / "capture")
     own = [3, 10, 16]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clips import reconstruct
 
 bpy = pytest.importorskip("bpy")
 pytestmark = [pytest.mark.blender, pytest.mark.matrix]  # every Blender of the matrix
@@ -159,24 +160,7 @@ def test_tilted_views_have_the_pose_of_calibration(blender_capture):
 
 def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     out = tmp_path / "rec"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "jewel_mirror",
-            "turntable",
-            str(blender_capture),
-            "--out",
-            str(out),
-            "--resolution",
-            "32",
-            "--atlas",
-            "64",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = reconstruct(blender_capture, out, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "2 tilted views carve too" in r.stderr
     assert (out / "jewel.glb").stat().st_size > 0 and (out / "jewel.blend").is_file()

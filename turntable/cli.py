@@ -72,16 +72,7 @@ def run(args) -> int:
         pipeline.write_model_files(model, st)
         if not args.no_blender:
             progress("blender", "building the preview scene")
-            # a child process: bpy and pymeshlab bundle clashing native libraries
-            import subprocess
-
-            r = subprocess.run(
-                [sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
-                capture_output=True,
-                text=True,
-            )
-            if r.returncode != 0 or not st.path("jewel.glb").is_file():
-                raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])
+            pipeline.export_preview(st)
         done = st.commit()
     except BaseException:
         st.discard()

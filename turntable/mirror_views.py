@@ -154,21 +154,13 @@ def export(model, out) -> Path:
     """A reconstruction folder as ``python -m jewel_mirror turntable`` writes it (model files,
     then ``jewel.glb`` by the Blender stage in a child process) for a :class:`~.pipeline.Model`
     already made (e.g. of a subset of a capture's views)."""
-    import subprocess
-    import sys
 
     from . import pipeline
 
     st = pipeline.Staging(Path(out))
     try:
         pipeline.write_model_files(model, st)
-        r = subprocess.run(
-            [sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
-            capture_output=True,
-            text=True,
-        )
-        if r.returncode != 0 or not st.path("jewel.glb").is_file():
-            raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])
+        pipeline.export_preview(st)
         st.commit()
     except BaseException:
         st.discard()

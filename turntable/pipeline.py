@@ -320,3 +320,18 @@ def write_model_files(m: Model, st: Staging) -> None:
     st.path("jewel.passgraph.json").write_text(
         to_json(passgraph_of(model_json(m)["pass_node"], "jewel")), encoding="utf-8"
     )
+
+
+def export_preview(st: Staging) -> None:
+    """The staged model's Blender scene and jewel.glb, built by Blender in a child process (bpy
+    and pymeshlab bundle clashing native libraries); RuntimeError with Blender's output if not."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "jewel_mirror.turntable.blender.preview", str(st.dir)],
+        capture_output=True,
+        text=True,
+    )
+    if r.returncode != 0 or not st.path("jewel.glb").is_file():
+        raise RuntimeError("preview export failed:\n" + r.stderr[-2000:])

@@ -30,6 +30,20 @@ export function rigAzimuth(rig) {
   return (Math.atan2(-C[0], -C[1]) * 180) / Math.PI;
 }
 
+/** The jm_image_based shader material of either kind (`N`: its capture angles). */
+export function imageBasedShader(vertex, fragment, uniforms, N) {
+  return new THREE.ShaderMaterial({
+    name: 'jm_image_based',
+    glslVersion: THREE.GLSL3,
+    vertexShader: vertex,
+    fragmentShader: fragment,
+    uniforms,
+    defines: { N_ANGLES: N },
+    side: THREE.DoubleSide,
+    transparent: false,
+  });
+}
+
 /**
  * The jm_image_based material with projective lookups: `params` the pass's (capture_angles,
  * blend, steepness, camera {intrinsics, image_size, rig}, capture_layout {crop, tile, cols,
@@ -209,16 +223,7 @@ void main() {
   outColor = vec4(srgbToLinear(clamp(colour / 255.0, 0.0, 1.0)) * alpha, alpha);
 }
 `;
-  const material = new THREE.ShaderMaterial({
-    name: 'jm_image_based',
-    glslVersion: THREE.GLSL3,
-    vertexShader: vertex,
-    fragmentShader: fragment,
-    uniforms,
-    defines: { N_ANGLES: N },
-    side: THREE.DoubleSide,
-    transparent: false,
-  });
+  const material = imageBasedShader(vertex, fragment, uniforms, N);
   return {
     material,
     note: null,

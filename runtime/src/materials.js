@@ -7,7 +7,7 @@
 // colour pass writes premultiplied linear colour and coverage (alpha) into its RGBA16F target.
 import * as THREE from 'three';
 import { COLOUR, FRESNEL, PART_FRAGMENT, PART_VERTEX } from './glsl.js';
-import { captureCameraProblem, projectiveImageBasedMaterial } from './imagebased.js';
+import { captureCameraProblem, imageBasedShader, projectiveImageBasedMaterial } from './imagebased.js';
 
 /** The catalogue's metal: conductor n, k per channel at these wavelengths (docs/export.md). */
 export const METAL_WAVELENGTHS_NM = [650, 550, 450];
@@ -223,15 +223,6 @@ void main() {
   outColor = vec4(colour * alpha, alpha);
 }
 `;
-  const material = new THREE.ShaderMaterial({
-    name: 'jm_image_based',
-    glslVersion: THREE.GLSL3,
-    vertexShader: vertex,
-    fragmentShader: fragment,
-    uniforms,
-    defines: { N_ANGLES: N },
-    side: THREE.DoubleSide,
-    transparent: false,
-  });
+  const material = imageBasedShader(vertex, fragment, uniforms, N);
   return { material, note: null, bind() {} };
 }
