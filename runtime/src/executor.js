@@ -20,7 +20,7 @@ import {
 } from './camera.js';
 import { MirrorInputError, SHARED } from './formats.js';
 import { loadImageTexture } from './jewel.js';
-import { imageBasedMaterial, opaqueMaterial, reflectiveMaterial } from './materials.js';
+import { imageBasedMaterial, opaqueMaterial, probeDistanceMaterial, reflectiveMaterial } from './materials.js';
 import {
   accumulateMaterial, backgroundMaterial, bindStudio, blurMaterial, cubeFaceMaterial, environmentMeanMaterial,
   layerMaterial,
@@ -274,6 +274,7 @@ export class Executor {
         // (copies of a stone, drawn at once, look them up on the picture); not by default: it
         // gains on the brooch it was made on and not on the held-out jewels (bench_gems.py)
         probe: single && this.options.gemProbe === true,
+        probeSteps: this.options.gemProbeSteps ?? 3,
       }) : { material: null, reason: why };
       if (made.material) return made;
       const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });
@@ -326,8 +327,14 @@ export class Executor {
       unit.parts.push(made);
       if (made.probe) {
         const target = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
+        // and how far each texel's surface lies from the stone's centre: a ray leaving the stone
+        // elsewhere finds where it meets them (./gems.js)
+        const distance = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
         const tint = made.material.uniforms.tint.value; // sqrt(base colour): squared, the base colour
-        (unit.probes ||= []).push({ obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target), colour: tint.clone().multiply(tint) });
+        (unit.probes ||= []).push({
+          obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target),
+          distance, distanceCamera: new THREE.CubeCamera(1e-5, 100, distance), colour: tint.clone().multiply(tint),
+        });
       }
     }
     unit.draws = [...groups.values()].reduce((n, gr) => n + gr.matrices.length, 0);
@@ -482,7 +489,10 @@ export class Executor {
           o.geometry?.dispose();
           o.material?.dispose();
         }
-        for (const p of u.probes || []) p.target.dispose();
+        for (const p of u.probes || []) {
+          p.target.dispose();
+          p.distance.dispose();
+        }
       }
     }
     for (const m of [...Object.values(this.materials), ...Object.values(this.materials.faces)]) m?.dispose?.();
@@ -723,7 +733,12 @@ export class Executor {
       const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
       for (const m of metals) m.occlude(p.camera.position, radius, p.colour);
       p.camera.update(r, this.scene);
-      p.made.bindProbe(p.target.texture);
+      p.distanceCamera.position.copy(p.camera.position);
+      p.distanceCamera.updateMatrixWorld(true);
+      this.scene.overrideMaterial = (this.materials.probeDistance ||= probeDistanceMaterial());
+      p.distanceCamera.update(r, this.scene);
+      this.scene.overrideMaterial = null;
+      p.made.bindProbe(p.target.texture, p.distance.texture, p.camera.position);
     }
     for (const m of metals) m.occlude(null);
     r.autoClear = auto;

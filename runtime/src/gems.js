@@ -113,6 +113,8 @@ uniform sampler2D backgrounds[BACKGROUNDS];
 #endif
 #ifdef PROBE
 uniform samplerCube probe;   // the parts behind the stone rendered from its centre (alpha: coverage)
+uniform samplerCube probeDistance; // how far from the centre each of its texels' surface lies (0: none)
+uniform vec3 probeCentre;
 #endif
 ${FRESNEL}
 ${COLOUR}
@@ -128,10 +130,20 @@ vec3 environmentMean() { return texelFetch(envMean, ivec2(0), 0).rgb; }
 vec3 seen(vec3 d, vec3 p) {
   vec3 env = environment(d);
 #ifdef PROBE
-  // the parts the graph puts behind the stone as the stone sees them (from its centre: a
-  // lookup corrected for the ray's start on a sphere about it measured no better), the
+  // the parts the graph puts behind the stone as the stone sees them from its centre, looked up
+  // where the ray from p meets them: the point at the probe's distance along its own direction
+  // (a few fixed-point steps; a fixed sphere about the centre measured no better), the
   // environment where they leave it uncovered
-  vec4 acc = texture(probe, d);
+  vec3 o = p - probeCentre;
+  float b = dot(o, d);
+  float c0 = dot(o, o) - b * b;
+  vec3 q = d;
+  for (int k = 0; k < PROBE_STEPS; k++) {
+    float r = texture(probeDistance, q).r;
+    if (!(r > 0.0)) break;
+    q = o + (sqrt(max(r * r - c0, 0.0)) - b) * d;
+  }
+  vec4 acc = texture(probe, q);
   return acc.rgb + (1.0 - acc.a) * env;
 #elif BACKGROUNDS > 0
   if (dot(d, normalize(p)) > 0.0) { // away from the camera: the parts behind, through the graph
@@ -253,7 +265,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, lodMinBounces = LOD_MIN_BOUNCES, probe = false }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, lodMinBounces = LOD_MIN_BOUNCES, probe = false, probeSteps = 3 }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -294,11 +306,16 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     lodMinBounces: { value: count > 0 ? 0 : Math.max(0, Number(lodMinBounces)) },
     qualityBounces: { value: 1e9 },
     probe: { value: null },
+    probeDistance: { value: null },
+    probeCentre: { value: new THREE.Vector3() },
   };
   const dispersiveStone = Boolean(dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1);
   const defines = { BACKGROUNDS: count, DISPERSION: dispersiveStone ? 1 : 0 };
   if (flagNonFinite) defines.FLAG_NONFINITE = '';
-  if (probe && count > 0) defines.PROBE = '';
+  if (probe && count > 0) {
+    defines.PROBE = '';
+    defines.PROBE_STEPS = probeSteps;
+  }
   const material = new THREE.ShaderMaterial({
     name: `jm_gem:${gltfMaterial.name}`,
     glslVersion: THREE.GLSL3,
@@ -326,8 +343,10 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
         material.needsUpdate = true;
       }
     },
-    bindProbe(texture) {
+    bindProbe(texture, distance, centre) {
       uniforms.probe.value = texture;
+      uniforms.probeDistance.value = distance;
+      uniforms.probeCentre.value.copy(centre);
     },
     bind({ env, envMean, backgrounds: textures, screen, pxPerUnit }) {
       uniforms.envMap.value = env;

@@ -101,6 +101,17 @@ void main() {
   };
 }
 
+/** What a stone's probe stores of the parts behind it: each surface's distance from the probe's
+ * centre (the camera drawing it), 0 where nothing is. */
+export function probeDistanceMaterial() {
+  const fragment = /* glsl */ `
+${PART_FRAGMENT}void main() {
+  outColor = vec4(length(vWorldPos - cameraPosition), 0.0, 0.0, 1.0);
+}
+`;
+  return partMaterial('jm_probe_distance', fragment, {}, { side: THREE.DoubleSide });
+}
+
 /** An opaque part (jm_colour_opaque): its base colour under a soft light from above and front. */
 export function opaqueMaterial(gltfMaterial) {
   const base = gltfMaterial.color ? [gltfMaterial.color.r, gltfMaterial.color.g, gltfMaterial.color.b] : [0.8, 0.8, 0.8];

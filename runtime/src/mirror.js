@@ -226,7 +226,7 @@ export class Mirror {
 }
 
 /** The options of open() that go to the executor (./executor.js says each). */
-const EXECUTOR_OPTIONS = ['stones', 'bounces', 'dispersion', 'flagNonFinite', 'gemLod', 'gemLodMinBounces', 'gemProbe', 'profile'];
+const EXECUTOR_OPTIONS = ['stones', 'bounces', 'dispersion', 'flagNonFinite', 'gemLod', 'gemLodMinBounces', 'gemProbe', 'gemProbeSteps', 'profile'];
 const executorOptions = (config) => Object.fromEntries(EXECUTOR_OPTIONS.map((k) => [k, config[k]]));
 
 async function openSource(video, fps) {
