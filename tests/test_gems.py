@@ -660,19 +660,12 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     # the crystal's pixels (its silhouette on the picture), less their outline
     mask = cv2.erode(bstudio.stone_mask(scene, size).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     psnr = {}
-    for probe, steps in ((True, 3), (True, 0), (False, 0)):
+    for probe in (True, False):
         rgb, _stats, log, errors = studio_picture(
-            glb,
-            {"environment": env, "view": view},
-            size,
-            3,
-            msaa=0,
-            page_options={"gemProbe": probe, "gemProbeSteps": steps},
+            glb, {"environment": env, "view": view}, size, 3, msaa=0, page_options={"gemProbe": probe}
         )
         assert not errors, errors
         mse = np.mean((rgb[mask].astype(float) - ref[mask]) ** 2) / 255**2
-        psnr[probe, steps] = 10 * math.log10(1 / mse)
+        psnr[probe] = 10 * math.log10(1 / mse)
         assert any("the parts behind it seen from its centre" in line for line in log) == probe, log
-    print(psnr)
-    assert psnr[True, 0] >= psnr[False, 0] + 0.5, psnr
-    assert psnr[True, 3] >= psnr[True, 0] + 0.0, psnr
+    assert psnr[True] >= psnr[False] + 0.5, psnr

@@ -274,7 +274,7 @@ export class Executor {
         // (copies of a stone, drawn at once, look them up on the picture); not by default: it
         // gains on the brooch it was made on and not on the held-out jewels (bench_gems.py)
         probe: single && this.options.gemProbe === true,
-        probeSteps: this.options.gemProbeSteps ?? 3,
+        probeSteps: this.options.gemProbeSteps ?? 0,
       }) : { material: null, reason: why };
       if (made.material) return made;
       const simple = createStoneMaterial(mesh.material, { dispersive, backgrounds });
@@ -733,11 +733,13 @@ export class Executor {
       const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
       for (const m of metals) m.occlude(p.camera.position, radius, p.colour);
       p.camera.update(r, this.scene);
-      p.distanceCamera.position.copy(p.camera.position);
-      p.distanceCamera.updateMatrixWorld(true);
-      this.scene.overrideMaterial = (this.materials.probeDistance ||= probeDistanceMaterial());
-      p.distanceCamera.update(r, this.scene);
-      this.scene.overrideMaterial = null;
+      if (p.made.probeSteps > 0) { // the parts' distances from the centre
+        p.distanceCamera.position.copy(p.camera.position);
+        p.distanceCamera.updateMatrixWorld(true);
+        this.scene.overrideMaterial = (this.materials.probeDistance ||= probeDistanceMaterial());
+        p.distanceCamera.update(r, this.scene);
+        this.scene.overrideMaterial = null;
+      }
       p.made.bindProbe(p.target.texture, p.distance.texture, p.camera.position);
     }
     for (const m of metals) m.occlude(null);

@@ -131,9 +131,9 @@ vec3 seen(vec3 d, vec3 p) {
   vec3 env = environment(d);
 #ifdef PROBE
   // the parts the graph puts behind the stone as the stone sees them from its centre, looked up
-  // where the ray from p meets them: the point at the probe's distance along its own direction
-  // (a few fixed-point steps; a fixed sphere about the centre measured no better), the
-  // environment where they leave it uncovered
+  // along d, or (PROBE_STEPS > 0, gemProbeSteps) where the ray from p meets them: the point at
+  // the probe's distance along its own direction (a fixed sphere about the centre measured no
+  // better); the environment where they leave it uncovered
   vec3 o = p - probeCentre;
   float b = dot(o, d);
   float c0 = dot(o, o) - b * b;
@@ -265,7 +265,7 @@ void main() {
  * the mesh's frame, metres), or null with the reason when it cannot be traced. Same contract as
  * ./stones.js: {material, note, bind({env, backgrounds, screen, K})}.
  */
-export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, lodMinBounces = LOD_MIN_BOUNCES, probe = false, probeSteps = 3 }) {
+export function createGemMaterial(gltfMaterial, planes, { dispersive, backgrounds, bounceLimit = 16, flagNonFinite = false, lod = true, lodMinBounces = LOD_MIN_BOUNCES, probe = false, probeSteps = 0 }) {
   const extras = gltfMaterial.userData?.jewel_mirror ?? {};
   if (!Array.isArray(planes) || planes.length < 4) return { material: null, reason: 'no facet planes' };
   if (planes.length > MAX_PLANES) return { material: null, reason: `${planes.length} facet planes (at most ${MAX_PLANES})` };
@@ -334,6 +334,8 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     needsEnvironmentMean: true,
     /** Sees the parts behind it through a probe rendered from its centre (see the executor). */
     probe: 'PROBE' in defines,
+    /** Fixed-point steps to where a ray meets the probe's parts (0: along its direction). */
+    probeSteps: 'PROBE' in defines ? probeSteps : 0,
     /** The frame budget's level (./budget.js): {bounces, dispersion}. */
     setQuality({ bounces, dispersion }) {
       uniforms.qualityBounces.value = Number.isFinite(bounces) ? bounces : 1e9;
