@@ -418,11 +418,9 @@ def _contained(v, f, tv, tf) -> float:
     return float((a ^ b).volume() / b.volume())
 
 
-def measure_jewel(a, jewel: str) -> dict:
-    """One jewel: held-out views at every density (naive and ours, linear and Bezier; ours
-    without its fallback to the naive blend beside it) and the hull against the truth and the
-    exact visual hull at every density (for a capture with a second backdrop: with it and
-    without it)."""
+def _benchmark_capture(a, jewel: str):
+    """The jewel's benchmark capture (2 deg steps over +-90, the held-out views), rendered once
+    and cached: (its spec, its folder, the capture loaded)."""
     spec = JEWELS[jewel]
     folder = _capture_folder(a.out, jewel, a.size, a.samples)
     _cached_capture(
@@ -433,7 +431,15 @@ def measure_jewel(a, jewel: str) -> dict:
         heldout=HELDOUT,
         **spec.get("render", {}),
     )
-    full = capture.load(folder)
+    return spec, folder, capture.load(folder)
+
+
+def measure_jewel(a, jewel: str) -> dict:
+    """One jewel: held-out views at every density (naive and ours, linear and Bezier; ours
+    without its fallback to the naive blend beside it) and the hull against the truth and the
+    exact visual hull at every density (for a capture with a second backdrop: with it and
+    without it)."""
+    spec, folder, full = _benchmark_capture(a, jewel)
     truth = np.load(os.path.join(folder, "truth.npz"))
     tv, tf = truth["vertices"], truth["faces"]
     views, hulls = [], []
@@ -508,17 +514,7 @@ def measure_runtime(a, jewel: str) -> dict:
     views; and the runtime at three of the density's own capture angles against those captures."""
     from jewel_mirror.turntable import mirror_views
 
-    spec = JEWELS[jewel]
-    folder = _capture_folder(a.out, jewel, a.size, a.samples)
-    _cached_capture(
-        argparse.Namespace(jewel=jewel, size=a.size, samples=a.samples),
-        folder,
-        2.0,
-        90.0,
-        heldout=HELDOUT,
-        **spec.get("render", {}),
-    )
-    full = capture.load(folder)
+    spec, folder, full = _benchmark_capture(a, jewel)
     rows, checks = [], []
     angles = [ang for ang, _, _ in full.heldout]
     for every in (1, 2, 4, 8):

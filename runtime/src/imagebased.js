@@ -30,6 +30,15 @@ export function rigAzimuth(rig) {
   return (Math.atan2(-C[0], -C[1]) * 180) / Math.PI;
 }
 
+/** A texture read as its stored bytes (no colour conversion, no mip levels). */
+function rawTexture(texture, filter) {
+  texture.colorSpace = THREE.NoColorSpace;
+  texture.generateMipmaps = false;
+  texture.minFilter = filter;
+  texture.magFilter = filter;
+  texture.needsUpdate = true;
+}
+
 /** The jm_image_based shader material of either kind (`N`: its capture angles). */
 export function imageBasedShader(vertex, fragment, uniforms, N) {
   return new THREE.ShaderMaterial({
@@ -59,22 +68,10 @@ export function projectiveImageBasedMaterial(params, captures, { depth = null, f
   const lay = params.capture_layout;
   const K = cam.intrinsics;
   const rig = new THREE.Matrix4().set(...cam.rig.flat().map(Number)); // row-major in, GL's columns out
-  if (captures) {
-    // raw 8-bit values: the blend is taken on them, as the reference blends the files' values
-    captures.colorSpace = THREE.NoColorSpace;
-    captures.generateMipmaps = false;
-    captures.minFilter = THREE.LinearFilter;
-    captures.magFilter = THREE.LinearFilter;
-    captures.needsUpdate = true;
-  }
+  // raw 8-bit values: the blend is taken on them, as the reference blends the files' values
+  if (captures) rawTexture(captures, THREE.LinearFilter);
   const occlusion = !!(depth && Array.isArray(lay.depth_range)) && params.occlusion !== false;
-  if (occlusion) {
-    depth.colorSpace = THREE.NoColorSpace;
-    depth.generateMipmaps = false;
-    depth.minFilter = THREE.NearestFilter;
-    depth.magFilter = THREE.NearestFilter;
-    depth.needsUpdate = true;
-  }
+  if (occlusion) rawTexture(depth, THREE.NearestFilter);
   const uniforms = {
     captures: { value: captures },
     angles: { value: angles },
