@@ -42,6 +42,7 @@ LAYERS = {
         "export.batch",
         "preview.cli",
         "mirror.cli",
+        "turntable.mirror_views",  # drives the headless mirror (mirror.cli's Session)
         "turntable.blender.preview",
         "turntable.blender.render_capture",
     ],
