@@ -69,6 +69,7 @@ def test_align_resamples_other_fps_and_lengths():
         align({"fps": 240.0, "frames": frames}, 30.0, 10)
 
 
+@pytest.mark.blender  # the graph is built by preview.setup (Blender glue)
 def test_plan_follows_graph_and_prunes():
     from jewel_mirror.domain.decomposition import Environment, Material, SceneOptions
     from jewel_mirror.domain.passgraph import build_passgraph, from_json, to_json
