@@ -581,20 +581,15 @@ def render_runtime(results: dict) -> list[str]:
         "| runtime ms/frame |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in sorted(rt["jewels"], key=lambda r: r["held_out"]):
-        name = r["jewel"] + (" *held out*" if r["held_out"] else "")
-        for v in (91, 46, 23, 12):
-            row = {x["method"]: x for x in r["views"] if x["views"] == v}
-            if not row:
-                continue
-            nl, ol, rl = row["naive-linear"], row["ours-linear"], row["runtime-linear"]
-            nb, ob, rb = row["naive-bezier"], row["ours-bezier"], row["runtime-bezier"]
-            worst = min(np.array(rb["psnr_each"]) - np.array(nb["psnr_each"]))
-            lines.append(
-                f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {rl['psnr']:.2f} "
-                f"| {rl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} | {rb['psnr']:.2f} "
-                f"| {rb['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {rb['ms']:.0f} |"
-            )
+    for name, v, row in _density_rows(sorted(rt["jewels"], key=lambda r: r["held_out"])):
+        nl, ol, rl = row["naive-linear"], row["ours-linear"], row["runtime-linear"]
+        nb, ob, rb = row["naive-bezier"], row["ours-bezier"], row["runtime-bezier"]
+        worst = min(np.array(rb["psnr_each"]) - np.array(nb["psnr_each"]))
+        lines.append(
+            f"| {name} | {v} | {nl['psnr']:.2f} | {ol['psnr']:.2f} | {rl['psnr']:.2f} "
+            f"| {rl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} | {rb['psnr']:.2f} "
+            f"| {rb['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {rb['ms']:.0f} |"
+        )
     lines += [
         "",
         "The camera conventions checked: the runtime at three of each density's own capture "
@@ -613,9 +608,9 @@ def render_runtime(results: dict) -> list[str]:
     return lines
 
 
-def _density_rows(results: dict):
+def _density_rows(jewels: list):
     """(jewel's name, views, {method: result}) for every jewel and density measured."""
-    for r in results["jewels"]:
+    for r in jewels:
         name = r["jewel"] + (" *held out*" if r["held_out"] else "")
         for v in (91, 46, 23, 12):
             row = {x["method"]: x for x in r["views"] if x["views"] == v}
@@ -650,7 +645,7 @@ def render_section(results: dict) -> str:
         "| ours Bezier | vs naive | worst view vs naive | ms/view ours |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, v, row in _density_rows(results):
+    for name, v, row in _density_rows(results["jewels"]):
         nl, ol, sl = row["naive-linear"], row["ours-linear"], row["select-linear"]
         nb, ob = row["naive-bezier"], row["ours-bezier"]
         worst = min(np.array(ol["psnr_each"]) - np.array(nl["psnr_each"]))
@@ -667,7 +662,7 @@ def render_section(results: dict) -> str:
         "| jewel | views | mean | worst view | best view |",
         "|---|---|---|---|---|",
     ]
-    for name, v, row in _density_rows(results):
+    for name, v, row in _density_rows(results["jewels"]):
         d = np.array(row["ours-bezier"]["psnr_hl_each"]) - np.array(row["ours-linear"]["psnr_hl_each"])
         lines.append(f"| {name} | {v} | {d.mean():+.3f} | {d.min():+.3f} | {d.max():+.3f} |")
     lines += [
