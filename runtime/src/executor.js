@@ -326,14 +326,15 @@ export class Executor {
       unit.objects.push(obj);
       unit.parts.push(made);
       if (made.probe) {
-        const target = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
-        // and how far each texel's surface lies from the stone's centre: a ray leaving the stone
-        // elsewhere finds where it meets them (./gems.js)
-        const distance = new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
+        const cube = () => new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
+        const target = cube();
+        // with fixed-point steps, how far each texel's surface lies from the stone's centre: a
+        // ray leaving the stone elsewhere finds where it meets them (./gems.js)
+        const distance = made.probeSteps > 0 ? cube() : null;
         const tint = made.material.uniforms.tint.value; // sqrt(base colour): squared, the base colour
         (unit.probes ||= []).push({
           obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target),
-          distance, distanceCamera: new THREE.CubeCamera(1e-5, 100, distance), colour: tint.clone().multiply(tint),
+          distance, distanceCamera: distance && new THREE.CubeCamera(1e-5, 100, distance), colour: tint.clone().multiply(tint),
         });
       }
     }
@@ -491,7 +492,7 @@ export class Executor {
         }
         for (const p of u.probes || []) {
           p.target.dispose();
-          p.distance.dispose();
+          p.distance?.dispose();
         }
       }
     }
@@ -733,14 +734,14 @@ export class Executor {
       const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
       for (const m of metals) m.occlude(p.camera.position, radius, p.colour);
       p.camera.update(r, this.scene);
-      if (p.made.probeSteps > 0) { // the parts' distances from the centre
+      if (p.distance) { // the parts' distances from the centre
         p.distanceCamera.position.copy(p.camera.position);
         p.distanceCamera.updateMatrixWorld(true);
         this.scene.overrideMaterial = (this.materials.probeDistance ||= probeDistanceMaterial());
         p.distanceCamera.update(r, this.scene);
         this.scene.overrideMaterial = null;
       }
-      p.made.bindProbe(p.target.texture, p.distance.texture, p.camera.position);
+      p.made.bindProbe(p.target.texture, p.distance?.texture ?? null, p.camera.position);
     }
     for (const m of metals) m.occlude(null);
     r.autoClear = auto;
