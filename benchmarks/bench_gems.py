@@ -511,6 +511,10 @@ def mirror_table(tmp, args):
 MIRROR_MODES = [
     ("traced, setting seen from the stone (gemProbe)", ("traced", 1, {"gemProbe": True})),
     ("traced, setting seen from the stone (gemProbe), 3x filtered as Cycles", ("traced", 3, {"gemProbe": True})),
+    (
+        "traced, setting where the stone's rays meet it (gemProbe, gemProbeSteps 8), 3x filtered as Cycles",
+        ("traced", 3, {"gemProbe": True, "gemProbeSteps": 8}),
+    ),
     ("traced, 3x filtered as Cycles", ("traced", 3, {})),
     ("one refraction, 3x", ("simple", 3, {})),
     ("three.js transmission, 3x", ("threejs", 3, {})),
@@ -742,6 +746,14 @@ def report(cuts, sweep, mirror, band, lod, args, machine: str) -> str:
             f"| {r['jewel']}{' (held out)' if r['held_out'] else ''} | {r['mode']} | {r['pixels']} | "
             f"{m(r, 'stones')} | {m(r, 'jewel_region')} | {r['ms']:.0f} |"
         )
+    best = {}
+    for r in mirror:
+        jewel = f"{r['jewel']}{' (held out)' if r['held_out'] else ''}"
+        if r["mode"] != "EEVEE 16" and r["stones"]["psnr"] > best.get(jewel, (None, -1.0))[1]:
+            best[jewel] = (r["mode"], r["stones"]["psnr"])
+    if best:
+        lines += ["", "The runtime's best mode on each jewel's stones (the brooch's crystal: goal 28 dB):", ""]
+        lines += [f"- {jewel}: {psnr:.1f} dB, {mode}" for jewel, (mode, psnr) in best.items()]
     lines += [
         "",
         "**The 1034-stone band in the mirror** (ms per frame, median; PSNR on the stones' pixels "

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..domain.errors import JewelError
+from .page import see_setting
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 CONFIG_SUFFIXES = (".json", ".toml")
@@ -142,6 +143,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "screen; 32 in a studio render, without)",
     )
     p.add_argument("--no-dispersion", action="store_true", help="stones traced at n_D only")
+    p.add_argument(
+        "--see-setting",
+        type=int,
+        nargs="?",
+        const=8,
+        metavar="STEPS",
+        help="a stone drawn once (a centre stone) sees its setting from where it sits: a probe "
+        "drawn every frame, the stone's rays marched STEPS steps to where they meet the setting "
+        "(default 8; 0: looked up along their direction). Off by default: closer to Cycles on a "
+        "stone seated on a metal plate (the crystal brooch), further on small studs "
+        "(benchmarks/README.md)",
+    )
     p.add_argument(
         "--budget",
         metavar="MS|auto",
@@ -580,6 +593,7 @@ def run_studio(args, size, step) -> int:
                 stones=args.stones,
                 bounces=args.bounces,
                 dispersion=False if args.no_dispersion else None,
+                page_options=see_setting(args.see_setting),
             )
         except PageError as e:
             print(f"error: {e}", file=sys.stderr)
@@ -622,6 +636,8 @@ def run(args) -> int:
 
     if args.bounces is not None and not 0 <= args.bounces <= 64:
         raise JewelError("--bounces", args.bounces, "a bounce limit in [0, 64]")
+    if args.see_setting is not None and not 0 <= args.see_setting <= 64:
+        raise JewelError("--see-setting", args.see_setting, "the steps of the march, in [0, 64]")
     args.budget = parse_budget(args.budget)
     if args.environment is not None:
         if args.budget is not None:
@@ -653,7 +669,7 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="jewel-mirror-") as work:
         jewels = resolve_jewels(args.jewels, Path(work), step)
         if args.serve:
-            return _serve(jewels, args.video, anchors, args.frames, size, extras, args.msaa, args.env_shots, step)
+            return _serve(jewels, args, anchors, size, extras, step)
         try:
             return _render(jewels, args, anchors, size, extras, step)
         except PageError as e:
@@ -686,6 +702,7 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
         bounces=args.bounces,
         dispersion=False if args.no_dispersion else None,
         budget=args.budget,
+        page_options=see_setting(args.see_setting),
     ) as s:
         for line in s.log:
             step(f"  {line}")
@@ -719,7 +736,7 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
     return 0
 
 
-def _serve(jewels, video, anchors, frames, size, extras, msaa, env_shots, step) -> int:
+def _serve(jewels, args, anchors, size, extras, step) -> int:
     import webbrowser
 
     from .page import page_config, page_url
@@ -727,7 +744,16 @@ def _serve(jewels, video, anchors, frames, size, extras, msaa, env_shots, step) 
 
     with MirrorServer() as server:
         cfg = page_config(
-            server, jewels, video, anchors, frames=frames, size=size, extras=extras, msaa=msaa, env_shots=env_shots
+            server,
+            jewels,
+            args.video,
+            anchors,
+            frames=args.frames,
+            size=size,
+            extras=extras,
+            msaa=args.msaa,
+            env_shots=args.env_shots,
+            setting_steps=args.see_setting,
         )
         url = page_url(server, cfg)
         step("serving the mirror on 127.0.0.1 (Ctrl-C stops it):")

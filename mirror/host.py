@@ -41,9 +41,10 @@ def export_for_mirror(obj) -> Path:
     return next(p for p in result.paths if p.suffix == ".glb")
 
 
-def serve(jewels, video, anchors, extras=()) -> str:
+def serve(jewels, video, anchors, extras=(), setting_steps=None) -> str:
     """Serve the page on these inputs; returns its URL. ``jewels``: ``[(NAME.glb, anchor)]``;
-    ``anchors``: ``['NAME=PATH' | 'PATH']``."""
+    ``anchors``: ``['NAME=PATH' | 'PATH']``; ``setting_steps``: stones that see their setting
+    (:func:`.page.see_setting`)."""
     global _SERVER
     from ..preview.media import split_named
     from .page import page_config, page_url
@@ -57,7 +58,7 @@ def serve(jewels, video, anchors, extras=()) -> str:
         _SERVER = MirrorServer().start()
         atexit.register(stop)
     named = [split_named(a) for a in anchors]
-    cfg = page_config(_SERVER, jewels, video, named, extras=extras)
+    cfg = page_config(_SERVER, jewels, video, named, extras=extras, setting_steps=setting_steps)
     return page_url(_SERVER, cfg)
 
 

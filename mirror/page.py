@@ -8,12 +8,30 @@ from __future__ import annotations
 import os
 
 
+def see_setting(steps: int | None) -> dict:
+    """The page's options for stones that see their setting from where they sit (``steps``: the
+    march to where their rays meet it, 0: looked up along their direction; None: off), as
+    runtime/src/executor.js takes them (``gemProbe``, ``gemProbeSteps``)."""
+    return {} if steps is None else {"gemProbe": True, "gemProbeSteps": int(steps)}
+
+
 def page_config(
-    server, jewels, video, anchors, *, frames=None, size=None, extras=(), msaa="auto", env_shots=None
+    server,
+    jewels,
+    video,
+    anchors,
+    *,
+    frames=None,
+    size=None,
+    extras=(),
+    msaa="auto",
+    env_shots=None,
+    setting_steps=None,
 ) -> dict:
     """``jewels``: ``[(NAME.glb, anchor or None)]``; ``anchors``: ``[(name, path)]``;
-    ``extras``: cloth passes (``{"kind": "cloth_recolour"|"texture_overlay", ...}``). Every file
-    is registered on ``server`` (a :class:`~.server.MirrorServer`)."""
+    ``extras``: cloth passes (``{"kind": "cloth_recolour"|"texture_overlay", ...}``);
+    ``setting_steps``: see :func:`see_setting`. Every file is registered on ``server`` (a
+    :class:`~.server.MirrorServer`)."""
     cfg = {
         "jewels": [server.add_file(glb) + (f"@{a}" if a else "") for glb, a in jewels],
         "video": {"frameServer": server.add_video(video)},
@@ -22,6 +40,7 @@ def page_config(
         "size": list(size) if size else None,
         "msaa": msaa,
         "extras": [],
+        **see_setting(setting_steps),
     }
     if env_shots:
         cfg["env"] = server.add_folder(env_shots)
@@ -46,6 +65,8 @@ def page_url(server, cfg: dict, autoplay: bool = True) -> str:
         query.append(("msaa", str(cfg["msaa"])))
     if cfg.get("env"):
         query.append(("env", cfg["env"]))
+    if cfg.get("gemProbe"):
+        query.append(("see-setting", str(cfg.get("gemProbeSteps", 0))))
     for e in cfg["extras"]:
         if e["kind"] == "cloth_recolour":
             query.append(("recolour", str(e.get("hue_shift", 0.25))))

@@ -195,6 +195,13 @@ class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
         options={"SKIP_SAVE"},
         description="Open the page in the system's browser (off: only " "report its address)",
     )
+    see_setting: BoolProperty(
+        name="Stones See Their Setting",
+        default=False,
+        description="A centre stone sees its setting from where it sits (a probe drawn every frame, "
+        "its rays marched to where they meet it): closer to Cycles for a stone seated on a metal "
+        "plate, slower, and no better for small studs",
+    )
 
     def execute(self, context):
         import os
@@ -211,7 +218,7 @@ class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
             # checked here, as Mirror Preview checks them: a mistake is reported in Blender
             media.load_anchor_set(video, anchors)
             jewels = [(host.export_for_mirror(obj), anchor) for obj, anchor in self.jewel_objects(context)]
-            url = host.serve(jewels, video, anchors, self.extras())
+            url = host.serve(jewels, video, anchors, self.extras(), setting_steps=8 if self.see_setting else None)
         except JewelError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}

@@ -526,8 +526,19 @@ def test_page_error_for_an_unreadable_environment(stones, tmp_path):
         (["--environment", "1,1,1", "--fov", "0"], "--fov"),
         (["--environment", "1,1,1", "--supersample", "9"], "--supersample"),
         (["--environment", "1,1,1", "--budget", "30"], "--budget"),
+        (["--environment", "1,1,1", "--see-setting", "65"], "--see-setting"),
     ],
-    ids=["two-numbers", "negative", "no-file", "one-angle", "negative-distance", "fov", "supersample", "budget"],
+    ids=[
+        "two-numbers",
+        "negative",
+        "no-file",
+        "one-angle",
+        "negative-distance",
+        "fov",
+        "supersample",
+        "budget",
+        "see-setting",
+    ],
 )
 def test_studio_arguments_are_checked_first(stones, tmp_path, capsys, args, field):
     from jewel_mirror.cli import main
@@ -627,8 +638,9 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     """The brooch's crystal on its silver plate in a soft-box studio, against Cycles: with the
     plate drawn into a probe from the crystal's centre, the crystal's pixels come closer to Cycles
     than with the plate looked up on the picture behind the crystal (the paper's way), by at least
-    0.5 dB (0.9 measured here; 2 dB in the benchmark's studio, 4.7 in its mirror); the log says
-    which stone sees its setting so."""
+    0.5 dB (1.5 measured here, 4.6 in the benchmark's mirror), and closer again where its rays are
+    marched to where they meet the plate (1.4 dB more here, 3.7 in the mirror); no pixel is
+    non-finite; the log says which stone sees its setting so."""
     from jewel_mirror.domain import config
     from jewel_mirror.preview import studio as bstudio
 
@@ -660,12 +672,15 @@ def test_a_set_stone_sees_its_setting_from_where_it_sits(bpy_empty, tmp_path):
     # the crystal's pixels (its silhouette on the picture), less their outline
     mask = cv2.erode(bstudio.stone_mask(scene, size).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     psnr = {}
-    for probe in (True, False):
+    for steps in (None, 0, 8):  # on the picture; from the centre along the ray's direction; marched
+        options = {"gemProbe": steps is not None, "gemProbeSteps": steps or 0, "flagNonFinite": True}
         rgb, _stats, log, errors = studio_picture(
-            glb, {"environment": env, "view": view}, size, 3, msaa=0, page_options={"gemProbe": probe}
+            glb, {"environment": env, "view": view}, size, 3, msaa=0, page_options=options
         )
         assert not errors, errors
+        assert magenta(rgb) == 0, steps
         mse = np.mean((rgb[mask].astype(float) - ref[mask]) ** 2) / 255**2
-        psnr[probe] = 10 * math.log10(1 / mse)
-        assert any("the parts behind it seen from its centre" in line for line in log) == probe, log
-    assert psnr[True] >= psnr[False] + 0.5, psnr
+        psnr[steps] = 10 * math.log10(1 / mse)
+        assert any("the parts behind it seen from its centre" in line for line in log) == (steps is not None), log
+    assert psnr[0] >= psnr[None] + 0.5, psnr
+    assert psnr[8] >= psnr[0], psnr

@@ -745,9 +745,12 @@ def test_open_in_mirror_serves_the_active_jewel_to_a_browser(bpy_empty, clip):
     try:
         with pytest.raises(RuntimeError, match="bad.json.*an existing ANCHORS.json"):  # reported
             bpy.ops.jewel.open_in_mirror(video=video, anchors="bad.json", open_browser=False)
-        assert bpy.ops.jewel.open_in_mirror(video=video, anchors=anchors, open_browser=False) == {"FINISHED"}
+        assert bpy.ops.jewel.open_in_mirror(video=video, anchors=anchors, open_browser=False, see_setting=True) == {
+            "FINISHED"
+        }
         url = bpy.context.window_manager["jewel_mirror_url"]
         assert url.startswith("http://127.0.0.1:") and "frames-from=" in url and "autoplay=1" in url
+        assert "see-setting=8" in url, url
         with Browser() as b:
             b.page.goto(url)
             b.page.wait_for_function(
@@ -846,7 +849,8 @@ def test_picked_files_play_in_the_page(exports, clip, tmp_path):
 
 
 def test_serve_prints_the_page_for_a_person(exports, clip):
-    """--serve: the URL it prints opens the page, which plays by itself."""
+    """--serve: the URL it prints opens the page, which plays by itself; with --see-setting the
+    page's centre stone sees its setting where its rays meet it (the page's log says so)."""
     import select
     import time
 
@@ -864,6 +868,7 @@ def test_serve_prints_the_page_for_a_person(exports, clip):
             str(video),
             "--anchors",
             str(anchors),
+            "--see-setting",
             "--serve",
         ],
         stdout=subprocess.PIPE,
@@ -876,13 +881,15 @@ def test_serve_prints_the_page_for_a_person(exports, clip):
         while not url.startswith("http") and time.time() - t0 < 60:
             if select.select([proc.stdout], [], [], 1.0)[0]:
                 url = proc.stdout.readline().strip()
-        assert url.startswith("http://127.0.0.1:"), url
+        assert url.startswith("http://127.0.0.1:") and "see-setting=8" in url, url
         with Browser() as b:
             b.page.goto(url)
             b.page.wait_for_function(
                 "() => window.jewelMirror.stats && window.jewelMirror.stats.frame >= 1", timeout=60_000
             )
             assert not b.console_errors()
+            log = b.page.evaluate("() => document.getElementById('log').textContent")
+        assert "the parts behind it seen from its centre (where its rays meet them: 8 steps)" in log, log
     finally:
         proc.terminate()
         proc.wait(timeout=30)

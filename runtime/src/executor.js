@@ -30,6 +30,18 @@ import { createGemMaterial } from './gems.js';
 import { createStoneMaterial } from './stones.js';
 
 const FACES = ['x+', 'x-', 'y+', 'y-', 'z+', 'z-'];
+
+/** How far from `centre` the parts of `units` reach: the farthest corner of their bounding box. */
+function reach(units, centre) {
+  const box = new THREE.Box3();
+  for (const u of units) for (const o of u.objects) box.expandByObject(o);
+  if (box.isEmpty()) return 0;
+  let far = 0;
+  for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y]) for (const z of [box.min.z, box.max.z]) {
+    far = Math.max(far, Math.hypot(x - centre.x, y - centre.y, z - centre.z));
+  }
+  return far;
+}
 /** Pixels per cube face of a stone's probe. */
 const PROBE_SIZE = 128;
 /** GL cube face (+X, -X, +Y, -Y, +Z, -Z) of each pass-graph face, camera frame. */
@@ -50,12 +62,18 @@ export class Executor {
    * [{kind: 'cloth_recolour'|'texture_overlay', anchor, hue_shift, texture}]; `options.studio`:
    * a studio render ({colour | map, camToWorld}: the jewel alone in that environment, on a track
    * whose `pose` is fixed, no video); `options.stones`: 'traced' (default), 'simple', 'threejs';
-   * `options.bounces`: the gems' bounce limit; `options.profile`: every pass waited for and
-   * timed (the frame's `passMs`).
+   * `options.bounces`: the gems' bounce limit; `options.gemProbe`: a stone drawn once sees its
+   * setting from where it sits (`options.gemProbeSteps`: its rays marched that many steps to
+   * where they meet it; 0: looked up along their direction); `options.profile`: every pass
+   * waited for and timed (the frame's `passMs`).
    */
   constructor(renderer, options = {}) {
     this.renderer = renderer;
     this.options = { msaa: 4, ...options };
+    const steps = this.options.gemProbeSteps;
+    if (steps != null && !(Number.isInteger(steps) && steps >= 0 && steps <= 64)) {
+      throw new MirrorInputError(null, 'gemProbeSteps (see-setting)', steps, 'the steps of the march to a stone\'s setting, an integer in [0, 64]');
+    }
     this.screen = new ScreenPass();
     this.scene = new THREE.Scene();
     this.scene.matrixWorldAutoUpdate = false;
@@ -271,8 +289,10 @@ export class Executor {
         lod: this.options.gemLod ?? !this.options.studio,
         lodMinBounces: this.options.gemLodMinBounces,
         // asked for (gemProbe), a stone drawn once sees the parts behind it from its own centre
-        // (copies of a stone, drawn at once, look them up on the picture); not by default: it
-        // gains on the brooch it was made on and not on the held-out jewels (bench_gems.py)
+        // (copies of a stone, drawn at once, look them up on the picture); gemProbeSteps: where
+        // its rays meet them, marched in the probe's distances; not by default: it gains on the
+        // brooch it was made on and the held-out halo pendant, and loses on the held-out stud
+        // earrings (bench_gems.py)
         probe: single && this.options.gemProbe === true,
         probeSteps: this.options.gemProbeSteps ?? 0,
       }) : { material: null, reason: why };
@@ -328,9 +348,14 @@ export class Executor {
       if (made.probe) {
         const cube = () => new THREE.WebGLCubeRenderTarget(PROBE_SIZE, { type: THREE.HalfFloatType, generateMipmaps: false });
         const target = cube();
-        // with fixed-point steps, how far each texel's surface lies from the stone's centre: a
-        // ray leaving the stone elsewhere finds where it meets them (./gems.js)
+        // marched (gemProbeSteps), how far each texel's surface lies from the stone's centre and,
+        // for a metal, its normal: a ray leaving the stone elsewhere finds where it meets them
+        // and what a metal there mirrors (./gems.js)
         const distance = made.probeSteps > 0 ? cube() : null;
+        if (distance) { // read texel by texel: a filtered distance at a part's outline is no surface's
+          distance.texture.minFilter = THREE.NearestFilter;
+          distance.texture.magFilter = THREE.NearestFilter;
+        }
         const tint = made.material.uniforms.tint.value; // sqrt(base colour): squared, the base colour
         (unit.probes ||= []).push({
           obj, made, target, camera: new THREE.CubeCamera(1e-5, 100, target),
@@ -732,18 +757,32 @@ export class Executor {
       p.camera.position.setFromMatrixPosition(p.obj.matrixWorld);
       p.camera.updateMatrixWorld(true);
       const radius = p.made.material.uniforms.stoneRadius.value * p.obj.matrixWorld.getMaxScaleOnAxis();
-      for (const m of metals) m.occlude(p.camera.position, radius, p.colour);
+      for (const m of metals) {
+        m.occlude(p.camera.position, radius, p.colour);
+        m.probeReflectance(Boolean(p.distance));
+      }
       p.camera.update(r, this.scene);
-      if (p.distance) { // the parts' distances from the centre
+      if (p.distance) { // the parts' distances from the centre (and the metals' normals)
         p.distanceCamera.position.copy(p.camera.position);
         p.distanceCamera.updateMatrixWorld(true);
-        this.scene.overrideMaterial = (this.materials.probeDistance ||= probeDistanceMaterial());
+        const plain = (this.materials.probeDistance ||= probeDistanceMaterial());
+        const mirror = (this.materials.probeDistanceReflective ||= probeDistanceMaterial(true));
+        const kept = [];
+        for (const u of units) {
+          u.objects.forEach((o, i) => {
+            kept.push([o, o.material]);
+            o.material = u.parts[i].occlude ? mirror : plain;
+          });
+        }
         p.distanceCamera.update(r, this.scene);
-        this.scene.overrideMaterial = null;
+        for (const [o, m] of kept) o.material = m;
       }
-      p.made.bindProbe(p.target.texture, p.distance?.texture ?? null, p.camera.position);
+      p.made.bindProbe(p.target.texture, p.distance?.texture ?? null, p.camera.position, p.distance ? reach(units, p.camera.position) : 0);
     }
-    for (const m of metals) m.occlude(null);
+    for (const m of metals) {
+      m.occlude(null);
+      m.probeReflectance(false);
+    }
     r.autoClear = auto;
   }
 

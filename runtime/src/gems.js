@@ -101,7 +101,8 @@ flat in float vBounces;
 flat in float vSize;
 uniform mat4 projectionMatrix;
 uniform samplerCube envMap;
-uniform vec4 planes[${planes}];
+#define NPLANES ${planes}
+uniform vec4 planes[NPLANES];
 uniform vec3 iors;
 uniform float iorD;          // n_D: the stone traced once, without dispersion
 uniform vec3 tint;           // sqrt(base colour): every crossing of the surface
@@ -115,6 +116,7 @@ uniform sampler2D backgrounds[BACKGROUNDS];
 uniform samplerCube probe;   // the parts behind the stone rendered from its centre (alpha: coverage)
 uniform samplerCube probeDistance; // how far from the centre each of its texels' surface lies (0: none)
 uniform vec3 probeCentre;
+uniform float probeFar;     // the parts' bounding sphere about the centre (PROBE_STEPS > 0)
 #endif
 ${FRESNEL}
 ${COLOUR}
@@ -126,24 +128,79 @@ vec3 environment(vec3 d) { return textureLod(envMap, d, 0.0).rgb; }
 // what light trapped past the bounce limit shows on average: the environment's mean
 vec3 environmentMean() { return texelFetch(envMean, ivec2(0), 0).rgb; }
 
+#if defined(PROBE) && PROBE_STEPS > 0
+// whether the ray from world point p along d meets the stone (its polytope, in its own frame)
+bool entersStone(vec3 p, vec3 d) {
+  mat3 L = mat3(vL0, vL1, vL2);
+  mat3 Linv = transpose(L) / dot(vL0, vL0);
+  vec3 o = Linv * (p - vOrigin);
+  vec3 t = Linv * d;
+  float tIn = 0.0;
+  float tOut = 3.0e38;
+  for (int i = 0; i < NPLANES; i++) {
+    float den = dot(planes[i].xyz, t);
+    float s = (planes[i].w - dot(planes[i].xyz, o)) / den;
+    if (den > 1e-9) tOut = min(tOut, s);
+    else if (den < -1e-9) tIn = max(tIn, s);
+    else if (dot(planes[i].xyz, o) > planes[i].w) return false;
+  }
+  return tIn < tOut;
+}
+#endif
+
 // the light arriving along -d at world point p, from what lies in direction d
 vec3 seen(vec3 d, vec3 p) {
   vec3 env = environment(d);
 #ifdef PROBE
-  // the parts the graph puts behind the stone as the stone sees them from its centre, looked up
-  // along d, or (PROBE_STEPS > 0, gemProbeSteps) where the ray from p meets them: the point at
-  // the probe's distance along its own direction (a fixed sphere about the centre measured no
-  // better); the environment where they leave it uncovered
+  // the parts the graph puts behind the stone as the stone sees them from its centre: looked up
+  // along d (PROBE_STEPS 0), or (PROBE_STEPS > 0, gemProbeSteps) where the ray from p meets them,
+  // searched in the probe's distances (how far from the centre each texel's surface lies): steps
+  // along the ray out to the parts' bounding sphere, denser near p (a seat the stone touches),
+  // the first one at or behind a surface refined between it and the step before (a distance
+  // impostor; a crossing farther behind than a step is a silhouette passed, not a hit); the
+  // environment where the ray meets none of them
+  vec3 q = d;
+#if PROBE_STEPS > 0
   vec3 o = p - probeCentre;
   float b = dot(o, d);
-  float c0 = dot(o, o) - b * b;
-  vec3 q = d;
-  for (int k = 0; k < PROBE_STEPS; k++) {
-    float r = texture(probeDistance, q).r;
-    if (!(r > 0.0)) break;
-    q = o + (sqrt(max(r * r - c0, 0.0)) - b) * d;
+  float tMax = sqrt(max(b * b - dot(o, o) + probeFar * probeFar, 0.0)) - b;
+  float tPrev = 0.0;
+  float fPrev = 0.0;
+  bool front = false;      // the step before lay in front of a surface
+  bool met = false;
+  vec3 mirror = vec3(0.0); // the normal of a metal met (zero: a part that is no mirror)
+  for (int k = 0; k <= PROBE_STEPS; k++) {
+    float u = float(k) / float(PROBE_STEPS);
+    float t = tMax * u * u;
+    vec3 x = o + t * d;
+    vec4 texel = texture(probeDistance, x);
+    float r = texel.r;
+    float f = length(x) - r; // how far behind the surface that way (r 0: none)
+    if (r > 0.0 && f >= 0.0 && f <= 1.5 * (t - tPrev) + 1e-6) {
+      float s = front ? clamp(-fPrev / max(f - fPrev, 1e-12), 0.0, 1.0) : 1.0;
+      q = o + mix(tPrev, t, s) * d;
+      mirror = texel.gba;
+      met = true;
+      break;
+    }
+    tPrev = t;
+    fPrev = f;
+    front = r > 0.0 && f < 0.0;
   }
+  if (!met) return env;
+#endif
   vec4 acc = texture(probe, q);
+#if PROBE_STEPS > 0
+  // a metal: its reflectance (the probe holds it at normal incidence; Schlick's rise towards
+  // grazing) times what it mirrors from where the ray meets it: the environment, or, where the
+  // mirrored ray heads back into the stone, the stone's colour times the environment's mean
+  if (dot(mirror, mirror) > 0.25) {
+    vec3 n = normalize(mirror);
+    vec3 m = reflect(d, n);
+    vec3 F = acc.rgb + (1.0 - acc.rgb) * pow(1.0 - clamp(-dot(d, n), 0.0, 1.0), 5.0);
+    return F * (entersStone(q + probeCentre, m) ? tint * tint * environmentMean() : environment(m));
+  }
+#endif
   return acc.rgb + (1.0 - acc.a) * env;
 #elif BACKGROUNDS > 0
   if (dot(d, normalize(p)) > 0.0) { // away from the camera: the parts behind, through the graph
@@ -164,7 +221,7 @@ ${unrolled}
 vec3 trace(float n, vec3 Pw, vec3 Dw, vec3 Nw, mat3 L, mat3 Linv, float scale, int bounces) {
   float cosi = clamp(dot(-Dw, Nw), 0.0, 1.0);
   float F = fresnelDielectric(cosi, n);
-  vec3 result = F * environment(reflect(Dw, Nw));
+  vec3 result = F * seen(reflect(Dw, Nw), Pw);
   vec3 w = (1.0 - F) * tint;
   vec3 Tw = refract(Dw, Nw, 1.0 / n);
   vec3 leave = Tw;
@@ -308,6 +365,7 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     probe: { value: null },
     probeDistance: { value: null },
     probeCentre: { value: new THREE.Vector3() },
+    probeFar: { value: 0 },
   };
   const dispersiveStone = Boolean(dispersive && spread >= DISPERSION_MIN_BG && new Set(iors).size > 1);
   const defines = { BACKGROUNDS: count, DISPERSION: dispersiveStone ? 1 : 0 };
@@ -329,12 +387,12 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
     ? `dispersion at n = ${iors.map((n) => n.toFixed(4)).join(', ')} (from ${DISPERSION_MIN_PX} px across)` : `at n = ${nD.toFixed(4)}`;
   return {
     material,
-    note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}${'PROBE' in defines ? ', the parts behind it seen from its centre' : ''}`,
+    note: `${gltfMaterial.name}: traced in ${planes.length} facet planes, at most ${Math.ceil(bounceLimit)} internal bounces, ${disp}${'PROBE' in defines ? `, the parts behind it seen from its centre${probeSteps > 0 ? ` (where its rays meet them: ${probeSteps} steps)` : ''}` : ''}`,
     /** Reads the environment's mean (the executor draws it with the cube map). */
     needsEnvironmentMean: true,
     /** Sees the parts behind it through a probe rendered from its centre (see the executor). */
     probe: 'PROBE' in defines,
-    /** Fixed-point steps to where a ray meets the probe's parts (0: along its direction). */
+    /** Steps of the march to where a ray meets the probe's parts (0: looked up along its direction). */
     probeSteps: 'PROBE' in defines ? probeSteps : 0,
     /** The frame budget's level (./budget.js): {bounces, dispersion}. */
     setQuality({ bounces, dispersion }) {
@@ -345,10 +403,11 @@ export function createGemMaterial(gltfMaterial, planes, { dispersive, background
         material.needsUpdate = true;
       }
     },
-    bindProbe(texture, distance, centre) {
+    bindProbe(texture, distance, centre, far = 0) {
       uniforms.probe.value = texture;
       uniforms.probeDistance.value = distance;
       uniforms.probeCentre.value.copy(centre);
+      uniforms.probeFar.value = far;
     },
     bind({ env, envMean, backgrounds: textures, screen, pxPerUnit }) {
       uniforms.envMap.value = env;

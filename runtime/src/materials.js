@@ -49,6 +49,7 @@ export function reflectiveMaterial(gltfMaterial) {
     occluder: { value: new THREE.Vector4(0, 0, 0, 0) },
     occluderTint: { value: new THREE.Vector3(1, 1, 1) },
     envMean: { value: null },
+    probeReflectance: { value: 0 },
   };
   const fragment = /* glsl */ `
 ${PART_FRAGMENT}uniform samplerCube envMap;
@@ -61,8 +62,13 @@ uniform vec3 kappa;
 uniform vec3 f0;
 uniform bool useNK;
 uniform float roughness;
+uniform int probeReflectance; // drawn for a stone's probe that finds where rays meet it: its reflectance at normal incidence
 ${FRESNEL}
 void main() {
+  if (probeReflectance == 1) {
+    outColor = vec4(useNK ? fresnelConductor(1.0, eta, kappa) : f0, 1.0);
+    return;
+  }
   vec3 V = toCamera();
   vec3 N = facingNormal();
   float c = clamp(dot(N, V), 0.0, 1.0);
@@ -98,18 +104,24 @@ void main() {
       uniforms.occluder.value.set(centre?.x ?? 0, centre?.y ?? 0, centre?.z ?? 0, centre ? radius : 0);
       if (tint) uniforms.occluderTint.value.copy(tint);
     },
+    /** While a stone's probe that finds where its rays meet the metal is drawn (./gems.js): the
+     * metal's reflectance at normal incidence, not what it mirrors from the stone's centre. */
+    probeReflectance(on) {
+      uniforms.probeReflectance.value = on ? 1 : 0;
+    },
   };
 }
 
 /** What a stone's probe stores of the parts behind it: each surface's distance from the probe's
- * centre (the camera drawing it), 0 where nothing is. */
-export function probeDistanceMaterial() {
+ * centre (the camera drawing it), 0 where nothing is, and (`reflective`, a metal) its normal
+ * facing the centre in the other three channels (zero for a part that is not a mirror). */
+export function probeDistanceMaterial(reflective = false) {
   const fragment = /* glsl */ `
 ${PART_FRAGMENT}void main() {
-  outColor = vec4(length(vWorldPos - cameraPosition), 0.0, 0.0, 1.0);
+  outColor = vec4(length(vWorldPos - cameraPosition), ${reflective ? 'facingNormal()' : 'vec3(0.0)'});
 }
 `;
-  return partMaterial('jm_probe_distance', fragment, {}, { side: THREE.DoubleSide });
+  return partMaterial(`jm_probe_distance${reflective ? '_reflective' : ''}`, fragment, {}, { side: THREE.DoubleSide });
 }
 
 /** An opaque part (jm_colour_opaque): its base colour under a soft light from above and front. */

@@ -154,6 +154,8 @@ function configFromUrl() {
     frames: params.get('frames'),
     size: params.get('size') ? parseSize(params.get('size')) : null,
     extras,
+    // stones drawn once see their setting from where they sit (?see-setting=STEPS: the march)
+    ...(params.has('see-setting') ? { gemProbe: true, gemProbeSteps: Number(params.get('see-setting') || 8) } : {}),
   };
 }
 
