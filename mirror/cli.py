@@ -677,6 +677,11 @@ def run(args) -> int:
             return 2 if e.input else 1
 
 
+def _page_arguments(args, size, extras) -> dict:
+    """What a rendered and a served mirror page are both given from the command line."""
+    return dict(frames=args.frames, size=size, extras=extras, msaa=args.msaa, env_shots=args.env_shots)
+
+
 def _render(jewels, args, anchors, size, extras, step) -> int:
     step(
         "starting headless Chromium (WebGL 2 on "
@@ -692,12 +697,8 @@ def _render(jewels, args, anchors, size, extras, step) -> int:
         jewels,
         args.video,
         anchors,
-        frames=args.frames,
-        size=size,
-        extras=extras,
-        msaa=args.msaa,
+        **_page_arguments(args, size, extras),
         gl=args.gl,
-        env_shots=args.env_shots,
         stones=args.stones,
         bounces=args.bounces,
         dispersion=False if args.no_dispersion else None,
@@ -748,11 +749,7 @@ def _serve(jewels, args, anchors, size, extras, step) -> int:
             jewels,
             args.video,
             anchors,
-            frames=args.frames,
-            size=size,
-            extras=extras,
-            msaa=args.msaa,
-            env_shots=args.env_shots,
+            **_page_arguments(args, size, extras),
             setting_steps=args.see_setting,
         )
         url = page_url(server, cfg)
