@@ -128,14 +128,29 @@ def _cached_capture(a, folder: str, step: float, half_range: float, **kw) -> Non
     print(f"rendered {folder} in {time.perf_counter() - t:.1f} s")
 
 
+def _second_renders(a, jewel: str, folder: str) -> dict:
+    """Every held-out view rendered again with other seeds (a second capture of two views and
+    the held-out ones, with the jewel's own backdrops, cached beside the first): angle -> image.
+    A target whose noise no capture shares: the captures' own noise cannot be copied into it."""
+    second = _jewel_capture(a, jewel, folder + "_second", 180.0, seed=100_000)
+    return {ang: img for ang, img, _ in second.heldout}
+
+
+def _jewel_capture(a, jewel: str, folder: str, step: float, **kw):
+    """A capture of ``jewel`` over +-90 deg in ``step`` deg with the held-out views, with the
+    jewel's own backdrops, rendered once and cached (``kw``: more of ``render``'s), loaded."""
+    render = dict(JEWELS[jewel].get("render", {}), **kw)
+    _cached_capture(
+        argparse.Namespace(jewel=jewel, size=a.size, samples=a.samples), folder, step, 90.0, heldout=HELDOUT, **render
+    )
+    return capture.load(folder)
+
+
 def _noise_floor(a, folder: str, full) -> None:
-    """The reference's own noise: every held-out view rendered again with other seeds (a second
-    capture of two views and the held-out ones, cached beside the first), PSNR of the two
-    renders per set. A noise-free prediction would score about 3 dB above it (half the error
-    power), a perfect prediction with its own noise exactly it."""
-    again = folder + "_again"
-    _cached_capture(a, again, 180.0, 90.0, heldout=HELDOUT, seed=100_000)
-    second = {ang: img for ang, img, _ in capture.load(again).heldout}
+    """The reference's own noise: PSNR of each held-out view against its second render
+    (:func:`_second_renders`), per set. A noise-free prediction would score about 3 dB above it
+    (half the error power), a perfect prediction with its own noise exactly it."""
+    second = _second_renders(a, a.jewel, folder)
     cells = []
     for name in ("odd", "between"):
         values = [evaluate.psnr(img, second[ang]) for ang, img, _ in full.heldout if ang in SETS[name]]
@@ -421,17 +436,8 @@ def _contained(v, f, tv, tf) -> float:
 def _benchmark_capture(a, jewel: str):
     """The jewel's benchmark capture (2 deg steps over +-90, the held-out views), rendered once
     and cached: (its spec, its folder, the capture loaded)."""
-    spec = JEWELS[jewel]
     folder = _capture_folder(a.out, jewel, a.size, a.samples)
-    _cached_capture(
-        argparse.Namespace(jewel=jewel, size=a.size, samples=a.samples),
-        folder,
-        2.0,
-        90.0,
-        heldout=HELDOUT,
-        **spec.get("render", {}),
-    )
-    return spec, folder, capture.load(folder)
+    return JEWELS[jewel], folder, _jewel_capture(a, jewel, folder, 2.0)
 
 
 def measure_jewel(a, jewel: str) -> dict:
@@ -515,6 +521,7 @@ def measure_runtime(a, jewel: str) -> dict:
     from jewel_mirror.turntable import mirror_views
 
     spec, folder, full = _benchmark_capture(a, jewel)
+    second = _second_renders(a, jewel, folder)
     rows, checks = [], []
     angles = [ang for ang, _, _ in full.heldout]
     for every in (1, 2, 4, 8):
@@ -538,7 +545,7 @@ def measure_runtime(a, jewel: str) -> dict:
         )
         for method in RUNTIME_METHODS:
             how, mode = method.split("-")
-            each = []
+            each, each_second = [], []
             for n, (ang, img, _) in enumerate(full.heldout):
                 if how == "naive":
                     img_out = blending.naive_view(cap.images, cap.angles, ang, mode)
@@ -547,12 +554,14 @@ def measure_runtime(a, jewel: str) -> dict:
                 else:
                     img_out = frames[mode][0][n]
                 each.append(evaluate.psnr(img_out, img))
+                each_second.append(evaluate.psnr(img_out, second[ang]))
             rows.append(
                 dict(
                     views=len(keep),
                     method=method,
                     psnr=float(np.mean(each)),
                     psnr_each=each,
+                    psnr_second=float(np.mean(each_second)),
                     ms=frames[mode][1] if how == "runtime" else None,
                     export_s=export_s,
                 )
@@ -590,6 +599,25 @@ def render_runtime(results: dict) -> list[str]:
             f"| {rl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} | {rb['psnr']:.2f} "
             f"| {rb['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {rb['ms']:.0f} |"
         )
+    second = list(_density_rows(sorted(rt["jewels"], key=lambda r: r["held_out"])))
+    if all("psnr_second" in m for _, _, r in second for m in r.values()):
+        lines += [
+            "",
+            "The same frames against a second render of each held-out view with other seeds (its "
+            "noise shared with no capture: a blend cannot copy the captures' own noise into it; the "
+            "held-out renders above and the captures come from one Blender session). PSNR dB:",
+            "",
+            "| jewel | views | naive linear | ours linear | runtime linear | runtime vs naive "
+            "| naive Bezier | ours Bezier | runtime Bezier | runtime vs naive |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, v, row in second:
+            c = {m: row[m]["psnr_second"] for m in RUNTIME_METHODS}
+            lines.append(
+                f"| {name} | {v} | {c['naive-linear']:.2f} | {c['ours-linear']:.2f} | {c['runtime-linear']:.2f} "
+                f"| {c['runtime-linear'] - c['naive-linear']:+.2f} | {c['naive-bezier']:.2f} | {c['ours-bezier']:.2f} "
+                f"| {c['runtime-bezier']:.2f} | {c['runtime-bezier'] - c['naive-bezier']:+.2f} |"
+            )
     lines += [
         "",
         "The camera conventions checked: the runtime at three of each density's own capture "
@@ -727,10 +755,11 @@ def main(argv=None) -> int:
         # a run of some jewels replaces theirs and keeps the others' (runs in parts add up)
         before = saved.get("runtime") or dict(jewels=[], seconds=0.0)
         names = {r["jewel"] for r in jewels}
-        jewels = [r for r in before["jewels"] if r["jewel"] not in names] + jewels
+        kept = [r for r in before["jewels"] if r["jewel"] not in names]
+        jewels = kept + jewels
         order = list(JEWELS)
         jewels.sort(key=lambda r: order.index(r["jewel"]) if r["jewel"] in order else len(order))
-        seconds = (before["seconds"] if before["jewels"] else 0.0) + time.perf_counter() - t
+        seconds = (before["seconds"] if kept else 0.0) + time.perf_counter() - t
         if {r["jewel"] for r in jewels} == set(JEWELS):
             command = "benchmarks/bench_turntable.py --runtime"
         saved["runtime"] = dict(jewels=jewels, command=command, seconds=seconds, machine=machine())
