@@ -590,7 +590,8 @@ def render_runtime(results: dict) -> list[str]:
         "| runtime ms/frame |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, v, row in _density_rows(sorted(rt["jewels"], key=lambda r: r["held_out"])):
+    rows = list(_density_rows(sorted(rt["jewels"], key=lambda r: r["held_out"])))
+    for name, v, row in rows:
         nl, ol, rl = row["naive-linear"], row["ours-linear"], row["runtime-linear"]
         nb, ob, rb = row["naive-bezier"], row["ours-bezier"], row["runtime-bezier"]
         worst = min(np.array(rb["psnr_each"]) - np.array(nb["psnr_each"]))
@@ -599,8 +600,7 @@ def render_runtime(results: dict) -> list[str]:
             f"| {rl['psnr'] - nl['psnr']:+.2f} | {nb['psnr']:.2f} | {ob['psnr']:.2f} | {rb['psnr']:.2f} "
             f"| {rb['psnr'] - nb['psnr']:+.2f} | {worst:+.2f} | {rb['ms']:.0f} |"
         )
-    second = list(_density_rows(sorted(rt["jewels"], key=lambda r: r["held_out"])))
-    if all("psnr_second" in m for _, _, r in second for m in r.values()):
+    if all("psnr_second" in m for _, _, r in rows for m in r.values()):
         lines += [
             "",
             "The same frames against a second render of each held-out view with other seeds (its "
@@ -611,7 +611,7 @@ def render_runtime(results: dict) -> list[str]:
             "| naive Bezier | ours Bezier | runtime Bezier | runtime vs naive |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for name, v, row in second:
+        for name, v, row in rows:
             c = {m: row[m]["psnr_second"] for m in RUNTIME_METHODS}
             lines.append(
                 f"| {name} | {v} | {c['naive-linear']:.2f} | {c['ours-linear']:.2f} | {c['runtime-linear']:.2f} "

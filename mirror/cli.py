@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..domain.errors import JewelError
-from .page import see_setting
+from .page import SETTING_STEPS, see_setting
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 CONFIG_SUFFIXES = (".json", ".toml")
@@ -147,11 +147,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--see-setting",
         type=int,
         nargs="?",
-        const=8,
+        const=SETTING_STEPS,
         metavar="STEPS",
         help="a stone drawn once (a centre stone) sees its setting from where it sits: a probe "
         "drawn every frame, the stone's rays marched STEPS steps to where they meet the setting "
-        "(default 8; 0: looked up along their direction). Off by default: closer to Cycles on a "
+        f"(default {SETTING_STEPS}; 0: looked up along their direction). Off by default: closer to Cycles on a "
         "stone seated on a metal plate (the crystal brooch), further on small studs "
         "(benchmarks/README.md)",
     )

@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import os
 
+SETTING_STEPS = 8
+"""The march's steps of a stone that sees its setting when none are given (`--see-setting`,
+Open in Mirror's *Stones See Their Setting*; the page's `?see-setting` alike)."""
+
 
 def see_setting(steps: int | None) -> dict:
     """The page's options for stones that see their setting from where they sit (``steps``: the

@@ -208,6 +208,7 @@ class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
         import webbrowser
 
         from ..mirror import host
+        from ..mirror.page import SETTING_STEPS
         from ..preview import media
 
         try:
@@ -218,7 +219,8 @@ class JEWEL_OT_open_in_mirror(MirrorInputs, bpy.types.Operator):
             # checked here, as Mirror Preview checks them: a mistake is reported in Blender
             media.load_anchor_set(video, anchors)
             jewels = [(host.export_for_mirror(obj), anchor) for obj, anchor in self.jewel_objects(context)]
-            url = host.serve(jewels, video, anchors, self.extras(), setting_steps=8 if self.see_setting else None)
+            steps = SETTING_STEPS if self.see_setting else None
+            url = host.serve(jewels, video, anchors, self.extras(), setting_steps=steps)
         except JewelError as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
