@@ -17,6 +17,11 @@ held-out views, Bezier against linear on highlights, and the hull (64 voxels) ag
 mesh and the exact visual hull of the same views (the pendant's also without its second
 backdrop).
 
+``--runtime``: the renderers' frames, added to the saved results: per jewel and density the
+reconstruction exported as ``turntable`` does, its held-out views drawn by the runtime mirror
+(headless Chromium) and by Blender's node group (Cycles, in a child process), beside the naive
+blend and ours on the same views; also scored against a second render of each held-out view.
+
 ``--detail``: one jewel in detail, printed only (the former full analysis):
 
 A Cycles capture of a bundled jewel (:mod:`jewel_mirror.turntable.blender.render_capture`: 91 views,
@@ -52,6 +57,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -508,16 +514,43 @@ def measure_jewel(a, jewel: str) -> dict:
     )
 
 
-RUNTIME_METHODS = ("naive-linear", "naive-bezier", "ours-linear", "ours-bezier", "runtime-linear", "runtime-bezier")
-"""The runtime rows (``--runtime``): the peers on the same views in the same run."""
+RUNTIME_METHODS = (
+    "naive-linear",
+    "naive-bezier",
+    "ours-linear",
+    "ours-bezier",
+    "runtime-linear",
+    "runtime-bezier",
+    "blender-linear",
+    "blender-bezier",
+)
+"""The renderers' rows (``--runtime``): the runtime mirror's and Blender's node group's frames,
+the peers on the same views in the same run."""
+
+
+def blender_views(folder, angles, mode: str):
+    """The reconstruction in ``folder`` drawn by its Blender material (the "JM Image-Based"
+    group, Cycles) from the capture camera at ``angles``, in a child process (Blender's own):
+    (premultiplied linear colour, coverage) per view, and the median ms a view."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "views.npz")
+        code = (
+            "import sys,os; from jewel_mirror.turntable.blender import views; "
+            f"views.main({str(folder)!r}, {out!r}, {[float(x) for x in angles]!r}, {mode!r}); "
+            "sys.stdout.flush(); os._exit(0)"
+        )
+        subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=1200)
+        d = np.load(out)
+        return list(zip(d["colour"], d["alpha"])), float(d["ms"])
 
 
 def measure_runtime(a, jewel: str) -> dict:
     """One jewel's runtime rows: per density the reconstruction exported as the turntable
     command does (jewel.glb by the Blender stage), its held-out views drawn by the runtime
     mirror in headless Chromium from the capture camera (:mod:`jewel_mirror.turntable.mirror_views`)
-    composited on the capture's backdrop, beside the naive blend and ``render_view`` on the same
-    views; and the runtime at three of the density's own capture angles against those captures."""
+    and by its Blender material (:func:`blender_views`), composited on the capture's backdrop,
+    beside the naive blend and ``render_view`` on the same views; and the runtime at three of
+    the density's own capture angles against those captures."""
     from jewel_mirror.turntable import mirror_views
 
     spec, folder, full = _benchmark_capture(a, jewel)
@@ -538,6 +571,8 @@ def measure_runtime(a, jewel: str) -> dict:
             mirror_views.set_blend(out, mode)
             views, ms = mirror_views.render(out, angles + [float(cap.angles[k]) for k in own])
             frames[mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
+            views, ms = blender_views(out, angles, mode)
+            frames["blender-" + mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
         check = [evaluate.psnr(frames["bezier"][0][len(angles) + i], cap.images[k]) for i, k in enumerate(own)]
         checks.append(dict(views=len(keep), angles=[float(cap.angles[k]) for k in own], psnr=check))
         print(
@@ -552,7 +587,7 @@ def measure_runtime(a, jewel: str) -> dict:
                 elif how == "ours":
                     img_out = blending.render_view(model, ang, mode, method="select", fallback=True)
                 else:
-                    img_out = frames[mode][0][n]
+                    img_out = frames[mode if how == "runtime" else method][0][n]
                 each.append(evaluate.psnr(img_out, img))
                 each_second.append(evaluate.psnr(img_out, second[ang]))
             rows.append(
@@ -562,7 +597,7 @@ def measure_runtime(a, jewel: str) -> dict:
                     psnr=float(np.mean(each)),
                     psnr_each=each,
                     psnr_second=float(np.mean(each_second)),
-                    ms=frames[mode][1] if how == "runtime" else None,
+                    ms=frames[mode if how == "runtime" else method][1] if how in ("runtime", "blender") else None,
                     export_s=export_s,
                 )
             )
@@ -612,12 +647,28 @@ def render_runtime(results: dict) -> list[str]:
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for name, v, row in rows:
-            c = {m: row[m]["psnr_second"] for m in RUNTIME_METHODS}
-            lines.append(
-                f"| {name} | {v} | {c['naive-linear']:.2f} | {c['ours-linear']:.2f} | {c['runtime-linear']:.2f} "
-                f"| {c['runtime-linear'] - c['naive-linear']:+.2f} | {c['naive-bezier']:.2f} | {c['ours-bezier']:.2f} "
-                f"| {c['runtime-bezier']:.2f} | {c['runtime-bezier'] - c['naive-bezier']:+.2f} |"
-            )
+            c = {m: row[m]["psnr_second"] for m in row}
+            lines.append("| " + " | ".join([name, str(v), *_versus(c, ("naive", "ours", "runtime"))]) + " |")
+    if all("blender-linear" in r for _, _, r in rows):
+        lines += [
+            "",
+            'Blender\'s "JM Image-Based" node group (`nodes/ibr.py`: the same projective lookups, '
+            "occlusion by the hull's depth and per-pixel fallback as the runtime's pass, built of "
+            "shader nodes), the imported reconstruction rendered by Cycles from the capture camera at "
+            "the same 18 held-out angles (one point per pixel at its centre, "
+            "`turntable/blender/views.py`), composited on the capture's backdrop. Held-out PSNR "
+            "(dB, full frame):",
+            "",
+            "| jewel | views | naive linear | runtime linear | Blender linear | Blender vs naive "
+            "| naive Bezier | runtime Bezier | Blender Bezier | Blender vs naive | Blender vs runtime "
+            "| Blender ms/view |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, v, row in rows:
+            c = {m: row[m]["psnr"] for m in row}
+            cells = _versus(c, ("naive", "runtime", "blender"))
+            cells += [f"{c['blender-bezier'] - c['runtime-bezier']:+.2f}", f"{row['blender-bezier']['ms']:.0f}"]
+            lines.append("| " + " | ".join([name, str(v), *cells]) + " |")
     lines += [
         "",
         "The camera conventions checked: the runtime at three of each density's own capture "
@@ -634,6 +685,16 @@ def render_runtime(results: dict) -> list[str]:
                 f"| {', '.join(f'{x:.1f}' for x in c['psnr'])} |"
             )
     return lines
+
+
+def _versus(c: dict, shown) -> list:
+    """Table cells, linear then Bezier: the PSNR of each of ``shown`` (methods' names) and the
+    last one's against the naive blend."""
+    cells = []
+    for mode in ("linear", "bezier"):
+        cells += [f"{c[f'{m}-{mode}']:.2f}" for m in shown]
+        cells.append(f"{c[f'{shown[-1]}-{mode}'] - c[f'naive-{mode}']:+.2f}")
+    return cells
 
 
 def _density_rows(jewels: list):

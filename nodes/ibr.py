@@ -14,8 +14,20 @@ steps allowed): the clamped angle ``c`` counts ``f = sum_{i=1}^{N-2} [c >= A_i]`
 ``A_k`` gives ``t = 0`` on tile ``k`` (or ``t = 1`` on the last one): that view exactly; beyond the
 range it clamps.
 
-**Textures.** Two Image Texture nodes sample the strip (:mod:`jewel_mirror.turntable.textures`
-layout) at the atlas UV moved into tiles ``f`` and ``f + 1``.
+**Textures.** Two kinds of group, the same interface. :func:`build_projective_group` (a
+reconstruction with its captures strip, ``captures.png``) is the runtime's image-based pass
+(``runtime/src/imagebased.js``, the paper's GPU method) in shader nodes: the shaded point's
+object coordinates (the hull in mm) are turned by ``alpha_f`` and ``alpha_c`` about Z, taken
+through the rig and the intrinsics to capture pixels, and the two captures are read there in
+tiles ``f`` and ``f + 1`` (as stored: Non-Color; the blend is taken on the captures' sRGB values
+as the runtime and the Python reference take it, and made linear at the end); the hull's depth
+per capture (``capture_depth.png``, Closest) says which capture sees the point (one that does
+not takes the other's sample); per pixel the raw pair, the two captures where the rig's camera
+at the view angle itself sees the point, is weighted against the projected pair by their
+agreement over five taps, ``exp(-(e - min e) / 20)``. The view angle subtracts the rig's own
+azimuth (a rig with offset). :func:`build_group` (an older folder without the captures) samples
+the view strip (:mod:`jewel_mirror.turntable.textures` layout) at the atlas UV moved into tiles
+``f`` and ``f + 1``.
 
 **Blend** (group inputs, so they show on the material as its properties): ``Blend Mode`` 0
 nearest, 1 linear, 2 Bezier; ``Steepness``: ``s = clamp(Steepness * |g_f - g_c|)`` on the grey
@@ -25,11 +37,9 @@ levels (Rec. 709 weights, on the linear colours Blender samples), weight
 ``Alpha`` (the two views' silhouettes from the strip's alpha, blended with the same weight: the
 material is transparent where the conservative hull reaches beyond what the captures saw).
 
-The per-view texture coordinates are the hull warp of
-:func:`jewel_mirror.turntable.blending.warped_pair` (each tile is its capture projected onto
-the hull); the residual optical-flow alignment and the per-pixel choice among hypotheses of
-:func:`jewel_mirror.turntable.blending.render_view` are not in this real-time group (the
-offline renderer and the benchmark use them).
+The residual optical-flow alignment and the per-pixel choice among hypotheses of
+:func:`jewel_mirror.turntable.blending.render_view` are in neither group nor in the runtime
+(the offline renderer and the benchmark use them).
 """
 
 from __future__ import annotations
@@ -58,12 +68,7 @@ def _math(nodes, links, op, a, b=None, c=None, clamp=False):
     return n.outputs[0]
 
 
-def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.ShaderNodeTree:
-    """A new node group for these capture angles and this strip image."""
-    A = [float(a) for a in angles]
-    N = len(A)
-    g = bpy.data.node_groups.new(name, "ShaderNodeTree")
-    g["jm_capture_angles"] = A
+def _interface(g) -> None:
     iface = g.interface
     s = iface.new_socket(name="Blend Mode", in_out="INPUT", socket_type="NodeSocketFloat")
     s.default_value, s.min_value, s.max_value = 2.0, 0.0, 2.0
@@ -76,9 +81,13 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     iface.new_socket(name="Weight", in_out="OUTPUT", socket_type="NodeSocketFloat")
     iface.new_socket(name="Angle", in_out="OUTPUT", socket_type="NodeSocketFloat")
     iface.new_socket(name="Alpha", in_out="OUTPUT", socket_type="NodeSocketFloat")
-    nodes, links = g.nodes, g.links
-    gin = nodes.new("NodeGroupInput")
-    gout = nodes.new("NodeGroupOutput")
+
+
+def _pick(nodes, links, gin, A, azimuth0: float = 0.0):
+    """The view angle (the camera's azimuth in the object's frame less the rig's own,
+    ``azimuth0``, or the override) clamped to the captures' range, ``c``; the captures below and
+    above it, ``f`` and ``kc``, at ``af`` and ``ac`` degrees; ``t`` between them."""
+    N = len(A)
     vt = nodes.new("ShaderNodeVectorTransform")
     vt.vector_type, vt.convert_from, vt.convert_to = "POINT", "CAMERA", "OBJECT"
     vt.inputs[0].default_value = (0.0, 0.0, 0.0)
@@ -87,6 +96,10 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     nx = _math(nodes, links, "MULTIPLY", sep.outputs[0], -1.0)
     ny = _math(nodes, links, "MULTIPLY", sep.outputs[1], -1.0)
     auto = _math(nodes, links, "MULTIPLY", _math(nodes, links, "ARCTAN2", nx, ny), 180.0 / math.pi)
+    if azimuth0:  # wrapped to (-180, 180] like the runtime's
+        auto = _math(
+            nodes, links, "SUBTRACT", _math(nodes, links, "WRAP", auto, 180.0 + azimuth0, -180.0 + azimuth0), azimuth0
+        )
     diff = _math(nodes, links, "SUBTRACT", gin.outputs["Angle Override"], auto)
     theta = _math(nodes, links, "MULTIPLY_ADD", gin.outputs["Use Override"], diff, auto)
     c = _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", theta, A[0]), A[-1])
@@ -103,6 +116,98 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
         kc = _math(nodes, links, "ADD", f, 1.0)
     else:
         t, kc = 0.0, 0.0
+    return c, f, kc, af, ac, t
+
+
+def _vector_math(nodes, links, op, a, b=None):
+    """A Vector Math node's output (``Value`` for a dot product); ``b`` a socket or a constant."""
+    n = nodes.new("ShaderNodeVectorMath")
+    n.operation = op
+    links.new(a, n.inputs[0])
+    if isinstance(b, tuple):
+        n.inputs[1].default_value = b
+    elif b is not None:
+        links.new(b, n.inputs[1])
+    return n.outputs["Value" if op == "DOT_PRODUCT" else "Vector"]
+
+
+def _grey_difference(nodes, links, a, b):
+    """``|lum709(a - b)|`` of two colour sockets."""
+    d = _vector_math(nodes, links, "SUBTRACT", a, b)
+    return _math(nodes, links, "ABSOLUTE", _vector_math(nodes, links, "DOT_PRODUCT", d, (0.2126, 0.7152, 0.0722)))
+
+
+def _weight(nodes, links, gin, t, a, b):
+    """The blend weight of the later view for the group's ``Blend Mode``: nearest, linear or
+    the Bezier weight of :func:`jewel_mirror.turntable.blending.bezier_weight` on the two
+    samples' grey difference (``a``, ``b``: colour sockets, 0..1)."""
+    sgrey = _math(nodes, links, "MULTIPLY", _grey_difference(nodes, links, a, b), gin.outputs["Steepness"], clamp=True)
+    kk = _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", 1.0, sgrey), 3.0)
+    u = _math(nodes, links, "SUBTRACT", 1.0, t)
+    t2 = _math(nodes, links, "MULTIPLY", t, t)
+    u2 = _math(nodes, links, "MULTIPLY", u, u)
+    term1 = _math(
+        nodes, links, "MULTIPLY", _math(nodes, links, "MULTIPLY", kk, 3.0), _math(nodes, links, "MULTIPLY", t, u2)
+    )
+    one_minus_k = _math(nodes, links, "SUBTRACT", 1.0, kk)
+    term2 = _math(
+        nodes,
+        links,
+        "MULTIPLY",
+        _math(nodes, links, "MULTIPLY", one_minus_k, 3.0),
+        _math(nodes, links, "MULTIPLY", t2, u),
+    )
+    w_bez = _math(nodes, links, "ADD", _math(nodes, links, "ADD", term1, term2), _math(nodes, links, "MULTIPLY", t2, t))
+    w_near = _math(nodes, links, "GREATER_THAN", t, 0.5 - 1e-7)
+    mode = gin.outputs["Blend Mode"]
+    is_lin = _math(nodes, links, "GREATER_THAN", mode, 0.5)
+    is_bez = _math(nodes, links, "GREATER_THAN", mode, 1.5)
+    w1 = _math(nodes, links, "MULTIPLY_ADD", is_lin, _math(nodes, links, "SUBTRACT", t, w_near), w_near)
+    return _math(nodes, links, "MULTIPLY_ADD", is_bez, _math(nodes, links, "SUBTRACT", w_bez, w1), w1, clamp=True)
+
+
+def _mix(nodes, links, w, a, b):
+    """``a + w (b - a)`` of two colour sockets."""
+    mix = nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    links.new(w, mix.inputs["Factor"])
+    links.new(a, mix.inputs[6])
+    links.new(b, mix.inputs[7])
+    return mix.outputs[2]
+
+
+def _lerp(nodes, links, w, a, b):
+    """``a + w (b - a)`` of two float sockets (or numbers)."""
+    return _math(nodes, links, "MULTIPLY_ADD", w, _math(nodes, links, "SUBTRACT", b, a), a)
+
+
+def _texture(nodes, links, image, vector, interpolation="Linear"):
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.interpolation = interpolation
+    tex.extension = "EXTEND"
+    links.new(vector, tex.inputs[0])
+    return tex
+
+
+def _vector(nodes, links, x, y):
+    comb = nodes.new("ShaderNodeCombineXYZ")
+    links.new(x, comb.inputs[0])
+    links.new(y, comb.inputs[1])
+    return comb.outputs[0]
+
+
+def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.ShaderNodeTree:
+    """A new node group for these capture angles and this strip image (each tile its capture
+    projected onto the hull, read at the atlas UV)."""
+    A = [float(a) for a in angles]
+    g = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    g["jm_capture_angles"] = A
+    _interface(g)
+    nodes, links = g.nodes, g.links
+    gin = nodes.new("NodeGroupInput")
+    gout = nodes.new("NodeGroupOutput")
+    c, f, kc, _, _, t = _pick(nodes, links, gin, A)
     uvn = nodes.new("ShaderNodeUVMap")
     usep = nodes.new("ShaderNodeSeparateXYZ")
     links.new(uvn.outputs[0], usep.inputs[0])
@@ -125,60 +230,13 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
                 rows,
             ),
         )
-        comb = nodes.new("ShaderNodeCombineXYZ")
-        links.new(U, comb.inputs[0])
-        links.new(V, comb.inputs[1])
-        tex = nodes.new("ShaderNodeTexImage")
-        tex.image = image
-        tex.interpolation = "Linear"
-        tex.extension = "EXTEND"
-        links.new(comb.outputs[0], tex.inputs[0])
+        tex = _texture(nodes, links, image, _vector(nodes, links, U, V))
+        if not samples:
+            tex.name = tex.label = STRIP_NODE
         samples.append(tex.outputs["Color"])
         alphas.append(tex.outputs["Alpha"])
-    dv = nodes.new("ShaderNodeVectorMath")
-    dv.operation = "SUBTRACT"
-    links.new(samples[0], dv.inputs[0])
-    links.new(samples[1], dv.inputs[1])
-    dot = nodes.new("ShaderNodeVectorMath")
-    dot.operation = "DOT_PRODUCT"
-    links.new(dv.outputs[0], dot.inputs[0])
-    dot.inputs[1].default_value = (0.2126, 0.7152, 0.0722)
-    sgrey = _math(
-        nodes,
-        links,
-        "MULTIPLY",
-        _math(nodes, links, "ABSOLUTE", dot.outputs["Value"]),
-        gin.outputs["Steepness"],
-        clamp=True,
-    )
-    kk = _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", 1.0, sgrey), 3.0)
-    u = _math(nodes, links, "SUBTRACT", 1.0, t)
-    t2 = _math(nodes, links, "MULTIPLY", t, t)
-    u2 = _math(nodes, links, "MULTIPLY", u, u)
-    term1 = _math(
-        nodes, links, "MULTIPLY", _math(nodes, links, "MULTIPLY", kk, 3.0), _math(nodes, links, "MULTIPLY", t, u2)
-    )
-    one_minus_k = _math(nodes, links, "SUBTRACT", 1.0, kk)
-    term2 = _math(
-        nodes,
-        links,
-        "MULTIPLY",
-        _math(nodes, links, "MULTIPLY", one_minus_k, 3.0),
-        _math(nodes, links, "MULTIPLY", t2, u),
-    )
-    w_bez = _math(nodes, links, "ADD", _math(nodes, links, "ADD", term1, term2), _math(nodes, links, "MULTIPLY", t2, t))
-    w_near = _math(nodes, links, "GREATER_THAN", t, 0.5 - 1e-7)
-    mode = gin.outputs["Blend Mode"]
-    is_lin = _math(nodes, links, "GREATER_THAN", mode, 0.5)
-    is_bez = _math(nodes, links, "GREATER_THAN", mode, 1.5)
-    w1 = _math(nodes, links, "MULTIPLY_ADD", is_lin, _math(nodes, links, "SUBTRACT", t, w_near), w_near)
-    w = _math(nodes, links, "MULTIPLY_ADD", is_bez, _math(nodes, links, "SUBTRACT", w_bez, w1), w1, clamp=True)
-    mix = nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    links.new(w, mix.inputs["Factor"])
-    links.new(samples[0], mix.inputs[6])
-    links.new(samples[1], mix.inputs[7])
-    links.new(mix.outputs[2], gout.inputs["Color"])
+    w = _weight(nodes, links, gin, t, samples[0], samples[1])
+    links.new(_mix(nodes, links, w, samples[0], samples[1]), gout.inputs["Color"])
     links.new(w, gout.inputs["Weight"])
     links.new(c, gout.inputs["Angle"])
     # the two views' silhouettes (the strip's alpha; 1 without one), blended with the same weight
@@ -189,11 +247,175 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     return g
 
 
-def image_based_material(name, angles, layout, image, blend="bezier", steepness=4.0):
+STRIP_NODE = "JM Strip"
+"""The Image Texture node of a group that holds the view strip (the atlas the hull's UVs
+read): what the glTF export writes as the material's emissive texture."""
+TAPS = ((0.0, 0.0), (1.5, 1.5), (-1.5, 1.5), (1.5, -1.5), (-1.5, -1.5))
+"""The photo-consistency taps (capture pixels) of the per-pixel fallback, the runtime's."""
+SELECT_SIGMA = 20.0
+"""Grey levels: the fallback's photo-consistency scale (turntable/blending.py's)."""
+
+
+def _srgb_to_linear(nodes, links, colour):
+    """The sRGB transfer function undone, channel by channel, on a colour socket (0..1)."""
+    sep = nodes.new("ShaderNodeSeparateXYZ")
+    links.new(colour, sep.inputs[0])
+    out = []
+    for ch in range(3):
+        x = sep.outputs[ch]
+        low = _math(nodes, links, "DIVIDE", x, 12.92)
+        high = _math(
+            nodes, links, "POWER", _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", x, 0.055), 1.055), 2.4
+        )
+        out.append(_lerp(nodes, links, _math(nodes, links, "GREATER_THAN", x, 0.04045), low, high))
+    comb = nodes.new("ShaderNodeCombineXYZ")
+    for ch, v in enumerate(out):
+        links.new(v, comb.inputs[ch])
+    return comb.outputs[0]
+
+
+def build_projective_group(node: dict, captures, depth=None, strip=None, name: str = GROUP, fallback: bool = True):
+    """A new node group drawing as the runtime's image-based pass does (the paper's GPU method,
+    ``runtime/src/imagebased.js``): each shaded point of the hull projected through the two
+    capture cameras nearest the view angle into the captures themselves (``captures``, the
+    strip of :class:`~jewel_mirror.turntable.textures.CaptureStrip`, read as stored bytes:
+    Non-Color), the hull's depth per capture (``depth``) deciding which capture sees the point,
+    the two samples blended nearest / linear / Bezier, and per pixel the fallback to the two
+    captures at the pixel where the rig's camera at the view angle sees the point, weighted by
+    photo-consistency (five taps). ``node``: the image-based pass node of ``model.json``
+    (capture angles, ``camera``, ``capture_layout``); ``strip``: the view strip, kept in the
+    group (:data:`STRIP_NODE`) for the glTF export. The blend is taken on the captures' sRGB
+    values, as the runtime and the Python reference take it; the colour is linear."""
+    A = [float(a) for a in node["capture_angles"]]
+    cam, lay = node["camera"], node["capture_layout"]
+    K = [[float(x) for x in row] for row in cam["intrinsics"]]
+    rig = [[float(x) for x in row] for row in cam["rig"]]
+    g = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    g["jm_capture_angles"] = A
+    g["jm_projective"] = True
+    _interface(g)
+    nodes, links = g.nodes, g.links
+    gin = nodes.new("NodeGroupInput")
+    gout = nodes.new("NodeGroupOutput")
+    R, tr = [row[:3] for row in rig[:3]], [row[3] for row in rig[:3]]
+    C = [-sum(R[i][j] * tr[i] for i in range(3)) for j in range(3)]  # the rig camera's centre
+    azimuth0 = math.degrees(math.atan2(-C[0], -C[1]))
+    c, f, kc, af, ac, t = _pick(nodes, links, gin, A, azimuth0)
+    tc = nodes.new("ShaderNodeTexCoord")
+    pos = nodes.new("ShaderNodeSeparateXYZ")
+    links.new(tc.outputs["Object"], pos.inputs[0])
+    xb = [_math(nodes, links, "MULTIPLY", pos.outputs[i], 1000.0) for i in range(3)]  # mm
+
+    def pixels(deg):
+        """Capture pixel (u, v) and depth (mm) of the point in the rig's camera at ``deg``."""
+        a = _math(nodes, links, "RADIANS", deg)
+        co, si = _math(nodes, links, "COSINE", a), _math(nodes, links, "SINE", a)
+        x = _math(
+            nodes,
+            links,
+            "SUBTRACT",
+            _math(nodes, links, "MULTIPLY", co, xb[0]),
+            _math(nodes, links, "MULTIPLY", si, xb[1]),
+        )
+        y = _math(nodes, links, "MULTIPLY_ADD", si, xb[0], _math(nodes, links, "MULTIPLY", co, xb[1]))
+        X = []
+        for i in range(3):
+            v = _math(nodes, links, "MULTIPLY_ADD", x, R[i][0], tr[i])
+            v = _math(nodes, links, "MULTIPLY_ADD", y, R[i][1], v)
+            X.append(_math(nodes, links, "MULTIPLY_ADD", xb[2], R[i][2], v))
+        z = _math(nodes, links, "MAXIMUM", X[2], 1e-6)
+        u = _math(nodes, links, "MULTIPLY_ADD", X[0], K[0][0], _math(nodes, links, "MULTIPLY", X[1], K[0][1]))
+        u = _math(nodes, links, "ADD", _math(nodes, links, "DIVIDE", u, z), K[0][2])
+        v = _math(
+            nodes,
+            links,
+            "ADD",
+            _math(nodes, links, "DIVIDE", _math(nodes, links, "MULTIPLY", X[1], K[1][1]), z),
+            K[1][2],
+        )
+        return u, v, X[2]
+
+    x0, y0, x1, y1 = (float(q) for q in lay["crop"])
+    tw, th = (float(q) for q in lay["tile"])
+    cols, rows = float(lay["cols"]), float(lay["rows"])
+
+    def cell(k):
+        return _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols)), _math(
+            nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols)
+        )
+
+    def tile_uv(kcell, u, v, du=0.0, dv=0.0):
+        """Blender's image coordinates of capture pixel (u + du, v + dv) in tile ``kcell``
+        (the runtime's ``tileCoord``). Read with Closest, the texel whose centre is nearest:
+        the runtime's ``floor(p + 0.5)`` for the depth, without a step in the coordinates (a
+        GPU would take the step for a minified texture and read a blurred mip level)."""
+        col, row = kcell
+        out = []
+        for p, d, lo, hi, n, size in ((u, du, x0, x1, col, tw), (v, dv, y0, y1, row, th)):
+            q = _math(nodes, links, "ADD", p, d) if d else p
+            s = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", q, 0.5 - lo), hi - lo)
+            s = _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", s, 0.5 / size), 1.0 - 0.5 / size)
+            out.append(_math(nodes, links, "ADD", n, s))
+        U = _math(nodes, links, "DIVIDE", out[0], cols)
+        V = _math(nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", out[1], rows))
+        return _vector(nodes, links, U, V)
+
+    def lookup(kcell, u, v, du=0.0, dv=0.0):
+        tex = _texture(nodes, links, captures, tile_uv(kcell, u, v, du, dv))
+        return tex.outputs["Color"], tex.outputs["Alpha"]
+
+    cf, cc = cell(f), cell(kc)
+    u0, v0, z0 = pixels(af)
+    u1, v1, z1 = pixels(ac)
+    a, a_al = lookup(cf, u0, v0)
+    b, b_al = lookup(cc, u1, v1)
+    ha, hb = a, b  # the hull pair as sampled, for its photo-consistency
+    if depth is not None and lay.get("depth_range"):
+        d0, d1 = (float(q) for q in lay["depth_range"])
+        tol = float(lay.get("depth_tolerance", 0.0))
+
+        def seen(kcell, u, v, z):
+            """1 where capture ``k`` sees the point (no hull in front of it there), else 0."""
+            tex = _texture(nodes, links, depth, tile_uv(kcell, u, v), "Closest")
+            q = _math(nodes, links, "FLOOR", _math(nodes, links, "MULTIPLY_ADD", tex.outputs["Color"], 255.0, 0.5))
+            front = _math(nodes, links, "MULTIPLY_ADD", q, (d1 - d0) / 254.0, d0 + tol)
+            return _math(
+                nodes,
+                links,
+                "MAXIMUM",
+                _math(nodes, links, "GREATER_THAN", q, 254.5),
+                _math(nodes, links, "LESS_THAN", z, _math(nodes, links, "ADD", front, 1e-6)),
+            )
+
+        s0, s1 = seen(cf, u0, v0, z0), seen(cc, u1, v1, z1)
+        take_a = _math(nodes, links, "MULTIPLY", s0, _math(nodes, links, "SUBTRACT", 1.0, s1))  # b = a
+        take_b = _math(nodes, links, "MULTIPLY", s1, _math(nodes, links, "SUBTRACT", 1.0, s0))  # a = b
+        a, b = _mix(nodes, links, take_b, ha, hb), _mix(nodes, links, take_a, hb, ha)
+        a_al, b_al = _lerp(nodes, links, take_b, a_al, b_al), _lerp(nodes, links, take_a, b_al, a_al)
+    w = _weight(nodes, links, gin, t, a, b)
+    colour = _mix(nodes, links, w, a, b)
+    alpha = _lerp(nodes, links, w, a_al, b_al)
+    if fallback:  # the per-pixel fallback to the raw pair (where 0 < t < 1 between two captures)
+        colour, alpha = _fallback(
+            nodes, links, gin, (c, f, kc, t), (cf, cc), (ha, hb, u0, v0, u1, v1), colour, alpha, pixels, lookup
+        )
+    if strip is not None:  # not drawn here: what the glTF export writes as the emissive texture
+        keep = nodes.new("ShaderNodeTexImage")
+        keep.image, keep.name, keep.label = strip, STRIP_NODE, STRIP_NODE
+        keep.interpolation, keep.extension = "Linear", "EXTEND"
+    links.new(_srgb_to_linear(nodes, links, colour), gout.inputs["Color"])
+    links.new(w, gout.inputs["Weight"])
+    links.new(c, gout.inputs["Angle"])
+    links.new(_math(nodes, links, "MAXIMUM", _math(nodes, links, "MINIMUM", alpha, 1.0), 0.0), gout.inputs["Alpha"])
+    return g
+
+
+def image_based_material(name, angles, layout, image, blend="bezier", steepness=4.0, group=None):
     """A material: the group's colour as emission (the captures already hold the lighting),
     transparent by the group's alpha (the views' silhouettes, where the strip has them);
-    ``Blend Mode`` and ``Steepness`` are the group node's inputs on the material."""
-    group = build_group(angles, layout, image)
+    ``Blend Mode`` and ``Steepness`` are the group node's inputs on the material. ``group``: a
+    group already built (:func:`build_projective_group`), else the strip's (:func:`build_group`)."""
+    group = group if group is not None else build_group(angles, layout, image)
     mat = bpy.data.materials.new(name)
     compat.use_nodes(mat)
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
@@ -220,3 +442,52 @@ def image_based_material(name, angles, layout, image, blend="bezier", steepness=
 
 def group_node(mat):
     return mat.node_tree.nodes.get(GROUP)
+
+
+def _fallback(nodes, links, gin, pick, cells, hull, colour, alpha, pixels, lookup):
+    """The projected pair's ``colour`` and ``alpha`` weighted per pixel against the raw pair
+    (the two captures at the pixel where the rig's camera at the view angle sees the point) by
+    their photo-consistency over :data:`TAPS`, where the view lies between two captures."""
+    c, f, kc, t = pick
+    cf, cc = cells
+    ha, hb, u0, v0, u1, v1 = hull
+    uv_, vv_, _ = pixels(c)
+    ra, ra_al = lookup(cf, uv_, vv_)
+    rb, rb_al = lookup(cc, uv_, vv_)
+
+    def disagreement(pa, pb):
+        """Mean ``|dR| + |dG| + |dB|`` (grey levels) of two lookups over the taps."""
+        total = None
+        for k, (dx, dy) in enumerate(TAPS):
+            sa = pa[0] if k == 0 else lookup(cf, pa[1], pa[2], dx, dy)[0]
+            sb = pb[0] if k == 0 else lookup(cc, pb[1], pb[2], dx, dy)[0]
+            d = _vector_math(nodes, links, "ABSOLUTE", _vector_math(nodes, links, "SUBTRACT", sa, sb))
+            e = _vector_math(nodes, links, "DOT_PRODUCT", d, (1.0, 1.0, 1.0))
+            total = e if total is None else _math(nodes, links, "ADD", total, e)
+        return _math(nodes, links, "MULTIPLY", total, 255.0 / len(TAPS))
+
+    eh = disagreement((ha, u0, v0), (hb, u1, v1))
+    en = disagreement((ra, uv_, vv_), (rb, uv_, vv_))
+    m = _math(nodes, links, "MINIMUM", eh, en)
+    wh = _math(
+        nodes, links, "EXPONENT", _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", m, eh), SELECT_SIGMA)
+    )
+    wn = _math(
+        nodes, links, "EXPONENT", _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", m, en), SELECT_SIGMA)
+    )
+    between = _math(
+        nodes,
+        links,
+        "MULTIPLY",
+        _math(nodes, links, "GREATER_THAN", t, 0.0),
+        _math(nodes, links, "LESS_THAN", t, 1.0),
+    )
+    between = _math(
+        nodes, links, "MULTIPLY", between, _math(nodes, links, "GREATER_THAN", kc, _math(nodes, links, "ADD", f, 0.5))
+    )
+    wn = _math(nodes, links, "MULTIPLY", wn, between)
+    share = _math(nodes, links, "DIVIDE", wn, _math(nodes, links, "ADD", wh, wn))  # of the raw pair
+    wr = _weight(nodes, links, gin, t, ra, rb)
+    colour = _mix(nodes, links, share, colour, _mix(nodes, links, wr, ra, rb))
+    alpha = _lerp(nodes, links, share, alpha, _lerp(nodes, links, wr, ra_al, rb_al))
+    return colour, alpha

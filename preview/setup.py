@@ -135,11 +135,13 @@ def _image_based_root(jewel: ImageBasedJewel, collection):
     collection.objects.link(obj)
     obj.parent = root
     obj.matrix_basis = mathutils.Matrix.Rotation(math.radians(-90.0), 4, "X")
-    # its material, node group and view strip are the preview's own: removed with it
+    # its material, node groups (the shader's, the grown hull's) and images are the preview's
+    # own: removed with it
     mat = obj.active_material
     group = ibr.group_node(mat).node_tree
-    images = [n.image for n in group.nodes if n.type == "TEX_IMAGE" and n.image is not None]
-    for made in (mat, group, *images):
+    images = {n.image for n in group.nodes if n.type == "TEX_IMAGE" and n.image is not None}
+    modifiers = [m.node_group for m in obj.modifiers if m.type == "NODES" and m.node_group is not None]
+    for made in (mat, group, *images, *modifiers):
         made[PREVIEW_OF] = str(jewel.folder)
     return root
 

@@ -45,6 +45,7 @@ LAYERS = {
         "turntable.mirror_views",  # drives the headless mirror (mirror.cli's Session)
         "turntable.blender.preview",
         "turntable.blender.render_capture",
+        "turntable.blender.views",  # renders an imported reconstruction in a child process
     ],
 }
 BLENDER_FREE = ("domain", "Blender-free")

@@ -158,11 +158,18 @@ def test_tilted_views_have_the_pose_of_calibration(blender_capture):
         assert (true & seen).sum() / (true | seen).sum() > 0.8
 
 
-def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
-    out = tmp_path / "rec"
+@pytest.fixture(scope="module")
+def reconstruction(blender_capture, tmp_path_factory):
+    """``turntable`` on the module's capture: the reconstruction folder, and the command's log."""
+    out = tmp_path_factory.mktemp("rec") / "rec"
     r = reconstruct(blender_capture, out, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "2 tilted views carve too" in r.stderr
+    return out, r.stderr
+
+
+def test_capture_reconstruct_and_import(reconstruction, bpy_empty):
+    out, log = reconstruction
+    assert "2 tilted views carve too" in log
     assert (out / "jewel.glb").stat().st_size > 0 and (out / "jewel.blend").is_file()
     # the glTF node carries the image-based pass node and names its pass in jewel.passgraph.json
     import json
@@ -204,6 +211,47 @@ def test_capture_reconstruct_and_import(blender_capture, tmp_path, bpy_empty):
     emission = next(nd for nd in tree.nodes if nd.type == "EMISSION")
     assert [lk.from_node.name for lk in emission.inputs["Color"].links] == ["JM Image-Based"]
     assert not [nd for nd in tree.nodes if nd.type == "TEX_IMAGE"]
+
+
+def test_blender_draws_the_captures_through_the_hull(reconstruction, blender_capture, bpy_empty):
+    """The imported jewel's material is the runtime's method in shader nodes (projective lookups
+    through the hull into the two nearest captures): rendered by Cycles from the capture camera
+    it gives a capture back at that capture's angle, and half way between two captures 30
+    degrees apart it is closer to the held-out photograph than the two captures blended; the
+    hull is drawn grown by its modifier while the .glb keeps it as carved."""
+    import json
+    import struct
+
+    from jewel_mirror.turntable import blending, capture, evaluate, mirror_views
+    from jewel_mirror.turntable.blender import views
+
+    out, _ = reconstruction
+    cap = capture.load(blender_capture)
+    (held_angle, held, _), *_ = cap.heldout
+    colour, alpha, _ = views.render_views(out, [30.0, held_angle], "linear")
+    frames = [mirror_views.over(c, a, cap.background) for c, a in zip(colour, alpha)]
+    at_capture = evaluate.psnr(frames[0], cap.images[list(cap.angles).index(30.0)])
+    naive = evaluate.psnr(blending.naive_view(cap.images, cap.angles, held_angle, "linear"), held)
+    between = evaluate.psnr(frames[1], held)
+    assert at_capture > 35.0, at_capture  # 64 px, a hull of 32 voxels
+    assert between > naive + 1.5, (between, naive)
+    assert np.isfinite(colour).all() and 0.0 <= alpha.min() and alpha.max() <= 1.0
+    obj = next(o for o in bpy.data.objects if o.type == "MESH")
+    group = obj.data.materials[0].node_tree.nodes["JM Image-Based"].node_tree
+    assert group["jm_projective"] and [m.name for m in obj.modifiers] == ["JM Grown Hull"]
+    glb = (out / "jewel.glb").read_bytes()
+    (n,) = struct.unpack("<I", glb[12:16])
+    gltf = json.loads(glb[20 : 20 + n])
+    acc = gltf["accessors"][gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]
+    hull = np.array(
+        [
+            [float(x) for x in line.split()[1:4]]
+            for line in (out / "hull.obj").read_text().splitlines()
+            if line.startswith("v ")
+        ]
+    )
+    carved = 0.001 * (hull.max(0) - hull.min(0))[[0, 2, 1]]  # Blender's axes (mm) -> glTF's (m)
+    assert np.allclose(np.array(acc["max"]) - np.array(acc["min"]), carved, rtol=1e-3)
 
 
 def _khronos_valid(glb):

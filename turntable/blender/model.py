@@ -58,8 +58,18 @@ def import_model(folder, name: str | None = None, blend: str | None = None, stee
     me.update()
     obj = bpy.data.objects.new(name, me)
     bpy.context.scene.collection.objects.link(obj)
-    img = bpy.data.images.load(str((folder / m["strip"]).resolve()), check_existing=False)
-    img.pack()
+    img = _image(folder / m["strip"])
+    node = m["pass_node"]
+    captures = node.get("textures", {}).get("captures")
+    group = None
+    if captures and node.get("camera") and node.get("capture_layout") and (folder / captures).is_file():
+        depth = node["textures"].get("capture_depth")
+        group = ibr.build_projective_group(
+            node,
+            _image(folder / captures, raw=True),
+            _image(folder / depth, raw=True) if depth and (folder / depth).is_file() else None,
+            strip=img,
+        )
     mat = ibr.image_based_material(
         f"JM Image-Based {name}",
         m["angles"],
@@ -67,11 +77,55 @@ def import_model(folder, name: str | None = None, blend: str | None = None, stee
         img,
         blend or m.get("blend", "bezier"),
         m.get("steepness", 4.0) if steepness is None else steepness,
+        group=group,
     )
     me.materials.append(mat)
+    if group is not None and node["camera"].get("grow"):
+        _grow(obj, node["camera"]["grow"])
     obj["jm_image_based"] = json.dumps(m["pass_node"])
     obj[CAPTURE_FOLDER] = str(folder.resolve())  # what the Mirror Preview re-imports
     return obj
+
+
+GROW_MODIFIER = "JM Grown Hull"
+
+
+def _grow(obj, grow: dict) -> None:
+    """Draw the hull ``grow["scale"]`` times larger about ``grow["centre"]`` (mm), as the
+    runtime draws it (a pixel is drawn where the hull covers it, and the outline's pixels of a
+    hull carved to the silhouettes' outline lie half outside it; the silhouettes' alpha trims
+    what the growth adds): a Geometry Nodes modifier, so that the mesh itself, and the glTF
+    export, keep the hull as carved."""
+    import bpy
+
+    s = float(grow.get("scale", 1.0))
+    c = [0.001 * float(x) for x in grow.get("centre", (0.0, 0.0, 0.0))]
+    tree = bpy.data.node_groups.new(GROW_MODIFIER, "GeometryNodeTree")
+    tree.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    if hasattr(tree, "is_modifier"):
+        tree.is_modifier = True
+    gin, gout = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    tf = tree.nodes.new("GeometryNodeTransform")
+    tf.inputs["Translation"].default_value = [ci * (1.0 - s) for ci in c]
+    tf.inputs["Scale"].default_value = (s, s, s)
+    tree.links.new(gin.outputs[0], tf.inputs["Geometry"])
+    tree.links.new(tf.outputs[0], gout.inputs[0])
+    mod = obj.modifiers.new(GROW_MODIFIER, "NODES")
+    mod.node_group = tree
+
+
+def _image(path: Path, raw: bool = False):
+    """An image of the reconstruction folder, packed into the .blend; ``raw``: read as its
+    stored values (Non-Color), as the projective group blends them."""
+    import bpy
+
+    img = bpy.data.images.load(str(path.resolve()), check_existing=False)
+    if raw:
+        img.colorspace_settings.name = "Non-Color"
+        img.alpha_mode = "STRAIGHT"
+    img.pack()
+    return img
 
 
 def image_based_jewel(obj):
@@ -109,11 +163,7 @@ def _strip_fed_to_emission(mat):
     tree = mat.node_tree if mat is not None else None
     group = ibr.group_node(mat) if tree is not None else None
     emission = next((n for n in tree.nodes if n.type == "EMISSION"), None) if tree is not None else None
-    strip = (
-        next((n for n in group.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None), None)
-        if group is not None and group.node_tree is not None
-        else None
-    )
+    strip = group.node_tree.nodes.get(ibr.STRIP_NODE) if group is not None and group.node_tree is not None else None
     if emission is None or strip is None:
         yield
         return
@@ -141,6 +191,11 @@ def export_glb(obj, path, node: dict | None = None) -> str:
     bpy.context.view_layer.objects.active = obj
     with _strip_fed_to_emission(obj.active_material):
         bpy.ops.export_scene.gltf(
-            filepath=str(path), export_format="GLB", use_selection=True, export_extras=True, export_yup=True
+            filepath=str(path),
+            export_format="GLB",
+            use_selection=True,
+            export_extras=True,
+            export_yup=True,
+            export_apply=False,  # the hull as carved: the runtime grows it itself
         )
     return str(path)
