@@ -19,12 +19,15 @@ reconstruction with its captures strip, ``captures.png``) is the runtime's image
 (``runtime/src/imagebased.js``, the paper's GPU method) in shader nodes: the shaded point's
 object coordinates (the hull in mm) are turned by ``alpha_f`` and ``alpha_c`` about Z, taken
 through the rig and the intrinsics to capture pixels, and the two captures are read there in
-tiles ``f`` and ``f + 1`` (as stored: Non-Color; the blend is taken on the captures' sRGB values
-as the runtime and the Python reference take it, and made linear at the end); the hull's depth
+tiles ``f`` and ``f + 1`` (as stored: Non-Color; bilinear between the four nearest texels read
+with Closest, as the runtime's sampler reads them - EEVEE's own Linear read picks a mip level
+from the coordinates' derivatives and reads these lookups blurred; the blend is taken on the
+captures' sRGB values as the runtime and the Python reference take it, and made linear at the
+end); the hull's depth
 per capture (``capture_depth.png``, Closest) says which capture sees the point (one that does
 not takes the other's sample); per pixel the raw pair, the two captures where the rig's camera
 at the view angle itself sees the point, is weighted against the projected pair by their
-agreement over five taps, ``exp(-(e - min e) / 20)``. The view angle subtracts the rig's own
+agreement over five taps (nearest texels), ``exp(-(e - min e) / 20)``. The view angle subtracts the rig's own
 azimuth (a rig with offset). :func:`build_group` (an older folder without the captures) samples
 the view strip (:mod:`jewel_mirror.turntable.textures` layout) at the atlas UV moved into tiles
 ``f`` and ``f + 1``.
@@ -344,25 +347,72 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
             nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols)
         )
 
-    def tile_uv(kcell, u, v, du=0.0, dv=0.0):
-        """Blender's image coordinates of capture pixel (u + du, v + dv) in tile ``kcell``
-        (the runtime's ``tileCoord``). Read with Closest, the texel whose centre is nearest:
-        the runtime's ``floor(p + 0.5)`` for the depth, without a step in the coordinates (a
-        GPU would take the step for a minified texture and read a blurred mip level)."""
-        col, row = kcell
+    def fractions(u, v, du=0.0, dv=0.0):
+        """Where capture pixel (u + du, v + dv) lies in its tile, per axis, as a fraction of
+        the tile (from its top left), clamped to the tile's outer texel centres (the runtime's
+        ``tileCoord``)."""
         out = []
-        for p, d, lo, hi, n, size in ((u, du, x0, x1, col, tw), (v, dv, y0, y1, row, th)):
+        for p, d, lo, hi, size in ((u, du, x0, x1, tw), (v, dv, y0, y1, th)):
             q = _math(nodes, links, "ADD", p, d) if d else p
             s = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", q, 0.5 - lo), hi - lo)
-            s = _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", s, 0.5 / size), 1.0 - 0.5 / size)
-            out.append(_math(nodes, links, "ADD", n, s))
-        U = _math(nodes, links, "DIVIDE", out[0], cols)
-        V = _math(nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", out[1], rows))
+            out.append(_math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", s, 0.5 / size), 1.0 - 0.5 / size))
+        return out
+
+    def image_uv(kcell, sx, sy):
+        """Blender's image coordinates of the tile fractions ``sx``, ``sy`` in tile ``kcell``."""
+        col, row = kcell
+        U = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", col, sx), cols)
+        V = _math(
+            nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", row, sy), rows)
+        )
         return _vector(nodes, links, U, V)
 
-    def lookup(kcell, u, v, du=0.0, dv=0.0):
-        tex = _texture(nodes, links, captures, tile_uv(kcell, u, v, du, dv))
-        return tex.outputs["Color"], tex.outputs["Alpha"]
+    def texel(image, kcell, sx, sy):
+        """The texel of ``image`` whose centre is nearest (Closest: no mip level, which a GPU
+        chooses from the coordinates' derivatives and EEVEE chooses wrong for these)."""
+        return _texture(nodes, links, image, image_uv(kcell, sx, sy), "Closest")
+
+    def lookup(kcell, u, v, du=0.0, dv=0.0, bilinear=True):
+        """Capture ``kcell``'s colour and alpha at capture pixel (u + du, v + dv): bilinear
+        between the four nearest texels, as the runtime samples, from four Closest reads (or
+        the nearest texel alone)."""
+        sx, sy = fractions(u, v, du, dv)
+        if not bilinear:
+            tex = texel(captures, kcell, sx, sy)
+            return tex.outputs["Color"], tex.outputs["Alpha"]
+        axes = []
+        for s, size in ((sx, tw), (sy, th)):
+            q = _math(nodes, links, "MULTIPLY_ADD", s, size, -0.5)  # texel units, centres at integers
+            i0 = _math(nodes, links, "FLOOR", q)
+            frac = _math(nodes, links, "SUBTRACT", q, i0)
+            ends = [
+                _math(
+                    nodes,
+                    links,
+                    "MINIMUM",
+                    _math(
+                        nodes,
+                        links,
+                        "MAXIMUM",
+                        _math(nodes, links, "MULTIPLY_ADD", i0, 1.0 / size, k / size),
+                        0.5 / size,
+                    ),
+                    1.0 - 0.5 / size,
+                )
+                for k in (0.5, 1.5)
+            ]
+            axes.append((frac, ends))
+        (fx, (x_lo, x_hi)), (fy, (y_lo, y_hi)) = axes
+        rows_ = []
+        for y_ in (y_lo, y_hi):
+            t0, t1 = texel(captures, kcell, x_lo, y_), texel(captures, kcell, x_hi, y_)
+            rows_.append(
+                (
+                    _mix(nodes, links, fx, t0.outputs["Color"], t1.outputs["Color"]),
+                    _lerp(nodes, links, fx, t0.outputs["Alpha"], t1.outputs["Alpha"]),
+                )
+            )
+        return _mix(nodes, links, fy, rows_[0][0], rows_[1][0]), _lerp(nodes, links, fy, rows_[0][1], rows_[1][1])
 
     cf, cc = cell(f), cell(kc)
     u0, v0, z0 = pixels(af)
@@ -376,7 +426,7 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
 
         def seen(kcell, u, v, z):
             """1 where capture ``k`` sees the point (no hull in front of it there), else 0."""
-            tex = _texture(nodes, links, depth, tile_uv(kcell, u, v), "Closest")
+            tex = texel(depth, kcell, *fractions(u, v))
             q = _math(nodes, links, "FLOOR", _math(nodes, links, "MULTIPLY_ADD", tex.outputs["Color"], 255.0, 0.5))
             front = _math(nodes, links, "MULTIPLY_ADD", q, (d1 - d0) / 254.0, d0 + tol)
             return _math(
@@ -459,8 +509,8 @@ def _fallback(nodes, links, gin, pick, cells, hull, colour, alpha, pixels, looku
         """Mean ``|dR| + |dG| + |dB|`` (grey levels) of two lookups over the taps."""
         total = None
         for k, (dx, dy) in enumerate(TAPS):
-            sa = pa[0] if k == 0 else lookup(cf, pa[1], pa[2], dx, dy)[0]
-            sb = pb[0] if k == 0 else lookup(cc, pb[1], pb[2], dx, dy)[0]
+            sa = pa[0] if k == 0 else lookup(cf, pa[1], pa[2], dx, dy, bilinear=False)[0]
+            sb = pb[0] if k == 0 else lookup(cc, pb[1], pb[2], dx, dy, bilinear=False)[0]
             d = _vector_math(nodes, links, "ABSOLUTE", _vector_math(nodes, links, "SUBTRACT", sa, sb))
             e = _vector_math(nodes, links, "DOT_PRODUCT", d, (1.0, 1.0, 1.0))
             total = e if total is None else _math(nodes, links, "ADD", total, e)

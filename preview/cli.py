@@ -138,7 +138,7 @@ def check_out(path: str) -> str:
 def run(args) -> int:
     from ..domain import config
     from ..session import blender_session, step
-    from ..turntable.export import ImageBasedJewel, is_reconstruction, load_reconstruction
+    from ..turntable.export import is_reconstruction, load_reconstruction
     from . import media
 
     if args.samples < 1 or args.samples > 65536:
@@ -185,11 +185,6 @@ def run(args) -> int:
     bpy = blender_session()
     from . import render, setup
 
-    if args.engine == "eevee" and any(isinstance(cfg, ImageBasedJewel) for cfg, _ in jewels):
-        step(
-            "note: an image-based jewel is drawn as measured by Cycles (--engine cycles); EEVEE "
-            "on Mesa's software OpenGL draws its projective lookups wrong (docs/capture.md)"
-        )
     step(f"building the preview scene ({args.mode}, {args.engine}, {args.samples} samples)")
     settings = setup.PreviewOptions(
         engine=args.engine,

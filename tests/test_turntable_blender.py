@@ -217,8 +217,9 @@ def test_blender_draws_the_captures_through_the_hull(reconstruction, blender_cap
     """The imported jewel's material is the runtime's method in shader nodes (projective lookups
     through the hull into the two nearest captures): rendered by Cycles from the capture camera
     it gives a capture back at that capture's angle, and half way between two captures 30
-    degrees apart it is closer to the held-out photograph than the two captures blended; the
-    hull is drawn grown by its modifier while the .glb keeps it as carved."""
+    degrees apart it is closer to the held-out photograph than the two captures blended, with
+    Cycles and with EEVEE; the hull is drawn grown by its modifier while the .glb keeps it as
+    carved."""
     import json
     import struct
 
@@ -235,6 +236,10 @@ def test_blender_draws_the_captures_through_the_hull(reconstruction, blender_cap
     between = evaluate.psnr(frames[1], held)
     assert at_capture > 35.0, at_capture  # 64 px, a hull of 32 voxels
     assert between > naive + 1.5, (between, naive)
+    # EEVEE draws it alike (it reads the captures texel by texel: its own filtering blurred them)
+    colour_e, alpha_e, _ = views.render_views(out, [held_angle], "linear", engine="eevee")
+    eevee = evaluate.psnr(mirror_views.over(colour_e[0], alpha_e[0], cap.background), held)
+    assert eevee > naive + 1.5, (eevee, between, naive)
     assert np.isfinite(colour).all() and 0.0 <= alpha.min() and alpha.max() <= 1.0
     obj = next(o for o in bpy.data.objects if o.type == "MESH")
     group = obj.data.materials[0].node_tree.nodes["JM Image-Based"].node_tree
