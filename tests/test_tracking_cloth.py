@@ -62,6 +62,32 @@ def test_anchor_follows_a_bend_shorter_than_the_region(wave):
     assert np.nanmean(errors(mesh_only, wave)) > 3 * e.mean()
 
 
+def test_an_anchor_on_a_highlight_that_saturates_is_placed_by_the_texture_around_it():
+    """The anchor on a cup's white rim: as the exposure rises the rim and the anchor's whole
+    neighbourhood clip to white, every rung of the ladder is starved, and the reserve patch
+    (twice as wide) places the anchor from the texture above and below the rim."""
+    s = make_sequence(
+        1280,
+        720,
+        40,
+        image="coffee",
+        motion=wave_motion(6, amplitude_period=40),
+        wavelength=0.5,
+        noise=2.0,
+        exposure=0.2,
+        seed=2,
+    )
+    _, res = track(s)
+    sane(res)
+    e = errors(res, s)
+    assert not np.isnan(e).any()
+    # measured: 0.27 mean, 0.72 max; without the reserve (the mesh's anchor while the rungs
+    # are starved) 0.56 and 1.12
+    assert e.mean() < 0.35 and e.max() < 0.9
+    _, without = track(s, options=TrackerOptions(patch_reserve=0))
+    assert np.nanmean(errors(without, s)) > 1.5 * e.mean()
+
+
 def test_orientation_follows_the_local_motion(wave):
     from jewel_mirror.tracking.cloth import local_homography
     from jewel_mirror.tracking.homography import rotation_angle_deg, rotation_from_homography
@@ -107,6 +133,33 @@ def test_a_mesh_thrown_off_the_cloth_is_found_again_in_the_same_frame():
     assert not any(r.lost for r in res), [r.note for r in res]
     assert "found again" in res[8].note
     assert np.max(errors(res, s)[8:]) < 0.5
+
+
+def test_a_print_washed_out_after_an_occluder_is_not_turned_by_a_few_vertices():
+    """A bright print: a textured occluder crosses the anchor, then a 30 % exposure drift washes
+    the print out, and only a few vertices' flow can be trusted. The mesh must go on as the
+    cloth moved, not turn with those few (it drifted 9 px before)."""
+    from jewel_mirror.tracking.synthetic import Occluder
+
+    n = 120
+    s = make_sequence(
+        640,
+        480,
+        n,
+        image="immunohistochemistry",
+        motion=wave_motion(5, sway=1.2, speed=0.2),
+        wavelength=0.7,
+        noise=2.0,
+        exposure=0.3,
+        occluder=Occluder(40, 80, (-1.6, -1.4), (1.4, 1.6), 0.4, "coins"),
+        seed=21,
+    )
+    _, res = track(s)
+    sane(res)
+    seen = np.asarray(s.visible)
+    assert not any(r.lost for r, v in zip(res, seen) if v)
+    e = errors(res, s)[seen]
+    assert np.nanmax(e[-30:]) < 1.0 and np.nanmean(e) < 0.3
 
 
 def test_folds_and_shading_never_read_as_lost():

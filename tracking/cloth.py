@@ -119,6 +119,9 @@ class TrackerOptions:
     ``patch_radius_max``, the anchor taken from the largest that agrees with the smaller
     (:class:`.local.PatchLadder`); 0 = one patch, the smallest radius whose texture predicts
     enough precision (:func:`.local.choose_radius`)."""
+    patch_reserve: float = 2.0
+    """Radius of the ladder's reserve patch as a multiple of its largest rung, refined only
+    while every rung is starved (:class:`.local.PatchLadder`); 0 = none."""
     max_fold: float = 0.05
     """Fraction of flipped triangles above which the mesh is rebuilt from its homography."""
 
@@ -403,7 +406,7 @@ class ClothTracker:
             smallest = min(max(self.opt.patch_radius, SPAN * correlation_length(g, anchor)), largest)
             radii = radius_ladder(smallest, largest, region, self.opt.patch_ladder)
             if r > 0 and len(radii) > 1:
-                self.patch = PatchLadder(g, anchor, radii, region, self.mesh)
+                self.patch = PatchLadder(g, anchor, radii, region, self.mesh, self.opt.patch_reserve)
             elif r > 0:
                 self.patch = AnchorPatch(g, anchor, r, region, self.mesh)
         self.first = self._result(0, 1.0, note="first frame")
@@ -574,8 +577,11 @@ class ClothTracker:
                 borderType=cv2.BORDER_REPLICATE,
             )
             wts = wts * np.clip((near.ravel() - 0.3) / 0.5, 0.0, 1.0)
-        d = np.nan_to_num(d)
-        return V + self._smooth_displacements(V, d, wts)
+        # the flow corrects the constant-velocity prediction: where it sees nothing (washed
+        # out, hidden) the cloth goes on as it moved, not as a few distant vertices move
+        cv = 0.8 * (V - self.V_prev) if self.V_prev is not None else np.zeros_like(V)
+        d = np.nan_to_num(d) - cv
+        return V + cv + self._smooth_displacements(V, d, wts)
 
     def _smooth_displacements(self, V, d, w0) -> np.ndarray:
         """Displacements of all vertices from per-vertex observations ``d`` of weights
@@ -841,14 +847,23 @@ def local_homography(H, P, X) -> np.ndarray:
     return out / out[2, 2]
 
 
+SIMILARITY_PRIOR = 4.0
+"""The rotation and scale of a frame's predicted motion are pulled towards none with the
+weight of this many vertices spread over the whole mesh: when only a few vertices close
+together see texture (the cloth washed out by the exposure, the rest hidden), their flow
+fixes the translation but would turn and scale the whole mesh by its noise."""
+
+
 def _similarity_motion(V, d, w, iterations: int = 3) -> np.ndarray:
     """Displacements at ``V`` of the similarity (rotation, scale, translation) that best fits
-    the observed displacements ``d`` (weights ``w``, Huber); the weighted median translation
-    where the points do not determine one."""
+    the observed displacements ``d`` (weights ``w``, Huber; rotation and scale pulled towards
+    none, :data:`SIMILARITY_PRIOR`); the weighted median translation where the points do not
+    determine one."""
     W = np.maximum(np.asarray(w, float), 0.0)
     X = V + d
     ww = W.copy()
     out = None
+    spread = float(((V - V.mean(0)) ** 2).sum(1).mean()) * SIMILARITY_PRIOR
     for _ in range(iterations):
         s = ww.sum()
         if s <= 1e-12:
@@ -859,10 +874,10 @@ def _similarity_motion(V, d, w, iterations: int = 3) -> np.ndarray:
         a = (ww * (p * q).sum(1)).sum()
         b = (ww * (p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0])).sum()
         den = (ww * (p * p).sum(1)).sum()
-        if den <= 1e-9 * s:
+        if den + spread <= 1e-9 * s:
             out = np.broadcast_to(cx - cv, V.shape).copy()
             break
-        a, b = a / den, b / den
+        a, b = (a + spread) / (den + spread), b / (den + spread)
         M = np.array([[a, -b], [b, a]])
         out = (p @ M.T + cx) - V
         e = np.linalg.norm(out - d, axis=1)

@@ -510,8 +510,12 @@ class AnchorPatch:
         self.ncc = normalized_correlation(Iw[mk], T[mk]) if mk.sum() > 20 else 0.0
         self._cost = float((rho * r * r).sum() / max(rho.sum(), 1e-9) / max(a * a, 1e-9) + 30.0 * (1.0 - self.inliers))
         # and around the anchor itself: a large patch must not answer for a hidden anchor
+        # (unless it is saturated: then it says nothing, and the patch's texture further out
+        # places it)
         core = self._core * valid
         core_in = float((self._core * mk).sum() / max(core.sum(), 1e-9))
+        if core.sum() < 0.3 * self._core.sum():
+            core_in = 1.0
         if wsum <= 0 or self.inliers < MIN_INLIERS or core_in < MIN_INLIERS or self.ncc < 0.8:
             return False
         if np.abs(coef[0]).max() > 0.6 * self.radius:  # the mesh and the patch disagree
@@ -583,12 +587,21 @@ class PatchLadder:
     anchor along the motion (:data:`BLUR_RATIO`); smaller ones are not candidates. Same
     interface as :class:`AnchorPatch`."""
 
-    def __init__(self, template: np.ndarray, anchor, radii, region, mesh):
+    def __init__(self, template: np.ndarray, anchor, radii, region, mesh, reserve: float = 2.0):
         self.patches = [AnchorPatch(template, anchor, r, region, mesh) for r in sorted(radii)]
-        for p in self.patches[1:]:
+        big = self.patches[-1].radius
+        x0, y0, x1, y1 = region
+        wide = min(reserve * big, 0.5 * max(x1 - x0, y1 - y0))
+        self.reserve = AnchorPatch(template, anchor, wide, region, mesh) if wide > 1.25 * big else None
+        """A patch ``reserve`` times as wide as the largest rung, refined only while every rung
+        is starved (the anchor's surroundings saturated: a highlight under a rising exposure):
+        its texture further out places the anchor. None when the region leaves no room."""
+        for p in self.patches[1:] + ([self.reserve] if self.reserve else []):
             p.stacks = self.patches[0].stacks
         self.chosen = self.patches[-1]
         self.accepted = False
+        self._disagreed = False
+        """Whether the rungs refused the last frame in which they had pixels to judge."""
 
     @property
     def stacks(self):
@@ -616,6 +629,18 @@ class PatchLadder:
         small = self.patches[0]
         if not ok[0] and not small._starved and small.radius >= BLUR_RATIO * small._smear:
             good = []  # the anchor's own surroundings disagree: no larger patch answers for them
+        if not all(p._starved for p in self.patches):
+            self._disagreed = not good
+        wide = self.reserve
+        if not good and wide is not None:
+            # only while the rungs say nothing, and the last they said was not a refusal (an
+            # occluder, a fold): from its last correction if it answered the last frame
+            if all(p._starved for p in self.patches) and not self._disagreed:
+                if wide.refine(gray, V, reset=reset or not (self.accepted and self.chosen is wide), motion=motion):
+                    self.chosen, self.accepted = wide, True
+                    return True
+            elif self.chosen is wide:  # not asked: its correction fades as a refused rung's does
+                wide.coef = HOLD * wide.coef
         self.accepted = bool(good)
         if not good:
             return False
