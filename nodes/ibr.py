@@ -71,6 +71,26 @@ def _math(nodes, links, op, a, b=None, c=None, clamp=False):
     return n.outputs[0]
 
 
+def _clamp(nodes, links, x, lo, hi):
+    """``x`` clamped to [``lo``, ``hi``]."""
+    return _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", x, lo), hi)
+
+
+def _cell(nodes, links, k, cols: float):
+    """Column and row of tile ``k`` in an atlas ``cols`` tiles wide (row by row)."""
+    col = _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols))
+    return col, _math(nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols))
+
+
+def _atlas_uv(nodes, links, cell, sx, sy, cols: float, rows: float):
+    """Blender's image coordinates of the fractions ``sx``, ``sy`` (from the tile's top left)
+    in tile ``cell`` (column, row) of an atlas of ``cols`` x ``rows`` tiles."""
+    col, row = cell
+    U = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", col, sx), cols)
+    V = _math(nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", row, sy), rows))
+    return _vector(nodes, links, U, V)
+
+
 def _interface(g) -> None:
     iface = g.interface
     s = iface.new_socket(name="Blend Mode", in_out="INPUT", socket_type="NodeSocketFloat")
@@ -105,7 +125,7 @@ def _pick(nodes, links, gin, A, azimuth0: float = 0.0):
         )
     diff = _math(nodes, links, "SUBTRACT", gin.outputs["Angle Override"], auto)
     theta = _math(nodes, links, "MULTIPLY_ADD", gin.outputs["Use Override"], diff, auto)
-    c = _math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", theta, A[0]), A[-1])
+    c = _clamp(nodes, links, theta, A[0], A[-1])
     f, af, ac = 0.0, A[0], A[1] if N > 1 else A[0]
     eps = 1e-4
     for i in range(1, N - 1):
@@ -216,24 +236,14 @@ def build_group(angles, layout: dict, image, name: str = GROUP) -> bpy.types.Sha
     links.new(uvn.outputs[0], usep.inputs[0])
     cols, rows = float(layout["cols"]), float(layout["rows"])
     samples, alphas = [], []
+    down = _math(nodes, links, "SUBTRACT", 1.0, usep.outputs[1])  # the UV's v, from the tile's top
     for k in (f, kc):
-        col = _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols))
-        row = _math(nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols))
-        U = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", col, usep.outputs[0]), cols)
-        V = _math(
+        tex = _texture(
             nodes,
             links,
-            "SUBTRACT",
-            1.0,
-            _math(
-                nodes,
-                links,
-                "DIVIDE",
-                _math(nodes, links, "SUBTRACT", _math(nodes, links, "ADD", row, 1.0), usep.outputs[1]),
-                rows,
-            ),
+            image,
+            _atlas_uv(nodes, links, _cell(nodes, links, k, cols), usep.outputs[0], down, cols, rows),
         )
-        tex = _texture(nodes, links, image, _vector(nodes, links, U, V))
         if not samples:
             tex.name = tex.label = STRIP_NODE
         samples.append(tex.outputs["Color"])
@@ -286,9 +296,11 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
     the two samples blended nearest / linear / Bezier, and per pixel the fallback to the two
     captures at the pixel where the rig's camera at the view angle sees the point, weighted by
     photo-consistency (five taps). ``node``: the image-based pass node of ``model.json``
-    (capture angles, ``camera``, ``capture_layout``); ``strip``: the view strip, kept in the
-    group (:data:`STRIP_NODE`) for the glTF export. The blend is taken on the captures' sRGB
-    values, as the runtime and the Python reference take it; the colour is linear."""
+    (capture angles, ``camera``, ``capture_layout``; ``occlusion`` and ``fallback`` false turn
+    those off, as in the runtime, and so does ``fallback=False`` here); ``strip``: the view
+    strip, kept in the group (:data:`STRIP_NODE`) for the glTF export. The blend is taken on
+    the captures' sRGB values, as the runtime and the Python reference take it; the colour is
+    linear."""
     A = [float(a) for a in node["capture_angles"]]
     cam, lay = node["camera"], node["capture_layout"]
     K = [[float(x) for x in row] for row in cam["intrinsics"]]
@@ -342,11 +354,6 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
     tw, th = (float(q) for q in lay["tile"])
     cols, rows = float(lay["cols"]), float(lay["rows"])
 
-    def cell(k):
-        return _math(nodes, links, "FLOOR", _math(nodes, links, "MODULO", k, cols)), _math(
-            nodes, links, "FLOOR", _math(nodes, links, "DIVIDE", k, cols)
-        )
-
     def fractions(u, v, du=0.0, dv=0.0):
         """Where capture pixel (u + du, v + dv) lies in its tile, per axis, as a fraction of
         the tile (from its top left), clamped to the tile's outer texel centres (the runtime's
@@ -355,22 +362,13 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
         for p, d, lo, hi, size in ((u, du, x0, x1, tw), (v, dv, y0, y1, th)):
             q = _math(nodes, links, "ADD", p, d) if d else p
             s = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", q, 0.5 - lo), hi - lo)
-            out.append(_math(nodes, links, "MINIMUM", _math(nodes, links, "MAXIMUM", s, 0.5 / size), 1.0 - 0.5 / size))
+            out.append(_clamp(nodes, links, s, 0.5 / size, 1.0 - 0.5 / size))
         return out
-
-    def image_uv(kcell, sx, sy):
-        """Blender's image coordinates of the tile fractions ``sx``, ``sy`` in tile ``kcell``."""
-        col, row = kcell
-        U = _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", col, sx), cols)
-        V = _math(
-            nodes, links, "SUBTRACT", 1.0, _math(nodes, links, "DIVIDE", _math(nodes, links, "ADD", row, sy), rows)
-        )
-        return _vector(nodes, links, U, V)
 
     def texel(image, kcell, sx, sy):
         """The texel of ``image`` whose centre is nearest (Closest: no mip level, which a GPU
         chooses from the coordinates' derivatives and EEVEE chooses wrong for these)."""
-        return _texture(nodes, links, image, image_uv(kcell, sx, sy), "Closest")
+        return _texture(nodes, links, image, _atlas_uv(nodes, links, kcell, sx, sy, cols, rows), "Closest")
 
     def lookup(kcell, u, v, du=0.0, dv=0.0, bilinear=True):
         """Capture ``kcell``'s colour and alpha at capture pixel (u + du, v + dv): bilinear
@@ -386,17 +384,11 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
             i0 = _math(nodes, links, "FLOOR", q)
             frac = _math(nodes, links, "SUBTRACT", q, i0)
             ends = [
-                _math(
+                _clamp(
                     nodes,
                     links,
-                    "MINIMUM",
-                    _math(
-                        nodes,
-                        links,
-                        "MAXIMUM",
-                        _math(nodes, links, "MULTIPLY_ADD", i0, 1.0 / size, k / size),
-                        0.5 / size,
-                    ),
+                    _math(nodes, links, "MULTIPLY_ADD", i0, 1.0 / size, k / size),
+                    0.5 / size,
                     1.0 - 0.5 / size,
                 )
                 for k in (0.5, 1.5)
@@ -414,13 +406,13 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
             )
         return _mix(nodes, links, fy, rows_[0][0], rows_[1][0]), _lerp(nodes, links, fy, rows_[0][1], rows_[1][1])
 
-    cf, cc = cell(f), cell(kc)
+    cf, cc = _cell(nodes, links, f, cols), _cell(nodes, links, kc, cols)
     u0, v0, z0 = pixels(af)
     u1, v1, z1 = pixels(ac)
     a, a_al = lookup(cf, u0, v0)
     b, b_al = lookup(cc, u1, v1)
     ha, hb = a, b  # the hull pair as sampled, for its photo-consistency
-    if depth is not None and lay.get("depth_range"):
+    if depth is not None and lay.get("depth_range") and node.get("occlusion", True) is not False:
         d0, d1 = (float(q) for q in lay["depth_range"])
         tol = float(lay.get("depth_tolerance", 0.0))
 
@@ -445,7 +437,7 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
     w = _weight(nodes, links, gin, t, a, b)
     colour = _mix(nodes, links, w, a, b)
     alpha = _lerp(nodes, links, w, a_al, b_al)
-    if fallback:  # the per-pixel fallback to the raw pair (where 0 < t < 1 between two captures)
+    if fallback and node.get("fallback", True) is not False:  # the per-pixel fallback to the raw pair
         colour, alpha = _fallback(
             nodes, links, gin, (c, f, kc, t), (cf, cc), (ha, hb, u0, v0, u1, v1), colour, alpha, pixels, lookup
         )
@@ -456,7 +448,7 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
     links.new(_srgb_to_linear(nodes, links, colour), gout.inputs["Color"])
     links.new(w, gout.inputs["Weight"])
     links.new(c, gout.inputs["Angle"])
-    links.new(_math(nodes, links, "MAXIMUM", _math(nodes, links, "MINIMUM", alpha, 1.0), 0.0), gout.inputs["Alpha"])
+    links.new(_clamp(nodes, links, alpha, 0.0, 1.0), gout.inputs["Alpha"])
     return g
 
 

@@ -257,6 +257,19 @@ def test_blender_draws_the_captures_through_the_hull(reconstruction, blender_cap
     )
     carved = 0.001 * (hull.max(0) - hull.min(0))[[0, 2, 1]]  # Blender's axes (mm) -> glTF's (m)
     assert np.allclose(np.array(acc["max"]) - np.array(acc["min"]), carved, rtol=1e-3)
+    # the pass node's "occlusion": false and "fallback": false turn them off, as in the runtime
+    from jewel_mirror.nodes import ibr
+
+    def reads(g):
+        return [n.image.name for n in g.nodes if n.type == "TEX_IMAGE" and n.name != ibr.STRIP_NODE]
+
+    node = json.loads((out / "model.json").read_text())["pass_node"]
+    images = {Path(n.image.filepath).name: n.image for n in group.nodes if n.type == "TEX_IMAGE"}
+    cap_img = images[Path(node["textures"]["captures"]).name]
+    depth_img = images[Path(node["textures"]["capture_depth"]).name]
+    plain = ibr.build_projective_group(dict(node, occlusion=False, fallback=False), cap_img, depth_img, name="JM plain")
+    assert depth_img.name in reads(group) and depth_img.name not in reads(plain)
+    assert len(reads(plain)) < len(reads(group)) - 2  # the fallback's own lookups are gone too
 
 
 def _khronos_valid(glb):
