@@ -528,20 +528,21 @@ RUNTIME_METHODS = (
 the peers on the same views in the same run."""
 
 
-def blender_views(folder, angles, mode: str):
+def blender_views(folder, angles, modes) -> dict:
     """The reconstruction in ``folder`` drawn by its Blender material (the "JM Image-Based"
-    group, Cycles) from the capture camera at ``angles``, in a child process (Blender's own):
-    (premultiplied linear colour, coverage) per view, and the median ms a view."""
+    group, Cycles) from the capture camera at ``angles`` in each blend mode of ``modes``, in
+    one child process (Blender's own): per mode, (premultiplied linear colour, coverage) per
+    view and the median ms a view."""
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "views.npz")
         code = (
             "import sys,os; from jewel_mirror.turntable.blender import views; "
-            f"views.main({str(folder)!r}, {out!r}, {[float(x) for x in angles]!r}, {mode!r}); "
+            f"views.main({str(folder)!r}, {out!r}, {[float(x) for x in angles]!r}, {list(modes)!r}); "
             "sys.stdout.flush(); os._exit(0)"
         )
         subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=1200)
         d = np.load(out)
-        return list(zip(d["colour"], d["alpha"])), float(d["ms"])
+        return {m: (list(zip(d[f"colour_{m}"], d[f"alpha_{m}"])), float(d[f"ms_{m}"])) for m in modes}
 
 
 def measure_runtime(a, jewel: str) -> dict:
@@ -567,12 +568,12 @@ def measure_runtime(a, jewel: str) -> dict:
         export_s = time.perf_counter() - t
         own = [int(len(keep) * q) for q in (0.25, 0.5, 0.75)]
         frames = {}
+        for mode, (views, ms) in blender_views(out, angles, ("linear", "bezier")).items():
+            frames["blender-" + mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
         for mode in ("linear", "bezier"):
             mirror_views.set_blend(out, mode)
             views, ms = mirror_views.render(out, angles + [float(cap.angles[k]) for k in own])
             frames[mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
-            views, ms = blender_views(out, angles, mode)
-            frames["blender-" + mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
         check = [evaluate.psnr(frames["bezier"][0][len(angles) + i], cap.images[k]) for i, k in enumerate(own)]
         checks.append(dict(views=len(keep), angles=[float(cap.angles[k]) for k in own], psnr=check))
         print(

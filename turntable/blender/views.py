@@ -7,8 +7,8 @@ benchmark compares with held-out photographs, beside the runtime mirror's views
 its coverage, for :func:`jewel_mirror.turntable.mirror_views.over` to put on any backdrop.
 
 ``python -c "from jewel_mirror.turntable.blender import views; views.main(FOLDER, OUT, ANGLES,
-MODE)"`` renders in a child process (Blender's own) and writes ``OUT`` (``.npz``: ``colour``,
-``alpha``, ``angles``, ``ms``).
+MODES)"`` renders in a child process (Blender's own) and writes ``OUT`` (``.npz``: per blend
+mode ``colour_MODE``, ``alpha_MODE``, ``ms_MODE``; and ``angles``).
 """
 
 from __future__ import annotations
@@ -63,9 +63,16 @@ def render_views(folder, angles, blend: str = "linear", samples: int = 1, engine
     """The reconstruction in ``folder`` drawn by its material from the capture camera at each
     of ``angles`` (degrees) by ``engine`` (``cycles``, or ``eevee`` with ``samples`` samples):
     (colour (N, H, W, 3) linear premultiplied, alpha (N, H, W), the median ms a view)."""
+    return render_blends(folder, angles, [blend], samples, engine)[blend]
+
+
+def render_blends(folder, angles, blends, samples: int = 1, engine: str = "cycles") -> dict:
+    """:func:`render_views` for each blend mode of ``blends`` in one Blender session (the
+    material's ``Blend Mode`` set between them): ``{mode: (colour, alpha, ms)}``."""
     import bpy
 
     from ...addon import compat
+    from ...nodes import ibr
     from ...session import blender_session
     from ..camera import view_pose
     from . import model
@@ -74,7 +81,8 @@ def render_views(folder, angles, blend: str = "linear", samples: int = 1, engine
     m = json.loads((folder / "model.json").read_text(encoding="utf-8"))
     blender_session()
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    obj = model.import_model(folder, blend=blend)
+    obj = model.import_model(folder, blend=blends[0])
+    group = obj.data.materials[0].node_tree.nodes[ibr.GROUP]
     W, H = (int(v) for v in m["image_size"])
     sc = bpy.context.scene
     sc.render.engine = "CYCLES"
@@ -102,23 +110,29 @@ def render_views(folder, angles, blend: str = "linear", samples: int = 1, engine
     cam = camera_for(K, (W, H), view_pose(m["camera"], 0.0))
     sc.camera = cam
     obj.matrix_world.identity()
-    colour, alpha, ms = [], [], []
+    out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for i, a in enumerate(angles):
-            set_pose(cam, view_pose(m["camera"], float(a)))
-            sc.render.filepath = str(Path(tmp) / f"v{i}.exr")
-            t0 = time.perf_counter()
-            bpy.ops.render.render(write_still=True)
-            ms.append(1000 * (time.perf_counter() - t0))
-            img = bpy.data.images.load(sc.render.filepath)
-            px = np.array(img.pixels[:], np.float32).reshape(H, W, 4)[::-1]
-            bpy.data.images.remove(img)
-            colour.append(px[..., :3])
-            alpha.append(px[..., 3])
-    return np.stack(colour), np.stack(alpha), float(np.median(ms))
+        for blend in blends:
+            group.inputs["Blend Mode"].default_value = float(ibr.MODES[blend])
+            colour, alpha, ms = [], [], []
+            for i, a in enumerate(angles):
+                set_pose(cam, view_pose(m["camera"], float(a)))
+                sc.render.filepath = str(Path(tmp) / f"v{i}.exr")
+                t0 = time.perf_counter()
+                bpy.ops.render.render(write_still=True)
+                ms.append(1000 * (time.perf_counter() - t0))
+                img = bpy.data.images.load(sc.render.filepath)
+                px = np.array(img.pixels[:], np.float32).reshape(H, W, 4)[::-1]
+                bpy.data.images.remove(img)
+                colour.append(px[..., :3])
+                alpha.append(px[..., 3])
+            out[blend] = (np.stack(colour), np.stack(alpha), float(np.median(ms)))
+    return out
 
 
-def main(folder, out, angles, blend: str = "linear", samples: int = 1, engine: str = "cycles") -> None:
-    """:func:`render_views` written to ``out`` (.npz), for a parent process."""
-    colour, alpha, ms = render_views(folder, angles, blend, samples, engine)
-    np.savez_compressed(out, colour=colour, alpha=alpha, angles=np.asarray(angles, float), ms=ms)
+def main(folder, out, angles, blends=("linear",), samples: int = 1, engine: str = "cycles") -> None:
+    """:func:`render_blends` written to ``out`` (.npz), for a parent process."""
+    arrays = {"angles": np.asarray(angles, float)}
+    for blend, (colour, alpha, ms) in render_blends(folder, angles, list(blends), samples, engine).items():
+        arrays.update({f"colour_{blend}": colour, f"alpha_{blend}": alpha, f"ms_{blend}": ms})
+    np.savez_compressed(out, **arrays)
