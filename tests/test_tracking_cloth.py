@@ -35,15 +35,15 @@ def sane(res):
                 assert np.allclose(r.rotation @ r.rotation.T, np.eye(3), atol=1e-6)
 
 
-@pytest.fixture(scope="module")
-def wave():
-    """A travelling wave of half the region's width, 0-6 px, over a swaying printed photograph."""
+def wave_sequence(width, height, n, image):
+    """A travelling wave of half the region's width, 0-6 px, over a swaying print of ``image``
+    (noise 2, exposure drifting by 20 %)."""
     return make_sequence(
-        640,
-        480,
-        45,
-        image="astronaut",
-        motion=wave_motion(6, amplitude_period=45),
+        width,
+        height,
+        n,
+        image=image,
+        motion=wave_motion(6, amplitude_period=n),
         wavelength=0.5,
         noise=2.0,
         exposure=0.2,
@@ -51,11 +51,23 @@ def wave():
     )
 
 
-def test_anchor_follows_a_bend_shorter_than_the_region(wave):
-    _, res = track(wave)
+@pytest.fixture(scope="module")
+def wave():
+    """The travelling wave over a photograph, 640x480."""
+    return wave_sequence(640, 480, 45, "astronaut")
+
+
+def never_lost(seq, **kw):
+    """The anchor's error per frame (px) of a run that is never lost."""
+    _, res = track(seq, **kw)
     sane(res)
-    e = errors(res, wave)
+    e = errors(res, seq)
     assert not np.isnan(e).any()
+    return e
+
+
+def test_anchor_follows_a_bend_shorter_than_the_region(wave):
+    e = never_lost(wave)
     assert e.mean() < 0.3 and e.max() < 1.0
     # the mesh vertex alone follows the sway, not the bend: several times the error
     _, mesh_only = track(wave, options=TrackerOptions(patch_radius=0))
@@ -66,21 +78,8 @@ def test_an_anchor_on_a_highlight_that_saturates_is_placed_by_the_texture_around
     """The anchor on a cup's white rim: as the exposure rises the rim and the anchor's whole
     neighbourhood clip to white, every rung of the ladder is starved, and the reserve patch
     (twice as wide) places the anchor from the texture above and below the rim."""
-    s = make_sequence(
-        1280,
-        720,
-        40,
-        image="coffee",
-        motion=wave_motion(6, amplitude_period=40),
-        wavelength=0.5,
-        noise=2.0,
-        exposure=0.2,
-        seed=2,
-    )
-    _, res = track(s)
-    sane(res)
-    e = errors(res, s)
-    assert not np.isnan(e).any()
+    s = wave_sequence(1280, 720, 40, "coffee")
+    e = never_lost(s)
     # measured: 0.27 mean, 0.72 max; without the reserve (the mesh's anchor while the rungs
     # are starved) 0.56 and 1.12
     assert e.mean() < 0.35 and e.max() < 0.9
@@ -135,25 +134,25 @@ def test_a_mesh_thrown_off_the_cloth_is_found_again_in_the_same_frame():
     assert np.max(errors(res, s)[8:]) < 0.5
 
 
-def test_a_print_washed_out_after_an_occluder_is_not_turned_by_a_few_vertices():
-    """A bright print: a textured occluder crosses the anchor, then a 30 % exposure drift washes
-    the print out, and only a few vertices' flow can be trusted. The mesh must go on as the
-    cloth moved, not turn with those few (it drifted 9 px before)."""
-    from jewel_mirror.tracking.synthetic import Occluder
+def benchmark_sequence(name: str, n: int):
+    """The tracking benchmark's sequence ``name`` (benchmarks/bench_tracking.py), ``n`` frames."""
+    import sys
+    from pathlib import Path
 
-    n = 120
-    s = make_sequence(
-        640,
-        480,
-        n,
-        image="immunohistochemistry",
-        motion=wave_motion(5, sway=1.2, speed=0.2),
-        wavelength=0.7,
-        noise=2.0,
-        exposure=0.3,
-        occluder=Occluder(40, 80, (-1.6, -1.4), (1.4, 1.6), 0.4, "coins"),
-        seed=21,
-    )
+    bench = str(Path(__file__).resolve().parents[1] / "benchmarks")
+    sys.path.insert(0, bench)
+    try:
+        import bench_tracking
+    finally:
+        sys.path.remove(bench)
+    return next(build for nm, _, _, build in bench_tracking.SEQUENCES if nm == name)(n)
+
+
+def test_a_print_washed_out_after_an_occluder_is_not_turned_by_a_few_vertices():
+    """The benchmark's bright cell print: a textured occluder crosses the anchor, then a 30 %
+    exposure drift washes the print out, and only a few vertices' flow can be trusted. The
+    mesh must go on as the cloth moved, not turn with those few (it drifted 9 px before)."""
+    s = benchmark_sequence("tissue+hand", 120)
     _, res = track(s)
     sane(res)
     seen = np.asarray(s.visible)
