@@ -23,6 +23,7 @@ import json
 import mimetypes
 import os
 import queue
+import sys
 import threading
 import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -119,6 +120,14 @@ class VideoFrames:
         return rgba.tobytes()
 
 
+class _Server(ThreadingHTTPServer):
+    def handle_error(self, request, client_address):
+        """A browser that drops a connection (the page closed, a request given up) is no error
+        of the server's; anything else is printed as :mod:`socketserver` prints it."""
+        if not isinstance(sys.exc_info()[1], ConnectionError):
+            super().handle_error(request, client_address)
+
+
 class MirrorServer:
     """The server; ``with MirrorServer() as s: s.add_folder(...); url = s.url(...)``."""
 
@@ -127,7 +136,7 @@ class MirrorServer:
         self.videos: dict[str, VideoFrames] = {}
         self.sink: queue.Queue = queue.Queue()
         handler = _handler(self)
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", port), handler)
+        self.httpd = _Server(("127.0.0.1", port), handler)
         self.httpd.daemon_threads = True
         self.port = self.httpd.server_address[1]
         self.thread = threading.Thread(target=self.httpd.serve_forever, name="jewel-mirror-server", daemon=True)

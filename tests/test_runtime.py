@@ -373,6 +373,28 @@ def _not_ours(path):
     return path
 
 
+def test_a_connection_the_browser_drops_prints_nothing(capfd):
+    """A page closed while it sends a frame (the browser resets the connection mid-request) is
+    no error of the frame server's: nothing is printed (a traceback reached the user before)."""
+    import socket
+    import struct
+    import time
+
+    from jewel_mirror.mirror.server import MirrorServer
+
+    with MirrorServer() as server:
+        c = socket.create_connection(("127.0.0.1", server.port))
+        c.sendall(b"POST /sink/0 HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000\r\n\r\n" + b"x" * 1000)
+        time.sleep(0.2)
+        c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # a reset
+        c.close()
+        time.sleep(0.5)
+        with socket.create_connection(("127.0.0.1", server.port)) as ok:  # and it still serves
+            ok.sendall(b"GET /nothing HTTP/1.1\r\nHost: x\r\n\r\n")
+            assert ok.recv(64).startswith(b"HTTP/1.1 404")
+    assert capfd.readouterr().err == ""
+
+
 def test_bad_input_is_named_and_writes_nothing(exports, clip, tmp_path, capsys):
     from jewel_mirror.cli import main
 
