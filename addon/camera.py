@@ -52,6 +52,24 @@ def anchor_to_camera(frame: dict, doc: dict, distance: float, mirror: bool):
     return C @ X, C @ R @ C
 
 
+def camera_data(name: str, fx: float, cx: float, cy: float, size):
+    """Blender camera data of a pinhole camera with focal length ``fx`` and principal point
+    (``cx``, ``cy``) in pixels (OpenCV: pixel centres at integers) for an image ``size`` (W, H)."""
+    import bpy
+
+    W, H = (int(v) for v in size)
+    data = bpy.data.cameras.new(name)
+    data.sensor_fit = "HORIZONTAL" if W >= H else "VERTICAL"
+    data.sensor_width = 36.0
+    data.sensor_height = 36.0
+    side = max(W, H)
+    data.lens = float(fx) * 36.0 / side
+    # shifts in units of the larger image side; pixel centre convention (0 = first pixel)
+    data.shift_x = -((float(cx) + 0.5) - W / 2) / side
+    data.shift_y = ((float(cy) + 0.5) - H / 2) / side
+    return data
+
+
 def setup_camera(context, doc: dict, clip, mirror: bool):
     """A camera matching the intrinsics, with the clip as background (flipped if mirrored)."""
     import bpy
@@ -65,15 +83,7 @@ def setup_camera(context, doc: dict, clip, mirror: bool):
     scene.render.resolution_x, scene.render.resolution_y = int(W), int(H)
     scene.render.resolution_percentage = 100
     scene.render.fps = max(1, int(round(doc["fps"])))
-    cam_data = bpy.data.cameras.new("JewelMirror Camera")
-    cam_data.sensor_fit = "HORIZONTAL" if W >= H else "VERTICAL"
-    cam_data.sensor_width = 36.0
-    cam_data.sensor_height = 36.0
-    size = max(W, H)
-    cam_data.lens = fx * 36.0 / size
-    # shifts in units of the larger image side; pixel centre convention (0 = first pixel)
-    cam_data.shift_x = -((cx + 0.5) - W / 2) / size
-    cam_data.shift_y = ((cy + 0.5) - H / 2) / size
+    cam_data = camera_data("JewelMirror Camera", fx, cx, cy, (W, H))
     cam = bpy.data.objects.new("JewelMirror Camera", cam_data)
     scene.collection.objects.link(cam)
     scene.camera = cam

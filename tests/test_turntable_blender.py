@@ -241,25 +241,21 @@ def test_blender_draws_the_captures_through_the_hull(reconstruction, blender_cap
     eevee = evaluate.psnr(mirror_views.over(colour_e[0], alpha_e[0], cap.background), held)
     assert eevee > naive + 1.5, (eevee, between, naive)
     assert np.isfinite(colour).all() and 0.0 <= alpha.min() and alpha.max() <= 1.0
+    from jewel_mirror.nodes import ibr
+    from jewel_mirror.turntable.blender.model import read_obj
+
     obj = next(o for o in bpy.data.objects if o.type == "MESH")
-    group = obj.data.materials[0].node_tree.nodes["JM Image-Based"].node_tree
+    group = ibr.group_node(obj.active_material).node_tree
     assert group["jm_projective"] and [m.name for m in obj.modifiers] == ["JM Grown Hull"]
     glb = (out / "jewel.glb").read_bytes()
     (n,) = struct.unpack("<I", glb[12:16])
     gltf = json.loads(glb[20 : 20 + n])
     acc = gltf["accessors"][gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]
-    hull = np.array(
-        [
-            [float(x) for x in line.split()[1:4]]
-            for line in (out / "hull.obj").read_text().splitlines()
-            if line.startswith("v ")
-        ]
-    )
+    hull = read_obj(out / "hull.obj")[0]
     carved = 0.001 * (hull.max(0) - hull.min(0))[[0, 2, 1]]  # Blender's axes (mm) -> glTF's (m)
     assert np.allclose(np.array(acc["max"]) - np.array(acc["min"]), carved, rtol=1e-3)
-    # the pass node's "occlusion": false and "fallback": false turn them off, as in the runtime
-    from jewel_mirror.nodes import ibr
 
+    # the pass node's "occlusion": false and "fallback": false turn them off, as in the runtime
     def reads(g):
         return [n.image.name for n in g.nodes if n.type == "TEX_IMAGE" and n.name != ibr.STRIP_NODE]
 

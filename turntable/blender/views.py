@@ -32,14 +32,9 @@ def camera_for(K, size, pose):
     ``size`` (W, H) and ``pose`` (4x4, the jewel's frame in mm to the OpenCV camera)."""
     import bpy
 
-    W, H = (int(v) for v in size)
-    data = bpy.data.cameras.new("JM View Camera")
-    side = max(W, H)
-    data.sensor_fit = "HORIZONTAL" if W >= H else "VERTICAL"
-    data.sensor_width = data.sensor_height = 36.0
-    data.lens = float(K[0][0]) * 36.0 / side
-    data.shift_x = -((float(K[0][2]) + 0.5) - W / 2) / side
-    data.shift_y = ((float(K[1][2]) + 0.5) - H / 2) / side
+    from ...addon.camera import camera_data
+
+    data = camera_data("JM View Camera", K[0][0], K[0][2], K[1][2], size)
     data.clip_start, data.clip_end = 0.001, 100.0
     cam = bpy.data.objects.new("JM View Camera", data)
     bpy.context.scene.collection.objects.link(cam)
@@ -82,7 +77,7 @@ def render_blends(folder, angles, blends, samples: int = 1, engine: str = "cycle
     blender_session()
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     obj = model.import_model(folder, blend=blends[0])
-    group = obj.data.materials[0].node_tree.nodes[ibr.GROUP]
+    group = ibr.group_node(obj.active_material)
     W, H = (int(v) for v in m["image_size"])
     sc = bpy.context.scene
     sc.render.engine = "CYCLES"
