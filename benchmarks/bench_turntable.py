@@ -573,8 +573,8 @@ def measure_runtime(a, jewel: str) -> dict:
         for mode in ("linear", "bezier"):
             mirror_views.set_blend(out, mode)
             views, ms = mirror_views.render(out, angles + [float(cap.angles[k]) for k in own])
-            frames[mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
-        check = [evaluate.psnr(frames["bezier"][0][len(angles) + i], cap.images[k]) for i, k in enumerate(own)]
+            frames["runtime-" + mode] = ([mirror_views.over(c, al, full.background) for c, al in views], ms)
+        check = [evaluate.psnr(frames["runtime-bezier"][0][len(angles) + i], cap.images[k]) for i, k in enumerate(own)]
         checks.append(dict(views=len(keep), angles=[float(cap.angles[k]) for k in own], psnr=check))
         print(
             f"{jewel} {len(keep)} runtime at its capture angles: {', '.join(f'{x:.1f}' for x in check)} dB", flush=True
@@ -588,7 +588,7 @@ def measure_runtime(a, jewel: str) -> dict:
                 elif how == "ours":
                     img_out = blending.render_view(model, ang, mode, method="select", fallback=True)
                 else:
-                    img_out = frames[mode if how == "runtime" else method][0][n]
+                    img_out = frames[method][0][n]
                 each.append(evaluate.psnr(img_out, img))
                 each_second.append(evaluate.psnr(img_out, second[ang]))
             rows.append(
@@ -598,7 +598,7 @@ def measure_runtime(a, jewel: str) -> dict:
                     psnr=float(np.mean(each)),
                     psnr_each=each,
                     psnr_second=float(np.mean(each_second)),
-                    ms=frames[mode if how == "runtime" else method][1] if how in ("runtime", "blender") else None,
+                    ms=frames[method][1] if method in frames else None,
                     export_s=export_s,
                 )
             )

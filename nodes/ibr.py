@@ -204,12 +204,14 @@ def _lerp(nodes, links, w, a, b):
     return _math(nodes, links, "MULTIPLY_ADD", w, _math(nodes, links, "SUBTRACT", b, a), a)
 
 
-def _texture(nodes, links, image, vector, interpolation="Linear"):
+def _texture(nodes, links, image, vector=None, interpolation="Linear"):
+    """An Image Texture node of ``image`` read at ``vector`` (unlinked: the node's own UVs)."""
     tex = nodes.new("ShaderNodeTexImage")
     tex.image = image
     tex.interpolation = interpolation
     tex.extension = "EXTEND"
-    links.new(vector, tex.inputs[0])
+    if vector is not None:
+        links.new(vector, tex.inputs[0])
     return tex
 
 
@@ -442,9 +444,8 @@ def build_projective_group(node: dict, captures, depth=None, strip=None, name: s
             nodes, links, gin, (c, f, kc, t), (cf, cc), (ha, hb, u0, v0, u1, v1), colour, alpha, pixels, lookup
         )
     if strip is not None:  # not drawn here: what the glTF export writes as the emissive texture
-        keep = nodes.new("ShaderNodeTexImage")
-        keep.image, keep.name, keep.label = strip, STRIP_NODE, STRIP_NODE
-        keep.interpolation, keep.extension = "Linear", "EXTEND"
+        keep = _texture(nodes, links, strip)
+        keep.name = keep.label = STRIP_NODE
     links.new(_srgb_to_linear(nodes, links, colour), gout.inputs["Color"])
     links.new(w, gout.inputs["Weight"])
     links.new(c, gout.inputs["Angle"])
@@ -511,11 +512,11 @@ def _fallback(nodes, links, gin, pick, cells, hull, colour, alpha, pixels, looku
     eh = disagreement((ha, u0, v0), (hb, u1, v1))
     en = disagreement((ra, uv_, vv_), (rb, uv_, vv_))
     m = _math(nodes, links, "MINIMUM", eh, en)
-    wh = _math(
-        nodes, links, "EXPONENT", _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", m, eh), SELECT_SIGMA)
-    )
-    wn = _math(
-        nodes, links, "EXPONENT", _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", m, en), SELECT_SIGMA)
+    wh, wn = (
+        _math(
+            nodes, links, "EXPONENT", _math(nodes, links, "DIVIDE", _math(nodes, links, "SUBTRACT", m, e), SELECT_SIGMA)
+        )
+        for e in (eh, en)
     )
     between = _math(
         nodes,
